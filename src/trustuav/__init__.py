@@ -1,0 +1,4 @@
+"""trustuav: trustable controller switching between UAV flight control modes."""
+import jax as _jax
+
+_jax.config.update("jax_enable_x64", True)

@@ -1,0 +1,337 @@
+"""The aircraft: a nonlinear 3-DOF longitudinal model (paper eq. 6, SPEC.md §1).
+
+State ``x = [V, alpha, theta, q]`` (m/s, rad, rad, rad/s); input ``u = [CT, delta_e]``
+(thrust coefficient, thrust = q̄·S·CT; elevator in rad, positive pitches the nose up).
+The dynamics are written once, in ``jax.numpy``; every Jacobian in trustuav is taken from
+:meth:`Aircraft.dynamics` by automatic differentiation.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+import jax.numpy as jnp
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from .errors import AircraftFileError
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+__all__ = [
+    "INPUT_NAMES",
+    "STATE_NAMES",
+    "Aircraft",
+    "load_aircraft",
+]
+
+STATE_NAMES = ("V", "alpha", "theta", "q")
+INPUT_NAMES = ("CT", "delta_e")
+STATE_UNITS = ("m/s", "rad", "rad", "rad/s")
+INPUT_UNITS = ("-", "rad")
+
+DEFAULT_AIRCRAFT = "langelaan-mav.toml"
+
+
+# --------------------------------------------------------------------------- file schema
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class _Geometry(_Strict):
+    mass: float = Field(gt=0, description="kg")
+    wing_area: float = Field(gt=0, description="m^2")
+    chord: float = Field(gt=0, description="m, mean aerodynamic chord")
+    Iyy: float = Field(gt=0, description="kg m^2")
+
+
+class _Environment(_Strict):
+    rho: float = Field(gt=0, description="air density, kg/m^3")
+    g: float = Field(gt=0, description="gravity, m/s^2")
+
+
+class _Aerodynamics(_Strict):
+    CL0: float
+    CL_alpha: float
+    CL_alphadot: float
+    CL_q: float
+    CL_de: float
+    CD_de: float = 0.0
+    Cm0: float = 0.0
+    Cm_alpha: float
+    Cm_q: float
+    Cm_de: float
+    drag_polar: list[float] = Field(
+        min_length=1, description="C_D = f_LD(C_L), coefficients from the highest power down"
+    )
+
+
+def _interval(lo_hi: list[float], what: str) -> list[float]:
+    if len(lo_hi) != 2:
+        raise ValueError(f"{what} must be [lower, upper], got {len(lo_hi)} numbers")
+    if not lo_hi[0] < lo_hi[1]:
+        raise ValueError(f"{what} must have lower < upper, got {lo_hi}")
+    return lo_hi
+
+
+class _Limits(_Strict):
+    CT: list[float] = Field(default=[0.0, math.inf])
+    delta_e: list[float] = Field(default=[-0.35, 0.35])
+
+    @model_validator(mode="after")
+    def _check(self) -> _Limits:
+        _interval(self.CT, "CT")
+        _interval(self.delta_e, "delta_e")
+        return self
+
+
+class _Envelope(_Strict):
+    V: list[float]
+    alpha: list[float]
+
+    @model_validator(mode="after")
+    def _check(self) -> _Envelope:
+        _interval(self.V, "V")
+        _interval(self.alpha, "alpha")
+        if self.V[0] <= 0:
+            raise ValueError(f"V's lower bound must be positive (the model divides by V), got {self.V[0]}")
+        return self
+
+
+class AircraftFile(_Strict):
+    """Schema of an aircraft data file (TOML). See ``data/langelaan-mav.toml``."""
+
+    name: str
+    description: str = ""
+    geometry: _Geometry
+    environment: _Environment
+    aerodynamics: _Aerodynamics
+    limits: _Limits = _Limits()
+    envelope: _Envelope
+
+
+def _format_validation_error(path: str, err: ValidationError) -> str:
+    lines = [f"aircraft file {path!s} does not follow the schema:"]
+    for e in err.errors():
+        key = ".".join(str(p) for p in e["loc"]) or "(top level)"
+        if e["type"] == "missing":
+            lines.append(f"  key '{key}': missing; add it (see data/langelaan-mav.toml)")
+        elif e["type"] == "extra_forbidden":
+            lines.append(f"  key '{key}': not a known key; check its spelling")
+        else:
+            got = e.get("input")
+            lines.append(f"  key '{key}': {e['msg']} (got {got!r})")
+    return "\n".join(lines)
+
+
+# --------------------------------------------------------------------------- the model
+@dataclass(frozen=True)
+class Aircraft:
+    """A longitudinal aircraft: parameters, limits, envelope and dynamics.
+
+    Frozen and hashable, so that jitted functions can take it as a static argument.
+    Build one with :func:`load_aircraft` (or :meth:`Aircraft.default`).
+
+    Attributes
+    ----------
+    name : str
+    mass, wing_area, chord, Iyy : float
+        kg, m², m, kg·m².
+    rho, g : float
+        Air density (kg/m³) and gravity (m/s²).
+    CL0, CL_alpha, CL_alphadot, CL_q, CL_de, CD_de, Cm0, Cm_alpha, Cm_q, Cm_de : float
+        Stability and control derivatives (per rad; CL_alphadot, CL_q and Cm_q per
+        non-dimensional rate, as in paper eq. 6).
+    drag_polar : tuple of float
+        ``C_D = polyval(drag_polar, C_L)``.
+    input_lower, input_upper : tuple of float
+        Bounds on ``[CT, delta_e]``.
+    V_range, alpha_range : tuple of float
+        The envelope where the model is valid.
+    source : str
+        Where the data came from.
+    """
+
+    name: str
+    mass: float
+    wing_area: float
+    chord: float
+    Iyy: float
+    rho: float
+    g: float
+    CL0: float
+    CL_alpha: float
+    CL_alphadot: float
+    CL_q: float
+    CL_de: float
+    CD_de: float
+    Cm0: float
+    Cm_alpha: float
+    Cm_q: float
+    Cm_de: float
+    drag_polar: tuple[float, ...]
+    input_lower: tuple[float, float]
+    input_upper: tuple[float, float]
+    V_range: tuple[float, float]
+    alpha_range: tuple[float, float]
+    description: str = ""
+    source: str = ""
+
+    # ---- construction
+    @classmethod
+    def from_file_model(cls, f: AircraftFile, source: str = "") -> Aircraft:
+        """Build from a validated :class:`AircraftFile`."""
+        a = f.aerodynamics
+        return cls(
+            name=f.name,
+            description=f.description,
+            mass=f.geometry.mass,
+            wing_area=f.geometry.wing_area,
+            chord=f.geometry.chord,
+            Iyy=f.geometry.Iyy,
+            rho=f.environment.rho,
+            g=f.environment.g,
+            CL0=a.CL0,
+            CL_alpha=a.CL_alpha,
+            CL_alphadot=a.CL_alphadot,
+            CL_q=a.CL_q,
+            CL_de=a.CL_de,
+            CD_de=a.CD_de,
+            Cm0=a.Cm0,
+            Cm_alpha=a.Cm_alpha,
+            Cm_q=a.Cm_q,
+            Cm_de=a.Cm_de,
+            drag_polar=tuple(a.drag_polar),
+            input_lower=(f.limits.CT[0], f.limits.delta_e[0]),
+            input_upper=(f.limits.CT[1], f.limits.delta_e[1]),
+            V_range=(f.envelope.V[0], f.envelope.V[1]),
+            alpha_range=(f.envelope.alpha[0], f.envelope.alpha[1]),
+            source=source,
+        )
+
+    @classmethod
+    def default(cls) -> Aircraft:
+        """The shipped default: the reconstructed Langelaan MAV (SPEC.md §1)."""
+        return load_aircraft(None)
+
+    # ---- dynamics
+    @property
+    def k(self) -> float:
+        """The α̇-coupling factor ``k = 1 + (ρ S c / 4m) C_Lα̇`` of paper eq. 6e."""
+        return 1.0 + self.rho * self.wing_area * self.chord / (4.0 * self.mass) * self.CL_alphadot
+
+    def dynamics(self, x, u):
+        """Time derivative ``ẋ = f(x, u)`` of ``x = [V, α, θ, q]`` (paper eq. 6).
+
+        Parameters
+        ----------
+        x : array, shape (4,)
+            ``[V (m/s), alpha (rad), theta (rad), q (rad/s)]``.
+        u : array, shape (2,)
+            ``[CT, delta_e (rad)]``.
+
+        Returns
+        -------
+        jax.Array, shape (4,)
+        """
+        V, alpha, theta, q = x[0], x[1], x[2], x[3]
+        CT, de = u[0], u[1]
+        m, S, c = self.mass, self.wing_area, self.chord
+        qbar = 0.5 * self.rho * V**2
+        CL = self.CL0 + self.CL_alpha * alpha
+        CD = jnp.polyval(jnp.asarray(self.drag_polar), CL)
+        k = self.k
+        gamma = theta - alpha
+        rate = self.rho * S * c / (4.0 * m)
+        V_dot = qbar * S / m * (CT * jnp.cos(alpha) - CD + self.CD_de * de) - self.g * jnp.sin(gamma)
+        alpha_dot = (
+            q - qbar * S / (m * V) * CL - rate * self.CL_q * q + self.g / V * jnp.cos(gamma)
+        ) / k - qbar * S / (k * m * V) * (CT * jnp.sin(alpha) + self.CL_de * de)
+        q_dot = (
+            qbar
+            * S
+            * c
+            / self.Iyy
+            * (self.Cm0 + self.Cm_alpha * alpha + c / (2.0 * V) * self.Cm_q * q + self.Cm_de * de)
+        )
+        return jnp.stack([V_dot, alpha_dot, q, q_dot])
+
+    @staticmethod
+    def kinematics(x):
+        """Position rates ``[Ẋ, ḣ] = V [cos γ, sin γ]``, γ = θ − α, h the altitude (up).
+
+        The paper's ``Z_i`` is the NED down coordinate, ``Z_i = −h`` (paper eqs. 2-3).
+        """
+        gamma = x[2] - x[1]
+        return jnp.stack([x[0] * jnp.cos(gamma), x[0] * jnp.sin(gamma)])
+
+    # ---- limits
+    @property
+    def u_lower(self) -> np.ndarray:
+        return np.asarray(self.input_lower, dtype=float)
+
+    @property
+    def u_upper(self) -> np.ndarray:
+        return np.asarray(self.input_upper, dtype=float)
+
+    def input_violation(self, u) -> np.ndarray:
+        """How far each input is outside its limits (0 inside), same shape as ``u``."""
+        u = np.asarray(u, dtype=float)
+        return np.maximum(np.maximum(self.u_lower - u, u - self.u_upper), 0.0)
+
+    def envelope_violation(self, x) -> str | None:
+        """Why ``x`` is outside the model's envelope, or ``None`` when inside."""
+        V, alpha = float(x[0]), float(x[1])
+        if not np.all(np.isfinite(np.asarray(x, dtype=float))):
+            return "state is not finite"
+        if not self.V_range[0] <= V <= self.V_range[1]:
+            return f"airspeed V = {V:.4g} m/s left the envelope [{self.V_range[0]}, {self.V_range[1]}] m/s"
+        if not self.alpha_range[0] <= alpha <= self.alpha_range[1]:
+            return (
+                f"angle of attack alpha = {alpha:.4g} rad left the envelope "
+                f"[{self.alpha_range[0]}, {self.alpha_range[1]}] rad"
+            )
+        return None
+
+
+def load_aircraft(path: str | Path | None = None) -> Aircraft:
+    """Load an aircraft from a TOML data file, validated against :class:`AircraftFile`.
+
+    Parameters
+    ----------
+    path : str, Path or None
+        The file; ``None`` loads the shipped ``langelaan-mav.toml``.
+
+    Raises
+    ------
+    AircraftFileError
+        When the file is missing, is not TOML, or a key is missing, unknown or of the
+        wrong type. The message names the file and the key.
+    """
+    if path is None:
+        ref = resources.files("trustuav") / "data" / DEFAULT_AIRCRAFT
+        text, source = ref.read_text(encoding="utf-8"), f"trustuav/data/{DEFAULT_AIRCRAFT}"
+    else:
+        p = Path(path)
+        if not p.is_file():
+            raise AircraftFileError(
+                f"aircraft file {p} does not exist; pass the path of a TOML file like "
+                f"trustuav's data/{DEFAULT_AIRCRAFT}"
+            )
+        text, source = p.read_text(encoding="utf-8"), str(p)
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise AircraftFileError(f"aircraft file {source} is not valid TOML: {e}") from None
+    try:
+        model = AircraftFile.model_validate(raw)
+    except ValidationError as e:
+        raise AircraftFileError(_format_validation_error(source, e)) from None
+    return Aircraft.from_file_model(model, source=source)

@@ -1,0 +1,700 @@
+"""Controllers: state-feedback gains designed on one linear model (paper eqs. 7-8, 15).
+
+Every controller here is a gain ``G`` (2×4) with the control law
+
+    u = u_ref − G (x − x_ref)
+
+and the nominal closed loop ``A0 = A − B G`` (paper eq. 15), with ``A`` and ``B`` the
+model's own linearisation at ``(x_ref, u_ref)``. Design methods:
+
+``given``
+    a gain typed in, or the paper's G1..G4 (:func:`paper_controllers`).
+``lfc``
+    the paper's "linear functional controllers": pole placement with the eigenvector
+    freedom a multi-input system leaves (SPEC.md §7, :func:`lfc`, :func:`lfc_family`).
+``robust``
+    scipy's robust pole placement, Tits-Yang or KNV0 (:func:`robust`).
+``lqr``
+    python-control's linear quadratic regulator (:func:`lqr`).
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from functools import cached_property
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+import scipy.linalg
+import scipy.signal
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+
+from ._numerics import sort_poles, unit_eigvecs
+from .aircraft import Aircraft, tomllib
+from .errors import ControllerFileError, DesignError, UnstableDesignWarning
+from .linearize import LinearModel, linearize
+
+__all__ = [
+    "Controller",
+    "design",
+    "given",
+    "lfc",
+    "lfc_family",
+    "load_controllers",
+    "lqr",
+    "paper_controllers",
+    "parse_poles",
+    "robust",
+    "save_controllers",
+]
+
+_CONJ_TOL = 1e-9
+_SINGULAR_COND = 1e12
+
+
+# --------------------------------------------------------------------------- the object
+@dataclass(frozen=True, eq=False)
+class Controller:
+    """A state-feedback controller ``u = u_ref − G (x − x_ref)`` on one linear model.
+
+    Attributes
+    ----------
+    name : str
+    gain : ndarray, shape (2, 4)
+        ``G``.
+    model : LinearModel
+        The linear model (A, B at x_ref, u_ref) the gain was designed on.
+    method : str
+        ``"given"``, ``"lfc"``, ``"robust"`` or ``"lqr"``.
+    requested_poles : ndarray of complex or None
+        The poles the design asked for (for ``given``, the poles printed with the gain).
+    info : dict
+        Design parameters (free parameters ``w``, seed, Q and R, ...).
+    """
+
+    name: str
+    gain: np.ndarray
+    model: LinearModel
+    method: str = "given"
+    requested_poles: np.ndarray | None = None
+    info: dict = field(default_factory=dict)
+
+    @property
+    def x_ref(self) -> np.ndarray:
+        return self.model.x_ref
+
+    @property
+    def u_ref(self) -> np.ndarray:
+        return self.model.u_ref
+
+    @property
+    def aircraft(self) -> Aircraft:
+        return self.model.aircraft
+
+    @cached_property
+    def A0(self) -> np.ndarray:
+        """Nominal closed loop ``A − B G`` (paper eq. 15)."""
+        return self.model.A - self.model.B @ self.gain
+
+    @cached_property
+    def _eig(self) -> tuple[np.ndarray, np.ndarray]:
+        return unit_eigvecs(self.A0)
+
+    @property
+    def poles(self) -> np.ndarray:
+        """Closed-loop poles the gain actually places, eig(A0), sorted."""
+        return self._eig[0]
+
+    @property
+    def eigenvectors(self) -> np.ndarray:
+        """Eigenvector (modal) matrix of A0 with unit columns, same order as :attr:`poles`."""
+        return self._eig[1]
+
+    @cached_property
+    def kappa(self) -> float:
+        """κ(V): 2-norm condition number of the unit-column modal matrix (paper eq. 17)."""
+        return float(np.linalg.cond(self.eigenvectors, 2))
+
+    @property
+    def stability_radius(self) -> float:
+        """R = min |Re λ(A0)|: the radius of the largest discs about the poles that stay
+        in the open left half plane (paper eq. 18)."""
+        return float(np.min(np.abs(self.poles.real)))
+
+    @property
+    def bauer_fike_radius(self) -> float:
+        """R / κ(V): ``σmax(E) < R/κ`` guarantees A_G(x) is Hurwitz (paper eq. 18)."""
+        return self.stability_radius / self.kappa
+
+    @property
+    def is_stable(self) -> bool:
+        return bool(np.all(self.poles.real < 0))
+
+    def control(self, x) -> np.ndarray:
+        """``u = u_ref − G (x − x_ref)``, unsaturated."""
+        return self.u_ref - self.gain @ (np.asarray(x, float) - self.x_ref)
+
+    def to_control(self):
+        """The nominal linear closed loop as a python-control ``StateSpace``.
+
+        ``Δẋ = A0 Δx + B v`` with ``Δu = −G Δx + v``; outputs are the states.
+        """
+        import control
+
+        from .aircraft import INPUT_NAMES, STATE_NAMES
+
+        n, m = self.model.B.shape
+        return control.ss(
+            self.A0,
+            self.model.B,
+            np.eye(n),
+            np.zeros((n, m)),
+            states=list(STATE_NAMES),
+            inputs=[f"v_{s}" for s in INPUT_NAMES],
+            outputs=list(STATE_NAMES),
+            name=self.name,
+        )
+
+    def summary(self) -> dict:
+        """JSON-ready summary: gain, poles as ``[re, im]``, κ, Bauer-Fike radius."""
+        return {
+            "gain": self.gain.tolist(),
+            "poles": [[float(p.real), float(p.imag)] for p in self.poles],
+            "kappa": self.kappa,
+            "method": self.method,
+            "bauer_fike_radius": self.bauer_fike_radius,
+            "requested_poles": None
+            if self.requested_poles is None
+            else [[float(p.real), float(p.imag)] for p in self.requested_poles],
+        }
+
+
+# --------------------------------------------------------------------------- pole input
+def parse_poles(text: str | Sequence) -> np.ndarray:
+    """Parse poles from text such as ``"-5+5.5j,-5-5.5j,-2±2.5j"``; never evaluated as code.
+
+    ``a±bj`` (or ``a+-bj``) expands to the pair ``a+bj, a−bj``. A sequence of numbers or
+    strings is accepted too.
+    """
+    if isinstance(text, str):
+        tokens = [t for t in text.replace(";", ",").split(",") if t.strip()]
+    else:
+        tokens = list(text)
+    out: list[complex] = []
+    for tok in tokens:
+        if isinstance(tok, (int, float, complex, np.number)):
+            out.append(complex(tok))
+            continue
+        s = str(tok).strip().replace(" ", "").replace("i", "j").replace("−", "-")
+        for pm in ("±", "+-", "+/-"):
+            if pm in s:
+                re_s, im_s = s.split(pm, 1)
+                try:
+                    re_v = float(re_s) if re_s else 0.0
+                    im_v = complex("+" + im_s if not im_s.startswith(("+", "-")) else im_s)
+                except ValueError:
+                    raise DesignError(
+                        f"could not parse pole {tok!r}: expected a number like -5, -5+5.5j or -5±5.5j"
+                    ) from None
+                b = abs(im_v.imag if im_v.imag else im_v.real)
+                out += [complex(re_v, b), complex(re_v, -b)]
+                break
+        else:
+            try:
+                out.append(complex(s))
+            except ValueError:
+                raise DesignError(
+                    f"could not parse pole {tok!r}: expected a number like -5, -5+5.5j or -5±5.5j"
+                ) from None
+    if not all(np.isfinite(p.real) and np.isfinite(p.imag) for p in out):
+        raise DesignError(f"poles must be finite, got {out}")
+    return np.asarray(out, dtype=complex)
+
+
+def _fmt(p: complex, exact: bool = False) -> str:
+    f = repr if exact else "{:g}".format
+    if not p.imag:
+        return f(float(p.real))
+    im = f(float(p.imag))
+    return f"{f(float(p.real))}{'' if im.startswith('-') else '+'}{im}j"
+
+
+def _check_poles(poles, A: np.ndarray, B: np.ndarray, allow_unstable: bool) -> np.ndarray:
+    poles = parse_poles(poles) if isinstance(poles, str) else np.asarray(poles, dtype=complex)
+    n = A.shape[0]
+    for p in poles:
+        if abs(p.imag) > _CONJ_TOL:
+            n_p = np.sum(np.abs(poles - p) < _CONJ_TOL * max(1.0, abs(p)))
+            n_c = np.sum(np.abs(poles - np.conj(p)) < _CONJ_TOL * max(1.0, abs(p)))
+            if n_p != n_c:
+                raise DesignError(
+                    f"poles must come in conjugate pairs; got {_fmt(p)} without {_fmt(np.conj(p))}"
+                )
+    if poles.shape != (n,):
+        raise DesignError(f"need {n} poles for this {n}-state model, got {poles.size}")
+    rank_B = np.linalg.matrix_rank(B)
+    for p in poles:
+        mult = int(np.sum(np.abs(poles - p) < 1e-8 * max(1.0, abs(p))))
+        if mult > rank_B:
+            raise DesignError(
+                f"pole {_fmt(p)} is repeated {mult} times, but state feedback through "
+                f"rank(B) = {rank_B} inputs can place a pole at most {rank_B} times; "
+                "move the copies apart"
+            )
+    _check_controllable(A, B)
+    if np.any(poles.real >= 0) and not allow_unstable:
+        bad = ", ".join(_fmt(p) for p in poles if p.real >= 0)
+        warnings.warn(
+            f"requested poles {bad} are not in the open left half plane: the closed loop is "
+            "unstable (pass allow_unstable=True / --allow-unstable to mean it)",
+            UnstableDesignWarning,
+            stacklevel=3,
+        )
+    return sort_poles(poles)
+
+
+def _check_controllable(A: np.ndarray, B: np.ndarray) -> None:
+    """PBH test; names the uncontrollable modes."""
+    n = A.shape[0]
+    bad = []
+    for lam in np.linalg.eigvals(A):
+        M = np.hstack([A - lam * np.eye(n), B])
+        if np.linalg.matrix_rank(M, tol=1e-9 * max(1.0, np.linalg.norm(M))) < n:
+            bad.append(lam)
+    if bad:
+        modes = ", ".join(_fmt(complex(b)) for b in bad)
+        raise DesignError(
+            f"the pair (A, B) is not controllable: the mode(s) at {modes} cannot be moved by "
+            "state feedback; no gain places arbitrary poles for this model"
+        )
+
+
+def _warn_if_unstable(c: Controller, allow_unstable: bool) -> Controller:
+    if not c.is_stable and not allow_unstable:
+        bad = ", ".join(_fmt(p) for p in c.poles if p.real >= 0)
+        warnings.warn(
+            f"controller {c.name} leaves closed-loop pole(s) {bad} in the closed right half "
+            "plane: the closed loop is unstable",
+            UnstableDesignWarning,
+            stacklevel=3,
+        )
+    return c
+
+
+def _model(model: LinearModel | None, aircraft: Aircraft | None) -> LinearModel:
+    if model is not None:
+        return model
+    from .paper import paper_reference
+
+    return linearize(aircraft or Aircraft.default(), *paper_reference())
+
+
+# --------------------------------------------------------------------------- given
+def given(
+    gain,
+    model: LinearModel | None = None,
+    *,
+    name: str = "G",
+    poles=None,
+    allow_unstable: bool = False,
+) -> Controller:
+    """A controller from a gain typed in (``method = "given"``).
+
+    Parameters
+    ----------
+    gain : array_like, shape (2, 4)
+    model : LinearModel, optional
+        Defaults to the default aircraft linearised at the paper's reference point.
+    name : str
+    poles : optional
+        The poles the gain is meant to place (kept for comparison with what it places).
+    allow_unstable : bool
+        Silence the warning for a gain that does not stabilise A − B G.
+    """
+    model = _model(model, None)
+    G = np.asarray(gain, dtype=float)
+    n, m = model.B.shape
+    if G.shape != (m, n):
+        raise DesignError(f"gain {name} must be {m}x{n} (inputs x states), got shape {G.shape}")
+    if not np.all(np.isfinite(G)):
+        raise DesignError(f"gain {name} has non-finite entries")
+    req = None if poles is None else sort_poles(parse_poles(poles))
+    return _warn_if_unstable(Controller(name, G, model, "given", req), allow_unstable)
+
+
+# --------------------------------------------------------------------------- LFC
+def _representatives(poles: np.ndarray) -> list[complex]:
+    """One pole per conjugate pair (Im > 0), plus each real pole, multiplicities kept."""
+    reps = []
+    for p in poles:
+        if abs(p.imag) <= _CONJ_TOL:
+            reps.append(complex(p.real, 0.0))
+        elif p.imag > 0:
+            reps.append(complex(p))
+    return reps
+
+
+def _eigvec_pair(A, B, lam: complex, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(v, w) with (A − λI) v = B w (SPEC.md §7)."""
+    n = A.shape[0]
+    M = A - lam * np.eye(n)
+    if np.linalg.cond(M) < 1e10:
+        return np.linalg.solve(M, B @ w), w
+    # λ is an eigenvalue of A: the free parameter is a coordinate in null([A − λI, −B]).
+    N = scipy.linalg.null_space(np.hstack([M, -B]))
+    vw = N[:, : w.size] @ w
+    return vw[:n], vw[n:]
+
+
+def lfc(
+    model: LinearModel | None,
+    poles,
+    w: Sequence,
+    *,
+    name: str = "LFC",
+    allow_unstable: bool = False,
+) -> Controller:
+    """A linear functional controller: poles placed, eigenvectors chosen (SPEC.md §7).
+
+    For each pole λᵢ the closed-loop eigenvector is ``vᵢ = (A − λᵢI)⁻¹ B wᵢ`` and
+    ``G = W V⁻¹``. The ``wᵢ`` are the free parameters.
+
+    Parameters
+    ----------
+    model : LinearModel or None
+        None: the default aircraft at the paper's reference point.
+    poles : str or sequence of complex
+        Closed-loop poles, conjugate pairs complete.
+    w : sequence of array_like, each shape (m,)
+        One free-parameter vector per conjugate pair (for the pole with Im > 0; its
+        conjugate takes the conjugate vector) and per real pole (real), in the order of
+        the poles sorted by real then imaginary part. Each counts only up to scale.
+        Where λ is an eigenvalue of A, ``w`` is the coordinate in a basis of
+        null([A − λI, −B]).
+    name : str
+    allow_unstable : bool
+        Silence the warning for poles outside the open left half plane.
+
+    Raises
+    ------
+    DesignError
+        For missing conjugates, a pole repeated more than rank(B) times, an uncontrollable
+        pair, a wrong number of free parameters, or a singular eigenvector matrix.
+    """
+    model = _model(model, None)
+    A, B = model.A, model.B
+    n, m = B.shape
+    P = _check_poles(poles, A, B, allow_unstable)
+    reps = _representatives(P)
+    w = [np.asarray(wi, dtype=complex).reshape(-1) for wi in w]
+    if len(w) != len(reps):
+        raise DesignError(
+            f"need {len(reps)} free-parameter vectors w (one per conjugate pair and per real "
+            f"pole), got {len(w)}"
+        )
+    V_cols, W_cols = [], []
+    for lam, wi in zip(reps, w):
+        if wi.size != m:
+            raise DesignError(f"each free-parameter vector w must have {m} entries, got {wi.size}")
+        if not np.any(wi):
+            raise DesignError("a free-parameter vector w is zero; it must be nonzero")
+        if lam.imag == 0:
+            if np.any(np.abs(wi.imag) > 0):
+                raise DesignError(f"w for the real pole {_fmt(lam)} must be real, got {wi}")
+            v, ww = _eigvec_pair(A, B, lam.real, wi.real)
+            V_cols.append(v)
+            W_cols.append(ww)
+        else:
+            v, ww = _eigvec_pair(A, B, lam, wi)
+            V_cols += [v, np.conj(v)]
+            W_cols += [ww, np.conj(ww)]
+    V = np.column_stack(V_cols)
+    W = np.column_stack(W_cols)
+    Vn = V / np.linalg.norm(V, axis=0)
+    cond = np.linalg.cond(Vn)
+    if not np.isfinite(cond) or cond > _SINGULAR_COND:
+        raise DesignError(
+            f"the eigenvector matrix V is singular (cond {cond:.3g}): these free parameters w "
+            "make two closed-loop eigenvectors parallel; choose other w"
+        )
+    G = np.linalg.solve(V.T, W.T).T  # G = W V⁻¹
+    if np.max(np.abs(G.imag)) > 1e-8 * max(1.0, np.max(np.abs(G.real))):
+        raise DesignError("the LFC gain came out complex; conjugate poles need conjugate w")
+    info = {"w": [[complex(z) for z in wi] for wi in w], "kappa_design": float(cond)}
+    return Controller(name, np.ascontiguousarray(G.real), model, "lfc", P, info)
+
+
+def lfc_family(
+    model: LinearModel | None,
+    poles,
+    *,
+    count: int = 10,
+    seed: int | None = 0,
+    best: bool = False,
+    name: str = "LFC",
+    allow_unstable: bool = False,
+) -> list[Controller]:
+    """Members of the LFC family for one pole set, from a seeded random draw of ``w``.
+
+    Parameters
+    ----------
+    model, poles, name, allow_unstable
+        As :func:`lfc`.
+    count : int
+        How many members to draw.
+    seed : int or None
+        Seed of ``numpy.random.default_rng``; the same seed gives the same family.
+    best : bool
+        Return only the member with the smallest κ(V).
+
+    Returns
+    -------
+    list of Controller
+        Named ``{name}1``, ``{name}2``, ...; draws that make V singular are redrawn.
+    """
+    if count < 1:
+        raise DesignError(f"count must be at least 1, got {count}")
+    model = _model(model, None)
+    P = _check_poles(poles, model.A, model.B, allow_unstable)
+    reps = _representatives(P)
+    m = model.B.shape[1]
+    rng = np.random.default_rng(seed)
+    out: list[Controller] = []
+    tries = 0
+    while len(out) < count:
+        tries += 1
+        if tries > 20 * count:
+            raise DesignError("could not draw a nonsingular eigenvector matrix; check the poles")
+        w = [
+            rng.standard_normal(m) + (1j * rng.standard_normal(m) if lam.imag else 0.0)
+            for lam in reps
+        ]
+        try:
+            c = lfc(model, P, w, name=f"{name}{len(out) + 1}", allow_unstable=True)
+        except DesignError:
+            continue
+        c.info["seed"] = seed
+        out.append(c)
+    if best:
+        c = min(out, key=lambda c: c.kappa)
+        c.info["picked"] = f"smallest kappa of {count} draws"
+        return [c]
+    return out
+
+
+# --------------------------------------------------------------------------- robust, LQR
+def robust(
+    model: LinearModel | None,
+    poles,
+    *,
+    method: str = "YT",
+    name: str = "RPA",
+    allow_unstable: bool = False,
+) -> Controller:
+    """Robust pole assignment with ``scipy.signal.place_poles`` (Tits-Yang or KNV0).
+
+    Parameters
+    ----------
+    model, poles, name, allow_unstable
+        As :func:`lfc`.
+    method : {"YT", "KNV0"}
+        scipy's algorithm; both minimise the sensitivity (κ) of the modal matrix.
+    """
+    model = _model(model, None)
+    if method not in ("YT", "KNV0"):
+        raise DesignError(f"robust method must be 'YT' or 'KNV0', got {method!r}")
+    P = _check_poles(poles, model.A, model.B, allow_unstable)
+    if method == "KNV0" and np.any(P.imag != 0):
+        raise DesignError("KNV0 places real poles only; use method 'YT' for complex poles")
+    res = scipy.signal.place_poles(model.A, model.B, P, method=method, maxiter=100)
+    info = {"algorithm": method, "rtol": float(res.rtol), "iterations": int(res.nb_iter)}
+    return Controller(name, np.asarray(res.gain_matrix), model, "robust", P, info)
+
+
+def lqr(
+    model: LinearModel | None,
+    Q=None,
+    R=None,
+    *,
+    name: str = "LQR",
+) -> Controller:
+    """Linear quadratic regulator from python-control's ``lqr``.
+
+    Parameters
+    ----------
+    model : LinearModel or None
+    Q : array_like, shape (4, 4) or (4,), default identity
+        State weight (a vector is the diagonal).
+    R : array_like, shape (2, 2) or (2,), default identity
+        Input weight (a vector is the diagonal).
+    """
+    import control
+
+    model = _model(model, None)
+    n, m = model.B.shape
+    Qm = np.eye(n) if Q is None else np.asarray(Q, float)
+    Rm = np.eye(m) if R is None else np.asarray(R, float)
+    Qm = np.diag(Qm) if Qm.ndim == 1 else Qm
+    Rm = np.diag(Rm) if Rm.ndim == 1 else Rm
+    if Qm.shape != (n, n) or Rm.shape != (m, m):
+        raise DesignError(f"Q must be {n}x{n} and R {m}x{m}; got {Qm.shape} and {Rm.shape}")
+    if np.any(np.linalg.eigvalsh((Qm + Qm.T) / 2) < -1e-12):
+        raise DesignError("Q must be positive semidefinite")
+    if np.any(np.linalg.eigvalsh((Rm + Rm.T) / 2) <= 0):
+        raise DesignError("R must be positive definite")
+    _check_controllable(model.A, model.B)
+    K, _, E = control.lqr(model.A, model.B, Qm, Rm)
+    info = {"Q": Qm.tolist(), "R": Rm.tolist()}
+    return Controller(name, np.asarray(K), model, "lqr", sort_poles(E), info)
+
+
+def design(
+    method: str,
+    model: LinearModel | None = None,
+    *,
+    poles=None,
+    count: int = 1,
+    seed: int | None = 0,
+    best: bool = False,
+    Q=None,
+    R=None,
+    robust_method: str = "YT",
+    allow_unstable: bool = False,
+) -> list[Controller]:
+    """Dispatch to a design method by name (``"lfc"``, ``"robust"``, ``"lqr"``)."""
+    if method == "lfc":
+        if poles is None:
+            raise DesignError("method 'lfc' needs poles")
+        return lfc_family(model, poles, count=count, seed=seed, best=best, allow_unstable=allow_unstable)
+    if method == "robust":
+        if poles is None:
+            raise DesignError("method 'robust' needs poles")
+        return [robust(model, poles, method=robust_method, allow_unstable=allow_unstable)]
+    if method == "lqr":
+        return [lqr(model, Q, R)]
+    raise DesignError(f"unknown design method {method!r}; expected 'lfc', 'robust' or 'lqr'")
+
+
+# --------------------------------------------------------------------------- files
+class _GainEntry(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    gain: list[list[float]]
+    poles: list[str | float] | None = None
+    method: str = "given"
+
+    @field_validator("gain")
+    @classmethod
+    def _shape(cls, g):
+        if len(g) != 2 or any(len(r) != 4 for r in g):
+            raise ValueError(f"gain must be 2 rows of 4 numbers (inputs x states), got {g}")
+        return g
+
+
+class _Reference(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    x: list[float] = Field(min_length=4, max_length=4)
+    u: list[float] = Field(min_length=2, max_length=2)
+
+
+class _ControllerFile(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    reference: _Reference | None = None
+    controllers: dict[str, _GainEntry] = Field(min_length=1)
+
+
+def load_controllers(
+    path: str | Path | None = None,
+    aircraft: Aircraft | None = None,
+    *,
+    allow_unstable: bool = False,
+) -> dict[str, Controller]:
+    """Load named gains from a TOML file (schema: ``data/paper-controllers.toml``).
+
+    Parameters
+    ----------
+    path : str, Path or None
+        None (or ``"paper"``) loads the paper's G1..G4.
+    aircraft : Aircraft, optional
+        The aircraft to linearise at the file's reference point; the default aircraft if
+        omitted. The reference defaults to the paper's when the file has none.
+    """
+    if path is None or str(path) == "paper":
+        text = (resources.files("trustuav") / "data" / "paper-controllers.toml").read_text("utf-8")
+        source = "trustuav/data/paper-controllers.toml"
+    else:
+        p = Path(path)
+        if not p.is_file():
+            raise ControllerFileError(
+                f"controller file {p} does not exist; pass 'paper' or the path of a TOML file "
+                "like trustuav's data/paper-controllers.toml"
+            )
+        text, source = p.read_text("utf-8"), str(p)
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise ControllerFileError(f"controller file {source} is not valid TOML: {e}") from None
+    try:
+        f = _ControllerFile.model_validate(raw)
+    except ValidationError as e:
+        lines = [f"controller file {source} does not follow the schema:"]
+        for err in e.errors():
+            key = ".".join(str(k) for k in err["loc"])
+            lines.append(f"  key '{key}': {err['msg']}")
+        raise ControllerFileError("\n".join(lines)) from None
+    if f.reference is None:
+        from .paper import paper_reference
+
+        x_ref, u_ref = paper_reference()
+    else:
+        x_ref, u_ref = np.asarray(f.reference.x), np.asarray(f.reference.u)
+    model = linearize(aircraft or Aircraft.default(), x_ref, u_ref)
+    out = {}
+    for name, entry in f.controllers.items():
+        c = given(entry.gain, model, name=name, poles=entry.poles, allow_unstable=allow_unstable)
+        if entry.method != "given":
+            c = Controller(name, c.gain, model, entry.method, c.requested_poles, {"from": source})
+        out[name] = c
+    return out
+
+
+def paper_controllers(aircraft: Aircraft | None = None) -> dict[str, Controller]:
+    """The paper's G1..G4 at the paper's reference point, on ``aircraft``'s linearisation."""
+    return load_controllers(None, aircraft)
+
+
+def save_controllers(controllers: Sequence[Controller], path: str | Path, *, overwrite: bool = False) -> Path:
+    """Write controllers to a TOML file that :func:`load_controllers` reads back.
+
+    Refuses to overwrite an existing file unless ``overwrite=True``.
+    """
+    p = Path(path)
+    if p.exists() and not overwrite:
+        raise ControllerFileError(f"{p} exists; choose another path or pass overwrite=True (--force)")
+    if not controllers:
+        raise ControllerFileError("no controllers to save")
+    ref = controllers[0].model
+    lines = [
+        "# trustuav controllers: u = u_ref - G (x - x_ref); states [V, alpha, theta, q], inputs [CT, delta_e]",
+        "[reference]",
+        f"x = [{', '.join(repr(float(v)) for v in ref.x_ref)}]",
+        f"u = [{', '.join(repr(float(v)) for v in ref.u_ref)}]",
+    ]
+    for c in controllers:
+        if not (np.array_equal(c.x_ref, ref.x_ref) and np.array_equal(c.u_ref, ref.u_ref)):
+            raise ControllerFileError("all controllers in one file must share the reference point")
+        rows = ", ".join("[" + ", ".join(repr(float(v)) for v in r) + "]" for r in c.gain)
+        poles = c.requested_poles if c.requested_poles is not None else c.poles
+        lines += [
+            "",
+            f"[controllers.{c.name}]",
+            f"gain = [{rows}]",
+            "poles = [" + ", ".join(f'"{_fmt(complex(p), exact=True)}"' for p in poles) + "]",
+            f'method = "{c.method}"',
+            f"# kappa = {c.kappa:.6g}",
+        ]
+    p.parent.mkdir(parents=True, exist_ok=True)
+    p.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return p

@@ -1,0 +1,148 @@
+"""Auxiliary equilibria and flight control modes (paper eq. 10, Table 1, Definition 4).
+
+The paper's reference point is not an exact equilibrium of the nonlinear model, so each
+gain G settles where its own closed loop balances, ``f(x_a, u_ref − G (x_a − x_ref)) = 0``:
+its *auxiliary equilibrium* x_a(G). The flight-path angle γ = θ_a − α_a there makes the
+gain's *flight control mode* (FCM): an ascent, a descent or a hold (SPEC.md §3).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import jax.numpy as jnp
+import numpy as np
+
+from ._closedloop import closed_loop, closed_loop_fns
+from ._numerics import solve_root
+from .design import Controller
+from .errors import EquilibriumError
+
+__all__ = ["FCM", "LABEL_NOTE", "auxiliary_equilibrium", "classify_fcm"]
+
+HOLD_TOLERANCE = 1e-3
+"""|γ| below this (rad, about 0.06°) is an altitude hold."""
+
+LABEL_NOTE = (
+    "The paper labels an FCM by the sign of dZ_i/dX_i = -tan(theta - alpha), with Z_i the NED "
+    "down coordinate, and calls a positive slope an 'Ascent'. A positive dZ_i/dX_i is a loss "
+    "of altitude, so the paper's 'Ascent' is physically a descent (gamma < 0) and its "
+    "'Descent' a climb (gamma > 0). trustuav's fcm field is the physical mode; paper_label "
+    "is the paper's word."
+)
+
+
+def classify_fcm(gamma: float, tol: float = HOLD_TOLERANCE) -> tuple[str, str]:
+    """``(physical mode, paper's label)`` for flight-path angle ``gamma`` (rad).
+
+    The physical mode is ``"ascent"`` for γ > tol, ``"descent"`` for γ < −tol, else
+    ``"hold"``. The paper's label follows dZ_i/dX_i = −tan γ (see :data:`LABEL_NOTE`).
+    """
+    if gamma > tol:
+        return "ascent", "Descent"
+    if gamma < -tol:
+        return "descent", "Ascent"
+    return "hold", "Hold"
+
+
+@dataclass(frozen=True, eq=False)
+class FCM:
+    """A flight control mode: a controller and the auxiliary equilibrium it flies to.
+
+    Attributes
+    ----------
+    controller : Controller
+    state : ndarray, shape (4,)
+        x_a, the exact solution of paper eq. 10.
+    input : ndarray, shape (2,)
+        ``u_ref − G (x_a − x_ref)``, the steady inputs.
+    linear_prediction : ndarray, shape (4,)
+        ``x_ref − A0⁻¹ f(x_ref, u_ref)``, the first-order estimate, for comparison.
+    residual_norm : float
+        ‖f_G(x_a)‖₂.
+    gamma : float
+        θ_a − α_a, rad; positive climbs.
+    fcm : str
+        ``"ascent"``, ``"descent"`` or ``"hold"`` (physical).
+    paper_label : str
+        The paper's label (``"Ascent"``/``"Descent"``/``"Hold"``), from dZ_i/dX_i.
+    eigenvalues : ndarray of complex
+        Of A_G(x_a); all in the open left half plane when x_a is asymptotically stable.
+    """
+
+    controller: Controller
+    state: np.ndarray
+    input: np.ndarray
+    linear_prediction: np.ndarray
+    residual_norm: float
+    gamma: float
+    fcm: str
+    paper_label: str
+    eigenvalues: np.ndarray
+
+    @property
+    def name(self) -> str:
+        return self.controller.name
+
+    @property
+    def stable(self) -> bool:
+        return bool(np.all(self.eigenvalues.real < 0))
+
+    @property
+    def climb_rate(self) -> float:
+        """ḣ = V sin γ at x_a, m/s."""
+        return float(self.state[0] * np.sin(self.gamma))
+
+    def to_dict(self) -> dict:
+        return {
+            "state": self.state.tolist(),
+            "gamma": self.gamma,
+            "fcm": self.fcm,
+            "paper_label": self.paper_label,
+            "linear_prediction": self.linear_prediction.tolist(),
+            "input": self.input.tolist(),
+            "residual_norm": self.residual_norm,
+            "climb_rate": self.climb_rate,
+            "stable": self.stable,
+        }
+
+
+def auxiliary_equilibrium(
+    controller: Controller, *, hold_tolerance: float = HOLD_TOLERANCE, tol: float = 1e-10
+) -> FCM:
+    """Solve paper eq. 10 for x_a(G) exactly, from the linear prediction.
+
+    Parameters
+    ----------
+    controller : Controller
+    hold_tolerance : float
+        |γ| (rad) below which the FCM is a hold.
+    tol : float
+        Largest acceptable residual.
+
+    Raises
+    ------
+    EquilibriumError
+        When the solve does not converge, or lands outside the aircraft's envelope.
+    """
+    c = controller
+    ac = c.aircraft
+    G, x_ref, u_ref = (jnp.asarray(a) for a in (c.gain, c.x_ref, c.u_ref))
+    try:
+        lin = c.x_ref - np.linalg.solve(c.A0, c.model.f_ref)
+    except np.linalg.LinAlgError:
+        raise EquilibriumError(f"A - B G of {c.name} is singular: the closed loop has no isolated equilibrium") from None
+    x_a, res, ok = solve_root(lambda x: closed_loop(ac, G, x_ref, u_ref, x), lin, tol=tol)
+    if not ok:
+        raise EquilibriumError(
+            f"no auxiliary equilibrium found for {c.name} near the linear prediction "
+            f"{np.round(lin, 6).tolist()} (residual {res:.3g})"
+        )
+    why = ac.envelope_violation(x_a)
+    if why is not None:
+        raise EquilibriumError(f"the auxiliary equilibrium of {c.name} is outside the envelope: {why}")
+    x_a[3] = 0.0 if abs(x_a[3]) < 1e-15 else x_a[3]
+    gamma = float(x_a[2] - x_a[1])
+    fcm, label = classify_fcm(gamma, hold_tolerance)
+    eig = np.linalg.eigvals(np.asarray(closed_loop_fns(ac).jacobian(G, x_ref, u_ref, jnp.asarray(x_a))))
+    return FCM(c, x_a, c.control(x_a), lin, res, gamma, fcm, label, eig)

@@ -1,0 +1,76 @@
+"""Linearisation of the aircraft at any point (paper eq. 7), by automatic differentiation."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import jax
+import numpy as np
+
+from .aircraft import INPUT_NAMES, STATE_NAMES, Aircraft
+
+__all__ = ["LinearModel", "linearize"]
+
+
+@lru_cache(maxsize=32)
+def _jacobians(aircraft: Aircraft):
+    return jax.jit(jax.jacfwd(aircraft.dynamics, argnums=(0, 1)))
+
+
+@dataclass(frozen=True, eq=False)
+class LinearModel:
+    """``Δẋ = A Δx + B Δu`` about the reference point ``(x_ref, u_ref)`` (paper eq. 7).
+
+    Attributes
+    ----------
+    A : ndarray, shape (4, 4)
+    B : ndarray, shape (4, 2)
+    x_ref : ndarray, shape (4,)
+    u_ref : ndarray, shape (2,)
+    f_ref : ndarray, shape (4,)
+        ``f(x_ref, u_ref)``; zero only when the reference point is an exact equilibrium.
+        The paper's is not (SPEC.md §3), which is why each gain flies its own FCM.
+    aircraft : Aircraft
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    x_ref: np.ndarray
+    u_ref: np.ndarray
+    f_ref: np.ndarray
+    aircraft: Aircraft
+
+    def to_control(self):
+        """The model as a python-control ``StateSpace`` (C = I, D = 0), states and inputs named."""
+        import control
+
+        n, m = self.B.shape
+        return control.ss(
+            self.A,
+            self.B,
+            np.eye(n),
+            np.zeros((n, m)),
+            states=list(STATE_NAMES),
+            inputs=list(INPUT_NAMES),
+            outputs=list(STATE_NAMES),
+            name=f"{self.aircraft.name}-linear",
+        )
+
+
+def linearize(aircraft: Aircraft, x, u) -> LinearModel:
+    """Jacobians ``A = ∂f/∂x``, ``B = ∂f/∂u`` at ``(x, u)``, exact (``jax.jacfwd``).
+
+    Parameters
+    ----------
+    aircraft : Aircraft
+    x : array_like, shape (4,)
+        ``[V, alpha, theta, q]``; need not be an equilibrium.
+    u : array_like, shape (2,)
+        ``[CT, delta_e]``.
+    """
+    x = np.asarray(x, dtype=float).reshape(4)
+    u = np.asarray(u, dtype=float).reshape(2)
+    A, B = _jacobians(aircraft)(x, u)
+    f = np.asarray(aircraft.dynamics(x, u))
+    return LinearModel(np.asarray(A), np.asarray(B), x, u, f, aircraft)

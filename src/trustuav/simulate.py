@@ -1,0 +1,516 @@
+"""Closed-loop simulation of the nonlinear aircraft (paper eq. 9), with controller switching.
+
+The closed loop under a controller G is
+
+    ẋ = f(x, u_ref − G (x − x_ref)),      Ẋ = V cos γ,  ḣ = V sin γ
+
+integrated with diffrax (adaptive, float64). A *schedule* flies one controller, then
+switches to the next at a decision time ``t_d`` (paper Definitions 2-3); the solver
+restarts at each switch, from the state the previous controller left.
+
+A run that leaves the model's envelope, goes non-finite or crosses a bound the user sets
+stops there, and the :class:`Trajectory` says when and why instead of returning NaNs.
+"""
+
+from __future__ import annotations
+
+import csv
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from functools import lru_cache
+from pathlib import Path
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._closedloop import control_law
+from .aircraft import INPUT_NAMES, STATE_NAMES, Aircraft
+from .design import Controller
+from .errors import SimulationError
+
+__all__ = ["InputReport", "Trajectory", "simulate"]
+
+_SOLVERS = {"tsit5": diffrax.Tsit5, "dopri5": diffrax.Dopri5, "dopri8": diffrax.Dopri8}
+
+
+# --------------------------------------------------------------------------- result
+@dataclass(frozen=True)
+class InputReport:
+    """Inputs against their limits over a trajectory.
+
+    Attributes
+    ----------
+    within_limits : bool
+    worst_violation : float
+        Largest distance outside a limit (0 when within).
+    worst_input : str or None
+        ``"CT"`` or ``"delta_e"``.
+    worst_time : float or None
+        When the worst violation happened, s.
+    saturated : bool
+        Whether the simulation clipped the commands to the limits.
+    """
+
+    within_limits: bool
+    worst_violation: float
+    worst_input: str | None
+    worst_time: float | None
+    saturated: bool
+
+    def to_dict(self) -> dict:
+        return dict(self.__dict__)
+
+
+@dataclass(frozen=True, eq=False)
+class Trajectory:
+    """A simulated flight (python-control's ``TimeResponseData``, with flight data).
+
+    Attributes
+    ----------
+    time : ndarray, shape (N,)
+        Output times, s. A switch time appears twice: the parent's last sample and the
+        child's first, so that the jump in the inputs shows.
+    states : ndarray, shape (N, 4)
+        ``[V, alpha, theta, q]``.
+    inputs : ndarray, shape (N, 2)
+        ``[CT, delta_e]`` as applied (after saturation, when saturation is on).
+    commands : ndarray, shape (N, 2)
+        ``u_ref − G (x − x_ref)`` before saturation.
+    position : ndarray, shape (N, 2)
+        ``[X, h]``, downrange and altitude (up), m.
+    active : tuple of str, length N
+        Name of the controller flying at each sample.
+    switch_times : tuple of float
+        Decision points where a switch happened.
+    completed : bool
+        True when the run reached ``t_final``.
+    message : str
+        Why the run ended.
+    input_report : InputReport
+    controllers : dict of str to Controller
+    aircraft : Aircraft
+    """
+
+    time: np.ndarray
+    states: np.ndarray
+    inputs: np.ndarray
+    commands: np.ndarray
+    position: np.ndarray
+    active: tuple[str, ...]
+    switch_times: tuple[float, ...]
+    completed: bool
+    message: str
+    input_report: InputReport
+    controllers: dict = field(repr=False)
+    aircraft: Aircraft = field(repr=False)
+
+    # ---- convenient views
+    @property
+    def t_end(self) -> float:
+        return float(self.time[-1])
+
+    @property
+    def X(self) -> np.ndarray:
+        return self.position[:, 0]
+
+    @property
+    def h(self) -> np.ndarray:
+        return self.position[:, 1]
+
+    @property
+    def gamma(self) -> np.ndarray:
+        """Flight-path angle θ − α, rad."""
+        return self.states[:, 2] - self.states[:, 1]
+
+    def segment(self, name: str) -> slice:
+        """Index range of the first stretch flown by controller ``name``."""
+        idx = [i for i, a in enumerate(self.active) if a == name]
+        if not idx:
+            raise KeyError(f"controller {name} is not active in this trajectory")
+        end = idx[0]
+        while end + 1 < len(self.active) and self.active[end + 1] == name:
+            end += 1
+        return slice(idx[0], end + 1)
+
+    def sample(self, times: Sequence[float]) -> Trajectory:
+        """The samples at ``times`` (each must be an output time; pass them to
+        :func:`simulate` as ``timepts``). At a switch time the child's sample is taken."""
+        idx = []
+        for t in times:
+            hits = np.nonzero(np.isclose(self.time, t, rtol=0, atol=1e-9))[0]
+            if hits.size == 0:
+                raise SimulationError(
+                    f"t = {t} s is not an output time of this trajectory"
+                    + (f" (it ended at {self.t_end:.4g} s)" if t > self.t_end else "")
+                )
+            idx.append(int(hits[-1]))
+        idx = np.asarray(idx)
+        return Trajectory(
+            self.time[idx],
+            self.states[idx],
+            self.inputs[idx],
+            self.commands[idx],
+            self.position[idx],
+            tuple(self.active[i] for i in idx),
+            self.switch_times,
+            self.completed,
+            self.message,
+            self.input_report,
+            self.controllers,
+            self.aircraft,
+        )
+
+    def to_dict(self) -> dict:
+        """JSON-ready: ``t, x, u, X, h, active`` plus the run's status."""
+        return {
+            "t": self.time.tolist(),
+            "x": self.states.tolist(),
+            "u": self.inputs.tolist(),
+            "X": self.X.tolist(),
+            "h": self.h.tolist(),
+            "active": list(self.active),
+            "completed": self.completed,
+            "message": self.message,
+            "switch_times": list(self.switch_times),
+            "inputs_within_limits": self.input_report.within_limits,
+            "input_report": self.input_report.to_dict(),
+        }
+
+    def to_csv(self, path: str | Path, *, overwrite: bool = False) -> Path:
+        """Write one row per sample: t, states, inputs, X, h, active controller.
+
+        Refuses to overwrite an existing file unless ``overwrite=True``.
+        """
+        p = Path(path)
+        if p.exists() and not overwrite:
+            raise SimulationError(f"{p} exists; choose another path or pass overwrite=True (--force)")
+        p.parent.mkdir(parents=True, exist_ok=True)
+        with p.open("w", newline="", encoding="utf-8") as fh:
+            w = csv.writer(fh)
+            w.writerow(
+                ["t_s", "V_mps", "alpha_rad", "theta_rad", "q_radps", "CT", "delta_e_rad", "X_m", "h_m", "active"]
+            )
+            for i in range(self.time.size):
+                w.writerow(
+                    [repr(float(self.time[i]))]
+                    + [repr(float(v)) for v in self.states[i]]
+                    + [repr(float(v)) for v in self.inputs[i]]
+                    + [repr(float(v)) for v in self.position[i]]
+                    + [self.active[i]]
+                )
+        return p
+
+    def plot(self, fig=None):
+        """States, inputs and flight path against time, the active controller coloured.
+
+        Returns the matplotlib ``Figure``.
+        """
+        import matplotlib.pyplot as plt
+
+        if fig is None:
+            fig = plt.figure(figsize=(11, 8), layout="constrained")
+        axs = fig.subplots(4, 2, sharex=False).ravel()
+        labels = [
+            ("V (m/s)", self.states[:, 0]),
+            ("α (deg)", np.degrees(self.states[:, 1])),
+            ("θ (deg)", np.degrees(self.states[:, 2])),
+            ("q (deg/s)", np.degrees(self.states[:, 3])),
+            ("C_T", self.inputs[:, 0]),
+            ("δe (deg)", np.degrees(self.inputs[:, 1])),
+            ("γ (deg)", np.degrees(self.gamma)),
+        ]
+        names = list(dict.fromkeys(self.active))
+        colours = {n: f"C{i}" for i, n in enumerate(names)}
+        for ax, (lab, y) in zip(axs, labels):
+            for n in names:
+                sl = self._runs(n)
+                for s in sl:
+                    ax.plot(self.time[s], y[s], color=colours[n], label=n)
+            for ts in self.switch_times:
+                ax.axvline(ts, color="0.6", ls=":", lw=1)
+            ax.set_ylabel(lab)
+            ax.set_xlabel("t (s)")
+            ax.grid(alpha=0.3)
+        ax = axs[-1]
+        for n in names:
+            for s in self._runs(n):
+                ax.plot(self.X[s], self.h[s], color=colours[n], label=n)
+        ax.set_xlabel("downrange X (m)")
+        ax.set_ylabel("altitude h (m)")
+        ax.grid(alpha=0.3)
+        handles, labs = axs[0].get_legend_handles_labels()
+        uniq = dict(zip(labs, handles))
+        axs[0].legend(uniq.values(), uniq.keys(), fontsize=8)
+        title = " → ".join(names)
+        if not self.completed:
+            title += f"  (stopped at t = {self.t_end:.3g} s: {self.message})"
+        fig.suptitle(title)
+        return fig
+
+    def _runs(self, name: str) -> list[slice]:
+        runs, start = [], None
+        for i, a in enumerate(self.active):
+            if a == name and start is None:
+                start = i
+            if a != name and start is not None:
+                runs.append(slice(start, i))
+                start = None
+        if start is not None:
+            runs.append(slice(start, len(self.active)))
+        return runs
+
+
+# --------------------------------------------------------------------------- solver
+def _closed_loop_rhs(aircraft: Aircraft, saturate: bool):
+    lo = jnp.asarray(aircraft.input_lower)
+    hi = jnp.asarray(aircraft.input_upper)
+
+    def rhs(t, y, args):
+        x = y[:4]
+        u = control_law(args[0], args[1], args[2], x)
+        if saturate:
+            u = jnp.clip(u, lo, hi)
+        return jnp.concatenate([aircraft.dynamics(x, u), aircraft.kinematics(x)])
+
+    return rhs
+
+
+@lru_cache(maxsize=64)
+def _segment_solver(aircraft: Aircraft, saturate: bool, solver: str, max_steps: int):
+    """A jitted solve of one segment; traced in (G, x_ref, u_ref, y0, t0, t1, ts, tolerances,
+    bounds), so one compilation serves every controller, switch time and output grid size."""
+    rhs = _closed_loop_rhs(aircraft, saturate)
+    V_lo, V_hi = aircraft.V_range
+    a_lo, a_hi = aircraft.alpha_range
+
+    def leave(t, y, args, **kwargs):
+        x = y[:4]
+        x_lo, x_hi = args[3], args[4]
+        outside = (
+            (x[0] < V_lo)
+            | (x[0] > V_hi)
+            | (x[1] < a_lo)
+            | (x[1] > a_hi)
+            | jnp.any(x < x_lo)
+            | jnp.any(x > x_hi)
+        )
+        return outside | ~jnp.all(jnp.isfinite(y))
+
+    @eqx.filter_jit
+    def solve(G, x_ref, u_ref, y0, t0, t1, ts, rtol, atol, x_lo, x_hi):
+        sol = diffrax.diffeqsolve(
+            diffrax.ODETerm(rhs),
+            _SOLVERS[solver](),
+            t0,
+            t1,
+            None,
+            y0,
+            args=(G, x_ref, u_ref, x_lo, x_hi),
+            saveat=diffrax.SaveAt(ts=ts, t1=True),
+            stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol),
+            event=diffrax.Event(leave),
+            max_steps=max_steps,
+            adjoint=diffrax.ForwardMode(),
+            throw=False,
+        )
+        ok = sol.result == diffrax.RESULTS.successful
+        event = sol.result == diffrax.RESULTS.event_occurred
+        return sol.ts, sol.ys, ok, event
+
+    return solve
+
+
+def _bucket(n: int) -> int:
+    return max(16, 1 << (n - 1).bit_length())
+
+
+def _why_outside(aircraft: Aircraft, x: np.ndarray, x_lo: np.ndarray, x_hi: np.ndarray) -> str:
+    reason = aircraft.envelope_violation(x)
+    if reason is not None:
+        return reason
+    for i, name in enumerate(STATE_NAMES):
+        if x[i] < x_lo[i]:
+            return f"{name} = {x[i]:.4g} fell below the bound {x_lo[i]:.4g} set for this run"
+        if x[i] > x_hi[i]:
+            return f"{name} = {x[i]:.4g} rose above the bound {x_hi[i]:.4g} set for this run"
+    return "the state left the allowed region"
+
+
+def simulate(
+    aircraft: Aircraft,
+    controller: Controller,
+    x0,
+    t_final: float,
+    *,
+    switches: Sequence[tuple[Controller, float]] = (),
+    t0: float = 0.0,
+    timepts=None,
+    dt: float = 0.01,
+    rtol: float = 1e-9,
+    atol: float = 1e-11,
+    saturate: bool = False,
+    state_bounds: tuple | None = None,
+    position0=(0.0, 0.0),
+    solver: str = "tsit5",
+    max_steps: int = 200_000,
+) -> Trajectory:
+    """Fly the nonlinear closed loop from ``x0``, switching controllers at decision points.
+
+    Parameters
+    ----------
+    aircraft : Aircraft
+    controller : Controller
+        The controller flying from ``t0`` (the parent).
+    x0 : array_like, shape (4,)
+        Initial ``[V, alpha, theta, q]``.
+    t_final : float
+        End time, s.
+    switches : sequence of (Controller, float)
+        ``(child, t_d)`` pairs in increasing ``t_d``; at each ``t_d`` the child takes over.
+    t0 : float
+        Start time, s.
+    timepts : array_like, optional
+        Output times; defaults to a grid of step ``dt``. Switch times are always added.
+    dt : float
+        Output spacing when ``timepts`` is not given, s.
+    rtol, atol : float
+        Tolerances of diffrax's PID step-size controller.
+    saturate : bool
+        Clip the commanded inputs to the aircraft's limits. Without it, commands outside
+        the limits are flown as they are, and flagged in ``input_report``.
+    state_bounds : (array_like, array_like), optional
+        Lower and upper bounds on ``[V, alpha, theta, q]`` (use ±inf for none); the run
+        stops when one is crossed. The aircraft's envelope always applies.
+    position0 : (float, float)
+        Initial ``[X, h]``, m.
+    solver : {"tsit5", "dopri5", "dopri8"}
+    max_steps : int
+        Step budget per segment.
+
+    Returns
+    -------
+    Trajectory
+    """
+    if solver not in _SOLVERS:
+        raise SimulationError(f"unknown solver {solver!r}; expected one of {sorted(_SOLVERS)}")
+    x0 = np.asarray(x0, dtype=float).reshape(-1)
+    if x0.shape != (4,):
+        raise SimulationError(f"x0 must be [V, alpha, theta, q] (4 numbers), got {x0.size}")
+    why = aircraft.envelope_violation(x0)
+    if why is not None:
+        raise SimulationError(f"initial condition x0 = {x0.tolist()} is outside the envelope: {why}")
+    if not t_final > t0:
+        raise SimulationError(f"t_final ({t_final}) must be after t0 ({t0})")
+    if not (rtol > 0 and atol > 0):
+        raise SimulationError("rtol and atol must be positive")
+    schedule = [(controller, float(t0))] + [(c, float(t)) for c, t in switches]
+    for (_, ta), (c, tb) in zip(schedule, schedule[1:]):
+        if not ta < tb:
+            raise SimulationError(f"switch to {c.name} at t = {tb} s is not after the previous one ({ta} s)")
+    if schedule[-1][1] >= t_final:
+        raise SimulationError(f"switch at t = {schedule[-1][1]} s is not before t_final = {t_final} s")
+    for c, _ in schedule:
+        if c.aircraft != aircraft:
+            raise SimulationError(
+                f"controller {c.name} was designed on aircraft {c.aircraft.name!r}, not {aircraft.name!r}"
+            )
+    x_lo = np.full(4, -np.inf)
+    x_hi = np.full(4, np.inf)
+    if state_bounds is not None:
+        x_lo = np.asarray(state_bounds[0], dtype=float).reshape(4)
+        x_hi = np.asarray(state_bounds[1], dtype=float).reshape(4)
+        if np.any(x0 < x_lo) or np.any(x0 > x_hi):
+            raise SimulationError(f"x0 = {x0.tolist()} is outside the state bounds set for this run")
+    grid = (
+        np.arange(t0, t_final + 0.5 * dt, dt) if timepts is None else np.asarray(timepts, dtype=float)
+    )
+    grid = grid[(grid >= t0) & (grid <= t_final)]
+
+    solve = _segment_solver(aircraft, bool(saturate), solver, int(max_steps))
+    y = np.concatenate([x0, np.asarray(position0, dtype=float)])
+    times, ys, active = [], [], []
+    completed, message = True, f"reached t_final = {t_final} s"
+    bounds = [t for _, t in schedule[1:]] + [float(t_final)]
+    for (c, ta), tb in zip(schedule, bounds):
+        ts = np.concatenate([[ta], grid[(grid > ta) & (grid < tb)], [tb]])
+        n = ts.size
+        ts_pad = np.concatenate([ts, np.full(_bucket(n) - n, tb)])
+        out_t, out_y, ok, event = solve(
+            jnp.asarray(c.gain),
+            jnp.asarray(c.x_ref),
+            jnp.asarray(c.u_ref),
+            jnp.asarray(y),
+            jnp.asarray(ta),
+            jnp.asarray(tb),
+            jnp.asarray(ts_pad),
+            jnp.asarray(rtol, dtype=float),
+            jnp.asarray(atol, dtype=float),
+            jnp.asarray(x_lo),
+            jnp.asarray(x_hi),
+        )
+        out_t, out_y = np.asarray(out_t), np.asarray(out_y)
+        # On an event diffrax writes the stopping point into the next output slot and
+        # fills the rest with inf, so the finite samples are the trajectory up to the stop.
+        seg_t, seg_y = out_t[:n], out_y[:n]
+        keep = np.isfinite(seg_t) & np.all(np.isfinite(seg_y), axis=1)
+        seg_t, seg_y = seg_t[keep], seg_y[keep]
+        times.append(seg_t)
+        ys.append(seg_y)
+        active += [c.name] * seg_t.size
+        if bool(ok):
+            y = seg_y[-1]
+            continue
+        completed = False
+        last = float(seg_t[-1]) if seg_t.size else ta
+        if bool(event):
+            message = f"under {c.name} at t = {last:.4g} s: " + _why_outside(
+                aircraft, seg_y[-1, :4], x_lo, x_hi
+            )
+        else:
+            message = (
+                f"under {c.name} the solver gave up after t = {last:.4g} s (step budget of "
+                f"{max_steps} spent or step size collapsed): the closed loop is probably diverging"
+            )
+        break
+
+    time = np.concatenate(times)
+    Y = np.vstack(ys)
+    states = Y[:, :4]
+    gains = {c.name: c for c, _ in schedule}
+    commands = np.stack(
+        [gains[a].u_ref - gains[a].gain @ (s - gains[a].x_ref) for a, s in zip(active, states)]
+    )
+    applied = np.clip(commands, aircraft.u_lower, aircraft.u_upper) if saturate else commands
+    viol = aircraft.input_violation(commands)
+    worst = float(viol.max()) if viol.size else 0.0
+    if worst > 0:
+        i, j = np.unravel_index(np.argmax(viol), viol.shape)
+        report = InputReport(False, worst, INPUT_NAMES[j], float(time[i]), bool(saturate))
+    else:
+        report = InputReport(True, 0.0, None, None, bool(saturate))
+    return Trajectory(
+        time=time,
+        states=states,
+        inputs=applied,
+        commands=commands,
+        position=Y[:, 4:6],
+        active=tuple(active),
+        switch_times=tuple(t for _, t in schedule[1:] if t <= time[-1]),
+        completed=completed,
+        message=message,
+        input_report=report,
+        controllers=gains,
+        aircraft=aircraft,
+    )
+
+
+def closed_loop_vector_field(aircraft: Aircraft, controller: Controller, *, saturate: bool = False):
+    """``(t, x) -> ẋ`` of the closed loop on ``[V, alpha, theta, q, X, h]``, jitted; for
+    use with other integrators (scipy's ``solve_ivp`` in the tests)."""
+    rhs = _closed_loop_rhs(aircraft, saturate)
+    args = (jnp.asarray(controller.gain), jnp.asarray(controller.x_ref), jnp.asarray(controller.u_ref))
+    f = jax.jit(lambda t, y: rhs(t, y, args))
+    return lambda t, y: np.asarray(f(t, jnp.asarray(y)))
