@@ -50,3 +50,20 @@ def unit_eigvecs(M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def sort_poles(p) -> np.ndarray:
     p = np.asarray(p, dtype=complex)
     return p[np.lexsort((p.imag, p.real))]
+
+
+def json_safe(obj):
+    """Plain JSON types: numpy scalars unwrapped, NaN and inf as None, complex as [re, im]."""
+    if isinstance(obj, (np.floating, np.integer, np.bool_)):
+        obj = obj.item()
+    if isinstance(obj, float):
+        return obj if np.isfinite(obj) else None
+    if isinstance(obj, complex):
+        return [json_safe(obj.real), json_safe(obj.imag)]
+    if isinstance(obj, dict):
+        return {str(k): json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [json_safe(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return json_safe(obj.tolist())
+    return obj

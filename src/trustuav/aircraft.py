@@ -42,7 +42,8 @@ DEFAULT_AIRCRAFT = "langelaan-mav.toml"
 
 # --------------------------------------------------------------------------- file schema
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    # strict: a string or a boolean where a number belongs is an error, not converted.
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=True, allow_inf_nan=False)
 
 
 class _Geometry(_Strict):
@@ -82,6 +83,7 @@ def _interval(lo_hi: list[float], what: str) -> list[float]:
 
 
 class _Limits(_Strict):
+    model_config = ConfigDict(allow_inf_nan=True)  # an input may be unbounded: inf
     CT: list[float] = Field(default=[0.0, math.inf])
     delta_e: list[float] = Field(default=[-0.35, 0.35])
 

@@ -11,18 +11,19 @@ import sys
 import warnings
 from functools import wraps
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated
 
 import numpy as np
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 
+from ._numerics import json_safe
 from .errors import TrustUAVError
 
 app = typer.Typer(
-    help="Trustable controller switching between UAV flight control modes "
-    "(Ashokkumar, York & Gruber 2017).",
+    help="Trustable controller switching between UAV flight control modes (Ashokkumar, York & Gruber 2017).",
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
@@ -31,7 +32,7 @@ out = Console()
 err = Console(stderr=True)
 
 AircraftOpt = Annotated[
-    Optional[Path],
+    Path | None,
     typer.Option("--aircraft", help="Aircraft TOML file (default: the shipped langelaan-mav.toml)."),
 ]
 JsonOpt = Annotated[bool, typer.Option("--json", help="Print JSON instead of a table.")]
@@ -51,7 +52,7 @@ def _floats(text: str, n: int | None, what: str) -> np.ndarray:
 
 
 def _emit(obj) -> None:
-    sys.stdout.write(json.dumps(obj, indent=2, allow_nan=True) + "\n")
+    sys.stdout.write(json.dumps(json_safe(obj), indent=2, allow_nan=False) + "\n")
 
 
 def _command(fn):
@@ -64,12 +65,16 @@ def _command(fn):
             try:
                 result = fn(*args, **kwargs)
             except TrustUAVError as e:
-                err.print(f"[bold red]error:[/] {e}", highlight=False)
+                err.print("[bold red]error:[/] " + escape(str(e)), highlight=False, soft_wrap=True)
                 raise typer.Exit(2) from None
             finally:
                 for w in caught:
                     if issubclass(w.category, UserWarning) and "trustuav" in str(w.filename):
-                        err.print(f"[yellow]warning:[/] {w.message}", highlight=False)
+                        err.print(
+                            "[yellow]warning:[/] " + escape(str(w.message)),
+                            highlight=False,
+                            soft_wrap=True,
+                        )
         return result
 
     return run
@@ -111,7 +116,13 @@ def trim(
 
     op = trim_fn(_aircraft(aircraft), airspeed, gamma)
     if as_json:
-        _emit({"state": op.state.tolist(), "input": op.input.tolist(), "residual_norm": op.residual_norm})
+        _emit(
+            {
+                "state": op.state.tolist(),
+                "input": op.input.tolist(),
+                "residual_norm": op.residual_norm,
+            }
+        )
         return
     t = Table(title=f"Trim at V = {airspeed} m/s, γ = {gamma} rad")
     t.add_column("quantity")
@@ -130,7 +141,9 @@ def trim(
 @app.command()
 @_command
 def linearize(
-    at: Annotated[str, typer.Option("--at", help="'paper' (the paper's reference point) or 'trim'.")] = "paper",
+    at: Annotated[
+        str, typer.Option("--at", help="'paper' (the paper's reference point) or 'trim'.")
+    ] = "paper",
     airspeed: Annotated[float, typer.Option("--airspeed", help="Airspeed for --at trim, m/s.")] = 21.021,
     gamma: Annotated[float, typer.Option("--gamma", help="Flight-path angle for --at trim, rad.")] = 0.0,
     aircraft: AircraftOpt = None,
@@ -151,8 +164,15 @@ def linearize(
         raise TrustUAVError(f"--at must be 'paper' or 'trim', got {at!r}")
     m = lin(ac, x, u)
     if as_json:
-        _emit({"A": m.A.tolist(), "B": m.B.tolist(), "state": m.x_ref.tolist(), "input": m.u_ref.tolist(),
-               "f_ref": m.f_ref.tolist()})
+        _emit(
+            {
+                "A": m.A.tolist(),
+                "B": m.B.tolist(),
+                "state": m.x_ref.tolist(),
+                "input": m.u_ref.tolist(),
+                "f_ref": m.f_ref.tolist(),
+            }
+        )
         return
     t = Table(title=f"Linear model at x = {_vec(m.x_ref)}, u = {_vec(m.u_ref)}")
     for col in ("", "V", "alpha", "theta", "q", "", "CT", "delta_e"):
@@ -167,16 +187,26 @@ def linearize(
 @app.command()
 @_command
 def design(
-    poles: Annotated[Optional[str], typer.Option("--poles", help="Closed-loop poles, e.g. '-5+5.5j,-5-5.5j,-2±2.5j'.")] = None,
+    poles: Annotated[
+        str | None,
+        typer.Option("--poles", help="Closed-loop poles, e.g. '-5+5.5j,-5-5.5j,-2±2.5j'."),
+    ] = None,
     method: Annotated[str, typer.Option("--method", help="lfc, robust or lqr.")] = "lfc",
     count: Annotated[int, typer.Option("--count", help="lfc: how many family members to draw.")] = 1,
     seed: Annotated[int, typer.Option("--seed", help="lfc: random seed of the draw.")] = 0,
-    best: Annotated[bool, typer.Option("--best", help="lfc: keep only the member with the smallest κ.")] = False,
+    best: Annotated[
+        bool, typer.Option("--best", help="lfc: keep only the member with the smallest κ.")
+    ] = False,
     robust_method: Annotated[str, typer.Option("--robust-method", help="robust: YT or KNV0.")] = "YT",
-    q: Annotated[Optional[str], typer.Option("--q", help="lqr: diagonal of Q, 4 numbers.")] = None,
-    r: Annotated[Optional[str], typer.Option("--r", help="lqr: diagonal of R, 2 numbers.")] = None,
-    allow_unstable: Annotated[bool, typer.Option("--allow-unstable", help="Accept poles outside the open left half plane.")] = False,
-    save: Annotated[Optional[Path], typer.Option("--save", help="Write the controllers to this TOML file.")] = None,
+    q: Annotated[str | None, typer.Option("--q", help="lqr: diagonal of Q, 4 numbers.")] = None,
+    r: Annotated[str | None, typer.Option("--r", help="lqr: diagonal of R, 2 numbers.")] = None,
+    allow_unstable: Annotated[
+        bool,
+        typer.Option("--allow-unstable", help="Accept poles outside the open left half plane."),
+    ] = False,
+    save: Annotated[
+        Path | None, typer.Option("--save", help="Write the controllers to this TOML file.")
+    ] = None,
     force: Annotated[bool, typer.Option("--force", help="Overwrite --save's file if it exists.")] = False,
     aircraft: AircraftOpt = None,
     as_json: JsonOpt = False,
@@ -214,7 +244,7 @@ def design(
         t.add_row(c.name, g, p, f"{c.kappa:.4g}", f"{c.bauer_fike_radius:.4g}")
     out.print(t)
     if save is not None:
-        out.print(f"saved to {save}")
+        out.print(escape(f"saved to {save}"))
 
 
 # --------------------------------------------------------------------------- aux
@@ -222,7 +252,9 @@ def design(
 @_command
 def aux(
     controllers: ControllersOpt = "paper",
-    hold_tolerance: Annotated[float, typer.Option("--hold-tol", help="|γ| below this (rad) is a hold.")] = 1e-3,
+    hold_tolerance: Annotated[
+        float, typer.Option("--hold-tol", help="|γ| below this (rad) is a hold.")
+    ] = 1e-3,
     aircraft: AircraftOpt = None,
     as_json: JsonOpt = False,
 ):
@@ -235,11 +267,28 @@ def aux(
         _emit({n: f.to_dict() for n, f in fcms.items()})
         return
     t = Table(title="Auxiliary equilibria x_a(G) (paper Table 1)")
-    for col in ("G", "V_a (m/s)", "α_a (rad)", "θ_a (rad)", "γ (rad)", "FCM", "paper's label", "linear prediction"):
+    for col in (
+        "G",
+        "V_a (m/s)",
+        "α_a (rad)",
+        "θ_a (rad)",
+        "γ (rad)",
+        "FCM",
+        "paper's label",
+        "linear prediction",
+    ):
         t.add_column(col, justify="right")
     for n, f in fcms.items():
-        t.add_row(n, f"{f.state[0]:.4f}", f"{f.state[1]:.5f}", f"{f.state[2]:.5f}", f"{f.gamma:.5f}",
-                  f.fcm, f.paper_label, _vec(f.linear_prediction))
+        t.add_row(
+            n,
+            f"{f.state[0]:.4f}",
+            f"{f.state[1]:.5f}",
+            f"{f.state[2]:.5f}",
+            f"{f.gamma:.5f}",
+            f.fcm,
+            f.paper_label,
+            _vec(f.linear_prediction),
+        )
     out.print(t)
     out.print(LABEL_NOTE)
 
@@ -249,16 +298,20 @@ def aux(
 @_command
 def simulate(
     controller: Annotated[str, typer.Option("--controller", help="The controller flying from t = 0.")] = "G3",
-    switch: Annotated[Optional[list[str]], typer.Option("--switch", help="CHILD@T_D, e.g. G1@3.0; repeatable.")] = None,
-    x0: Annotated[Optional[str], typer.Option("--x0", help="V,alpha,theta,q (default: the paper's x0).")] = None,
+    switch: Annotated[
+        list[str] | None, typer.Option("--switch", help="CHILD@T_D, e.g. G1@3.0; repeatable.")
+    ] = None,
+    x0: Annotated[str | None, typer.Option("--x0", help="V,alpha,theta,q (default: the paper's x0).")] = None,
     t_final: Annotated[float, typer.Option("--t-final", help="End time, s.")] = 10.0,
     dt: Annotated[float, typer.Option("--dt", help="Output spacing, s.")] = 0.01,
-    at: Annotated[Optional[str], typer.Option("--at", help="Report only these times, e.g. 5,10.")] = None,
-    saturate: Annotated[bool, typer.Option("--saturate", help="Clip inputs to the aircraft's limits.")] = False,
+    at: Annotated[str | None, typer.Option("--at", help="Report only these times, e.g. 5,10.")] = None,
+    saturate: Annotated[
+        bool, typer.Option("--saturate", help="Clip inputs to the aircraft's limits.")
+    ] = False,
     rtol: Annotated[float, typer.Option("--rtol")] = 1e-9,
     atol: Annotated[float, typer.Option("--atol")] = 1e-11,
-    csv: Annotated[Optional[Path], typer.Option("--csv", help="Write the trajectory to this CSV file.")] = None,
-    plot: Annotated[Optional[Path], typer.Option("--plot", help="Save a plot of the trajectory (PNG).")] = None,
+    csv: Annotated[Path | None, typer.Option("--csv", help="Write the trajectory to this CSV file.")] = None,
+    plot: Annotated[Path | None, typer.Option("--plot", help="Save a plot of the trajectory (PNG).")] = None,
     force: Annotated[bool, typer.Option("--force", help="Overwrite --csv/--plot files that exist.")] = False,
     controllers: ControllersOpt = "paper",
     aircraft: AircraftOpt = None,
@@ -282,7 +335,17 @@ def simulate(
     grid = np.arange(0.0, t_final + 0.5 * dt, dt)
     if at_times is not None:
         grid = np.union1d(grid, at_times)
-    traj = sim(ac, parent, x_init, t_final, switches=switches, timepts=grid, saturate=saturate, rtol=rtol, atol=atol)
+    traj = sim(
+        ac,
+        parent,
+        x_init,
+        t_final,
+        switches=switches,
+        timepts=grid,
+        saturate=saturate,
+        rtol=rtol,
+        atol=atol,
+    )
     for p in (csv, plot):
         if p is not None and p.exists() and not force:
             raise TrustUAVError(f"{p} exists; choose another path or pass --force")
@@ -295,27 +358,171 @@ def simulate(
         traj.plot().savefig(plot, dpi=120)
     shown = traj.sample(at_times) if at_times is not None else traj
     if not traj.completed:
-        err.print(f"[yellow]stopped early:[/] {traj.message}", highlight=False)
+        err.print("[yellow]stopped early:[/] " + escape(traj.message), highlight=False, soft_wrap=True)
     if not traj.input_report.within_limits:
         ir = traj.input_report
         err.print(
-            f"[yellow]inputs outside limits:[/] worst {ir.worst_input} by {ir.worst_violation:.4g} at t = {ir.worst_time:.4g} s",
+            f"[yellow]inputs outside limits:[/] worst {ir.worst_input} by {ir.worst_violation:.4g} "
+            f"at t = {ir.worst_time:.4g} s",
             highlight=False,
+            soft_wrap=True,
         )
     if as_json:
         _emit(shown.to_dict())
         return
-    t = Table(title=f"Closed loop {' → '.join(dict.fromkeys(traj.active))}: {traj.message}")
-    for col in ("t (s)", "V (m/s)", "α (rad)", "θ (rad)", "q (rad/s)", "CT", "δe (rad)", "X (m)", "h (m)", "active"):
+    t = Table(title=escape(f"Closed loop {' → '.join(dict.fromkeys(traj.active))}: {traj.message}"))
+    for col in (
+        "t (s)",
+        "V (m/s)",
+        "α (rad)",
+        "θ (rad)",
+        "q (rad/s)",
+        "CT",
+        "δe (rad)",
+        "X (m)",
+        "h (m)",
+        "active",
+    ):
         t.add_column(col, justify="right")
-    idx = range(shown.time.size) if at_times is not None else np.unique(np.linspace(0, shown.time.size - 1, 11).astype(int))
+    idx = (
+        range(shown.time.size)
+        if at_times is not None
+        else np.unique(np.linspace(0, shown.time.size - 1, 11).astype(int))
+    )
     for i in idx:
-        t.add_row(f"{shown.time[i]:.3f}", *[f"{v:.6g}" for v in shown.states[i]], *[f"{v:.5g}" for v in shown.inputs[i]],
-                  f"{shown.X[i]:.2f}", f"{shown.h[i]:.3f}", shown.active[i])
+        t.add_row(
+            f"{shown.time[i]:.3f}",
+            *[f"{v:.6g}" for v in shown.states[i]],
+            *[f"{v:.5g}" for v in shown.inputs[i]],
+            f"{shown.X[i]:.2f}",
+            f"{shown.h[i]:.3f}",
+            shown.active[i],
+        )
     out.print(t)
     for p in (csv, plot):
         if p is not None:
-            out.print(f"wrote {p}")
+            out.print(escape(f"wrote {p}"))
+
+
+# --------------------------------------------------------------------------- trust
+@app.command()
+@_command
+def trust(
+    parent: Annotated[
+        str | None, typer.Option("--parent", help="The parent controller (flying at t_d).")
+    ] = None,
+    children: Annotated[
+        str | None,
+        typer.Option("--children", help="Child candidates, e.g. G1,G4 (default: all others)."),
+    ] = None,
+    auto: Annotated[bool, typer.Option("--auto", help="Choose the parent: smallest σmax(E) at t_d.")] = False,
+    t_d: Annotated[float, typer.Option("--t-d", help="Decision time, s.")] = 3.0,
+    x0: Annotated[str | None, typer.Option("--x0", help="V,alpha,theta,q (default: the paper's x0).")] = None,
+    horizon: Annotated[
+        float, typer.Option("--horizon", help="How long the child flies after t_d, s.")
+    ] = 30.0,
+    t_final: Annotated[
+        float,
+        typer.Option("--t-final", help="Length of the flights from x0 for the criterion windows, s."),
+    ] = 20.0,
+    input_policy: Annotated[
+        str,
+        typer.Option(
+            "--input-policy",
+            help="check (limits decide), saturate (fly clipped) or ignore (paper's Definition 5).",
+        ),
+    ] = "check",
+    controllers: ControllersOpt = "paper",
+    aircraft: AircraftOpt = None,
+    as_json: JsonOpt = False,
+):
+    """Is the switch parent → child at t_d trustable? Criterion (eqs. 19-20) and verification."""
+    from .paper import paper_x0
+    from .trust import transcription
+
+    if parent is None and not auto:
+        raise TrustUAVError(
+            "give --parent NAME, or --auto to choose the parent by the smallest σmax(E) at t_d"
+        )
+    if parent is not None and auto:
+        raise TrustUAVError("--parent and --auto exclude each other")
+    ac = _aircraft(aircraft)
+    cs = _controllers(controllers, ac)
+    kids = None if children is None else [k.strip() for k in children.split(",") if k.strip()]
+    for n in ([parent] if parent else []) + (kids or []):
+        _pick(cs, n)
+    pool = cs if (kids is None or parent is None) else {n: cs[n] for n in [parent, *kids]}
+    x_init = paper_x0() if x0 is None else _floats(x0, 4, "--x0")
+    tr = transcription(
+        pool,
+        x_init,
+        t_d,
+        parent=parent,
+        children=kids,
+        horizon=horizon,
+        t_final=t_final,
+        input_policy=input_policy,
+    )
+    if as_json:
+        _emit(tr.to_dict())
+        return
+    t = Table(title=f"σmax(E) at t_d = {t_d} s, each controller flown from x0")
+    t.add_column("controller")
+    t.add_column("σmax(E)", justify="right")
+    t.add_column("role")
+    for n, sv in tr.sigma_max.items():
+        t.add_row(
+            n,
+            f"{sv:.4f}",
+            "parent" if n == tr.parent else ("child candidate" if n in tr.candidates else ""),
+        )
+    out.print(t)
+    t = Table(title=f"Switch {tr.parent} → child at t_d = {t_d} s (input policy: {input_policy})")
+    for col in ("child", "TTT eq.19", "SSTT eq.20", "verified", "max Re λ(A_G)", "final distance"):
+        t.add_column(col)
+    for n, c in tr.candidates.items():
+        v = c.verification
+        yes = lambda b: "[green]yes[/]" if b else "[red]no[/]"  # noqa: E731
+        t.add_row(
+            n,
+            yes(c.ttt),
+            yes(c.sstt),
+            yes(v.verified),
+            f"{v.max_real_eig:.3g}",
+            f"{v.final_distance:.2e}",
+        )
+    out.print(t)
+    for n, c in tr.candidates.items():
+        out.print(f"{n}: " + escape(c.verification.reason), highlight=False, soft_wrap=True)
+    for n, c in tr.candidates.items():
+        if not c.agree:
+            out.print(
+                f"[yellow]{n}: the criterion says {'yes' if c.ttt else 'no'} but verification says "
+                f"{'yes' if c.verification.verified else 'no'}[/]: " + escape(c.verification.reason),
+                soft_wrap=True,
+            )
+
+
+# --------------------------------------------------------------------------- reproduce
+@app.command()
+@_command
+def reproduce(
+    out_dir: Annotated[
+        Path, typer.Option("--out", help="Directory for results.json, figures and the report.")
+    ] = Path("out"),
+    force: Annotated[
+        bool, typer.Option("--force", help="Overwrite an earlier reproduction in --out.")
+    ] = False,
+    aircraft: AircraftOpt = None,
+):
+    """Reproduce the paper's case study: Table 1, eq. 23, Figures 7-12 and a report."""
+    from .reproduce import reproduce as run
+
+    res = run(out_dir, aircraft=_aircraft(aircraft), overwrite=force, console=err)
+    out.print(
+        f"wrote {len(res['files'])} files to {out_dir}/ in {res['wall_time_s']:.1f} s; "
+        f"open {out_dir / 'report.html'}"
+    )
 
 
 def main() -> None:  # pragma: no cover

@@ -20,6 +20,7 @@ model's own linearisation at ``(x_ref, u_ref)``. Design methods:
 
 from __future__ import annotations
 
+import json
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -386,7 +387,7 @@ def lfc(
     """
     model = _model(model, None)
     A, B = model.A, model.B
-    n, m = B.shape
+    m = B.shape[1]
     P = _check_poles(poles, A, B, allow_unstable)
     reps = _representatives(P)
     w = [np.asarray(wi, dtype=complex).reshape(-1) for wi in w]
@@ -468,10 +469,7 @@ def lfc_family(
         tries += 1
         if tries > 20 * count:
             raise DesignError("could not draw a nonsingular eigenvector matrix; check the poles")
-        w = [
-            rng.standard_normal(m) + (1j * rng.standard_normal(m) if lam.imag else 0.0)
-            for lam in reps
-        ]
+        w = [rng.standard_normal(m) + (1j * rng.standard_normal(m) if lam.imag else 0.0) for lam in reps]
         try:
             c = lfc(model, P, w, name=f"{name}{len(out) + 1}", allow_unstable=True)
         except DesignError:
@@ -677,7 +675,8 @@ def save_controllers(controllers: Sequence[Controller], path: str | Path, *, ove
         raise ControllerFileError("no controllers to save")
     ref = controllers[0].model
     lines = [
-        "# trustuav controllers: u = u_ref - G (x - x_ref); states [V, alpha, theta, q], inputs [CT, delta_e]",
+        "# trustuav controllers: u = u_ref - G (x - x_ref)",
+        "# states [V, alpha, theta, q], inputs [CT, delta_e]",
         "[reference]",
         f"x = [{', '.join(repr(float(v)) for v in ref.x_ref)}]",
         f"u = [{', '.join(repr(float(v)) for v in ref.u_ref)}]",
@@ -689,7 +688,7 @@ def save_controllers(controllers: Sequence[Controller], path: str | Path, *, ove
         poles = c.requested_poles if c.requested_poles is not None else c.poles
         lines += [
             "",
-            f"[controllers.{c.name}]",
+            f"[controllers.{json.dumps(c.name)}]",
             f"gain = [{rows}]",
             "poles = [" + ", ".join(f'"{_fmt(complex(p), exact=True)}"' for p in poles) + "]",
             f'method = "{c.method}"',

@@ -131,7 +131,9 @@ def auxiliary_equilibrium(
     try:
         lin = c.x_ref - np.linalg.solve(c.A0, c.model.f_ref)
     except np.linalg.LinAlgError:
-        raise EquilibriumError(f"A - B G of {c.name} is singular: the closed loop has no isolated equilibrium") from None
+        raise EquilibriumError(
+            f"A - B G of {c.name} is singular: the closed loop has no isolated equilibrium"
+        ) from None
     x_a, res, ok = solve_root(lambda x: closed_loop(ac, G, x_ref, u_ref, x), lin, tol=tol)
     if not ok:
         raise EquilibriumError(

@@ -15,6 +15,7 @@ stops there, and the :class:`Trajectory` says when and why instead of returning 
 from __future__ import annotations
 
 import csv
+import itertools
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -25,6 +26,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+import optimistix as optx
 
 from ._closedloop import control_law
 from .aircraft import INPUT_NAMES, STATE_NAMES, Aircraft
@@ -191,7 +193,18 @@ class Trajectory:
         with p.open("w", newline="", encoding="utf-8") as fh:
             w = csv.writer(fh)
             w.writerow(
-                ["t_s", "V_mps", "alpha_rad", "theta_rad", "q_radps", "CT", "delta_e_rad", "X_m", "h_m", "active"]
+                [
+                    "t_s",
+                    "V_mps",
+                    "alpha_rad",
+                    "theta_rad",
+                    "q_radps",
+                    "CT",
+                    "delta_e_rad",
+                    "X_m",
+                    "h_m",
+                    "active",
+                ]
             )
             for i in range(self.time.size):
                 w.writerow(
@@ -278,26 +291,26 @@ def _closed_loop_rhs(aircraft: Aircraft, saturate: bool):
     return rhs
 
 
+def _margins(aircraft: Aircraft, x, x_lo, x_hi):
+    """Distances inside each bound (all positive inside): V and alpha against the envelope,
+    then each state against the user's lower and upper bounds."""
+    V_lo, V_hi = aircraft.V_range
+    a_lo, a_hi = aircraft.alpha_range
+    env = jnp.stack([x[0] - V_lo, V_hi - x[0], x[1] - a_lo, a_hi - x[1]])
+    return jnp.concatenate([env, x - x_lo, x_hi - x])
+
+
 @lru_cache(maxsize=64)
 def _segment_solver(aircraft: Aircraft, saturate: bool, solver: str, max_steps: int):
     """A jitted solve of one segment; traced in (G, x_ref, u_ref, y0, t0, t1, ts, tolerances,
     bounds), so one compilation serves every controller, switch time and output grid size."""
     rhs = _closed_loop_rhs(aircraft, saturate)
-    V_lo, V_hi = aircraft.V_range
-    a_lo, a_hi = aircraft.alpha_range
 
     def leave(t, y, args, **kwargs):
-        x = y[:4]
-        x_lo, x_hi = args[3], args[4]
-        outside = (
-            (x[0] < V_lo)
-            | (x[0] > V_hi)
-            | (x[1] < a_lo)
-            | (x[1] > a_hi)
-            | jnp.any(x < x_lo)
-            | jnp.any(x > x_hi)
-        )
-        return outside | ~jnp.all(jnp.isfinite(y))
+        # Real-valued, so that diffrax root-finds the crossing instead of stopping at the
+        # end of the step past it. A non-finite state counts as outside.
+        m = jnp.min(_margins(aircraft, y[:4], args[3], args[4]))
+        return jnp.where(jnp.all(jnp.isfinite(y)), m, -1.0)
 
     @eqx.filter_jit
     def solve(G, x_ref, u_ref, y0, t0, t1, ts, rtol, atol, x_lo, x_hi):
@@ -311,7 +324,7 @@ def _segment_solver(aircraft: Aircraft, saturate: bool, solver: str, max_steps: 
             args=(G, x_ref, u_ref, x_lo, x_hi),
             saveat=diffrax.SaveAt(ts=ts, t1=True),
             stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol),
-            event=diffrax.Event(leave),
+            event=diffrax.Event(leave, root_finder=optx.Newton(rtol=1e-10, atol=1e-12)),
             max_steps=max_steps,
             adjoint=diffrax.ForwardMode(),
             throw=False,
@@ -328,15 +341,21 @@ def _bucket(n: int) -> int:
 
 
 def _why_outside(aircraft: Aircraft, x: np.ndarray, x_lo: np.ndarray, x_hi: np.ndarray) -> str:
-    reason = aircraft.envelope_violation(x)
-    if reason is not None:
-        return reason
-    for i, name in enumerate(STATE_NAMES):
-        if x[i] < x_lo[i]:
-            return f"{name} = {x[i]:.4g} fell below the bound {x_lo[i]:.4g} set for this run"
-        if x[i] > x_hi[i]:
-            return f"{name} = {x[i]:.4g} rose above the bound {x_hi[i]:.4g} set for this run"
-    return "the state left the allowed region"
+    """Name the bound the state reached (the smallest margin)."""
+    if not np.all(np.isfinite(x)):
+        return "the state is not finite"
+    m = np.asarray(_margins(aircraft, jnp.asarray(x), jnp.asarray(x_lo), jnp.asarray(x_hi)))
+    k = int(np.argmin(m))
+    if k < 2:
+        lo, hi = aircraft.V_range
+        return f"airspeed V = {x[0]:.4g} m/s left the envelope [{lo}, {hi}] m/s"
+    if k < 4:
+        lo, hi = aircraft.alpha_range
+        return f"angle of attack alpha = {x[1]:.4g} rad left the envelope [{lo}, {hi}] rad"
+    i = (k - 4) % 4
+    if k < 8:
+        return f"{STATE_NAMES[i]} = {x[i]:.4g} fell below the bound {x_lo[i]:.4g} set for this run"
+    return f"{STATE_NAMES[i]} = {x[i]:.4g} rose above the bound {x_hi[i]:.4g} set for this run"
 
 
 def simulate(
@@ -407,7 +426,7 @@ def simulate(
     if not (rtol > 0 and atol > 0):
         raise SimulationError("rtol and atol must be positive")
     schedule = [(controller, float(t0))] + [(c, float(t)) for c, t in switches]
-    for (_, ta), (c, tb) in zip(schedule, schedule[1:]):
+    for (_, ta), (c, tb) in itertools.pairwise(schedule):
         if not ta < tb:
             raise SimulationError(f"switch to {c.name} at t = {tb} s is not after the previous one ({ta} s)")
     if schedule[-1][1] >= t_final:
@@ -424,9 +443,7 @@ def simulate(
         x_hi = np.asarray(state_bounds[1], dtype=float).reshape(4)
         if np.any(x0 < x_lo) or np.any(x0 > x_hi):
             raise SimulationError(f"x0 = {x0.tolist()} is outside the state bounds set for this run")
-    grid = (
-        np.arange(t0, t_final + 0.5 * dt, dt) if timepts is None else np.asarray(timepts, dtype=float)
-    )
+    grid = np.arange(t0, t_final + 0.5 * dt, dt) if timepts is None else np.asarray(timepts, dtype=float)
     grid = grid[(grid >= t0) & (grid <= t_final)]
 
     solve = _segment_solver(aircraft, bool(saturate), solver, int(max_steps))
@@ -511,6 +528,10 @@ def closed_loop_vector_field(aircraft: Aircraft, controller: Controller, *, satu
     """``(t, x) -> ẋ`` of the closed loop on ``[V, alpha, theta, q, X, h]``, jitted; for
     use with other integrators (scipy's ``solve_ivp`` in the tests)."""
     rhs = _closed_loop_rhs(aircraft, saturate)
-    args = (jnp.asarray(controller.gain), jnp.asarray(controller.x_ref), jnp.asarray(controller.u_ref))
+    args = (
+        jnp.asarray(controller.gain),
+        jnp.asarray(controller.x_ref),
+        jnp.asarray(controller.u_ref),
+    )
     f = jax.jit(lambda t, y: rhs(t, y, args))
     return lambda t, y: np.asarray(f(t, jnp.asarray(y)))

@@ -110,12 +110,15 @@ def trim(
     ct_lo, ct_hi = aircraft.input_lower[0], aircraft.input_upper[0]
     if CT < ct_lo or CT > ct_hi:
         bound = ct_lo if CT < ct_lo else ct_hi
-        zg, resg, okg = solve_root(
-            lambda z: _glide(aircraft, V, bound, z), [alpha, gamma, de], tol=tol
-        )
+        zg, _, okg = solve_root(lambda z: _glide(aircraft, V, bound, z), [alpha, gamma, de], tol=tol)
         nearest = None
         if okg:
-            nearest = {"gamma": float(zg[1]), "CT": bound, "alpha": float(zg[0]), "delta_e": float(zg[2])}
+            nearest = {
+                "gamma": float(zg[1]),
+                "CT": bound,
+                "alpha": float(zg[0]),
+                "delta_e": float(zg[2]),
+            }
         kind = "descent" if CT < ct_lo else "climb"
         reach = "steepest descent" if CT < ct_lo else "steepest climb"
         msg = (

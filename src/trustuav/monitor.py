@@ -1,0 +1,227 @@
+"""Monitoring the closed loop along a trajectory (paper eqs. 11-18, SPEC.md §4).
+
+At each state x the closed loop ``f_G(x) = f(x, u_ref − G (x − x_ref))`` has the Jacobian
+A_G(x), which differs from the nominal ``A0 = A − B G`` by the *error matrix*
+
+    E_G(x) = A_G(x) − A0                                   (paper eq. 16)
+
+By Bauer-Fike (paper eq. 17) every eigenvalue of A_G(x) lies within κ(V)·σmax(E) of an
+eigenvalue of A0, so ``σmax(E) < R/κ(V)`` with ``R = min |Re λ(A0)|`` guarantees that
+A_G(x) is Hurwitz (paper eq. 18). That test is sufficient, not necessary; the eigenvalues
+themselves are reported too (Theorem 1). The Krasovskii function ``V_K = ½ fᵀ P f`` with
+``A0ᵀP + P A0 = −I`` must decrease along a verified trajectory (paper eq. 13).
+
+Everything is evaluated in one batch over the samples (``jax.vmap``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import scipy.linalg
+
+from ._closedloop import closed_loop
+from .aircraft import Aircraft
+from .design import Controller
+
+__all__ = ["Monitor", "error_matrix", "monitor", "monitor_trajectory"]
+
+
+@dataclass(frozen=True, eq=False)
+class Monitor:
+    """Paper eqs. 13-18 evaluated at each sample of a trajectory.
+
+    Attributes
+    ----------
+    time : ndarray, shape (N,)
+    states : ndarray, shape (N, 4)
+    controller : tuple of str, length N
+        The controller whose closed loop is examined at each sample.
+    jacobian : ndarray, shape (N, 4, 4)
+        A_G(x).
+    eigenvalues : ndarray of complex, shape (N, 4)
+        Of A_G(x).
+    sigma_max : ndarray, shape (N,)
+        σmax(E_G(x)), the 2-norm of the error matrix.
+    kappa : ndarray, shape (N,)
+        κ(V) of the active controller's A0.
+    bauer_fike_radius : ndarray, shape (N,)
+        R/κ of the active controller.
+    V_K, V_K_dot : ndarray, shape (N,)
+        Krasovskii function and its time derivative.
+    f_norm : ndarray, shape (N,)
+        ‖f_G(x)‖₂.
+    """
+
+    time: np.ndarray
+    states: np.ndarray
+    controller: tuple[str, ...]
+    jacobian: np.ndarray
+    eigenvalues: np.ndarray
+    sigma_max: np.ndarray
+    kappa: np.ndarray
+    bauer_fike_radius: np.ndarray
+    V_K: np.ndarray
+    V_K_dot: np.ndarray
+    f_norm: np.ndarray
+
+    @property
+    def margin(self) -> np.ndarray:
+        """R/κ − σmax(E): positive where Bauer-Fike guarantees a Hurwitz A_G(x)."""
+        return self.bauer_fike_radius - self.sigma_max
+
+    @property
+    def guaranteed(self) -> np.ndarray:
+        """σmax(E) < R/κ at each sample (paper eq. 18)."""
+        return self.margin > 0
+
+    @property
+    def max_real_eig(self) -> np.ndarray:
+        """Largest real part of the eigenvalues of A_G(x), per sample."""
+        return self.eigenvalues.real.max(axis=1)
+
+    @property
+    def hurwitz(self) -> np.ndarray:
+        return self.max_real_eig < 0
+
+    @property
+    def krasovskii_decreasing(self) -> np.ndarray:
+        """V̇_K < 0, where f ≠ 0 (at an equilibrium both V_K and V̇_K vanish)."""
+        return (self.V_K_dot < 0) | (self.f_norm < 1e-9)
+
+    def at(self, t: float) -> int:
+        """Index of the last sample at time ``t``."""
+        hits = np.nonzero(np.isclose(self.time, t, rtol=0, atol=1e-9))[0]
+        if hits.size == 0:
+            raise KeyError(f"t = {t} s is not a sample of this monitor")
+        return int(hits[-1])
+
+    def to_dict(self) -> dict:
+        return {
+            "t": self.time.tolist(),
+            "controller": list(self.controller),
+            "sigma_max": self.sigma_max.tolist(),
+            "bauer_fike_radius": self.bauer_fike_radius.tolist(),
+            "guaranteed": self.guaranteed.tolist(),
+            "margin": self.margin.tolist(),
+            "max_real_eig": self.max_real_eig.tolist(),
+            "eigenvalues": [[[float(z.real), float(z.imag)] for z in row] for row in self.eigenvalues],
+            "V_K": self.V_K.tolist(),
+            "V_K_dot": self.V_K_dot.tolist(),
+        }
+
+
+@lru_cache(maxsize=32)
+def _batch(aircraft: Aircraft):
+    def one(G, x_ref, u_ref, A0, P, x):
+        def f(x):
+            return closed_loop(aircraft, G, x_ref, u_ref, x)
+
+        fx = f(x)
+        J = jax.jacfwd(f)(x)
+        E = J - A0
+        sigma = jnp.linalg.svd(E, compute_uv=False)[0]
+        V = 0.5 * fx @ P @ fx
+        V_dot = 0.5 * fx @ (J.T @ P + P @ J) @ fx
+        return J, sigma, V, V_dot, jnp.linalg.norm(fx)
+
+    return jax.jit(jax.vmap(one, in_axes=(None, None, None, None, None, 0)))
+
+
+@lru_cache(maxsize=256)
+def _lyapunov_P(key: bytes, n: int) -> np.ndarray:
+    A0 = np.frombuffer(key).reshape(n, n)
+    return scipy.linalg.solve_continuous_lyapunov(A0.T, -np.eye(n))
+
+
+def lyapunov_matrix(controller: Controller) -> np.ndarray:
+    """P solving ``A0ᵀP + P A0 = −I`` (paper eq. 14 with Q = I)."""
+    A0 = np.ascontiguousarray(controller.A0, dtype=float)
+    return _lyapunov_P(A0.tobytes(), A0.shape[0])
+
+
+def error_matrix(controller: Controller, x) -> np.ndarray:
+    """E_G(x) = A_G(x) − A0 at one state (paper eq. 16)."""
+    J, *_ = _one(controller, np.asarray(x, float)[None, :])
+    return J[0] - controller.A0
+
+
+def _one(controller: Controller, X: np.ndarray):
+    c = controller
+    P = lyapunov_matrix(c)
+    out = _batch(c.aircraft)(
+        jnp.asarray(c.gain),
+        jnp.asarray(c.x_ref),
+        jnp.asarray(c.u_ref),
+        jnp.asarray(c.A0),
+        jnp.asarray(P),
+        jnp.asarray(X),
+    )
+    return tuple(np.asarray(o) for o in out)
+
+
+def monitor(controller: Controller, states, time=None) -> Monitor:
+    """Evaluate paper eqs. 13-18 for ``controller`` at each row of ``states``.
+
+    Parameters
+    ----------
+    controller : Controller
+    states : array_like, shape (N, 4)
+    time : array_like, shape (N,), optional
+        Sample times, s (default 0, 1, 2, ...).
+    """
+    X = np.atleast_2d(np.asarray(states, dtype=float))
+    if X.shape[1] != 4:
+        raise ValueError(f"states must have 4 columns [V, alpha, theta, q], got shape {X.shape}")
+    t = np.arange(X.shape[0], dtype=float) if time is None else np.asarray(time, dtype=float)
+    J, sigma, V, V_dot, fn = _one(controller, X)
+    N = X.shape[0]
+    return Monitor(
+        time=t,
+        states=X,
+        controller=(controller.name,) * N,
+        jacobian=J,
+        eigenvalues=np.linalg.eigvals(J),
+        sigma_max=sigma,
+        kappa=np.full(N, controller.kappa),
+        bauer_fike_radius=np.full(N, controller.bauer_fike_radius),
+        V_K=V,
+        V_K_dot=V_dot,
+        f_norm=fn,
+    )
+
+
+def monitor_trajectory(trajectory) -> Monitor:
+    """:func:`monitor` along a :class:`~trustuav.simulate.Trajectory`, each sample examined
+    under the controller active there."""
+    parts = []
+    for name in dict.fromkeys(trajectory.active):
+        idx = np.array([i for i, a in enumerate(trajectory.active) if a == name])
+        parts.append(
+            (
+                idx,
+                monitor(trajectory.controllers[name], trajectory.states[idx], trajectory.time[idx]),
+            )
+        )
+    N = trajectory.time.size
+    fields = {}
+    for key in (
+        "jacobian",
+        "eigenvalues",
+        "sigma_max",
+        "kappa",
+        "bauer_fike_radius",
+        "V_K",
+        "V_K_dot",
+        "f_norm",
+    ):
+        first = getattr(parts[0][1], key)
+        arr = np.empty((N, *first.shape[1:]), dtype=first.dtype)
+        for idx, m in parts:
+            arr[idx] = getattr(m, key)
+        fields[key] = arr
+    return Monitor(time=trajectory.time, states=trajectory.states, controller=trajectory.active, **fields)

@@ -1,0 +1,464 @@
+"""Transcription and trust: may the UAV switch from the parent to a child at t_d?
+
+Paper Section 3 and Definitions 2-5, SPEC.md §5.
+
+*Criterion* (a heuristic, paper eqs. 19-20). Fly every candidate controller from the same
+x0. The **parent** is the one whose σmax(E) is smallest at the decision time t_d. A child
+d qualifies for a transient transcription (TTT) when
+
+    σmax(E_p(x_p(t_d))) < σmax(E_d(x_d(t_d)))                  (eq. 19)
+
+and for a steady-state transcription (SSTT) with x_p(t_d) replaced by the parent's
+auxiliary equilibrium (eq. 20).
+
+*Verification* (Definitions 2-5). Fly the child from x_dp = x_p(t_d). The switch is
+**trustable** when the child converges to its own auxiliary equilibrium within the
+horizon, A_G(x) stays Hurwitz along the way, and the inputs stay within their limits.
+The Krasovskii derivative V̇_K is reported beside the verdict but does not decide it:
+V̇_K < 0 is sufficient for stability, not necessary, and with P from ``A0ᵀP + PA0 = −I``
+it turns positive for a while after the paper's own G3 → G4 switch although that switch
+converges with a Hurwitz Jacobian throughout. The criterion and the verification can
+disagree; both are reported.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .aircraft import INPUT_NAMES
+from .design import Controller
+from .equilibria import FCM, auxiliary_equilibrium
+from .errors import TrustUAVError
+from .monitor import Monitor, monitor, monitor_trajectory
+from .simulate import Trajectory, simulate
+
+__all__ = [
+    "INPUT_POLICIES",
+    "Candidate",
+    "Transcription",
+    "Verification",
+    "criterion_windows",
+    "transcription",
+    "verify_switch",
+]
+
+INPUT_POLICIES = ("check", "saturate", "ignore")
+"""How verification treats the input limits.
+
+``check``: commands outside the limits make the switch untrustable (SPEC.md §5).
+``saturate``: the child flies with its commands clipped to the limits, and must converge so.
+``ignore``: the paper's Definition 5 alone: convergence and a Hurwitz Jacobian.
+"""
+
+
+@dataclass(frozen=True, eq=False)
+class Verification:
+    """A switch parent → child at t_d, flown and checked (Definitions 2-5).
+
+    Attributes
+    ----------
+    parent, child : str
+    t_d : float
+    x_dp : ndarray, shape (4,)
+        The switch point x_p(t_d).
+    verified : bool
+        Trustable.
+    reason : str
+        ``"trustable"``, or the first reason it is not.
+    converged : bool
+    final_distance : float
+        ‖x(t_d + horizon) − x_a(child)‖₂ (or at the point the run stopped).
+    hurwitz : bool
+    max_real_eig : float
+        Worst (largest) real part of an eigenvalue of A_G(x) along the child's flight.
+    krasovskii_decreasing : bool
+        V̇_K < 0 wherever f ≠ 0 along the child's flight (reported, not part of the verdict).
+    max_V_K_dot : float
+    krasovskii_first_increase : float or None
+        First time V̇_K ≥ 0, s.
+    inputs_within_limits : bool
+    worst_input_violation : float
+    worst_input : str or None
+    worst_input_time : float or None
+    input_policy : str
+    trajectory : Trajectory
+        Parent from x0 to t_d, then the child to t_d + horizon.
+    monitor : Monitor
+        Along ``trajectory``.
+    """
+
+    parent: str
+    child: str
+    t_d: float
+    x_dp: np.ndarray
+    verified: bool
+    reason: str
+    converged: bool
+    final_distance: float
+    hurwitz: bool
+    max_real_eig: float
+    krasovskii_decreasing: bool
+    max_V_K_dot: float
+    krasovskii_first_increase: float | None
+    inputs_within_limits: bool
+    worst_input_violation: float
+    worst_input: str | None
+    worst_input_time: float | None
+    input_policy: str
+    horizon: float
+    trajectory: Trajectory = field(repr=False)
+    monitor: Monitor = field(repr=False)
+
+    def to_dict(self) -> dict:
+        return {
+            "verified": self.verified,
+            "reason": self.reason,
+            "converged": self.converged,
+            "final_distance": self.final_distance,
+            "hurwitz": self.hurwitz,
+            "max_real_eig": self.max_real_eig,
+            "krasovskii_decreasing": self.krasovskii_decreasing,
+            "max_V_K_dot": self.max_V_K_dot,
+            "krasovskii_first_increase": self.krasovskii_first_increase,
+            "inputs_within_limits": self.inputs_within_limits,
+            "worst_input_violation": self.worst_input_violation,
+            "worst_input": self.worst_input,
+            "worst_input_time": self.worst_input_time,
+            "input_policy": self.input_policy,
+            "horizon": self.horizon,
+            "x_dp": self.x_dp.tolist(),
+        }
+
+
+def verify_switch(
+    parent: Controller,
+    child: Controller,
+    x0,
+    t_d: float,
+    *,
+    horizon: float = 30.0,
+    tol: float = 1e-4,
+    input_policy: str = "check",
+    dt: float = 0.01,
+    child_fcm: FCM | None = None,
+) -> Verification:
+    """Fly ``parent`` from ``x0``, switch to ``child`` at ``t_d`` and check the result.
+
+    Parameters
+    ----------
+    parent, child : Controller
+    x0 : array_like, shape (4,)
+    t_d : float
+        Decision time, s (> 0).
+    horizon : float
+        How long the child flies after the switch, s.
+    tol : float
+        Convergence: ‖x − x_a(child)‖₂ below this at the end of the horizon.
+    input_policy : {"check", "saturate", "ignore"}
+        See :data:`INPUT_POLICIES`.
+    dt : float
+        Output spacing of the checks along the way, s.
+    child_fcm : FCM, optional
+        The child's auxiliary equilibrium, if already computed.
+    """
+    if input_policy not in INPUT_POLICIES:
+        raise TrustUAVError(f"input_policy must be one of {INPUT_POLICIES}, got {input_policy!r}")
+    if not t_d > 0:
+        raise TrustUAVError(f"the decision time t_d must be positive, got {t_d}")
+    fcm = child_fcm or auxiliary_equilibrium(child)
+    traj = simulate(
+        child.aircraft,
+        parent,
+        x0,
+        t_d + horizon,
+        switches=[(child, t_d)],
+        dt=dt,
+        saturate=input_policy == "saturate",
+    )
+    mon = monitor_trajectory(traj)
+    after = (
+        np.array([a == child.name for a in traj.active])
+        if traj.switch_times
+        else np.zeros(traj.time.size, bool)
+    )
+    reached = bool(after.any())
+    x_dp = traj.states[after][0] if reached else traj.states[-1]
+    if reached:
+        m = np.flatnonzero(after)
+        max_re = float(mon.max_real_eig[m].max())
+        hurwitz = bool(max_re < 0)
+        kras = mon.krasovskii_decreasing[m]
+        kras_ok = bool(kras.all())
+        max_vdot = float(mon.V_K_dot[m].max())
+        k_first = None if kras_ok else float(traj.time[m][np.flatnonzero(~kras)[0]])
+        viol = child.aircraft.input_violation(traj.commands[m])
+        worst = float(viol.max())
+        if worst > 0:
+            i, j = np.unravel_index(np.argmax(viol), viol.shape)
+            w_in, w_t = INPUT_NAMES[j], float(traj.time[m][i])
+        else:
+            w_in = w_t = None
+    else:
+        max_re, hurwitz, kras_ok, max_vdot, k_first = np.nan, False, False, np.nan, None
+        worst, w_in, w_t = 0.0, None, None
+    dist = float(np.linalg.norm(traj.states[-1] - fcm.state))
+    converged = bool(traj.completed and dist < tol)
+    within = worst == 0.0
+
+    if not reached:
+        reason = f"the parent {parent.name} did not reach t_d = {t_d} s: {traj.message}"
+    elif not traj.completed:
+        reason = f"the child diverged: {traj.message}"
+    elif not converged:
+        reason = (
+            f"the child did not converge to its auxiliary equilibrium within {horizon} s "
+            f"(distance {dist:.3g} > {tol:g})"
+        )
+    elif not hurwitz:
+        t_bad = float(traj.time[m][np.argmax(mon.max_real_eig[m])])
+        reason = f"A_G(x) was not Hurwitz along the way (Re λ = {max_re:.3g} at t = {t_bad:.3g} s)"
+    elif not within and input_policy == "check":
+        j = INPUT_NAMES.index(w_in)
+        below = traj.commands[m][:, j].min() < child.aircraft.input_lower[j]
+        reason = (
+            f"the child commands {w_in} {'below its lower' if below else 'above its upper'} "
+            f"limit, by {worst:.3g} at t = {w_t:.3g} s (input_policy='check'; 'saturate' "
+            "flies it clipped)"
+        )
+    else:
+        reason = "trustable"
+    return Verification(
+        parent=parent.name,
+        child=child.name,
+        t_d=float(t_d),
+        x_dp=np.asarray(x_dp),
+        verified=reason == "trustable",
+        reason=reason,
+        converged=converged,
+        final_distance=dist,
+        hurwitz=hurwitz,
+        max_real_eig=max_re,
+        krasovskii_decreasing=kras_ok,
+        max_V_K_dot=max_vdot,
+        krasovskii_first_increase=k_first,
+        inputs_within_limits=within,
+        worst_input_violation=worst,
+        worst_input=w_in,
+        worst_input_time=w_t,
+        input_policy=input_policy,
+        horizon=float(horizon),
+        trajectory=traj,
+        monitor=mon,
+    )
+
+
+# --------------------------------------------------------------------------- criterion
+def criterion_windows(time, sigma_parent, sigma_child) -> list[tuple[float, float]]:
+    """Time intervals where eq. 19 holds, σ_p(x_p(t)) < σ_d(x_d(t)), as ``(start, end)``."""
+    t = np.asarray(time, float)
+    ok = np.asarray(sigma_parent) < np.asarray(sigma_child)
+    out, start = [], None
+    for i, flag in enumerate(ok):
+        if flag and start is None:
+            start = t[i]
+        if not flag and start is not None:
+            out.append((float(start), float(t[i - 1])))
+            start = None
+    if start is not None:
+        out.append((float(start), float(t[-1])))
+    return out
+
+
+@dataclass(frozen=True, eq=False)
+class Candidate:
+    """One child candidate at t_d: the criterion and the verification side by side."""
+
+    name: str
+    sigma_max: float
+    ttt: bool
+    sstt: bool
+    windows: list
+    verification: Verification
+
+    @property
+    def agree(self) -> bool:
+        """The criterion (eq. 19) and the verification reach the same verdict."""
+        return self.ttt == self.verification.verified
+
+    def to_dict(self) -> dict:
+        v = self.verification
+        return {
+            "ttt": self.ttt,
+            "sstt": self.sstt,
+            "verified": v.verified,
+            "reason": v.reason,
+            "final_distance": v.final_distance,
+            "max_real_eig": v.max_real_eig,
+            "sigma_max": self.sigma_max,
+            "criterion_agrees": self.agree,
+            "windows": [list(w) for w in self.windows],
+            "verification": v.to_dict(),
+        }
+
+
+@dataclass(frozen=True, eq=False)
+class Transcription:
+    """The paper's transcription analysis at one decision point (eqs. 19-23).
+
+    Attributes
+    ----------
+    parent : str
+    t_d : float
+    x0 : ndarray
+    sigma_max : dict of str to float
+        σmax(E) at t_d of each controller flown alone from x0 (eq. 23); NaN for one that
+        leaves the envelope before t_d (its criterion tests are then False).
+    sigma_parent_aux : float
+        σmax(E_p) at the parent's auxiliary equilibrium (eq. 20).
+    candidates : dict of str to Candidate
+    trajectories : dict of str to Trajectory
+        Each controller flown alone from x0 over [0, t_final].
+    monitors : dict of str to Monitor
+    fcms : dict of str to FCM
+    auto : bool
+        Whether the parent was chosen by the smallest σmax at t_d.
+    """
+
+    parent: str
+    t_d: float
+    x0: np.ndarray
+    sigma_max: dict
+    sigma_parent_aux: float
+    candidates: dict
+    trajectories: dict = field(repr=False)
+    monitors: dict = field(repr=False)
+    fcms: dict = field(repr=False)
+    auto: bool = False
+
+    @property
+    def children(self) -> list[str]:
+        """Candidates that pass the TTT criterion (eq. 19)."""
+        return [n for n, c in self.candidates.items() if c.ttt]
+
+    @property
+    def smallest_sigma(self) -> str:
+        return min(self.sigma_max, key=self.sigma_max.get)
+
+    def to_dict(self) -> dict:
+        return {
+            "parent": self.parent,
+            "t_d": self.t_d,
+            "sigma_max": dict(self.sigma_max),
+            "candidates": {n: c.to_dict() for n, c in self.candidates.items()},
+            "children": self.children,
+            "sigma_parent_aux": self.sigma_parent_aux,
+            "smallest_sigma": self.smallest_sigma,
+            "auto": self.auto,
+            "x0": self.x0.tolist(),
+        }
+
+
+def transcription(
+    controllers: Mapping[str, Controller] | Sequence[Controller],
+    x0,
+    t_d: float,
+    *,
+    parent: str | None = None,
+    children: Sequence[str] | None = None,
+    t_final: float = 20.0,
+    horizon: float = 30.0,
+    input_policy: str = "check",
+    dt: float = 0.01,
+) -> Transcription:
+    """Choose the parent, test each child by eqs. 19-20, and verify each switch.
+
+    Parameters
+    ----------
+    controllers : mapping or sequence of Controller
+        The candidates, all flown from ``x0``.
+    x0 : array_like, shape (4,)
+    t_d : float
+        Decision time, s.
+    parent : str, optional
+        The parent; by default the controller with the smallest σmax(E) at t_d.
+    children : sequence of str, optional
+        The child candidates; by default every controller but the parent.
+    t_final : float
+        Length of the flights from x0 used for σmax(t) and the criterion windows, s.
+    horizon, input_policy, dt
+        As :func:`verify_switch`.
+    """
+    cs = dict(controllers) if isinstance(controllers, Mapping) else {c.name: c for c in controllers}
+    if not cs:
+        raise TrustUAVError("no controllers given")
+    if t_final <= t_d:
+        t_final = t_d + 10.0
+    grid = np.union1d(np.arange(0.0, t_final + 0.5 * dt, dt), [t_d])
+    names = list(cs)
+    if parent is not None and parent not in cs:
+        raise TrustUAVError(f"parent {parent!r} is not among the controllers {names}")
+    kids = [n for n in names if n != parent] if children is None else list(children)
+    for k in kids:
+        if k not in cs:
+            raise TrustUAVError(f"child {k!r} is not among the controllers {names}")
+    involved = list(dict.fromkeys(([parent] if parent else []) + kids)) if parent else names
+    trajs, mons, sigma = {}, {}, {}
+    for n in involved:
+        tr = simulate(cs[n].aircraft, cs[n], x0, t_final, timepts=grid)
+        trajs[n] = tr
+        mons[n] = monitor_trajectory(tr)
+        # A controller that leaves the envelope before t_d has no x(t_d): σ is undefined.
+        sigma[n] = float(mons[n].sigma_max[mons[n].at(t_d)]) if tr.t_end >= t_d else float("nan")
+    reachable = {n: s for n, s in sigma.items() if np.isfinite(s)}
+    auto = parent is None
+    if auto:
+        if not reachable:
+            raise TrustUAVError(f"no controller flown from x0 reaches t_d = {t_d} s; pick another x0 or t_d")
+        parent = min(reachable, key=reachable.get)
+        kids = [n for n in involved if n != parent] if children is None else [k for k in kids if k != parent]
+    if not np.isfinite(sigma[parent]):
+        raise TrustUAVError(
+            f"the parent {parent} flown from x0 does not reach t_d = {t_d} s "
+            f"({trajs[parent].message}); pick another x0 or t_d"
+        )
+    fcms = {n: auxiliary_equilibrium(cs[n]) for n in involved}
+    p_aux = float(monitor(cs[parent], fcms[parent].state[None, :]).sigma_max[0])
+    cands = {}
+    mp = mons[parent]
+    for k in kids:
+        md = mons[k]
+        n_common = min(mp.time.size, md.time.size)
+        win = criterion_windows(mp.time[:n_common], mp.sigma_max[:n_common], md.sigma_max[:n_common])
+        v = verify_switch(
+            cs[parent],
+            cs[k],
+            x0,
+            t_d,
+            horizon=horizon,
+            input_policy=input_policy,
+            dt=dt,
+            child_fcm=fcms[k],
+        )
+        cands[k] = Candidate(
+            name=k,
+            sigma_max=sigma[k],
+            ttt=bool(sigma[parent] < sigma[k]),  # False when σ_d is undefined (NaN)
+            sstt=bool(p_aux < sigma[k]),
+            windows=win,
+            verification=v,
+        )
+    return Transcription(
+        parent=parent,
+        t_d=float(t_d),
+        x0=np.asarray(x0, float),
+        sigma_max=sigma,
+        sigma_parent_aux=p_aux,
+        candidates=cands,
+        trajectories=trajs,
+        monitors=mons,
+        fcms=fcms,
+        auto=auto,
+    )

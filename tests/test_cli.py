@@ -1,0 +1,227 @@
+"""The command line: JSON contracts and error handling."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+from typer.testing import CliRunner
+
+from trustuav.cli import app
+
+PAPER_POLES = "-5+5.5j,-5-5.5j,-2+2.5j,-2-2.5j"
+
+
+@pytest.fixture(scope="module")
+def runner() -> CliRunner:
+    try:
+        return CliRunner(mix_stderr=False)
+    except TypeError:  # click >= 8.2 keeps stderr apart on its own
+        return CliRunner()
+
+
+def _ok_json(runner, args) -> dict:
+    res = runner.invoke(app, args)
+    assert res.exit_code == 0, (res.output, res.exception)
+    return json.loads(res.stdout)
+
+
+def _fails(runner, args) -> str:
+    """Run a command that must fail; return its stderr with line wrapping undone."""
+    res = runner.invoke(app, args)
+    assert res.exit_code == 2, (res.output, res.exception)
+    assert res.stdout == ""
+    return " ".join(res.stderr.split())
+
+
+def _is_float(v) -> bool:
+    return isinstance(v, float) and np.isfinite(v)
+
+
+def _shape(v, shape):
+    a = np.asarray(v, dtype=float)
+    assert a.shape == shape
+    assert np.all(np.isfinite(a))
+
+
+# --------------------------------------------------------------------------- contracts
+def test_trim_json(runner):
+    d = _ok_json(runner, ["trim", "--json"])
+    _shape(d["state"], (4,))
+    _shape(d["input"], (2,))
+    assert _is_float(d["residual_norm"])
+    assert d["residual_norm"] < 1e-10
+    assert_allclose(d["state"], [21.021, -0.0017469, -0.0017469, 0.0], atol=2e-7, rtol=0)
+    assert_allclose(d["input"], [0.0161590, -0.0010948], atol=2e-7, rtol=0)
+
+
+def test_trim_json_options(runner):
+    d = _ok_json(runner, ["trim", "--airspeed", "25", "--gamma", "0.05", "--json"])
+    assert d["state"][0] == 25.0
+    assert d["state"][2] - d["state"][1] == pytest.approx(0.05, abs=1e-12)
+
+
+def test_linearize_json_at_paper(runner, paper):
+    d = _ok_json(runner, ["linearize", "--at", "paper", "--json"])
+    _shape(d["A"], (4, 4))
+    _shape(d["B"], (4, 2))
+    assert d["state"] == [21.021, 0.0, 0.0, 0.0]
+    assert d["input"] == [0.0163, 0.0]
+    assert_allclose(d["A"], paper["linear_model"]["A"], atol=1.5e-4, rtol=0)
+    assert_allclose(d["B"], paper["linear_model"]["B"], atol=1.5e-4, rtol=0)
+
+
+def test_linearize_json_at_trim(runner):
+    d = _ok_json(runner, ["linearize", "--at", "trim", "--json"])
+    _shape(d["A"], (4, 4))
+    _shape(d["B"], (4, 2))
+    _shape(d["state"], (4,))
+    _shape(d["input"], (2,))
+    assert_allclose(d["state"], [21.021, -0.0017469, -0.0017469, 0.0], atol=2e-7, rtol=0)
+
+
+def _check_controllers(d, n):
+    cs = d["controllers"]
+    assert len(cs) == n
+    for c in cs:
+        _shape(c["gain"], (2, 4))
+        _shape(c["poles"], (4, 2))
+        assert _is_float(c["kappa"])
+        assert c["kappa"] >= 1.0
+    return cs
+
+
+def test_design_lfc_json(runner):
+    args = ["design", "--poles", PAPER_POLES, "--method", "lfc", "--count", "3", "--seed", "1"]
+    cs = _check_controllers(_ok_json(runner, [*args, "--json"]), 3)
+    wanted = np.array([[-5, 5.5], [-5, -5.5], [-2, 2.5], [-2, -2.5]])
+    for c in cs:
+        got = sorted(map(tuple, np.round(c["poles"], 6)))
+        assert_allclose(got, sorted(map(tuple, wanted)), atol=1e-6)
+    assert len({json.dumps(c["gain"]) for c in cs}) == 3
+    again = _check_controllers(_ok_json(runner, [*args, "--json"]), 3)
+    assert [c["gain"] for c in again] == [c["gain"] for c in cs]
+
+
+def test_design_robust_and_lqr_json(runner):
+    r = _check_controllers(
+        _ok_json(runner, ["design", "--poles", PAPER_POLES, "--method", "robust", "--json"]), 1
+    )
+    assert r[0]["method"] == "robust"
+    q = _check_controllers(_ok_json(runner, ["design", "--method", "lqr", "--json"]), 1)
+    assert q[0]["method"] == "lqr"
+    assert all(re < 0 for re, _ in q[0]["poles"])
+
+
+def test_design_save(runner, tmp_path):
+    p = tmp_path / "c.toml"
+    args = ["design", "--poles", PAPER_POLES, "--count", "2", "--save", str(p), "--json"]
+    d = _ok_json(runner, args)
+    assert p.is_file()
+    msg = _fails(runner, args)
+    assert "exists" in msg
+    d2 = _ok_json(runner, [*args, "--force"])
+    assert d2 == d
+
+
+def test_aux_json(runner, paper):
+    d = _ok_json(runner, ["aux", "--json"])
+    assert list(d) == ["G1", "G2", "G3", "G4"]
+    physical = {"G1": "descent", "G2": "ascent", "G3": "descent", "G4": "ascent"}
+    for name, e in d.items():
+        _shape(e["state"], (4,))
+        _shape(e["linear_prediction"], (4,))
+        assert _is_float(e["gamma"])
+        assert e["fcm"] == physical[name]
+        assert e["paper_label"] == paper["table1"][name]["paper_label"]
+        assert e["gamma"] == pytest.approx(paper["table1"][name]["gamma"], abs=0.0015)
+
+
+def test_simulate_json_at_times(runner):
+    args = ["simulate", "--controller", "G3", "--switch", "G1@3.0", "--t-final", "10"]
+    d = _ok_json(runner, [*args, "--at", "5,10", "--json"])
+    assert d["t"] == [5.0, 10.0]
+    _shape(d["x"], (2, 4))
+    _shape(d["u"], (2, 2))
+    _shape(d["X"], (2,))
+    _shape(d["h"], (2,))
+    assert d["active"] == ["G1", "G1"]
+    assert d["completed"] is True
+    assert d["inputs_within_limits"] is False
+    # downrange grows by about V per second
+    assert d["X"][1] - d["X"][0] == pytest.approx(5 * 21.0, rel=0.01)
+
+
+def test_simulate_warns_about_inputs_on_stderr(runner):
+    res = runner.invoke(app, ["simulate", "--switch", "G1@3.0", "--at", "10", "--json"])
+    assert res.exit_code == 0
+    assert "inputs outside limits: worst CT" in " ".join(res.stderr.split())
+    json.loads(res.stdout)
+
+
+def test_simulate_csv(runner, tmp_path):
+    p = tmp_path / "t.csv"
+    res = runner.invoke(app, ["simulate", "--t-final", "1", "--csv", str(p)])
+    assert res.exit_code == 0, res.output
+    assert p.is_file()
+    rows = p.read_text(encoding="utf-8").splitlines()
+    assert len(rows) == 1 + 101
+
+
+# --------------------------------------------------------------------------- errors
+def test_trim_too_steep_fails(runner):
+    msg = _fails(runner, ["trim", "--gamma", "-0.05"])
+    assert msg.startswith("error:")
+    assert "needs CT = -0.0018" in msg
+    assert "steepest descent reachable at CT = 0.0 is gamma = -0.04476 rad" in msg
+
+
+def test_design_missing_conjugate_fails(runner):
+    msg = _fails(runner, ["design", "--poles", "-5+5.5j,-2,-3,-4"])
+    assert "poles must come in conjugate pairs; got -5+5.5j without -5-5.5j" in msg
+
+
+def test_design_unparsable_poles_fails(runner):
+    msg = _fails(runner, ["design", "--poles", "abc,-1,-2,-3"])
+    assert "could not parse pole 'abc'" in msg
+
+
+def test_missing_aircraft_file_fails(runner, tmp_path):
+    p = tmp_path / "nonexistent.toml"
+    for cmd in (["trim"], ["linearize"], ["aux"]):
+        msg = _fails(runner, [*cmd, "--aircraft", str(p)])
+        assert f"aircraft file {p} does not exist" in msg
+
+
+def test_simulate_csv_exists_fails(runner, tmp_path):
+    p = tmp_path / "exists.csv"
+    p.write_text("keep\n", encoding="utf-8")
+    args = ["simulate", "--t-final", "1", "--csv", str(p)]
+    msg = _fails(runner, args)
+    assert "exists; choose another path or pass --force" in msg
+    assert p.read_text(encoding="utf-8") == "keep\n"
+    res = runner.invoke(app, [*args, "--force"])
+    assert res.exit_code == 0
+    assert p.read_text(encoding="utf-8").startswith("t_s,")
+
+
+@pytest.mark.parametrize(
+    ("args", "fragment"),
+    [
+        (["linearize", "--at", "nowhere"], "--at must be 'paper' or 'trim'"),
+        (["simulate", "--controller", "G9"], "no controller named 'G9'"),
+        (["simulate", "--switch", "G1"], "--switch must be CHILD@T_D"),
+        (["simulate", "--x0", "1,2"], "--x0 needs 4 numbers"),
+        (["simulate", "--switch", "G1@20"], "is not before t_final"),
+        (["trim", "--airspeed", "100"], "outside the aircraft's envelope"),
+    ],
+)
+def test_other_errors(runner, args, fragment):
+    assert fragment in _fails(runner, args)
+
+
+def test_error_text_with_brackets_is_not_markup(runner):
+    msg = _fails(runner, ["simulate", "--x0", "[/]"])
+    assert "[/]" in msg

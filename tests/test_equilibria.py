@@ -1,0 +1,106 @@
+"""Auxiliary equilibria and flight control modes (paper eq. 10, Table 1, SPEC.md §3)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from trustuav.equilibria import HOLD_TOLERANCE, LABEL_NOTE, auxiliary_equilibrium, classify_fcm
+from trustuav.simulate import simulate
+
+NAMES = ["G1", "G2", "G3", "G4"]
+# SPEC §6: V_a within 0.002 m/s, alpha_a within 0.0003 rad, theta_a within 0.0015 rad
+TABLE1_ATOL = np.array([0.002, 0.0003, 0.0015, 1e-12])
+PHYSICAL = {"G1": "descent", "G2": "ascent", "G3": "descent", "G4": "ascent"}
+
+
+@pytest.fixture(scope="module")
+def fcms(controllers):
+    return {n: auxiliary_equilibrium(controllers[n]) for n in NAMES}
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_matches_table1(fcms, paper, name):
+    f = fcms[name]
+    row = paper["table1"][name]
+    assert np.all(np.abs(f.state - np.array(row["state"])) <= TABLE1_ATOL), (f.state, row)
+    assert f.gamma == pytest.approx(row["gamma"], abs=0.0015)
+    assert f.gamma == pytest.approx(f.state[2] - f.state[1], abs=1e-15)
+    assert f.state[3] == 0.0
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_is_an_exact_equilibrium(fcms, controllers, aircraft, name):
+    f = fcms[name]
+    c = controllers[name]
+    assert f.residual_norm < 1e-10
+    u = c.u_ref - c.gain @ (f.state - c.x_ref)
+    assert_allclose(f.input, u, rtol=0, atol=1e-15)
+    assert np.linalg.norm(np.asarray(aircraft.dynamics(f.state, u))) < 1e-10
+    assert f.stable
+    assert np.all(f.eigenvalues.real < 0)
+    assert f.name == name
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_linear_prediction(fcms, controllers, name):
+    f = fcms[name]
+    c = controllers[name]
+    expected = c.x_ref - np.linalg.solve(c.model.A - c.model.B @ c.gain, c.model.f_ref)
+    assert_allclose(f.linear_prediction, expected, rtol=0, atol=1e-12)
+    lin_atol = np.array([2.5e-3, 5e-5, 2e-3, 1e-12])
+    assert np.all(np.abs(f.state - f.linear_prediction) <= lin_atol), f.state - f.linear_prediction
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_fcm_labels(fcms, paper, name):
+    f = fcms[name]
+    assert f.fcm == PHYSICAL[name]
+    assert f.paper_label == paper["table1"][name]["paper_label"]
+    assert np.sign(f.climb_rate) == np.sign(f.gamma)
+    assert f.climb_rate == pytest.approx(f.state[0] * np.sin(f.gamma), rel=1e-14)
+    d = f.to_dict()
+    assert d["fcm"] == PHYSICAL[name]
+    assert d["state"] == f.state.tolist()
+
+
+def test_label_note_explains_the_flip():
+    assert "-tan(theta - alpha)" in LABEL_NOTE
+    assert "NED" in LABEL_NOTE
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_long_simulation_settles_at_equilibrium(fcms, controllers, aircraft, x0, name):
+    tr = simulate(aircraft, controllers[name], x0, 40.0, dt=1.0, rtol=1e-11, atol=1e-13)
+    assert tr.completed
+    assert_allclose(tr.states[-1], fcms[name].state, atol=1e-6, rtol=0)
+    # the final climb rate is the FCM's
+    dh = np.diff(tr.h[-5:]) / np.diff(tr.time[-5:])
+    assert_allclose(dh, fcms[name].climb_rate, rtol=1e-4)
+
+
+@pytest.mark.parametrize(
+    ("gamma", "tol", "expected"),
+    [
+        (0.0, HOLD_TOLERANCE, ("hold", "Hold")),
+        (5e-4, HOLD_TOLERANCE, ("hold", "Hold")),
+        (-9.9e-4, HOLD_TOLERANCE, ("hold", "Hold")),
+        (1.1e-3, HOLD_TOLERANCE, ("ascent", "Descent")),
+        (-1.1e-3, HOLD_TOLERANCE, ("descent", "Ascent")),
+        (0.02, HOLD_TOLERANCE, ("ascent", "Descent")),
+        (0.005, 0.01, ("hold", "Hold")),
+        (-0.02, 0.01, ("descent", "Ascent")),
+        (5e-4, 1e-4, ("ascent", "Descent")),
+    ],
+)
+def test_classify_fcm(gamma, tol, expected):
+    assert classify_fcm(gamma, tol) == expected
+
+
+def test_hold_tolerance_reaches_auxiliary_equilibrium(controllers):
+    # every paper gain flies |gamma| < 0.024 rad, so a 0.03 rad tolerance calls all holds
+    for name in NAMES:
+        f = auxiliary_equilibrium(controllers[name], hold_tolerance=0.03)
+        assert (f.fcm, f.paper_label) == ("hold", "Hold")
+    assert HOLD_TOLERANCE == 1e-3
