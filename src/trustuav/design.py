@@ -179,6 +179,11 @@ def parse_poles(text: str | Sequence) -> np.ndarray:
 
     ``a±bj`` (or ``a+-bj``) expands to the pair ``a+bj, a−bj``. A sequence of numbers or
     strings is accepted too.
+
+    Parameters
+    ----------
+    text : str or sequence
+        Comma-separated poles, or a sequence of numbers or strings.
     """
     if isinstance(text, str):
         tokens = [t for t in text.replace(";", ",").split(",") if t.strip()]
@@ -528,6 +533,7 @@ def lqr(
         State weight (a vector is the diagonal).
     R : array_like, shape (2, 2) or (2,), default identity
         Input weight (a vector is the diagonal).
+    name : str
     """
     import control
 
@@ -618,6 +624,8 @@ def load_controllers(
     aircraft : Aircraft, optional
         The aircraft to linearise at the file's reference point; the default aircraft if
         omitted. The reference defaults to the paper's when the file has none.
+    allow_unstable : bool
+        Silence the warning for a gain that does not stabilise A − B G.
     """
     if path is None or str(path) == "paper":
         text = (resources.files("trustuav") / "data" / "paper-controllers.toml").read_text("utf-8")
@@ -659,7 +667,13 @@ def load_controllers(
 
 
 def paper_controllers(aircraft: Aircraft | None = None) -> dict[str, Controller]:
-    """The paper's G1..G4 at the paper's reference point, on ``aircraft``'s linearisation."""
+    """The paper's G1..G4 at the paper's reference point, on ``aircraft``'s linearisation.
+
+    Parameters
+    ----------
+    aircraft : Aircraft, optional
+        The default aircraft if omitted.
+    """
     return load_controllers(None, aircraft)
 
 
@@ -667,6 +681,13 @@ def save_controllers(controllers: Sequence[Controller], path: str | Path, *, ove
     """Write controllers to a TOML file that :func:`load_controllers` reads back.
 
     Refuses to overwrite an existing file unless ``overwrite=True``.
+
+    Parameters
+    ----------
+    controllers : sequence of Controller
+        All on the same reference point.
+    path : str or Path
+    overwrite : bool
     """
     p = Path(path)
     if p.exists() and not overwrite:

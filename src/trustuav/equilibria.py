@@ -37,6 +37,13 @@ def classify_fcm(gamma: float, tol: float = HOLD_TOLERANCE) -> tuple[str, str]:
 
     The physical mode is ``"ascent"`` for γ > tol, ``"descent"`` for γ < −tol, else
     ``"hold"``. The paper's label follows dZ_i/dX_i = −tan γ (see :data:`LABEL_NOTE`).
+
+    Parameters
+    ----------
+    gamma : float
+        Flight-path angle θ − α at the auxiliary equilibrium, rad.
+    tol : float
+        |γ| below this (rad) is a hold.
     """
     if gamma > tol:
         return "ascent", "Descent"

@@ -145,7 +145,14 @@ def lyapunov_matrix(controller: Controller) -> np.ndarray:
 
 
 def error_matrix(controller: Controller, x) -> np.ndarray:
-    """E_G(x) = A_G(x) − A0 at one state (paper eq. 16)."""
+    """E_G(x) = A_G(x) − A0 at one state (paper eq. 16).
+
+    Parameters
+    ----------
+    controller : Controller
+    x : array_like, shape (4,)
+        ``[V, alpha, theta, q]``.
+    """
     J, *_ = _one(controller, np.asarray(x, float)[None, :])
     return J[0] - controller.A0
 
@@ -197,7 +204,12 @@ def monitor(controller: Controller, states, time=None) -> Monitor:
 
 def monitor_trajectory(trajectory) -> Monitor:
     """:func:`monitor` along a :class:`~trustuav.simulate.Trajectory`, each sample examined
-    under the controller active there."""
+    under the controller active there.
+
+    Parameters
+    ----------
+    trajectory : Trajectory
+    """
     parts = []
     for name in dict.fromkeys(trajectory.active):
         idx = np.array([i for i, a in enumerate(trajectory.active) if a == name])

@@ -319,6 +319,7 @@ def reproduce(
             "parent": parent,
             "decision_times": list(FIG8_DECISIONS),
             "verdicts": fig8_verdicts,
+            "all_converged": all(t.completed for ts in kids.values() for t in ts),
         }
         save(
             figures.flight_paths(
@@ -364,12 +365,14 @@ def reproduce(
                 ok[n] = traj.completed
                 mons[n] = monitor_trajectory(traj)
             sig = {n: float(m.sigma_max[m.at(T_D)]) for n, m in mons.items()}
+            final = {n: float(m.sigma_max[-1]) for n, m in mons.items()}
             panels[f"{label} = {xi}"] = mons
             fig10[label] = {
                 "x0": xi,
                 "converged": ok,
                 "sigma_max_at_t_d": sig,
                 "smallest_sigma": min(sig, key=sig.get),
+                "steady_state_order": sorted(final, key=final.get),
             }
         results["fig10"] = fig10
         save(

@@ -42,8 +42,9 @@ def _fig08(r: dict) -> str:
         f"decision point ({', '.join(f'{t:g}' for t in f8['decision_times'])} s, white circles) "
         "a child takes over and flies its own FCM: G1 (black) descends at "
         f"γ = {t1['G1']['gamma']:+.4f} rad, G4 (red) climbs at γ = {t1['G4']['gamma']:+.4f} rad, "
-        f"the parent G3 descends at γ = {t1['G3']['gamma']:+.4f} rad. Every child converges "
-        "(solid lines). The children are flown unsaturated, as in the paper; decision points "
+        f"the parent G3 descends at γ = {t1['G3']['gamma']:+.4f} rad. "
+        + ("Every child converges (solid lines). " if f8["all_converged"] else "Dotted lines stopped early. ")
+        + "The children are flown unsaturated, as in the paper; decision points "
         f"verified trustable with the input limits enforced: {'; '.join(rows)} (the thrust "
         "coefficient goes negative in each child's transient; see §4 and §6)."
     )
@@ -71,12 +72,17 @@ def _fig10(r: dict) -> str:
             f"{label} = {v['x0']}: all converge: {'yes' if all(v['converged'].values()) else 'no'}; "
             "σmax at 3 s " + ", ".join(f"{n} {x:.3f}" for n, x in s.items())
         )
+    orders = {" < ".join(v["steady_state_order"]) for v in r["fig10"].values()}
+    steady = (
+        f"the steady-state order ({orders.pop()}) does not, because it is set by the auxiliary equilibria"
+        if len(orders) == 1
+        else f"even the steady-state order changes ({'; '.join(sorted(orders))})"
+    )
     return (
         "As Fig. 9 from three other initial conditions (the paper gives none; these are ours, "
         "and each lies in the stability regions of G2, G3 and G4, checked by simulation). "
         "The transients, and with them the criterion in the first 2-3 s, change a great deal "
-        "with x0; the steady-state order (G2 < G3 < G4) does not, because it is set by the "
-        "auxiliary equilibria. " + "; ".join(parts) + "."
+        f"with x0; {steady}. " + "; ".join(parts) + "."
     )
 
 
