@@ -7,11 +7,7 @@ import pytest
 
 import trustuav
 
-PUBLIC = [
-    getattr(trustuav, name)
-    for name in trustuav.__all__
-    if inspect.isfunction(getattr(trustuav, name))
-]
+PUBLIC = [getattr(trustuav, name) for name in trustuav.__all__ if inspect.isfunction(getattr(trustuav, name))]
 
 
 def _documented(doc: str) -> set[str]:

@@ -414,7 +414,11 @@ def trust(
     ] = None,
     children: Annotated[
         str | None,
-        typer.Option("--children", help="Child candidates, e.g. G1,G4 (default: all others)."),
+        typer.Option(
+            "--children",
+            help="Child candidates, e.g. G1,G4 (default: all others); "
+            "with --auto, the set the parent is chosen from.",
+        ),
     ] = None,
     auto: Annotated[bool, typer.Option("--auto", help="Choose the parent: smallest σmax(E) at t_d.")] = False,
     t_d: Annotated[float, typer.Option("--t-d", help="Decision time, s.")] = 3.0,
@@ -452,7 +456,11 @@ def trust(
     kids = None if children is None else [k.strip() for k in children.split(",") if k.strip()]
     for n in ([parent] if parent else []) + (kids or []):
         _pick(cs, n)
-    pool = cs if (kids is None or parent is None) else {n: cs[n] for n in [parent, *kids]}
+    if auto and kids is not None:
+        # --auto --children A,B,C: the parent is chosen among the named controllers.
+        pool, kids = {n: cs[n] for n in kids}, None
+    else:
+        pool = cs if kids is None else {n: cs[n] for n in [parent, *kids]}
     x_init = paper_x0() if x0 is None else _floats(x0, 4, "--x0")
     tr = transcription(
         pool,

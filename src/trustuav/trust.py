@@ -168,6 +168,8 @@ def verify_switch(
         raise TrustUAVError(f"input_policy must be one of {INPUT_POLICIES}, got {input_policy!r}")
     if not t_d > 0:
         raise TrustUAVError(f"the decision time t_d must be positive, got {t_d}")
+    if child.name == parent.name:
+        raise TrustUAVError(f"the child must differ from the parent; both are {parent.name}")
     fcm = child_fcm or auxiliary_equilibrium(child)
     traj = simulate(
         child.aircraft,
@@ -345,7 +347,9 @@ class Transcription:
 
     @property
     def smallest_sigma(self) -> str:
-        return min(self.sigma_max, key=self.sigma_max.get)
+        """The controller with the smallest σmax at t_d, among those that reached t_d."""
+        finite = {n: s for n, s in self.sigma_max.items() if np.isfinite(s)}
+        return min(finite, key=finite.get)
 
     def to_dict(self) -> dict:
         return {
@@ -394,6 +398,8 @@ def transcription(
     cs = dict(controllers) if isinstance(controllers, Mapping) else {c.name: c for c in controllers}
     if not cs:
         raise TrustUAVError("no controllers given")
+    if input_policy not in INPUT_POLICIES:
+        raise TrustUAVError(f"input_policy must be one of {INPUT_POLICIES}, got {input_policy!r}")
     if t_final <= t_d:
         t_final = t_d + 10.0
     grid = np.union1d(np.arange(0.0, t_final + 0.5 * dt, dt), [t_d])
