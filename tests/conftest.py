@@ -32,3 +32,13 @@ def controllers(aircraft):
 @pytest.fixture(scope="session")
 def x0() -> np.ndarray:
     return paper_x0()
+
+
+@pytest.fixture(scope="session")
+def runner():
+    from typer.testing import CliRunner
+
+    try:
+        return CliRunner(mix_stderr=False)
+    except TypeError:  # click >= 8.2 keeps stderr apart on its own
+        return CliRunner()

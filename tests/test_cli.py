@@ -7,33 +7,11 @@ import json
 import numpy as np
 import pytest
 from numpy.testing import assert_allclose
-from typer.testing import CliRunner
 
+from cli_helpers import fails, ok_json
 from trustuav.cli import app
 
 PAPER_POLES = "-5+5.5j,-5-5.5j,-2+2.5j,-2-2.5j"
-
-
-@pytest.fixture(scope="module")
-def runner() -> CliRunner:
-    try:
-        return CliRunner(mix_stderr=False)
-    except TypeError:  # click >= 8.2 keeps stderr apart on its own
-        return CliRunner()
-
-
-def _ok_json(runner, args) -> dict:
-    res = runner.invoke(app, args)
-    assert res.exit_code == 0, (res.output, res.exception)
-    return json.loads(res.stdout)
-
-
-def _fails(runner, args) -> str:
-    """Run a command that must fail; return its stderr with line wrapping undone."""
-    res = runner.invoke(app, args)
-    assert res.exit_code == 2, (res.output, res.exception)
-    assert res.stdout == ""
-    return " ".join(res.stderr.split())
 
 
 def _is_float(v) -> bool:
@@ -48,7 +26,7 @@ def _shape(v, shape):
 
 # --------------------------------------------------------------------------- contracts
 def test_trim_json(runner):
-    d = _ok_json(runner, ["trim", "--json"])
+    d = ok_json(runner, ["trim", "--json"])
     _shape(d["state"], (4,))
     _shape(d["input"], (2,))
     assert _is_float(d["residual_norm"])
@@ -58,13 +36,13 @@ def test_trim_json(runner):
 
 
 def test_trim_json_options(runner):
-    d = _ok_json(runner, ["trim", "--airspeed", "25", "--gamma", "0.05", "--json"])
+    d = ok_json(runner, ["trim", "--airspeed", "25", "--gamma", "0.05", "--json"])
     assert d["state"][0] == 25.0
     assert d["state"][2] - d["state"][1] == pytest.approx(0.05, abs=1e-12)
 
 
 def test_linearize_json_at_paper(runner, paper):
-    d = _ok_json(runner, ["linearize", "--at", "paper", "--json"])
+    d = ok_json(runner, ["linearize", "--at", "paper", "--json"])
     _shape(d["A"], (4, 4))
     _shape(d["B"], (4, 2))
     assert d["state"] == [21.021, 0.0, 0.0, 0.0]
@@ -74,7 +52,7 @@ def test_linearize_json_at_paper(runner, paper):
 
 
 def test_linearize_json_at_trim(runner):
-    d = _ok_json(runner, ["linearize", "--at", "trim", "--json"])
+    d = ok_json(runner, ["linearize", "--at", "trim", "--json"])
     _shape(d["A"], (4, 4))
     _shape(d["B"], (4, 2))
     _shape(d["state"], (4,))
@@ -95,22 +73,22 @@ def _check_controllers(d, n):
 
 def test_design_lfc_json(runner):
     args = ["design", "--poles", PAPER_POLES, "--method", "lfc", "--count", "3", "--seed", "1"]
-    cs = _check_controllers(_ok_json(runner, [*args, "--json"]), 3)
+    cs = _check_controllers(ok_json(runner, [*args, "--json"]), 3)
     wanted = np.array([[-5, 5.5], [-5, -5.5], [-2, 2.5], [-2, -2.5]])
     for c in cs:
         got = sorted(map(tuple, np.round(c["poles"], 6)))
         assert_allclose(got, sorted(map(tuple, wanted)), atol=1e-6)
     assert len({json.dumps(c["gain"]) for c in cs}) == 3
-    again = _check_controllers(_ok_json(runner, [*args, "--json"]), 3)
+    again = _check_controllers(ok_json(runner, [*args, "--json"]), 3)
     assert [c["gain"] for c in again] == [c["gain"] for c in cs]
 
 
 def test_design_robust_and_lqr_json(runner):
     r = _check_controllers(
-        _ok_json(runner, ["design", "--poles", PAPER_POLES, "--method", "robust", "--json"]), 1
+        ok_json(runner, ["design", "--poles", PAPER_POLES, "--method", "robust", "--json"]), 1
     )
     assert r[0]["method"] == "robust"
-    q = _check_controllers(_ok_json(runner, ["design", "--method", "lqr", "--json"]), 1)
+    q = _check_controllers(ok_json(runner, ["design", "--method", "lqr", "--json"]), 1)
     assert q[0]["method"] == "lqr"
     assert all(re < 0 for re, _ in q[0]["poles"])
 
@@ -118,16 +96,16 @@ def test_design_robust_and_lqr_json(runner):
 def test_design_save(runner, tmp_path):
     p = tmp_path / "c.toml"
     args = ["design", "--poles", PAPER_POLES, "--count", "2", "--save", str(p), "--json"]
-    d = _ok_json(runner, args)
+    d = ok_json(runner, args)
     assert p.is_file()
-    msg = _fails(runner, args)
+    msg = fails(runner, args)
     assert "exists" in msg
-    d2 = _ok_json(runner, [*args, "--force"])
+    d2 = ok_json(runner, [*args, "--force"])
     assert d2 == d
 
 
 def test_aux_json(runner, paper):
-    d = _ok_json(runner, ["aux", "--json"])
+    d = ok_json(runner, ["aux", "--json"])
     assert list(d) == ["G1", "G2", "G3", "G4"]
     physical = {"G1": "descent", "G2": "ascent", "G3": "descent", "G4": "ascent"}
     for name, e in d.items():
@@ -141,7 +119,7 @@ def test_aux_json(runner, paper):
 
 def test_simulate_json_at_times(runner):
     args = ["simulate", "--controller", "G3", "--switch", "G1@3.0", "--t-final", "10"]
-    d = _ok_json(runner, [*args, "--at", "5,10", "--json"])
+    d = ok_json(runner, [*args, "--at", "5,10", "--json"])
     assert d["t"] == [5.0, 10.0]
     _shape(d["x"], (2, 4))
     _shape(d["u"], (2, 2))
@@ -171,35 +149,35 @@ def test_simulate_csv(runner, tmp_path):
 
 
 # --------------------------------------------------------------------------- errors
-def test_trim_too_steep_fails(runner):
-    msg = _fails(runner, ["trim", "--gamma", "-0.05"])
+def test_trim_too_steepfails(runner):
+    msg = fails(runner, ["trim", "--gamma", "-0.05"])
     assert msg.startswith("error:")
     assert "needs CT = -0.0018" in msg
     assert "steepest descent reachable at CT = 0.0 is gamma = -0.04476 rad" in msg
 
 
-def test_design_missing_conjugate_fails(runner):
-    msg = _fails(runner, ["design", "--poles", "-5+5.5j,-2,-3,-4"])
+def test_design_missing_conjugatefails(runner):
+    msg = fails(runner, ["design", "--poles", "-5+5.5j,-2,-3,-4"])
     assert "poles must come in conjugate pairs; got -5+5.5j without -5-5.5j" in msg
 
 
-def test_design_unparsable_poles_fails(runner):
-    msg = _fails(runner, ["design", "--poles", "abc,-1,-2,-3"])
+def test_design_unparsable_polesfails(runner):
+    msg = fails(runner, ["design", "--poles", "abc,-1,-2,-3"])
     assert "could not parse pole 'abc'" in msg
 
 
-def test_missing_aircraft_file_fails(runner, tmp_path):
+def test_missing_aircraft_filefails(runner, tmp_path):
     p = tmp_path / "nonexistent.toml"
     for cmd in (["trim"], ["linearize"], ["aux"]):
-        msg = _fails(runner, [*cmd, "--aircraft", str(p)])
+        msg = fails(runner, [*cmd, "--aircraft", str(p)])
         assert f"aircraft file {p} does not exist" in msg
 
 
-def test_simulate_csv_exists_fails(runner, tmp_path):
+def test_simulate_csv_existsfails(runner, tmp_path):
     p = tmp_path / "exists.csv"
     p.write_text("keep\n", encoding="utf-8")
     args = ["simulate", "--t-final", "1", "--csv", str(p)]
-    msg = _fails(runner, args)
+    msg = fails(runner, args)
     assert "exists; choose another path or pass --force" in msg
     assert p.read_text(encoding="utf-8") == "keep\n"
     res = runner.invoke(app, [*args, "--force"])
@@ -219,9 +197,9 @@ def test_simulate_csv_exists_fails(runner, tmp_path):
     ],
 )
 def test_other_errors(runner, args, fragment):
-    assert fragment in _fails(runner, args)
+    assert fragment in fails(runner, args)
 
 
 def test_error_text_with_brackets_is_not_markup(runner):
-    msg = _fails(runner, ["simulate", "--x0", "[/]"])
+    msg = fails(runner, ["simulate", "--x0", "[/]"])
     assert "[/]" in msg

@@ -15,7 +15,6 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 from PIL import Image
-from typer.testing import CliRunner
 
 from trustuav import reproduce as rp
 from trustuav.cli import app
@@ -58,14 +57,6 @@ def schema() -> dict:
     return json.loads(text)
 
 
-@pytest.fixture(scope="module")
-def runner() -> CliRunner:
-    try:
-        return CliRunner(mix_stderr=False)
-    except TypeError:  # click >= 8.2 keeps stderr apart on its own
-        return CliRunner()
-
-
 def _complex(p) -> complex:
     return complex(p.replace(" ", "")) if isinstance(p, str) else complex(*p)
 
@@ -73,13 +64,32 @@ def _complex(p) -> complex:
 # --------------------------------------------------------------------------- files
 def test_output_files(repro):
     out, res = repro
-    assert rp.OUTPUT_FILES == ("results.json", *FIGURES, "report.md", "report.html")
+    assert rp.OUTPUT_FILES == (
+        "results.json",
+        "table1.json",
+        "table1.md",
+        *FIGURES,
+        "report.md",
+        "report.html",
+    )
     for f in rp.OUTPUT_FILES:
         assert (out / f).is_file(), f
         assert (out / f).stat().st_size > 1000, f
     assert sorted(p.name for p in out.iterdir()) == sorted(rp.OUTPUT_FILES)
     assert res["files"] == list(rp.OUTPUT_FILES)
     assert res["figures"] == list(FIGURES)
+
+
+def test_table1_files(repro, results):
+    out, _ = repro
+    t1 = json.loads((out / "table1.json").read_text(encoding="utf-8"))
+    assert t1 == results["table1"]
+    for row in t1.values():
+        assert set(row) >= {"state", "gamma", "fcm", "paper_label", "linear_prediction"}
+    md = (out / "table1.md").read_text(encoding="utf-8")
+    # one row per controller and quantity, each within tolerance
+    assert md.count("| G") == 16 + 4 + 2  # 16 value rows, 4 mode rows, 2 headers
+    assert "✗" not in md
 
 
 @pytest.mark.parametrize("name", FIGURES)

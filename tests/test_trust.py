@@ -7,8 +7,8 @@ import json
 import numpy as np
 import pytest
 from numpy.testing import assert_allclose
-from typer.testing import CliRunner
 
+from cli_helpers import fails, ok_json
 from trustuav._numerics import json_safe
 from trustuav.cli import app
 from trustuav.equilibria import auxiliary_equilibrium
@@ -56,27 +56,6 @@ def far(controllers):
 @pytest.fixture(scope="module")
 def diverging_child(controllers):
     return transcription(controllers, DIVERGE_X0, DIVERGE_T_D)
-
-
-@pytest.fixture(scope="module")
-def runner() -> CliRunner:
-    try:
-        return CliRunner(mix_stderr=False)
-    except TypeError:  # click >= 8.2 keeps stderr apart on its own
-        return CliRunner()
-
-
-def _ok_json(runner, args) -> dict:
-    res = runner.invoke(app, args)
-    assert res.exit_code == 0, (res.output, res.exception)
-    return json.loads(res.stdout)
-
-
-def _fails(runner, args) -> str:
-    res = runner.invoke(app, args)
-    assert res.exit_code == 2, (res.output, res.exception)
-    assert res.stdout == ""
-    return " ".join(res.stderr.split())
 
 
 # --------------------------------------------------------------------------- eq. 23
@@ -359,7 +338,7 @@ def test_other_bad_arguments_raise(controllers, x0):
 
 # --------------------------------------------------------------------------- CLI
 def test_cli_trust_json_contract(runner, eq23):
-    d = _ok_json(runner, ["trust", "--parent", "G3", "--children", "G1,G4", "--t-d", "3", "--json"])
+    d = ok_json(runner, ["trust", "--parent", "G3", "--children", "G1,G4", "--t-d", "3", "--json"])
     assert d["parent"] == "G3"
     assert d["t_d"] == 3.0
     assert isinstance(d["t_d"], float)
@@ -389,7 +368,7 @@ def test_cli_trust_json_contract(runner, eq23):
 
 
 def test_cli_trust_auto_picks_smallest_sigma(runner):
-    d = _ok_json(runner, ["trust", "--auto", "--controllers", "paper", "--t-d", "3", "--json"])
+    d = ok_json(runner, ["trust", "--auto", "--controllers", "paper", "--t-d", "3", "--json"])
     assert set(d["sigma_max"]) == {"G1", "G2", "G3", "G4"}
     for n, s in MEASURED_SIGMA.items():
         assert d["sigma_max"][n] == pytest.approx(s, abs=2e-4)
@@ -408,7 +387,7 @@ def test_cli_trust_prints_the_disagreement(runner, far):
     text = " ".join(res.stdout.split())
     assert "G4: the criterion says yes but verification says no" in text
     assert "the child diverged" in text
-    d = _ok_json(runner, [*args, "--json"])
+    d = ok_json(runner, [*args, "--json"])
     assert d["candidates"]["G4"]["criterion_agrees"] is False
     assert d["candidates"]["G4"]["ttt"] is True
     assert d["candidates"]["G4"]["verified"] is False
@@ -437,7 +416,7 @@ def test_cli_trust_agreeing_switch_prints_no_disagreement(runner):
     ],
 )
 def test_cli_trust_errors(runner, args, fragment):
-    msg = _fails(runner, args)
+    msg = fails(runner, args)
     assert msg.startswith("error:")
     assert fragment in msg
 
@@ -459,7 +438,7 @@ def test_bad_input_policy_is_refused_before_flying(controllers, x0, monkeypatch)
 
 
 def test_cli_auto_chooses_the_parent_among_the_named_children(runner):
-    d = _ok_json(runner, ["trust", "--auto", "--children", "G1,G3,G4", "--t-d", "3", "--json"])
+    d = ok_json(runner, ["trust", "--auto", "--children", "G1,G3,G4", "--t-d", "3", "--json"])
     assert d["parent"] == "G3"
     assert set(d["sigma_max"]) == {"G1", "G3", "G4"}
     assert set(d["candidates"]) == {"G1", "G4"}

@@ -27,6 +27,14 @@ def _colour(name: str, i: int) -> str:
     return COLOURS.get(name, f"C{i}")
 
 
+def _mark_decision(ax, t_d: float) -> None:
+    """A dashed vertical line at the decision time, labelled."""
+    ax.axvline(t_d, color="0.45", ls="--", lw=1)
+    ax.text(
+        t_d, 0.98, f" t_d = {t_d:g} s", transform=ax.get_xaxis_transform(), va="top", fontsize=8, color="0.3"
+    )
+
+
 def _style(ax, xlabel: str, ylabel: str) -> None:
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
@@ -59,16 +67,7 @@ def sigma_plot(
                 color=_colour(name, i),
             )
     if t_d is not None:
-        ax.axvline(t_d, color="0.45", ls="--", lw=1)
-        ax.text(
-            t_d,
-            0.98,
-            f" t_d = {t_d:g} s",
-            transform=ax.get_xaxis_transform(),
-            va="top",
-            fontsize=8,
-            color="0.3",
-        )
+        _mark_decision(ax, t_d)
     ax.set_yscale("log")
     _style(ax, "time t (s)", "σmax(E(x(t)))  (1/s)")
     ax.set_title(title, fontsize=10)
@@ -170,26 +169,10 @@ def control_transcription(
             lw=1.6,
             label=f"{role} {name}",
         )
-    ax.axvline(t_d, color="0.45", ls="--", lw=1)
-    ax.text(
-        t_d,
-        0.98,
-        f" t_d = {t_d:g} s",
-        transform=ax.get_xaxis_transform(),
-        va="top",
-        fontsize=8,
-        color="0.3",
-    )
-    if limits is not None:
-        for lim in limits:
-            if np.isfinite(lim):
-                ax.axhline(
-                    lim * scale,
-                    color="tab:orange",
-                    ls=":",
-                    lw=1.2,
-                    label="limit" if lim == limits[0] or not np.isfinite(limits[0]) else None,
-                )
+    _mark_decision(ax, t_d)
+    finite = [lim for lim in (limits or ()) if np.isfinite(lim)]
+    for k, lim in enumerate(finite):
+        ax.axhline(lim * scale, color="tab:orange", ls=":", lw=1.2, label="limit" if k == 0 else None)
     _style(ax, "time t (s)", ylabel)
     ax.set_title(title, fontsize=10)
     ax.legend(fontsize=8)

@@ -12,7 +12,7 @@ from . import __version__
 from .equilibria import LABEL_NOTE
 from .reproduce_text import CAPTIONS, DIFFERENCES
 
-__all__ = ["html_report", "markdown_report"]
+__all__ = ["html_report", "markdown_report", "table1_markdown"]
 
 
 def _ok(flag: bool) -> str:
@@ -28,6 +28,66 @@ def _table(header: list[str], rows: list[list]) -> str:
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
     lines += ["| " + " | ".join(str(c) for c in r) + " |" for r in rows]
     return "\n".join(lines)
+
+
+def table1_markdown(r: dict) -> list[str]:
+    """Table 1, paper against ours, as Markdown lines (also written alone as table1.md)."""
+    p, cmp, tol = r["paper"], r["comparison"], r["tolerances"]
+    rows = []
+    names = {"V": ("V_a (m/s)", 0), "alpha": ("α_a (rad)", 1), "theta": ("θ_a (rad)", 2)}
+    for n, row in r["table1"].items():
+        pr, c = p["table1"][n], cmp["table1"][n]
+        for k, (label, idx) in names.items():
+            rows.append(
+                [
+                    n,
+                    label,
+                    f"{pr['state'][idx]:.4f}",
+                    f"{row['state'][idx]:.5f}",
+                    f"{c['abs_diff'][k]:.1e}",
+                    f"{tol[k]:g}",
+                    _ok(c["within"][k]),
+                ]
+            )
+        rows.append(
+            [
+                n,
+                "γ = θ−α (rad)",
+                f"{pr['gamma']:.4f}",
+                f"{row['gamma']:.5f}",
+                f"{c['abs_diff']['gamma']:.1e}",
+                f"{tol['gamma']:g}",
+                _ok(c["within"]["gamma"]),
+            ]
+        )
+    out = [_table(["G", "quantity", "paper", "ours", "\\|Δ\\|", "tolerance", "within"], rows), ""]
+    rows = [
+        [
+            n,
+            f"{row['gamma']:+.4f}",
+            f"{row['climb_rate']:+.3f}",
+            row["fcm"],
+            row["paper_label"],
+            p["table1"][n]["paper_label"],
+        ]
+        for n, row in r["table1"].items()
+    ]
+    out += [
+        _table(
+            [
+                "G",
+                "γ (rad)",
+                "climb rate ḣ (m/s)",
+                "physical FCM",
+                "paper's label (ours)",
+                "paper's label (printed)",
+            ],
+            rows,
+        ),
+        "",
+        LABEL_NOTE,
+    ]
+    return out
 
 
 def markdown_report(r: dict) -> str:
@@ -162,59 +222,8 @@ def markdown_report(r: dict) -> str:
         "## 3. Auxiliary equilibria and flight control modes (Table 1)",
         "",
     ]
-    rows = []
-    names = {"V": ("V_a (m/s)", 0), "alpha": ("α_a (rad)", 1), "theta": ("θ_a (rad)", 2)}
-    for n, row in r["table1"].items():
-        pr, c = p["table1"][n], cmp["table1"][n]
-        for k, (label, idx) in names.items():
-            rows.append(
-                [
-                    n,
-                    label,
-                    f"{pr['state'][idx]:.4f}",
-                    f"{row['state'][idx]:.5f}",
-                    f"{c['abs_diff'][k]:.1e}",
-                    f"{tol[k]:g}",
-                    _ok(c["within"][k]),
-                ]
-            )
-        rows.append(
-            [
-                n,
-                "γ = θ−α (rad)",
-                f"{pr['gamma']:.4f}",
-                f"{row['gamma']:.5f}",
-                f"{c['abs_diff']['gamma']:.1e}",
-                f"{tol['gamma']:g}",
-                _ok(c["within"]["gamma"]),
-            ]
-        )
-    out += [_table(["G", "quantity", "paper", "ours", "\\|Δ\\|", "tolerance", "within"], rows), ""]
-    rows = [
-        [
-            n,
-            f"{row['gamma']:+.4f}",
-            f"{row['climb_rate']:+.3f}",
-            row["fcm"],
-            row["paper_label"],
-            p["table1"][n]["paper_label"],
-        ]
-        for n, row in r["table1"].items()
-    ]
+    out += table1_markdown(r)
     out += [
-        _table(
-            [
-                "G",
-                "γ (rad)",
-                "climb rate ḣ (m/s)",
-                "physical FCM",
-                "paper's label (ours)",
-                "paper's label (printed)",
-            ],
-            rows,
-        ),
-        "",
-        LABEL_NOTE,
         "",
         "## 4. Transcription at t_d = 3 s (eq. 23) and verification",
         "",

@@ -2,6 +2,7 @@
 
 Writes into one directory:
 
+- ``table1.json``, ``table1.md``: Table 1 alone (the format of ``trustuav aux --json``);
 - ``results.json``: linearisation, controllers, Table 1, eq. 23, the paper's printed values
   under ``"paper"``, the comparison, and the list of figures (schema:
   ``data/results.schema.json``);
@@ -58,7 +59,7 @@ T_D = 3.0
 FIG11_CHILD = "G2"
 
 FIGURES = ("fig07.png", "fig08.png", "fig09.png", "fig10.png", "fig11.png", "fig12.png")
-OUTPUT_FILES = ("results.json", *FIGURES, "report.md", "report.html")
+OUTPUT_FILES = ("results.json", "table1.json", "table1.md", *FIGURES, "report.md", "report.html")
 
 
 def _poles(ps) -> list[list[float]]:
@@ -431,6 +432,13 @@ def reproduce(
         results["files"] = list(OUTPUT_FILES)
         results["wall_time_s"] = time.perf_counter() - t_start
         (out / "results.json").write_text(json.dumps(json_safe(results), indent=2), encoding="utf-8")
+        (out / "table1.json").write_text(json.dumps(json_safe(results["table1"]), indent=2), encoding="utf-8")
+        (out / "table1.md").write_text(
+            "# Table 1: auxiliary equilibria, the paper against trustuav\n\n"
+            + "\n".join(report.table1_markdown(results))
+            + "\n",
+            encoding="utf-8",
+        )
         md = report.markdown_report(results)
         (out / "report.md").write_text(md, encoding="utf-8")
         (out / "report.html").write_text(report.html_report(md, out), encoding="utf-8")
