@@ -203,3 +203,18 @@ def test_other_errors(runner, args, fragment):
 def test_error_text_with_brackets_is_not_markup(runner):
     msg = fails(runner, ["simulate", "--x0", "[/]"])
     assert "[/]" in msg
+
+
+def test_simulate_bound_stops_the_run(runner):
+    d = ok_json(
+        runner, ["simulate", "--controller", "G3", "--t-final", "10", "--bound", "theta=-0.005:", "--json"]
+    )
+    assert d["completed"] is False
+    assert "theta = -0.005 fell below the bound -0.005" in d["message"]
+    assert d["t"][-1] < 1.0
+    assert min(x[2] for x in d["x"]) >= -0.005 - 1e-8
+
+
+def test_simulate_bad_bound(runner):
+    msg = fails(runner, ["simulate", "--bound", "pitch=0:1"])
+    assert "--bound must be NAME=LO:HI with NAME one of V, alpha, theta, q, got 'pitch=0:1'" in msg

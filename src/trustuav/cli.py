@@ -309,8 +309,12 @@ def simulate(
     saturate: Annotated[
         bool, typer.Option("--saturate", help="Clip inputs to the aircraft's limits.")
     ] = False,
-    rtol: Annotated[float, typer.Option("--rtol")] = 1e-9,
-    atol: Annotated[float, typer.Option("--atol")] = 1e-11,
+    bound: Annotated[
+        list[str] | None,
+        typer.Option("--bound", help="Stop the run outside NAME=LO:HI, e.g. theta=-0.3:0.3; repeatable."),
+    ] = None,
+    rtol: Annotated[float, typer.Option("--rtol", help="Relative tolerance of the solver.")] = 1e-9,
+    atol: Annotated[float, typer.Option("--atol", help="Absolute tolerance of the solver.")] = 1e-11,
     csv: Annotated[Path | None, typer.Option("--csv", help="Write the trajectory to this CSV file.")] = None,
     plot: Annotated[Path | None, typer.Option("--plot", help="Save a plot of the trajectory (PNG).")] = None,
     force: Annotated[bool, typer.Option("--force", help="Overwrite --csv/--plot files that exist.")] = False,
@@ -319,9 +323,24 @@ def simulate(
     as_json: JsonOpt = False,
 ):
     """Fly the nonlinear closed loop, optionally switching controllers at decision times."""
+    from .aircraft import STATE_NAMES
     from .paper import paper_x0
     from .simulate import simulate as sim
 
+    for p in (csv, plot):
+        if p is not None and p.exists() and not force:
+            raise TrustUAVError(f"{p} exists; choose another path or pass --force")
+    lo, hi = np.full(4, -np.inf), np.full(4, np.inf)
+    for b in bound or []:
+        name, sep, rng = b.partition("=")
+        lo_s, sep2, hi_s = rng.partition(":")
+        if not (sep and sep2) or name not in STATE_NAMES:
+            raise TrustUAVError(
+                f"--bound must be NAME=LO:HI with NAME one of {', '.join(STATE_NAMES)}, got {b!r}"
+            )
+        i = STATE_NAMES.index(name)
+        lo[i] = float(lo_s) if lo_s else -np.inf
+        hi[i] = float(hi_s) if hi_s else np.inf
     ac = _aircraft(aircraft)
     cs = _controllers(controllers, ac)
     parent = _pick(cs, controller)
@@ -346,10 +365,8 @@ def simulate(
         saturate=saturate,
         rtol=rtol,
         atol=atol,
+        state_bounds=(lo, hi) if bound else None,
     )
-    for p in (csv, plot):
-        if p is not None and p.exists() and not force:
-            raise TrustUAVError(f"{p} exists; choose another path or pass --force")
     if csv is not None:
         traj.to_csv(csv, overwrite=force)
     if plot is not None:
@@ -357,7 +374,6 @@ def simulate(
 
         matplotlib.use("Agg")
         traj.plot().savefig(plot, dpi=120)
-    shown = traj.sample(at_times) if at_times is not None else traj
     if not traj.completed:
         err.print("[yellow]stopped early:[/] " + escape(traj.message), highlight=False, soft_wrap=True)
     if not traj.input_report.within_limits:
@@ -368,6 +384,7 @@ def simulate(
             highlight=False,
             soft_wrap=True,
         )
+    shown = traj.sample(at_times) if at_times is not None else traj
     if as_json:
         _emit(shown.to_dict())
         return
