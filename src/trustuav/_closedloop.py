@@ -24,27 +24,22 @@ def closed_loop(aircraft: Aircraft, G, x_ref, u_ref, x):
 
 
 class ClosedLoopFns(NamedTuple):
-    """Jitted closed-loop functions, all called as ``fn(G, x_ref, u_ref, x)``."""
+    """Jitted closed-loop functions, both called as ``fn(G, x_ref, u_ref, x)``."""
 
     f: Callable
     jacobian: Callable
-    f_batch: Callable
-    jacobian_batch: Callable
 
 
 @lru_cache(maxsize=32)
 def closed_loop_fns(aircraft: Aircraft) -> ClosedLoopFns:
-    """``f_G`` and its exact Jacobian ``A_G = ∂f_G/∂x``, single and batched over x (vmap).
+    """``f_G`` and its exact Jacobian ``A_G = ∂f_G/∂x`` at one state.
 
     ``A_G`` holds the ∂b/∂x·u terms and the −b(x)·G term (SPEC.md §4); it comes from
-    ``jax.jacfwd``, never from finite differences.
+    ``jax.jacfwd`` (automatic differentiation). :mod:`trustuav.monitor` batches it over
+    samples with ``vmap``.
     """
 
     def f(G, x_ref, u_ref, x):
         return closed_loop(aircraft, G, x_ref, u_ref, x)
 
-    jac = jax.jacfwd(f, argnums=3)
-    over_x = (None, None, None, 0)
-    return ClosedLoopFns(
-        jax.jit(f), jax.jit(jac), jax.jit(jax.vmap(f, over_x)), jax.jit(jax.vmap(jac, over_x))
-    )
+    return ClosedLoopFns(jax.jit(f), jax.jit(jax.jacfwd(f, argnums=3)))

@@ -13,7 +13,7 @@ def solve_root(fun: Callable, z0, *, tol: float = 1e-12) -> tuple[np.ndarray, fl
     """Solve ``fun(z) = 0`` with MINPACK's hybrid method and the exact Jacobian of ``fun``.
 
     ``fun`` is a ``jax.numpy`` function; its Jacobian comes from ``jax.jacfwd``, never from
-    finite differences. Returns ``(z, residual_norm, converged)``.
+    numerical differencing. Returns ``(z, residual_norm, converged)``.
     """
     f = jax.jit(fun)
     jac = jax.jit(jax.jacfwd(fun))
