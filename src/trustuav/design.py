@@ -25,7 +25,6 @@ import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
-from importlib import resources
 from pathlib import Path
 
 import numpy as np
@@ -429,7 +428,7 @@ def lfc(
     G = np.linalg.solve(V.T, W.T).T  # G = W V⁻¹
     if np.max(np.abs(G.imag)) > 1e-8 * max(1.0, np.max(np.abs(G.real))):
         raise DesignError("the LFC gain came out complex; conjugate poles need conjugate w")
-    info = {"w": [[complex(z) for z in wi] for wi in w], "kappa_design": float(cond)}
+    info = {"w": [[complex(z) for z in wi] for wi in w]}
     return Controller(name, np.ascontiguousarray(G.real), model, "lfc", P, info)
 
 
@@ -615,7 +614,10 @@ def load_controllers(
     *,
     allow_unstable: bool = False,
 ) -> dict[str, Controller]:
-    """Load named gains from a TOML file (schema: ``data/paper-controllers.toml``).
+    """Load named gains from a TOML file: an optional ``[reference]`` with ``x`` and ``u``, and
+    ``[controllers.NAME]`` tables with ``gain`` (2×4) and optional ``poles`` (the format
+    :func:`save_controllers` writes; the paper's gains are the same sections of
+    ``data/paper-values.toml``).
 
     Parameters
     ----------
@@ -628,20 +630,22 @@ def load_controllers(
         Silence the warning for a gain that does not stabilise A − B G.
     """
     if path is None or str(path) == "paper":
-        text = (resources.files("trustuav") / "data" / "paper-controllers.toml").read_text("utf-8")
-        source = "trustuav/data/paper-controllers.toml"
+        from .paper import paper_values
+
+        pv = paper_values()
+        raw, source = {k: pv[k] for k in ("reference", "controllers")}, "trustuav/data/paper-values.toml"
     else:
         p = Path(path)
         if not p.is_file():
             raise ControllerFileError(
                 f"controller file {p} does not exist; pass 'paper' or the path of a TOML file "
-                "like trustuav's data/paper-controllers.toml"
+                "written by `trustuav design --save`"
             )
-        text, source = p.read_text("utf-8"), str(p)
-    try:
-        raw = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise ControllerFileError(f"controller file {source} is not valid TOML: {e}") from None
+        source = str(p)
+        try:
+            raw = tomllib.loads(p.read_text("utf-8"))
+        except tomllib.TOMLDecodeError as e:
+            raise ControllerFileError(f"controller file {source} is not valid TOML: {e}") from None
     try:
         f = _ControllerFile.model_validate(raw)
     except ValidationError as e:

@@ -243,10 +243,16 @@ def reproduce(
 
         # -- eq. 23
         eq_set = {n: cs[n] for n in pv["eq23"]["sigma_max"]}
-        by_policy = {
-            pol: transcription(eq_set, x0, T_D, t_final=T_SIGMA, input_policy=pol) for pol in INPUT_POLICIES
-        }
-        tr = by_policy["check"]
+        tr = transcription(eq_set, x0, T_D, t_final=T_SIGMA, input_policy="check")
+        # The other readings of the input limits need only the switch flown again, not the
+        # criterion: the candidates' flights from x0 do not depend on the policy.
+        by_policy = {"check": {n: c.verification for n, c in tr.candidates.items()}}
+        for pol in INPUT_POLICIES:
+            if pol != "check":
+                by_policy[pol] = {
+                    n: verify_switch(cs[tr.parent], cs[n], x0, T_D, input_policy=pol, child_fcm=tr.fcms[n])
+                    for n in tr.candidates
+                }
         results["eq23"] = {
             "t_d": T_D,
             "sigma_max": tr.sigma_max,
@@ -259,11 +265,8 @@ def reproduce(
             "sigma_parent_aux": tr.sigma_parent_aux,
             "windows": {n: c.windows for n, c in tr.candidates.items()},
             "verified_by_policy": {
-                pol: {
-                    n: {"verified": c.verification.verified, "reason": c.verification.reason}
-                    for n, c in t.candidates.items()
-                }
-                for pol, t in by_policy.items()
+                pol: {n: {"verified": v.verified, "reason": v.reason} for n, v in vs.items()}
+                for pol, vs in by_policy.items()
             },
             "candidates": {n: c.to_dict() for n, c in tr.candidates.items()},
         }

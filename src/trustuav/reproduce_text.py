@@ -99,7 +99,7 @@ def _fig11(r: dict) -> str:
 
 
 def _fig12(r: dict) -> str:
-    f = r["fig12"] if "fig12" in r else r["fig11"]
+    f = r["fig11"]  # Fig. 12 shows the same switch
     return (
         f"Elevator deflection for the same switch, {f['parent']} (blue) → {f['child']} (black) at "
         f"t_d = {f['t_d']:g} s, in degrees. The command jumps at the switch, because the two "
