@@ -1,4 +1,4 @@
-"""Numerics set once for the whole suite: float64 on (trustuav's import does it), a headless
+"""Numerics set once for the whole suite: float64 on (as trustuav's engine sets it), a headless
 matplotlib backend, and the shared fixtures of the paper's setup."""
 
 import matplotlib
@@ -8,10 +8,12 @@ matplotlib.use("Agg")
 import numpy as np
 import pytest
 
-import trustuav  # noqa: F401  (turns jax float64 on)
 from trustuav.aircraft import Aircraft
 from trustuav.design import paper_controllers
+from trustuav.engine._config import jax_module
 from trustuav.paper import paper_values, paper_x0
+
+jax_module()  # float64 on, as the engine sets it on first use
 
 
 @pytest.fixture(scope="session")

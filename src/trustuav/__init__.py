@@ -5,42 +5,79 @@ The pipeline of Ashokkumar, York & Gruber (2017), one module per step:
 aircraft → trim → linearize → design → simulate → equilibria → monitor → trust → reproduce
 """
 
-import jax as _jax
-
-_jax.config.update("jax_enable_x64", True)
+import importlib as _importlib
 
 __version__ = "0.1.0"
 
-from .aircraft import INPUT_NAMES, STATE_NAMES, Aircraft, load_aircraft  # noqa: E402
-from .design import (  # noqa: E402
-    Controller,
-    given,
-    lfc,
-    lfc_family,
-    load_controllers,
-    lqr,
-    paper_controllers,
-    parse_poles,
-    robust,
-    save_controllers,
-)
-from .equilibria import FCM, auxiliary_equilibrium, classify_fcm  # noqa: E402
-from .errors import (  # noqa: E402
-    AircraftFileError,
-    ControllerFileError,
-    DesignError,
-    EquilibriumError,
-    SimulationError,
-    TrimError,
-    TrustUAVError,
-    UnstableDesignWarning,
-)
-from .linearize import LinearModel, linearize  # noqa: E402
-from .monitor import Monitor, error_matrix, monitor, monitor_trajectory  # noqa: E402
-from .paper import paper_reference, paper_values, paper_x0  # noqa: E402
-from .simulate import Trajectory, simulate  # noqa: E402
-from .trim import OperatingPoint, trim  # noqa: E402
-from .trust import Candidate, Transcription, Verification, transcription, verify_switch  # noqa: E402
+# Names are imported on first use (PEP 562), so that ``import trustuav`` and the CLI's
+# ``--help`` do not pay for JAX; JAX is configured (float64, compilation cache) by
+# ``trustuav.engine`` when it is first needed.
+_LAZY = {
+    "INPUT_NAMES": "aircraft",
+    "STATE_NAMES": "aircraft",
+    "Aircraft": "aircraft",
+    "load_aircraft": "aircraft",
+    "Controller": "design",
+    "given": "design",
+    "lfc": "design",
+    "lfc_family": "design",
+    "load_controllers": "design",
+    "lqr": "design",
+    "paper_controllers": "design",
+    "parse_poles": "design",
+    "robust": "design",
+    "save_controllers": "design",
+    "FCM": "equilibria",
+    "auxiliary_equilibrium": "equilibria",
+    "classify_fcm": "equilibria",
+    "AircraftFileError": "errors",
+    "ControllerFileError": "errors",
+    "DesignError": "errors",
+    "EquilibriumError": "errors",
+    "SimulationError": "errors",
+    "TrimError": "errors",
+    "TrustUAVError": "errors",
+    "UnstableDesignWarning": "errors",
+    "LinearModel": "linearize",
+    "linearize": "linearize",
+    "Monitor": "monitor",
+    "error_matrix": "monitor",
+    "monitor": "monitor",
+    "monitor_trajectory": "monitor",
+    "paper_reference": "paper",
+    "paper_values": "paper",
+    "paper_x0": "paper",
+    "Trajectory": "simulate",
+    "simulate": "simulate",
+    "OperatingPoint": "trim",
+    "trim": "trim",
+    "Candidate": "trust",
+    "Transcription": "trust",
+    "Verification": "trust",
+    "transcription": "trust",
+    "verify_switch": "trust",
+}
+
+
+# Four functions share their module's name. Importing the module binds the module to the
+# package attribute, so these are bound eagerly (none of the four imports JAX at load).
+from .linearize import linearize  # noqa: E402
+from .monitor import monitor  # noqa: E402
+from .simulate import simulate  # noqa: E402
+from .trim import trim  # noqa: E402
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        value = getattr(_importlib.import_module(f"{__name__}.{_LAZY[name]}"), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(__all__)
+
 
 __all__ = [
     "FCM",

@@ -1,36 +1,33 @@
-"""Shared numerical helpers: a root solve with exact Jacobians, and eigen-analysis."""
+"""Shared numerical helpers: a root solve with exact Jacobians, eigen-analysis, JSON."""
 
 from __future__ import annotations
 
 from collections.abc import Callable
 
-import jax
 import numpy as np
-import scipy.optimize
 
 
-def solve_root(fun: Callable, z0, *, tol: float = 1e-12) -> tuple[np.ndarray, float, bool]:
-    """Solve ``fun(z) = 0`` with MINPACK's hybrid method and the exact Jacobian of ``fun``.
+def solve_root(
+    fun: Callable, jac: Callable, z0, args=(), *, tol: float = 1e-12
+) -> tuple[np.ndarray, float, bool]:
+    """Solve ``fun(z, *args) = 0`` with MINPACK's hybrid method and the exact Jacobian ``jac``.
 
-    ``fun`` is a ``jax.numpy`` function; its Jacobian comes from ``jax.jacfwd``, never from
-    numerical differencing. Returns ``(z, residual_norm, converged)``.
+    ``fun`` and ``jac`` are jitted once at module level (``jac`` from ``jax.jacfwd``, never
+    from numerical differencing); ``args`` are data, so a new condition is no new compile.
+    Returns ``(z, residual_norm, converged)``.
     """
-    f = jax.jit(fun)
-    jac = jax.jit(jax.jacfwd(fun))
-    sol = scipy.optimize.root(
-        lambda z: np.asarray(f(z)),
-        np.asarray(z0, dtype=float),
-        jac=lambda z: np.asarray(jac(z)),
-        method="hybr",
-        options={"xtol": 1e-15},
-    )
+    f = lambda z: np.asarray(fun(z, *args))  # noqa: E731
+    J = lambda z: np.asarray(jac(z, *args))  # noqa: E731
+    import scipy.optimize
+
+    sol = scipy.optimize.root(f, np.asarray(z0, dtype=float), jac=J, method="hybr", options={"xtol": 1e-15})
     z = np.asarray(sol.x, dtype=float)
     # One Newton polish: hybr stops on a step criterion, not the residual.
-    r = np.asarray(f(z))
+    r = f(z)
     if np.all(np.isfinite(r)):
         try:
-            z_new = z - np.linalg.solve(np.asarray(jac(z)), r)
-            r_new = np.asarray(f(z_new))
+            z_new = z - np.linalg.solve(J(z), r)
+            r_new = f(z_new)
             if np.linalg.norm(r_new) < np.linalg.norm(r):
                 z, r = z_new, r_new
         except np.linalg.LinAlgError:

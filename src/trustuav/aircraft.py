@@ -1,20 +1,21 @@
-"""The aircraft: a nonlinear 3-DOF longitudinal model (paper eq. 6, SPEC.md §1).
+"""The aircraft: a nonlinear 3-DOF longitudinal model (paper eq. 6, docs/model.md#the-aircraft-model).
 
 State ``x = [V, alpha, theta, q]`` (m/s, rad, rad, rad/s); input ``u = [CT, delta_e]``
 (thrust coefficient, thrust = q̄·S·CT; elevator in rad, positive pitches the nose up).
-The dynamics are written once, in ``jax.numpy``; every Jacobian in trustuav is taken from
-:meth:`Aircraft.dynamics` by automatic differentiation.
+The dynamics are written once, in ``jax.numpy``, as a pure function of the aircraft's
+parameters (:func:`trustuav.engine.dynamics`); every Jacobian in trustuav is taken from it by
+automatic differentiation. Loading a file does not import JAX.
 """
 
 from __future__ import annotations
 
 import math
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from functools import cached_property
 from importlib import resources
 from pathlib import Path
 
-import jax.numpy as jnp
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
@@ -70,7 +71,9 @@ class _Aerodynamics(_Strict):
     Cm_q: float
     Cm_de: float
     drag_polar: list[float] = Field(
-        min_length=1, description="C_D = f_LD(C_L), coefficients from the highest power down"
+        min_length=1,
+        max_length=8,
+        description="C_D = f_LD(C_L), coefficients from the highest power down (at most 8)",
     )
 
 
@@ -138,7 +141,9 @@ def _format_validation_error(path: str, err: ValidationError) -> str:
 class Aircraft:
     """A longitudinal aircraft: parameters, limits, envelope and dynamics.
 
-    Frozen and hashable, so that jitted functions can take it as a static argument.
+    Two aircraft are equal when their model is: the name, description and source are
+    prose and do not take part. The numbers reach compiled code as data
+    (:attr:`params`), never as compile-time constants.
     Build one with :func:`load_aircraft` (or :meth:`Aircraft.default`).
 
     Attributes
@@ -161,7 +166,7 @@ class Aircraft:
         Where the data came from.
     """
 
-    name: str
+    name: str = field(compare=False)
     mass: float
     wing_area: float
     chord: float
@@ -183,8 +188,8 @@ class Aircraft:
     input_upper: tuple[float, float]
     V_range: tuple[float, float]
     alpha_range: tuple[float, float]
-    description: str = ""
-    source: str = ""
+    description: str = field(default="", compare=False)
+    source: str = field(default="", compare=False)
 
     # ---- construction
     @classmethod
@@ -220,7 +225,7 @@ class Aircraft:
 
     @classmethod
     def default(cls) -> Aircraft:
-        """The shipped default: the reconstructed Langelaan MAV (SPEC.md §1)."""
+        """The shipped default: the reconstructed Langelaan MAV (docs/model.md#parameter-reconstruction)."""
         return load_aircraft(None)
 
     # ---- dynamics
@@ -228,6 +233,16 @@ class Aircraft:
     def k(self) -> float:
         """The α̇-coupling factor ``k = 1 + (ρ S c / 4m) C_Lα̇`` of paper eq. 6e."""
         return 1.0 + self.rho * self.wing_area * self.chord / (4.0 * self.mass) * self.CL_alphadot
+
+    @cached_property
+    def params(self):
+        """The numbers as an :class:`~trustuav.engine.AircraftParams` pytree of arrays."""
+        from .engine._dynamics import AircraftParams, params_from_numbers
+
+        nums = {k: getattr(self, k) for k in AircraftParams._fields[:16]}
+        return params_from_numbers(
+            nums, self.drag_polar, self.input_lower, self.input_upper, self.V_range, self.alpha_range
+        )
 
     def dynamics(self, x, u):
         """Time derivative ``ẋ = f(x, u)`` of ``x = [V, α, θ, q]`` (paper eq. 6).
@@ -243,27 +258,9 @@ class Aircraft:
         -------
         jax.Array, shape (4,)
         """
-        V, alpha, theta, q = x[0], x[1], x[2], x[3]
-        CT, de = u[0], u[1]
-        m, S, c = self.mass, self.wing_area, self.chord
-        qbar = 0.5 * self.rho * V**2
-        CL = self.CL0 + self.CL_alpha * alpha
-        CD = jnp.polyval(jnp.asarray(self.drag_polar), CL)
-        k = self.k
-        gamma = theta - alpha
-        rate = self.rho * S * c / (4.0 * m)
-        V_dot = qbar * S / m * (CT * jnp.cos(alpha) - CD + self.CD_de * de) - self.g * jnp.sin(gamma)
-        alpha_dot = (
-            q - qbar * S / (m * V) * CL - rate * self.CL_q * q + self.g / V * jnp.cos(gamma)
-        ) / k - qbar * S / (k * m * V) * (CT * jnp.sin(alpha) + self.CL_de * de)
-        q_dot = (
-            qbar
-            * S
-            * c
-            / self.Iyy
-            * (self.Cm0 + self.Cm_alpha * alpha + c / (2.0 * V) * self.Cm_q * q + self.Cm_de * de)
-        )
-        return jnp.stack([V_dot, alpha_dot, q, q_dot])
+        from .engine._dynamics import dynamics
+
+        return dynamics(self.params, x, u)
 
     @staticmethod
     def kinematics(x):
@@ -271,8 +268,9 @@ class Aircraft:
 
         The paper's ``Z_i`` is the NED down coordinate, ``Z_i = −h`` (paper eqs. 2-3).
         """
-        gamma = x[2] - x[1]
-        return jnp.stack([x[0] * jnp.cos(gamma), x[0] * jnp.sin(gamma)])
+        from .engine._dynamics import kinematics
+
+        return kinematics(x)
 
     # ---- limits
     @property
@@ -285,22 +283,46 @@ class Aircraft:
 
     def input_violation(self, u) -> np.ndarray:
         """How far each input is outside its limits (0 inside), same shape as ``u``."""
-        u = np.asarray(u, dtype=float)
-        return np.maximum(np.maximum(self.u_lower - u, u - self.u_upper), 0.0)
+        from .engine._limits import input_violation
+
+        return input_violation(np.asarray(u, dtype=float), self.u_lower, self.u_upper)
 
     def envelope_violation(self, x) -> str | None:
         """Why ``x`` is outside the model's envelope, or ``None`` when inside."""
-        V, alpha = float(x[0]), float(x[1])
-        if not np.all(np.isfinite(np.asarray(x, dtype=float))):
-            return "state is not finite"
-        if not self.V_range[0] <= V <= self.V_range[1]:
-            return f"airspeed V = {V:.4g} m/s left the envelope [{self.V_range[0]}, {self.V_range[1]}] m/s"
-        if not self.alpha_range[0] <= alpha <= self.alpha_range[1]:
-            return (
-                f"angle of attack alpha = {alpha:.4g} rad left the envelope "
-                f"[{self.alpha_range[0]}, {self.alpha_range[1]}] rad"
-            )
-        return None
+        x = np.asarray(x, dtype=float)
+        if not np.all(np.isfinite(x)):
+            return self.stop_reason(6, -1, x)
+        m = np.array(
+            [
+                x[0] - self.V_range[0],
+                self.V_range[1] - x[0],
+                x[1] - self.alpha_range[0],
+                self.alpha_range[1] - x[1],
+            ]
+        )
+        k = int(np.argmin(m))
+        return None if m[k] >= 0 else self.stop_reason(k + 1, k, x)
+
+    def stop_reason(self, status: int, bound: int, x, x_lo=None, x_hi=None) -> str:
+        """Words for a flight that stopped with kernel status ``status`` at state ``x``;
+        ``bound`` indexes the margins ``[V lo, V hi, α lo, α hi, x ≥ x_lo (4), x ≤ x_hi (4)]``."""
+        from .engine._status import Status
+
+        status = Status(int(status))
+        if status == Status.NONFINITE or not np.all(np.isfinite(np.asarray(x, float))):
+            return "the state is not finite"
+        if status in (Status.V_LOW, Status.V_HIGH):
+            lo, hi = self.V_range
+            return f"airspeed V = {x[0]:.4g} m/s left the envelope [{lo}, {hi}] m/s"
+        if status in (Status.ALPHA_LOW, Status.ALPHA_HIGH):
+            lo, hi = self.alpha_range
+            return f"angle of attack alpha = {x[1]:.4g} rad left the envelope [{lo}, {hi}] rad"
+        if status == Status.USER_BOUND:
+            i = (bound - 4) % 4
+            if bound < 8:
+                return f"{STATE_NAMES[i]} = {x[i]:.4g} fell below the bound {x_lo[i]:.4g} set for this run"
+            return f"{STATE_NAMES[i]} = {x[i]:.4g} rose above the bound {x_hi[i]:.4g} set for this run"
+        return status.name.lower().replace("_", " ")
 
 
 def load_aircraft(path: str | Path | None = None) -> Aircraft:

@@ -29,7 +29,6 @@ from pathlib import Path
 
 import numpy as np
 import scipy.linalg
-import scipy.signal
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from ._numerics import sort_poles, unit_eigvecs
@@ -133,9 +132,23 @@ class Controller:
     def is_stable(self) -> bool:
         return bool(np.all(self.poles.real < 0))
 
+    @cached_property
+    def P(self) -> np.ndarray:
+        """The Lyapunov matrix solving ``A0ᵀP + P A0 = −I`` (paper eq. 14 with Q = I)."""
+        return scipy.linalg.solve_continuous_lyapunov(self.A0.T, -np.eye(self.A0.shape[0]))
+
+    @cached_property
+    def gains(self):
+        """The controller as a :class:`~trustuav.engine.Gains` pytree: data for the kernel."""
+        from .engine._dynamics import Gains
+
+        return Gains(self.gain, self.x_ref, self.u_ref, self.A0, self.P)
+
     def control(self, x) -> np.ndarray:
-        """``u = u_ref − G (x − x_ref)``, unsaturated."""
-        return self.u_ref - self.gain @ (np.asarray(x, float) - self.x_ref)
+        """``u = u_ref − G (x − x_ref)``, unsaturated (rows of ``x`` give rows of ``u``)."""
+        from .engine._dynamics import control_law
+
+        return control_law(self.gains, np.asarray(x, float))
 
     def to_control(self):
         """The nominal linear closed loop as a python-control ``StateSpace``.
@@ -511,6 +524,8 @@ def robust(
     P = _check_poles(poles, model.A, model.B, allow_unstable)
     if method == "KNV0" and np.any(P.imag != 0):
         raise DesignError("KNV0 places real poles only; use method 'YT' for complex poles")
+    import scipy.signal
+
     res = scipy.signal.place_poles(model.A, model.B, P, method=method, maxiter=100)
     info = {"algorithm": method, "rtol": float(res.rtol), "iterations": int(res.nb_iter)}
     return Controller(name, np.asarray(res.gain_matrix), model, "robust", P, info)

@@ -3,18 +3,15 @@
 The paper's reference point is not an exact equilibrium of the nonlinear model, so each
 gain G settles where its own closed loop balances, ``f(x_a, u_ref − G (x_a − x_ref)) = 0``:
 its *auxiliary equilibrium* x_a(G). The flight-path angle γ = θ_a − α_a there makes the
-gain's *flight control mode* (FCM): an ascent, a descent or a hold (SPEC.md §3).
+gain's *flight control mode* (FCM): an ascent, a descent or a hold (docs/model.md#flight-control-modes).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-import jax.numpy as jnp
 import numpy as np
 
-from ._closedloop import closed_loop, closed_loop_fns
-from ._numerics import solve_root
 from .design import Controller
 from .errors import EquilibriumError
 
@@ -134,15 +131,20 @@ def auxiliary_equilibrium(
     """
     c = controller
     ac = c.aircraft
-    G, x_ref, u_ref = (jnp.asarray(a) for a in (c.gain, c.x_ref, c.u_ref))
     try:
         lin = c.x_ref - np.linalg.solve(c.A0, c.model.f_ref)
     except np.linalg.LinAlgError:
         raise EquilibriumError(
             f"A - B G of {c.name} is singular: the closed loop has no isolated equilibrium"
         ) from None
-    x_a, res, ok = solve_root(lambda x: closed_loop(ac, G, x_ref, u_ref, x), lin, tol=tol)
-    if not ok:
+    from .engine._analysis import equilibrium_batch
+    from .engine._api import broadcast
+
+    x_a, res, J = equilibrium_batch(
+        broadcast(ac.params, 1), broadcast(c.gains, 1), lin[None], np.full(1, 1e-13), np.full(1, 1e-14)
+    )
+    x_a, res, J = np.array(x_a)[0], float(np.asarray(res)[0]), np.asarray(J)[0]
+    if not (np.isfinite(res) and res < tol):
         raise EquilibriumError(
             f"no auxiliary equilibrium found for {c.name} near the linear prediction "
             f"{np.round(lin, 6).tolist()} (residual {res:.3g})"
@@ -150,8 +152,7 @@ def auxiliary_equilibrium(
     why = ac.envelope_violation(x_a)
     if why is not None:
         raise EquilibriumError(f"the auxiliary equilibrium of {c.name} is outside the envelope: {why}")
-    x_a[3] = 0.0 if abs(x_a[3]) < 1e-15 else x_a[3]
     gamma = float(x_a[2] - x_a[1])
     fcm, label = classify_fcm(gamma, hold_tolerance)
-    eig = np.linalg.eigvals(np.asarray(closed_loop_fns(ac).jacobian(G, x_ref, u_ref, jnp.asarray(x_a))))
+    eig = np.linalg.eigvals(J)
     return FCM(c, x_a, c.control(x_a), lin, res, gamma, fcm, label, eig)

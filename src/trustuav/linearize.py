@@ -3,19 +3,12 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import lru_cache
 
-import jax
 import numpy as np
 
 from .aircraft import INPUT_NAMES, STATE_NAMES, Aircraft
 
 __all__ = ["LinearModel", "linearize"]
-
-
-@lru_cache(maxsize=32)
-def _jacobians(aircraft: Aircraft):
-    return jax.jit(jax.jacfwd(aircraft.dynamics, argnums=(0, 1)))
 
 
 @dataclass(frozen=True, eq=False)
@@ -30,7 +23,7 @@ class LinearModel:
     u_ref : ndarray, shape (2,)
     f_ref : ndarray, shape (4,)
         ``f(x_ref, u_ref)``; zero only when the reference point is an exact equilibrium.
-        The paper's is not (SPEC.md §3), which is why each gain flies its own FCM.
+        The paper's is not (docs/model.md#auxiliary-equilibria), which is why each gain flies its own FCM.
     aircraft : Aircraft
     """
 
@@ -71,6 +64,7 @@ def linearize(aircraft: Aircraft, x, u) -> LinearModel:
     """
     x = np.asarray(x, dtype=float).reshape(4)
     u = np.asarray(u, dtype=float).reshape(2)
-    A, B = _jacobians(aircraft)(x, u)
-    f = np.asarray(aircraft.dynamics(x, u))
-    return LinearModel(np.asarray(A), np.asarray(B), x, u, f, aircraft)
+    from .engine._analysis import linearization
+
+    A, B, f = linearization(aircraft.params, x, u)
+    return LinearModel(np.asarray(A), np.asarray(B), x, u, np.asarray(f), aircraft)

@@ -1,4 +1,4 @@
-"""Monitoring the closed loop along a trajectory (paper eqs. 11-18, SPEC.md §4).
+"""Monitoring the closed loop along a trajectory (paper eqs. 11-18, docs/model.md#monitoring).
 
 At each state x the closed loop ``f_G(x) = f(x, u_ref − G (x − x_ref))`` has the Jacobian
 A_G(x), which differs from the nominal ``A0 = A − B G`` by the *error matrix*
@@ -17,15 +17,9 @@ Everything is evaluated in one batch over the samples (``jax.vmap``).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import lru_cache
 
-import jax
-import jax.numpy as jnp
 import numpy as np
-import scipy.linalg
 
-from ._closedloop import closed_loop
-from .aircraft import Aircraft
 from .design import Controller
 
 __all__ = ["Monitor", "error_matrix", "monitor", "monitor_trajectory"]
@@ -115,33 +109,9 @@ class Monitor:
         }
 
 
-@lru_cache(maxsize=32)
-def _batch(aircraft: Aircraft):
-    def one(G, x_ref, u_ref, A0, P, x):
-        def f(x):
-            return closed_loop(aircraft, G, x_ref, u_ref, x)
-
-        fx = f(x)
-        J = jax.jacfwd(f)(x)
-        E = J - A0
-        sigma = jnp.linalg.svd(E, compute_uv=False)[0]
-        V = 0.5 * fx @ P @ fx
-        V_dot = 0.5 * fx @ (J.T @ P + P @ J) @ fx
-        return J, sigma, V, V_dot, jnp.linalg.norm(fx)
-
-    return jax.jit(jax.vmap(one, in_axes=(None, None, None, None, None, 0)))
-
-
-@lru_cache(maxsize=256)
-def _lyapunov_P(key: bytes, n: int) -> np.ndarray:
-    A0 = np.frombuffer(key).reshape(n, n)
-    return scipy.linalg.solve_continuous_lyapunov(A0.T, -np.eye(n))
-
-
 def lyapunov_matrix(controller: Controller) -> np.ndarray:
     """P solving ``A0ᵀP + P A0 = −I`` (paper eq. 14 with Q = I)."""
-    A0 = np.ascontiguousarray(controller.A0, dtype=float)
-    return _lyapunov_P(A0.tobytes(), A0.shape[0])
+    return controller.P
 
 
 def error_matrix(controller: Controller, x) -> np.ndarray:
@@ -158,17 +128,16 @@ def error_matrix(controller: Controller, x) -> np.ndarray:
 
 
 def _one(controller: Controller, X: np.ndarray):
-    c = controller
-    P = lyapunov_matrix(c)
-    out = _batch(c.aircraft)(
-        jnp.asarray(c.gain),
-        jnp.asarray(c.x_ref),
-        jnp.asarray(c.u_ref),
-        jnp.asarray(c.A0),
-        jnp.asarray(P),
-        jnp.asarray(X),
-    )
-    return tuple(np.asarray(o) for o in out)
+    """The kernel's :func:`~trustuav.engine.evaluate` at each row of ``X``, padded to a fixed
+    capacity so that any number of samples runs the same compiled program."""
+    from .engine._api import broadcast, capacity
+    from .engine._kernel import evaluate_batch
+
+    n = X.shape[0]
+    pad = np.empty((capacity(n), 4))
+    pad[:n], pad[n:] = X, X[-1]
+    ev = evaluate_batch(broadcast(controller.aircraft.params, 1), broadcast(controller.gains, 1), pad[None])
+    return tuple(np.asarray(o)[0, :n] for o in (ev.jacobian, ev.sigma_max, ev.V_K, ev.V_K_dot, ev.f_norm))
 
 
 def monitor(controller: Controller, states, time=None) -> Monitor:

@@ -18,24 +18,16 @@ import csv
 import itertools
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from functools import lru_cache
 from pathlib import Path
 
-import diffrax
-import equinox as eqx
-import jax
-import jax.numpy as jnp
 import numpy as np
-import optimistix as optx
 
-from ._closedloop import control_law
-from .aircraft import INPUT_NAMES, STATE_NAMES, Aircraft
+from .aircraft import INPUT_NAMES, Aircraft
 from .design import Controller
+from .engine._limits import apply_limits
 from .errors import SimulationError
 
 __all__ = ["InputReport", "Trajectory", "simulate"]
-
-_SOLVERS = {"tsit5": diffrax.Tsit5, "dopri5": diffrax.Dopri5, "dopri8": diffrax.Dopri8}
 
 
 # --------------------------------------------------------------------------- result
@@ -94,6 +86,8 @@ class Trajectory:
     input_report : InputReport
     controllers : dict of str to Controller
     aircraft : Aircraft
+    status : int
+        The engine's :class:`~trustuav.engine.Status` code of the last segment flown.
     """
 
     time: np.ndarray
@@ -108,6 +102,7 @@ class Trajectory:
     input_report: InputReport
     controllers: dict = field(repr=False)
     aircraft: Aircraft = field(repr=False)
+    status: int = 0
 
     # ---- convenient views
     @property
@@ -163,6 +158,7 @@ class Trajectory:
             self.input_report,
             self.controllers,
             self.aircraft,
+            self.status,
         )
 
     def to_dict(self) -> dict:
@@ -277,85 +273,7 @@ class Trajectory:
 
 
 # --------------------------------------------------------------------------- solver
-def _closed_loop_rhs(aircraft: Aircraft, saturate: bool):
-    lo = jnp.asarray(aircraft.input_lower)
-    hi = jnp.asarray(aircraft.input_upper)
-
-    def rhs(t, y, args):
-        x = y[:4]
-        u = control_law(args[0], args[1], args[2], x)
-        if saturate:
-            u = jnp.clip(u, lo, hi)
-        return jnp.concatenate([aircraft.dynamics(x, u), aircraft.kinematics(x)])
-
-    return rhs
-
-
-def _margins(aircraft: Aircraft, x, x_lo, x_hi):
-    """Distances inside each bound (all positive inside): V and alpha against the envelope,
-    then each state against the user's lower and upper bounds."""
-    V_lo, V_hi = aircraft.V_range
-    a_lo, a_hi = aircraft.alpha_range
-    env = jnp.stack([x[0] - V_lo, V_hi - x[0], x[1] - a_lo, a_hi - x[1]])
-    return jnp.concatenate([env, x - x_lo, x_hi - x])
-
-
-@lru_cache(maxsize=64)
-def _segment_solver(aircraft: Aircraft, saturate: bool, solver: str, max_steps: int):
-    """A jitted solve of one segment; traced in (G, x_ref, u_ref, y0, t0, t1, ts, tolerances,
-    bounds), so one compilation serves every controller, switch time and output grid size."""
-    rhs = _closed_loop_rhs(aircraft, saturate)
-
-    def leave(t, y, args, **kwargs):
-        # Real-valued, so that diffrax root-finds the crossing instead of stopping at the
-        # end of the step past it. A non-finite state counts as outside.
-        m = jnp.min(_margins(aircraft, y[:4], args[3], args[4]))
-        return jnp.where(jnp.all(jnp.isfinite(y)), m, -1.0)
-
-    @eqx.filter_jit
-    def solve(G, x_ref, u_ref, y0, t0, t1, ts, rtol, atol, x_lo, x_hi):
-        sol = diffrax.diffeqsolve(
-            diffrax.ODETerm(rhs),
-            _SOLVERS[solver](),
-            t0,
-            t1,
-            None,
-            y0,
-            args=(G, x_ref, u_ref, x_lo, x_hi),
-            saveat=diffrax.SaveAt(ts=ts, t1=True),
-            stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol),
-            event=diffrax.Event(leave, root_finder=optx.Newton(rtol=1e-10, atol=1e-12)),
-            max_steps=max_steps,
-            adjoint=diffrax.ForwardMode(),
-            throw=False,
-        )
-        ok = sol.result == diffrax.RESULTS.successful
-        event = sol.result == diffrax.RESULTS.event_occurred
-        return sol.ts, sol.ys, ok, event
-
-    return solve
-
-
-def _bucket(n: int) -> int:
-    return max(16, 1 << (n - 1).bit_length())
-
-
-def _why_outside(aircraft: Aircraft, x: np.ndarray, x_lo: np.ndarray, x_hi: np.ndarray) -> str:
-    """Name the bound the state reached (the smallest margin)."""
-    if not np.all(np.isfinite(x)):
-        return "the state is not finite"
-    m = np.asarray(_margins(aircraft, jnp.asarray(x), jnp.asarray(x_lo), jnp.asarray(x_hi)))
-    k = int(np.argmin(m))
-    if k < 2:
-        lo, hi = aircraft.V_range
-        return f"airspeed V = {x[0]:.4g} m/s left the envelope [{lo}, {hi}] m/s"
-    if k < 4:
-        lo, hi = aircraft.alpha_range
-        return f"angle of attack alpha = {x[1]:.4g} rad left the envelope [{lo}, {hi}] rad"
-    i = (k - 4) % 4
-    if k < 8:
-        return f"{STATE_NAMES[i]} = {x[i]:.4g} fell below the bound {x_lo[i]:.4g} set for this run"
-    return f"{STATE_NAMES[i]} = {x[i]:.4g} rose above the bound {x_hi[i]:.4g} set for this run"
+SOLVERS = ("tsit5", "dopri5", "dopri8")
 
 
 def simulate(
@@ -413,8 +331,8 @@ def simulate(
     -------
     Trajectory
     """
-    if solver not in _SOLVERS:
-        raise SimulationError(f"unknown solver {solver!r}; expected one of {sorted(_SOLVERS)}")
+    if solver not in SOLVERS:
+        raise SimulationError(f"unknown solver {solver!r}; expected one of {sorted(SOLVERS)}")
     x0 = np.asarray(x0, dtype=float).reshape(-1)
     if x0.shape != (4,):
         raise SimulationError(f"x0 must be [V, alpha, theta, q] (4 numbers), got {x0.size}")
@@ -446,50 +364,47 @@ def simulate(
     grid = np.arange(t0, t_final + 0.5 * dt, dt) if timepts is None else np.asarray(timepts, dtype=float)
     grid = grid[(grid >= t0) & (grid <= t_final)]
 
-    solve = _segment_solver(aircraft, bool(saturate), solver, int(max_steps))
+    from .engine._api import fly_segment
+    from .engine._status import Status
+
     y = np.concatenate([x0, np.asarray(position0, dtype=float)])
     times, ys, active = [], [], []
     completed, message = True, f"reached t_final = {t_final} s"
     bounds = [t for _, t in schedule[1:]] + [float(t_final)]
+    status = Status.OK
     for (c, ta), tb in zip(schedule, bounds):
         ts = np.concatenate([[ta], grid[(grid > ta) & (grid < tb)], [tb]])
-        n = ts.size
-        ts_pad = np.concatenate([ts, np.full(_bucket(n) - n, tb)])
-        out_t, out_y, ok, event = solve(
-            jnp.asarray(c.gain),
-            jnp.asarray(c.x_ref),
-            jnp.asarray(c.u_ref),
-            jnp.asarray(y),
-            jnp.asarray(ta),
-            jnp.asarray(tb),
-            jnp.asarray(ts_pad),
-            jnp.asarray(rtol, dtype=float),
-            jnp.asarray(atol, dtype=float),
-            jnp.asarray(x_lo),
-            jnp.asarray(x_hi),
+        seg_t, seg_y, status, bound, _, y_stop = fly_segment(
+            aircraft.params,
+            c.gains,
+            y,
+            ta,
+            tb,
+            ts,
+            rtol=rtol,
+            atol=atol,
+            x_lo=x_lo,
+            x_hi=x_hi,
+            saturate=saturate,
+            solver=solver,
+            max_steps=max_steps,
         )
-        out_t, out_y = np.asarray(out_t), np.asarray(out_y)
-        # On an event diffrax writes the stopping point into the next output slot and
-        # fills the rest with inf, so the finite samples are the trajectory up to the stop.
-        seg_t, seg_y = out_t[:n], out_y[:n]
-        keep = np.isfinite(seg_t) & np.all(np.isfinite(seg_y), axis=1)
-        seg_t, seg_y = seg_t[keep], seg_y[keep]
         times.append(seg_t)
         ys.append(seg_y)
         active += [c.name] * seg_t.size
-        if bool(ok):
+        if status == Status.OK:
             y = seg_y[-1]
             continue
         completed = False
         last = float(seg_t[-1]) if seg_t.size else ta
-        if bool(event):
-            message = f"under {c.name} at t = {last:.4g} s: " + _why_outside(
-                aircraft, seg_y[-1, :4], x_lo, x_hi
-            )
-        else:
+        if status in (Status.STEP_LIMIT, Status.SOLVER_FAILED):
             message = (
                 f"under {c.name} the solver gave up after t = {last:.4g} s (step budget of "
                 f"{max_steps} spent or step size collapsed): the closed loop is probably diverging"
+            )
+        else:
+            message = f"under {c.name} at t = {last:.4g} s: " + aircraft.stop_reason(
+                status, bound, seg_y[-1, :4] if seg_t.size else y_stop[:4], x_lo, x_hi
             )
         break
 
@@ -497,10 +412,11 @@ def simulate(
     Y = np.vstack(ys)
     states = Y[:, :4]
     gains = {c.name: c for c, _ in schedule}
-    commands = np.stack(
-        [gains[a].u_ref - gains[a].gain @ (s - gains[a].x_ref) for a, s in zip(active, states)]
-    )
-    applied = np.clip(commands, aircraft.u_lower, aircraft.u_upper) if saturate else commands
+    commands = np.empty((time.size, 2))
+    for name, c in gains.items():
+        rows = np.array([a == name for a in active])
+        commands[rows] = c.control(states[rows])
+    applied = apply_limits(commands, aircraft.u_lower, aircraft.u_upper, float(saturate))
     viol = aircraft.input_violation(commands)
     worst = float(viol.max()) if viol.size else 0.0
     if worst > 0:
@@ -521,17 +437,17 @@ def simulate(
         input_report=report,
         controllers=gains,
         aircraft=aircraft,
+        status=int(status),
     )
 
 
 def closed_loop_vector_field(aircraft: Aircraft, controller: Controller, *, saturate: bool = False):
-    """``(t, x) -> ẋ`` of the closed loop on ``[V, alpha, theta, q, X, h]``, jitted; for
-    use with other integrators (scipy's ``solve_ivp`` in the tests)."""
-    rhs = _closed_loop_rhs(aircraft, saturate)
-    args = (
-        jnp.asarray(controller.gain),
-        jnp.asarray(controller.x_ref),
-        jnp.asarray(controller.u_ref),
-    )
-    f = jax.jit(lambda t, y: rhs(t, y, args))
-    return lambda t, y: np.asarray(f(t, jnp.asarray(y)))
+    """``(t, y) -> ẏ`` of the closed loop on ``[V, alpha, theta, q, X, h]``, the kernel's own
+    right-hand side jitted, for use with other integrators (scipy's ``solve_ivp`` in the tests)."""
+    from .engine._config import jax_module
+    from .engine._kernel import _rhs
+
+    jax = jax_module()
+    f = jax.jit(_rhs)
+    args = (aircraft.params, controller.gains, float(saturate))
+    return lambda t, y: np.asarray(f(t, np.asarray(y, float), args))

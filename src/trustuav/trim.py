@@ -8,7 +8,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import jax.numpy as jnp
 import numpy as np
 
 from ._numerics import solve_root
@@ -43,19 +42,11 @@ class OperatingPoint:
     gamma: float
 
 
-def _steady(aircraft: Aircraft, V: float, gamma: float, z):
-    alpha, CT, de = z[0], z[1], z[2]
-    x = jnp.stack([jnp.asarray(V, float), alpha, gamma + alpha, jnp.asarray(0.0)])
-    f = aircraft.dynamics(x, jnp.stack([CT, de]))
-    return jnp.stack([f[0], f[1], f[3]])
+def _solve(aircraft: Aircraft, z0, V: float, gamma: float, CT: float, mode: int, tol: float):
+    from .engine._analysis import steady_jacobian, steady_residual
 
-
-def _glide(aircraft: Aircraft, V: float, CT: float, z):
-    """Steady flight at fixed thrust: unknowns (α, γ, δe)."""
-    alpha, gamma, de = z[0], z[1], z[2]
-    x = jnp.stack([jnp.asarray(V, float), alpha, gamma + alpha, jnp.asarray(0.0)])
-    f = aircraft.dynamics(x, jnp.stack([jnp.asarray(CT, float), de]))
-    return jnp.stack([f[0], f[1], f[3]])
+    args = (aircraft.params, float(V), float(gamma), float(CT), mode)
+    return solve_root(steady_residual, steady_jacobian, z0, args, tol=tol)
 
 
 def trim(
@@ -97,7 +88,7 @@ def trim(
     if not abs(gamma) < np.pi / 2:
         raise TrimError(f"flight-path angle must be in (-pi/2, pi/2) rad, got {gamma}")
 
-    z, res, ok = solve_root(lambda z: _steady(aircraft, V, gamma, z), [0.0, 0.02, 0.0], tol=tol)
+    z, res, ok = _solve(aircraft, [0.0, 0.02, 0.0], V, gamma, 0.0, 0, tol)
     if not ok:
         raise TrimError(
             f"no trim found at V = {V} m/s, gamma = {gamma} rad (residual {res:.3g}); "
@@ -110,7 +101,7 @@ def trim(
     ct_lo, ct_hi = aircraft.input_lower[0], aircraft.input_upper[0]
     if CT < ct_lo or CT > ct_hi:
         bound = ct_lo if CT < ct_lo else ct_hi
-        zg, _, okg = solve_root(lambda z: _glide(aircraft, V, bound, z), [alpha, gamma, de], tol=tol)
+        zg, _, okg = _solve(aircraft, [alpha, gamma, de], V, 0.0, bound, 1, tol)
         nearest = None
         if okg:
             nearest = {

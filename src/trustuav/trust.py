@@ -1,6 +1,6 @@
 """Transcription and trust: may the UAV switch from the parent to a child at t_d?
 
-Paper Section 3 and Definitions 2-5, SPEC.md §5.
+Paper Section 3 and Definitions 2-5, docs/model.md#transcription-and-trust.
 
 *Criterion* (a heuristic, paper eqs. 19-20). Fly every candidate controller from the same
 x0. The **parent** is the one whose σmax(E) is smallest at the decision time t_d. A child
@@ -30,6 +30,7 @@ import numpy as np
 
 from .aircraft import INPUT_NAMES
 from .design import Controller
+from .engine._status import Verdict
 from .equilibria import FCM, auxiliary_equilibrium
 from .errors import TrustUAVError
 from .monitor import Monitor, monitor, monitor_trajectory
@@ -48,7 +49,7 @@ __all__ = [
 INPUT_POLICIES = ("check", "saturate", "ignore")
 """How verification treats the input limits.
 
-``check``: commands outside the limits make the switch untrustable (SPEC.md §5).
+``check``: commands outside the limits make the switch untrustable (docs/model.md#input-policies).
 ``saturate``: the child flies with its commands clipped to the limits, and must converge so.
 ``ignore``: the paper's Definition 5 alone: convergence and a Hurwitz Jacobian.
 """
@@ -186,75 +187,110 @@ def verify_switch(
         if traj.switch_times
         else np.zeros(traj.time.size, bool)
     )
-    reached = bool(after.any())
-    x_dp = traj.states[after][0] if reached else traj.states[-1]
-    if reached:
-        m = np.flatnonzero(after)
-        max_re = float(mon.max_real_eig[m].max())
-        hurwitz = bool(max_re < 0)
-        kras = mon.krasovskii_decreasing[m]
-        kras_ok = bool(kras.all())
-        max_vdot = float(mon.V_K_dot[m].max())
-        k_first = None if kras_ok else float(traj.time[m][np.flatnonzero(~kras)[0]])
-        viol = child.aircraft.input_violation(traj.commands[m])
-        worst = float(viol.max())
-        if worst > 0:
-            i, j = np.unravel_index(np.argmax(viol), viol.shape)
-            w_in, w_t = INPUT_NAMES[j], float(traj.time[m][i])
-        else:
-            w_in = w_t = None
-    else:
-        max_re, hurwitz, kras_ok, max_vdot, k_first = np.nan, False, False, np.nan, None
-        worst, w_in, w_t = 0.0, None, None
-    dist = float(np.linalg.norm(traj.states[-1] - fcm.state))
-    converged = bool(traj.completed and dist < tol)
-    within = worst == 0.0
-
-    if not reached:
-        reason = f"the parent {parent.name} did not reach t_d = {t_d} s: {traj.message}"
-    elif not traj.completed:
-        reason = f"the child diverged: {traj.message}"
-    elif not converged:
-        reason = (
-            f"the child did not converge to its auxiliary equilibrium within {horizon} s "
-            f"(distance {dist:.3g} > {tol:g})"
-        )
-    elif not hurwitz:
-        t_bad = float(traj.time[m][np.argmax(mon.max_real_eig[m])])
-        reason = f"A_G(x) was not Hurwitz along the way (Re λ = {max_re:.3g} at t = {t_bad:.3g} s)"
-    elif not within and input_policy == "check":
-        j = INPUT_NAMES.index(w_in)
-        below = traj.commands[m][:, j].min() < child.aircraft.input_lower[j]
-        reason = (
-            f"the child commands {w_in} {'below its lower' if below else 'above its upper'} "
-            f"limit, by {worst:.3g} at t = {w_t:.3g} s (input_policy='check'; 'saturate' "
-            "flies it clipped)"
-        )
-    else:
-        reason = "trustable"
+    m = np.flatnonzero(after)
+    x_dp = traj.states[m[0]] if m.size else traj.states[-1]
+    met = _child_metrics(child, traj, m, fcm.state, tol, input_policy)
+    verdict = Verdict(met["verdict"])
+    reason = reason_text(
+        verdict, met, parent=parent.name, t_d=t_d, horizon=horizon, tol=tol, message=traj.message
+    )
     return Verification(
         parent=parent.name,
         child=child.name,
         t_d=float(t_d),
         x_dp=np.asarray(x_dp),
-        verified=reason == "trustable",
+        verified=verdict == Verdict.TRUSTABLE,
         reason=reason,
-        converged=converged,
-        final_distance=dist,
-        hurwitz=hurwitz,
-        max_real_eig=max_re,
-        krasovskii_decreasing=kras_ok,
-        max_V_K_dot=max_vdot,
-        krasovskii_first_increase=k_first,
-        inputs_within_limits=within,
-        worst_input_violation=worst,
-        worst_input=w_in,
-        worst_input_time=w_t,
+        converged=met["converged"],
+        final_distance=met["final_distance"],
+        hurwitz=met["hurwitz"],
+        max_real_eig=met["max_real_eig"],
+        krasovskii_decreasing=met["krasovskii_first_increase"] is None and m.size > 0,
+        max_V_K_dot=met["max_V_K_dot"],
+        krasovskii_first_increase=met["krasovskii_first_increase"],
+        inputs_within_limits=met["worst_violation"] == 0.0,
+        worst_input_violation=met["worst_violation"],
+        worst_input=met["worst_input"],
+        worst_input_time=met["worst_time"],
         input_policy=input_policy,
         horizon=float(horizon),
         trajectory=traj,
         monitor=mon,
     )
+
+
+def _child_metrics(
+    child: Controller, traj: Trajectory, m: np.ndarray, x_a, tol: float, input_policy: str
+) -> dict:
+    """The engine's :func:`~trustuav.engine.switch_metrics` on the child's samples ``m`` of
+    ``traj``, as plain Python numbers (None where undefined)."""
+    from .engine._api import broadcast, capacity
+    from .engine._verify import metrics_batch
+
+    parent_ok = m.size > 0
+    idx = m if parent_ok else np.array([traj.time.size - 1])
+    n = idx.size
+    cap = capacity(n)
+    ts = np.full(cap, traj.time[idx[-1]])
+    ys = np.zeros((cap, 6))
+    ts[:n] = traj.time[idx]
+    ys[:n, :4] = traj.states[idx]
+    ys[n:, :4] = traj.states[idx[-1]]
+    one = lambda v: np.asarray(v)[None]  # noqa: E731
+    out = metrics_batch(
+        broadcast(child.aircraft.params, 1),
+        broadcast(child.gains, 1),
+        ts[None],
+        ys[None],
+        one(n),
+        one(traj.status),
+        ys[None, n - 1],
+        one(np.asarray(x_a, float)),
+        one(float(tol)),
+        one(input_policy == "check"),
+        one(parent_ok),
+    )
+    d = {
+        k: np.asarray(v[0]).item() if np.ndim(v[0]) == 0 else np.asarray(v[0])
+        for k, v in out._asdict().items()
+    }
+    j = int(d["worst_input"])
+    d["worst_input"] = INPUT_NAMES[j] if j >= 0 else None
+    for k in ("worst_time", "krasovskii_first_increase"):
+        d[k] = None if not np.isfinite(d[k]) else float(d[k])
+    if not parent_ok:
+        d.update(max_real_eig=float("nan"), hurwitz=False, max_V_K_dot=float("nan"), worst_violation=0.0)
+        d.update(worst_input=None, worst_time=None, krasovskii_first_increase=None)
+    for k in ("converged", "hurwitz", "worst_below"):
+        d[k] = bool(d[k])
+    return d
+
+
+def reason_text(
+    verdict, met: dict, *, parent: str, t_d: float, horizon: float, tol: float, message: str
+) -> str:
+    """Words for a :class:`~trustuav.engine.Verdict` code and its metrics."""
+    if verdict == Verdict.PARENT_NOT_REACHED:
+        return f"the parent {parent} did not reach t_d = {t_d} s: {message}"
+    if verdict == Verdict.DIVERGED:
+        return f"the child diverged: {message}"
+    if verdict == Verdict.NOT_CONVERGED:
+        return (
+            f"the child did not converge to its auxiliary equilibrium within {horizon} s "
+            f"(distance {met['final_distance']:.3g} > {tol:g})"
+        )
+    if verdict == Verdict.NOT_HURWITZ:
+        return (
+            f"A_G(x) was not Hurwitz along the way (Re λ = {met['max_real_eig']:.3g} at "
+            f"t = {met['t_max_real_eig']:.3g} s)"
+        )
+    if verdict == Verdict.INPUT_LIMIT:
+        side = "below its lower" if met["worst_below"] else "above its upper"
+        return (
+            f"the child commands {met['worst_input']} {side} limit, by {met['worst_violation']:.3g} at "
+            f"t = {met['worst_time']:.3g} s (input_policy='check'; 'saturate' flies it clipped)"
+        )
+    return "trustable"
 
 
 # --------------------------------------------------------------------------- criterion

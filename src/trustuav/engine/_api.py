@@ -1,0 +1,153 @@
+"""Host-side helpers around the kernel: batching, fixed output capacities, and the batched
+switch flight :func:`fly_switches`."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ._config import jax_module
+
+jax = jax_module()
+
+from ._kernel import flight_batch  # noqa: E402
+from ._status import Status  # noqa: E402
+from ._verify import switch_states_batch  # noqa: E402
+
+__all__ = ["SwitchResult", "broadcast", "capacity", "fly_segment", "fly_switches", "stack"]
+
+MIN_CAPACITY = 1024
+"""Output grids are padded to this many samples (or the next power of two above), so that
+every everyday flight runs one compiled program."""
+
+
+def capacity(n: int) -> int:
+    """The padded length of an output grid of ``n`` samples."""
+    return max(MIN_CAPACITY, 1 << (int(n) - 1).bit_length())
+
+
+def broadcast(tree, n: int):
+    """Give every leaf of ``tree`` a leading batch axis of length ``n`` (no copy)."""
+    return jax.tree.map(lambda a: np.broadcast_to(np.asarray(a, float), (n, *np.shape(a))), tree)
+
+
+def stack(trees):
+    """Stack a sequence of equally shaped pytrees along a new leading batch axis."""
+    return jax.tree.map(lambda *a: np.stack([np.asarray(v, float) for v in a]), *trees)
+
+
+def fly_segment(params, gains, y0, t0, t1, ts, *, rtol, atol, x_lo, x_hi, saturate, solver, max_steps):
+    """One segment, a batch of one, its output grid ``ts`` padded to :func:`capacity`.
+
+    Returns numpy ``(ts, ys, status, bound, t_stop, y_stop)`` with ``ts``/``ys`` cut back to
+    ``len(ts)`` and their samples past a stop removed.
+    """
+    n = len(ts)
+    pad = np.full(capacity(n), float(t1))
+    pad[:n] = ts
+    one = lambda a: np.asarray(a, float)[None]  # noqa: E731
+    fl = flight_batch(
+        broadcast(params, 1),
+        broadcast(gains, 1),
+        one(y0),
+        one(t0),
+        one(t1),
+        pad[None],
+        one(rtol),
+        one(atol),
+        one(x_lo),
+        one(x_hi),
+        one(float(saturate)),
+        solver=solver,
+        max_steps=int(max_steps),
+    )
+    fl = jax.tree.map(lambda a: np.asarray(a)[0], fl)  # to the host before any indexing
+    ts_out, ys = fl.ts[:n], fl.ys[:n]
+    keep = np.isfinite(ts_out) & np.all(np.isfinite(ys), axis=1)
+    return (
+        ts_out[keep],
+        ys[keep],
+        Status(int(fl.status)),
+        int(fl.bound),
+        float(fl.t_stop),
+        fl.y_stop,
+    )
+
+
+@dataclass(frozen=True, eq=False)
+class SwitchResult:
+    """A batch of switch flights, parent from x0 to t_d, then the child to t_d + horizon.
+
+    Attributes
+    ----------
+    x_dp : ndarray, shape (B, 4)
+        The switch states x_p(t_d).
+    x_final : ndarray, shape (B, 4)
+        The states at the end (or where the flight stopped).
+    position_final : ndarray, shape (B, 2)
+        ``[X, h]`` there, m.
+    status : ndarray of int, shape (B,)
+        :class:`~trustuav.engine.Status` codes; ``NOT_STARTED`` when the parent stopped
+        before t_d.
+    """
+
+    x_dp: np.ndarray
+    x_final: np.ndarray
+    position_final: np.ndarray
+    status: np.ndarray
+
+
+def fly_switches(
+    aircraft,
+    parent,
+    child,
+    x0,
+    t_d,
+    horizon,
+    *,
+    rtol: float = 1e-8,
+    atol: float = 1e-10,
+    saturate: bool = False,
+    solver: str = "tsit5",
+    max_steps: int = 20_000,
+) -> SwitchResult:
+    """Fly a batch of switches parent → child, states only (the cheapest batched flight).
+
+    Parameters
+    ----------
+    aircraft : Aircraft
+    parent, child : Controller
+    x0 : array_like, shape (B, 4) or (4,)
+    t_d : float or array_like, shape (B,)
+        Decision times, s (> 0).
+    horizon : float or array_like, shape (B,)
+        How long the child flies after t_d, s.
+    rtol, atol : float
+    saturate : bool
+    solver : {"tsit5", "dopri5", "dopri8"}
+    max_steps : int
+        Step budget per segment.
+    """
+    X0 = np.atleast_2d(np.asarray(x0, float))
+    B = X0.shape[0]
+    t_d = np.broadcast_to(np.asarray(t_d, float), (B,))
+    t_end = t_d + np.broadcast_to(np.asarray(horizon, float), (B,))
+    full = lambda v: np.full(B, float(v))  # noqa: E731
+    y_dp, y_end, status = switch_states_batch(
+        broadcast(aircraft.params, B),
+        broadcast(parent.gains, B),
+        broadcast(child.gains, B),
+        X0,
+        t_d,
+        t_end,
+        full(rtol),
+        full(atol),
+        np.full((B, 4), -np.inf),
+        np.full((B, 4), np.inf),
+        full(saturate),
+        solver=solver,
+        max_steps=int(max_steps),
+    )
+    y_end = np.asarray(y_end)
+    return SwitchResult(np.asarray(y_dp)[:, :4], y_end[:, :4], y_end[:, 4:], np.asarray(status))

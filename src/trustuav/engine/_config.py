@@ -1,0 +1,49 @@
+"""JAX set up once for trustuav: float64, and a persistent compilation cache.
+
+Every module that needs JAX imports it through :func:`jax_module`, so that ``import
+trustuav`` and ``trustuav --help`` stay free of JAX (it is imported on first use).
+
+The persistent cache keeps compiled XLA programs on disk, so a second process starts warm.
+JAX's defaults keep only programs that took over a second to compile and are larger than a
+threshold, which dropped every diffrax solve; trustuav keeps them all. The cache lives in
+``$TRUSTUAV_CACHE_DIR`` when set (``off`` or an empty value disables it), otherwise in the
+user's cache directory (``$XDG_CACHE_HOME/trustuav/jax``, ``~/.cache/trustuav/jax``).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+__all__ = ["cache_dir", "jax_module"]
+
+_READY = False
+
+
+def cache_dir() -> Path | None:
+    """Where compiled programs are kept, or ``None`` when the cache is off."""
+    env = os.environ.get("TRUSTUAV_CACHE_DIR")
+    if env is not None:
+        return None if env.strip().lower() in ("", "off", "0", "none") else Path(env).expanduser()
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "trustuav" / "jax"
+
+
+def jax_module():
+    """Import JAX, configured for trustuav (idempotent); returns the ``jax`` module."""
+    global _READY
+    import jax
+
+    if not _READY:
+        jax.config.update("jax_enable_x64", True)
+        d = cache_dir()
+        if d is not None and not jax.config.jax_compilation_cache_dir:
+            try:
+                d.mkdir(parents=True, exist_ok=True)
+                jax.config.update("jax_compilation_cache_dir", str(d))
+                jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+                jax.config.update("jax_persistent_cache_min_entry_size_bytes", -1)
+            except OSError:
+                pass  # an unwritable cache directory only costs compile time
+        _READY = True
+    return jax

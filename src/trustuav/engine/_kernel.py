@@ -1,0 +1,158 @@
+"""The batched flight kernel: one compiled program flies a whole batch.
+
+Everything a flight depends on is data: the aircraft (:class:`AircraftParams`), the
+controller (:class:`Gains`), the initial state, the start and end times, the output times, the
+tolerances, the state bounds and whether the inputs are saturated. Only the solver, the step
+budget and the array shapes are compile-time constants, so one process compiles each kernel
+once per shape. Every argument carries a leading batch axis; a single run is a batch of one.
+
+Outputs have fixed shapes: samples past a stop are ``inf`` (diffrax's convention), and each
+member carries an integer :class:`Status`.
+"""
+
+from __future__ import annotations
+
+from functools import partial
+from typing import NamedTuple
+
+from ._config import jax_module
+
+jax = jax_module()
+import diffrax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+import optimistix as optx  # noqa: E402
+
+from ._dynamics import closed_loop, control_law, dynamics, kinematics, margins  # noqa: E402
+from ._limits import apply_limits, input_violation  # noqa: E402
+from ._status import Status  # noqa: E402
+
+__all__ = [
+    "SOLVERS",
+    "Evaluation",
+    "Flight",
+    "Status",
+    "apply_limits",
+    "evaluate",
+    "evaluate_batch",
+    "flight_batch",
+    "input_violation",
+]
+
+SOLVERS = {"tsit5": diffrax.Tsit5, "dopri5": diffrax.Dopri5, "dopri8": diffrax.Dopri8}
+
+
+def _rhs(t, y, args):
+    p, g, sat = args[0], args[1], args[2]
+    x = y[:4]
+    u = apply_limits(control_law(g, x), p.u_lo, p.u_hi, sat)
+    return jnp.concatenate([dynamics(p, x, u), kinematics(x)])
+
+
+def _leave(t, y, args, **kwargs):
+    # Real-valued, so that diffrax root-finds the crossing instead of stopping at the end
+    # of the step past it. A non-finite state counts as outside.
+    p, x_lo, x_hi = args[0], args[3], args[4]
+    m = jnp.min(margins(p, y[:4], x_lo, x_hi))
+    return jnp.where(jnp.all(jnp.isfinite(y)), m, -1.0)
+
+
+class Flight(NamedTuple):
+    """One segment flown under one controller (leading batch axis when batched).
+
+    ts : (N,) output times, ``inf`` past a stop; ys : (N, 6) ``[V, α, θ, q, X, h]``;
+    status : :class:`Status` code; bound : index into :func:`margins` of the bound that
+    stopped it (−1 when none); t_stop, y_stop : where it ended.
+    """
+
+    ts: object
+    ys: object
+    status: object
+    bound: object
+    t_stop: object
+    y_stop: object
+
+
+def _flight(p, g, y0, t0, t1, ts, rtol, atol, x_lo, x_hi, saturate, *, solver, max_steps):
+    sol = diffrax.diffeqsolve(
+        diffrax.ODETerm(_rhs),
+        SOLVERS[solver](),
+        t0,
+        t1,
+        None,
+        y0,
+        args=(p, g, saturate, x_lo, x_hi),
+        saveat=diffrax.SaveAt(ts=ts, t1=True),
+        stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol),
+        event=diffrax.Event(_leave, root_finder=optx.Newton(rtol=1e-10, atol=1e-12)),
+        max_steps=max_steps,
+        adjoint=diffrax.ForwardMode(),
+        throw=False,
+    )
+    # After an event diffrax writes the stopping point into the next output slot and fills
+    # the rest (and the t1 slot) with inf: the stop is the last finite row.
+    fin = jnp.isfinite(sol.ts) & jnp.all(jnp.isfinite(sol.ys), axis=1)
+    last = jnp.where(fin.any(), sol.ts.shape[0] - 1 - jnp.argmax(fin[::-1]), sol.ts.shape[0] - 1)
+    t_stop, y_stop = sol.ts[last], sol.ys[last]
+    ok = sol.result == diffrax.RESULTS.successful
+    event = sol.result == diffrax.RESULTS.event_occurred
+    steps = sol.result == diffrax.RESULTS.max_steps_reached
+    # At the stop a margin is (numerically) zero; a state that went non-finite has no row
+    # that is both finite and outside, so its smallest margin stays positive.
+    mg = margins(p, y_stop[:4], x_lo, x_hi)
+    k = jnp.argmin(mg)
+    finite = mg[k] < 1e-6 * (1.0 + jnp.abs(y_stop[:4]).max())
+    on_event = jnp.where(finite, jnp.where(k < 4, k + 1, Status.USER_BOUND), Status.NONFINITE)
+    status = jnp.where(
+        ok, Status.OK, jnp.where(event, on_event, jnp.where(steps, Status.STEP_LIMIT, Status.SOLVER_FAILED))
+    )
+    bound = jnp.where(event & finite, k, -1)
+    return Flight(sol.ts[:-1], sol.ys[:-1], status, bound, t_stop, y_stop)
+
+
+@partial(jax.jit, static_argnames=("solver", "max_steps"))
+def flight_batch(
+    p, g, y0, t0, t1, ts, rtol, atol, x_lo, x_hi, saturate, *, solver="tsit5", max_steps=200_000
+):
+    """Fly a batch of segments. Every argument has a leading batch axis B:
+
+    p : AircraftParams; g : Gains; y0 : (B, 6); t0, t1 : (B,); ts : (B, N) output times in
+    [t0, t1], non-decreasing (pad with t1); rtol, atol : (B,); x_lo, x_hi : (B, 4) state
+    bounds (±inf for none); saturate : (B,) 0 or 1. Returns a :class:`Flight` batch.
+    """
+    one = partial(_flight, solver=solver, max_steps=max_steps)
+    return jax.vmap(one)(p, g, y0, t0, t1, ts, rtol, atol, x_lo, x_hi, saturate)
+
+
+class Evaluation(NamedTuple):
+    """Paper eqs. 13-18 at one state: A_G(x), σmax(E), V_K, V̇_K, ‖f‖ and the command."""
+
+    jacobian: object
+    sigma_max: object
+    V_K: object
+    V_K_dot: object
+    f_norm: object
+    command: object
+
+
+def evaluate(p, g, x):
+    """The monitoring terms at one state ``x`` under controller ``g`` (paper eqs. 13-18).
+
+    ``A_G(x) = ∂f_G/∂x`` comes from ``jax.jacfwd``: it holds the ∂b/∂x·u terms and −b(x)·G.
+    ``E = A_G − A0``; ``V_K = ½ fᵀPf``; ``V̇_K = ½ fᵀ(A_GᵀP + P A_G) f``.
+    """
+
+    def f(x):
+        return closed_loop(p, g, x)
+
+    fx = f(x)
+    J = jax.jacfwd(f)(x)
+    sigma = jnp.linalg.svd(J - g.A0, compute_uv=False)[0]
+    V = 0.5 * fx @ g.P @ fx
+    V_dot = 0.5 * fx @ (J.T @ g.P + g.P @ J) @ fx
+    return Evaluation(J, sigma, V, V_dot, jnp.linalg.norm(fx), control_law(g, x))
+
+
+@jax.jit
+def evaluate_batch(p, g, X):
+    """:func:`evaluate` over ``X`` (B, N, 4) with ``p``, ``g`` batched along B."""
+    return jax.vmap(lambda p, g, X: jax.vmap(lambda x: evaluate(p, g, x))(X))(p, g, X)
