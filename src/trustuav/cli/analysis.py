@@ -1,0 +1,216 @@
+"""``trim``, ``linearize``, ``design`` and ``aux``: trim, linear model, controllers, FCMs."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.markup import escape
+from rich.table import Table
+
+from ..errors import TrustUAVError
+from ._common import (
+    AircraftOpt,
+    ControllersOpt,
+    JsonOpt,
+    _aircraft,
+    _command,
+    _controllers,
+    _emit,
+    _floats,
+    _vec,
+    app,
+    out,
+)
+
+
+# --------------------------------------------------------------------------- trim
+@app.command()
+@_command
+def trim(
+    airspeed: Annotated[float, typer.Option("--airspeed", help="True airspeed, m/s.")] = 21.021,
+    gamma: Annotated[float, typer.Option("--gamma", help="Flight-path angle, rad (+ climbs).")] = 0.0,
+    aircraft: AircraftOpt = None,
+    as_json: JsonOpt = False,
+):
+    """Trim for steady flight at an airspeed and flight-path angle."""
+    from ..trim import trim as trim_fn
+
+    op = trim_fn(_aircraft(aircraft), airspeed, gamma)
+    if as_json:
+        _emit(
+            {
+                "state": op.state.tolist(),
+                "input": op.input.tolist(),
+                "residual_norm": op.residual_norm,
+            }
+        )
+        return
+    t = Table(title=f"Trim at V = {airspeed} m/s, γ = {gamma} rad")
+    t.add_column("quantity")
+    t.add_column("value", justify="right")
+    for name, v, unit in zip(
+        ("V", "alpha", "theta", "q", "CT", "delta_e"),
+        [*op.state, *op.input],
+        ("m/s", "rad", "rad", "rad/s", "", "rad"),
+    ):
+        t.add_row(f"{name} ({unit})" if unit else name, f"{v:.7g}")
+    t.add_row("residual ‖f‖", f"{op.residual_norm:.2e}")
+    out.print(t)
+
+
+# --------------------------------------------------------------------------- linearize
+@app.command()
+@_command
+def linearize(
+    at: Annotated[
+        str, typer.Option("--at", help="'paper' (the paper's reference point) or 'trim'.")
+    ] = "paper",
+    airspeed: Annotated[float, typer.Option("--airspeed", help="Airspeed for --at trim, m/s.")] = 21.021,
+    gamma: Annotated[float, typer.Option("--gamma", help="Flight-path angle for --at trim, rad.")] = 0.0,
+    aircraft: AircraftOpt = None,
+    as_json: JsonOpt = False,
+):
+    """Linearise the aircraft (A, B) at the paper's reference point or at a trim."""
+    from ..linearize import linearize as lin
+    from ..paper import paper_reference
+    from ..trim import trim as trim_fn
+
+    ac = _aircraft(aircraft)
+    if at == "paper":
+        x, u = paper_reference()
+    elif at == "trim":
+        op = trim_fn(ac, airspeed, gamma)
+        x, u = op.state, op.input
+    else:
+        raise TrustUAVError(f"--at must be 'paper' or 'trim', got {at!r}")
+    m = lin(ac, x, u)
+    if as_json:
+        _emit(
+            {
+                "A": m.A.tolist(),
+                "B": m.B.tolist(),
+                "state": m.x_ref.tolist(),
+                "input": m.u_ref.tolist(),
+                "f_ref": m.f_ref.tolist(),
+            }
+        )
+        return
+    t = Table(title=f"Linear model at x = {_vec(m.x_ref)}, u = {_vec(m.u_ref)}")
+    for col in ("", "V", "alpha", "theta", "q", "", "CT", "delta_e"):
+        t.add_column(col, justify="right")
+    for i, name in enumerate(("V̇", "α̇", "θ̇", "q̇")):
+        t.add_row(name, *[f"{v:.4f}" for v in m.A[i]], "", *[f"{v:.4f}" for v in m.B[i]])
+    out.print(t)
+    out.print(f"f(x, u) at this point = {_vec(m.f_ref)} (zero only at an exact equilibrium)")
+
+
+# --------------------------------------------------------------------------- design
+@app.command()
+@_command
+def design(
+    poles: Annotated[
+        str | None,
+        typer.Option("--poles", help="Closed-loop poles, e.g. '-5+5.5j,-5-5.5j,-2±2.5j'."),
+    ] = None,
+    method: Annotated[str, typer.Option("--method", help="lfc, robust or lqr.")] = "lfc",
+    count: Annotated[int, typer.Option("--count", help="lfc: how many family members to draw.")] = 1,
+    seed: Annotated[int, typer.Option("--seed", help="lfc: random seed of the draw.")] = 0,
+    best: Annotated[
+        bool, typer.Option("--best", help="lfc: keep only the member with the smallest κ.")
+    ] = False,
+    robust_method: Annotated[str, typer.Option("--robust-method", help="robust: YT or KNV0.")] = "YT",
+    q: Annotated[str | None, typer.Option("--q", help="lqr: diagonal of Q, 4 numbers.")] = None,
+    r: Annotated[str | None, typer.Option("--r", help="lqr: diagonal of R, 2 numbers.")] = None,
+    allow_unstable: Annotated[
+        bool,
+        typer.Option("--allow-unstable", help="Accept poles outside the open left half plane."),
+    ] = False,
+    save: Annotated[
+        Path | None, typer.Option("--save", help="Write the controllers to this TOML file.")
+    ] = None,
+    force: Annotated[bool, typer.Option("--force", help="Overwrite --save's file if it exists.")] = False,
+    aircraft: AircraftOpt = None,
+    as_json: JsonOpt = False,
+):
+    """Design state-feedback controllers on the model's own linearisation at the paper's point."""
+    from ..design import design as design_fn
+    from ..design import save_controllers
+    from ..linearize import linearize as lin
+    from ..paper import paper_reference
+
+    model = lin(_aircraft(aircraft), *paper_reference())
+    cs = design_fn(
+        method,
+        model,
+        poles=poles,
+        count=count,
+        seed=seed,
+        best=best,
+        Q=None if q is None else _floats(q, 4, "--q"),
+        R=None if r is None else _floats(r, 2, "--r"),
+        robust_method=robust_method,
+        allow_unstable=allow_unstable,
+    )
+    if save is not None:
+        save_controllers(cs, save, overwrite=force)
+    if as_json:
+        _emit({"controllers": [{"name": c.name, **c.summary()} for c in cs]})
+        return
+    t = Table(title=f"{method} design" + (f", poles {poles}" if poles else ""))
+    for col in ("name", "gain G (rows CT, δe)", "poles placed", "κ(V)", "R/κ"):
+        t.add_column(col)
+    for c in cs:
+        g = "\n".join(_vec(row) for row in c.gain)
+        p = ", ".join(f"{z.real:.4g}{z.imag:+.4g}j" for z in c.poles)
+        t.add_row(c.name, g, p, f"{c.kappa:.4g}", f"{c.bauer_fike_radius:.4g}")
+    out.print(t)
+    if save is not None:
+        out.print(escape(f"saved to {save}"))
+
+
+# --------------------------------------------------------------------------- aux
+@app.command()
+@_command
+def aux(
+    controllers: ControllersOpt = "paper",
+    hold_tolerance: Annotated[
+        float, typer.Option("--hold-tol", help="|γ| below this (rad) is a hold.")
+    ] = 1e-3,
+    aircraft: AircraftOpt = None,
+    as_json: JsonOpt = False,
+):
+    """Auxiliary equilibria and flight control modes of each controller (paper Table 1)."""
+    from ..equilibria import LABEL_NOTE, auxiliary_equilibrium
+
+    cs = _controllers(controllers, _aircraft(aircraft))
+    fcms = {n: auxiliary_equilibrium(c, hold_tolerance=hold_tolerance) for n, c in cs.items()}
+    if as_json:
+        _emit({n: f.to_dict() for n, f in fcms.items()})
+        return
+    t = Table(title="Auxiliary equilibria x_a(G) (paper Table 1)")
+    for col in (
+        "G",
+        "V_a (m/s)",
+        "α_a (rad)",
+        "θ_a (rad)",
+        "γ (rad)",
+        "FCM",
+        "paper's label",
+        "linear prediction",
+    ):
+        t.add_column(col, justify="right")
+    for n, f in fcms.items():
+        t.add_row(
+            n,
+            f"{f.state[0]:.4f}",
+            f"{f.state[1]:.5f}",
+            f"{f.state[2]:.5f}",
+            f"{f.gamma:.5f}",
+            f.fcm,
+            f.paper_label,
+            _vec(f.linear_prediction),
+        )
+    out.print(t)
+    out.print(LABEL_NOTE)
