@@ -128,16 +128,10 @@ def error_matrix(controller: Controller, x) -> np.ndarray:
 
 
 def _one(controller: Controller, X: np.ndarray):
-    """The kernel's :func:`~trustuav.engine.evaluate` at each row of ``X``, padded to a fixed
-    capacity so that any number of samples runs the same compiled program."""
-    from .engine._api import broadcast, capacity
-    from .engine._kernel import evaluate_batch
+    from .engine._api import evaluate_blocks
 
-    n = X.shape[0]
-    pad = np.empty((capacity(n), 4))
-    pad[:n], pad[n:] = X, X[-1]
-    ev = evaluate_batch(broadcast(controller.aircraft.params, 1), broadcast(controller.gains, 1), pad[None])
-    return tuple(np.asarray(o)[0, :n] for o in (ev.jacobian, ev.sigma_max, ev.V_K, ev.V_K_dot, ev.f_norm))
+    ev = evaluate_blocks(controller.aircraft.params, controller.gains, X)
+    return ev.jacobian, ev.sigma_max, ev.V_K, ev.V_K_dot, ev.f_norm, ev.eigenvalues
 
 
 def monitor(controller: Controller, states, time=None) -> Monitor:
@@ -154,14 +148,14 @@ def monitor(controller: Controller, states, time=None) -> Monitor:
     if X.shape[1] != 4:
         raise ValueError(f"states must have 4 columns [V, alpha, theta, q], got shape {X.shape}")
     t = np.arange(X.shape[0], dtype=float) if time is None else np.asarray(time, dtype=float)
-    J, sigma, V, V_dot, fn = _one(controller, X)
+    J, sigma, V, V_dot, fn, eig = _one(controller, X)
     N = X.shape[0]
     return Monitor(
         time=t,
         states=X,
         controller=(controller.name,) * N,
         jacobian=J,
-        eigenvalues=np.linalg.eigvals(J),
+        eigenvalues=eig,
         sigma_max=sigma,
         kappa=np.full(N, controller.kappa),
         bauer_fike_radius=np.full(N, controller.bauer_fike_radius),

@@ -189,7 +189,7 @@ def verify_switch(
     )
     m = np.flatnonzero(after)
     x_dp = traj.states[m[0]] if m.size else traj.states[-1]
-    met = _child_metrics(child, traj, m, fcm.state, tol, input_policy)
+    met = _child_metrics(child, traj, mon, m, fcm.state, tol, input_policy)
     verdict = Verdict(met["verdict"])
     reason = reason_text(
         verdict, met, parent=parent.name, t_d=t_d, horizon=horizon, tol=tol, message=traj.message
@@ -220,40 +220,44 @@ def verify_switch(
 
 
 def _child_metrics(
-    child: Controller, traj: Trajectory, m: np.ndarray, x_a, tol: float, input_policy: str
+    child: Controller, traj: Trajectory, mon: Monitor, m: np.ndarray, x_a, tol: float, input_policy: str
 ) -> dict:
-    """The engine's :func:`~trustuav.engine.switch_metrics` on the child's samples ``m`` of
-    ``traj``, as plain Python numbers (None where undefined)."""
-    from .engine._api import broadcast, capacity
-    from .engine._verify import metrics_batch
+    """The engine's metric reduction (:func:`~trustuav.engine._verify.reduce_metrics`) on the
+    child's samples ``m`` of ``traj`` and its monitor, as plain Python numbers."""
+    from .engine._api import capacity
+    from .engine._verify import reduce_batch
 
     parent_ok = m.size > 0
     idx = m if parent_ok else np.array([traj.time.size - 1])
     n = idx.size
     cap = capacity(n)
-    ts = np.full(cap, traj.time[idx[-1]])
-    ys = np.zeros((cap, 6))
-    ts[:n] = traj.time[idx]
-    ys[:n, :4] = traj.states[idx]
-    ys[n:, :4] = traj.states[idx[-1]]
+
+    def padded(a, fill=0.0):
+        out = np.full((cap, *a.shape[1:]), fill, dtype=float)
+        out[:n] = a[idx]
+        return out[None]
+
     one = lambda v: np.asarray(v)[None]  # noqa: E731
-    out = metrics_batch(
-        broadcast(child.aircraft.params, 1),
-        broadcast(child.gains, 1),
-        ts[None],
-        ys[None],
-        one(n),
+    valid = np.zeros(cap, bool)
+    valid[:n] = True
+    out = reduce_batch(
+        padded(traj.time),
+        valid[None],
+        padded(mon.max_real_eig),
+        padded(mon.V_K_dot),
+        padded(mon.f_norm),
+        padded(traj.commands),
+        one(child.aircraft.u_lower),
+        one(child.aircraft.u_upper),
         one(traj.status),
-        ys[None, n - 1],
+        one(np.r_[traj.states[-1], 0.0, 0.0]),
         one(np.asarray(x_a, float)),
         one(float(tol)),
         one(input_policy == "check"),
         one(parent_ok),
     )
-    d = {
-        k: np.asarray(v[0]).item() if np.ndim(v[0]) == 0 else np.asarray(v[0])
-        for k, v in out._asdict().items()
-    }
+    d = {k: np.asarray(v)[0] for k, v in out._asdict().items()}
+    d = {k: v.item() if v.ndim == 0 else v for k, v in d.items()}
     j = int(d["worst_input"])
     d["worst_input"] = INPUT_NAMES[j] if j >= 0 else None
     for k in ("worst_time", "krasovskii_first_increase"):

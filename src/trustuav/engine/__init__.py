@@ -34,12 +34,14 @@ _NAMES = {
     "child_batch": "_verify",
     "switch_batch": "_verify",
     "switch_states_batch": "_verify",
-    "metrics_batch": "_verify",
+    "reduce_batch": "_verify",
+    "evaluate_blocks": "_api",
     "SwitchMetrics": "_verify",
     "SwitchResult": "_api",
     "fly_switches": "_api",
     "broadcast": "_api",
     "stack": "_api",
+    "run_chunked": "_api",
     "cache_dir": "_config",
 }
 

@@ -3,7 +3,10 @@ switch flight :func:`fly_switches`."""
 
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -11,15 +14,29 @@ from ._config import jax_module
 
 jax = jax_module()
 
-from ._kernel import flight_batch  # noqa: E402
+from ._kernel import Evaluation, evaluate_batch, flight_batch  # noqa: E402
 from ._status import Status  # noqa: E402
 from ._verify import switch_states_batch  # noqa: E402
 
-__all__ = ["SwitchResult", "broadcast", "capacity", "fly_segment", "fly_switches", "stack"]
+__all__ = [
+    "SwitchResult",
+    "broadcast",
+    "capacity",
+    "evaluate_blocks",
+    "fly_segment",
+    "fly_switches",
+    "run_chunked",
+    "stack",
+    "threads",
+]
 
-MIN_CAPACITY = 1024
+MIN_CAPACITY = 4096
 """Output grids are padded to this many samples (or the next power of two above), so that
-every everyday flight runs one compiled program."""
+every everyday flight (up to 40 s at 0.01 s) runs one compiled program."""
+
+BLOCK = 512
+"""Monitoring terms are evaluated in blocks of this many states: one compiled program for any
+number of samples, and a cost proportional to the samples actually asked for."""
 
 
 def capacity(n: int) -> int:
@@ -73,6 +90,55 @@ def fly_segment(params, gains, y0, t0, t1, ts, *, rtol, atol, x_lo, x_hi, satura
         float(fl.t_stop),
         fl.y_stop,
     )
+
+
+CHUNK_SIZES = (1, 32, 512)
+"""Batches run in chunks of one of these sizes (the last chunk padded): three compiled
+shapes serve every batch size."""
+
+
+def threads() -> int:
+    """Chunks run on this many threads (``$TRUSTUAV_THREADS``, default: the CPU count); XLA
+    runs one chunk on one core, and JAX releases the GIL while it runs."""
+    try:
+        return max(1, int(os.environ.get("TRUSTUAV_THREADS", "")))
+    except ValueError:
+        return os.cpu_count() or 1
+
+
+@lru_cache(maxsize=4)
+def _pool(n: int) -> ThreadPoolExecutor:
+    return ThreadPoolExecutor(max_workers=n, thread_name_prefix="trustuav-chunk")
+
+
+def run_chunked(fn, args: tuple, B: int, **static):
+    """``fn(*args, **static)`` over a batch of ``B`` members, in fixed-size chunks on a thread
+    pool; every leaf of ``args`` has leading axis ``B``. Returns ``fn``'s output pytree as numpy
+    arrays with leading axis ``B``."""
+    size = next((c for c in CHUNK_SIZES if c >= B), CHUNK_SIZES[-1])
+    starts = range(0, B, size)
+
+    def piece(i0: int):
+        idx = np.minimum(np.arange(i0, i0 + size), B - 1)  # the last chunk repeats its last row
+        out = fn(*jax.tree.map(lambda a: np.asarray(a)[idx], args), **static)
+        return jax.tree.map(np.asarray, out)
+
+    n_threads = min(threads(), len(starts))
+    parts = list(_pool(n_threads).map(piece, starts)) if n_threads > 1 else [piece(i) for i in starts]
+    return jax.tree.map(lambda *a: np.concatenate(a)[:B], *parts)
+
+
+def evaluate_blocks(params, gains, X) -> Evaluation:
+    """The monitoring terms (:class:`~trustuav.engine._kernel.Evaluation`) at each row of
+    ``X`` (N, 4), as numpy arrays with a leading axis N."""
+    X = np.asarray(X, float)
+    n = X.shape[0]
+    nb = -(-n // BLOCK)
+    pad = np.empty((nb * BLOCK, 4))
+    pad[:n], pad[n:] = X, X[-1]
+    p1, g1 = broadcast(params, 1), broadcast(gains, 1)
+    blocks = [evaluate_batch(p1, g1, pad[None, i * BLOCK : (i + 1) * BLOCK]) for i in range(nb)]
+    return Evaluation(*(np.concatenate([np.asarray(a)[0] for a in parts])[:n] for parts in zip(*blocks)))
 
 
 @dataclass(frozen=True, eq=False)
@@ -134,7 +200,7 @@ def fly_switches(
     t_d = np.broadcast_to(np.asarray(t_d, float), (B,))
     t_end = t_d + np.broadcast_to(np.asarray(horizon, float), (B,))
     full = lambda v: np.full(B, float(v))  # noqa: E731
-    y_dp, y_end, status = switch_states_batch(
+    args = (
         broadcast(aircraft.params, B),
         broadcast(parent.gains, B),
         broadcast(child.gains, B),
@@ -146,8 +212,6 @@ def fly_switches(
         np.full((B, 4), -np.inf),
         np.full((B, 4), np.inf),
         full(saturate),
-        solver=solver,
-        max_steps=int(max_steps),
     )
-    y_end = np.asarray(y_end)
-    return SwitchResult(np.asarray(y_dp)[:, :4], y_end[:, :4], y_end[:, 4:], np.asarray(status))
+    y_dp, y_end, status = run_chunked(switch_states_batch, args, B, solver=solver, max_steps=int(max_steps))
+    return SwitchResult(y_dp[:, :4], y_end[:, :4], y_end[:, 4:], status)

@@ -8,6 +8,8 @@ JAX's defaults keep only programs that took over a second to compile and are lar
 threshold, which dropped every diffrax solve; trustuav keeps them all. The cache lives in
 ``$TRUSTUAV_CACHE_DIR`` when set (``off`` or an empty value disables it), otherwise in the
 user's cache directory (``$XDG_CACHE_HOME/trustuav/jax``, ``~/.cache/trustuav/jax``).
+Programs that contain host callbacks are never cached by JAX, so equinox's runtime checks are
+set to report through NaNs (``EQX_ON_ERROR=nan``) unless the user chose otherwise.
 """
 
 from __future__ import annotations
@@ -32,6 +34,10 @@ def cache_dir() -> Path | None:
 def jax_module():
     """Import JAX, configured for trustuav (idempotent); returns the ``jax`` module."""
     global _READY
+    # equinox's runtime checks default to a host callback, and XLA programs with host
+    # callbacks are never written to the persistent cache; with "nan" a failed check gives
+    # NaNs, which every kernel here already reports as a non-finite state.
+    os.environ.setdefault("EQX_ON_ERROR", "nan")
     import jax
 
     if not _READY:

@@ -124,9 +124,11 @@ def flight_batch(
 
 
 class Evaluation(NamedTuple):
-    """Paper eqs. 13-18 at one state: A_G(x), σmax(E), V_K, V̇_K, ‖f‖ and the command."""
+    """Paper eqs. 13-18 at one state: A_G(x), its eigenvalues, σmax(E), V_K, V̇_K, ‖f‖ and
+    the command."""
 
     jacobian: object
+    eigenvalues: object
     sigma_max: object
     V_K: object
     V_K_dot: object
@@ -149,7 +151,7 @@ def evaluate(p, g, x):
     sigma = jnp.linalg.svd(J - g.A0, compute_uv=False)[0]
     V = 0.5 * fx @ g.P @ fx
     V_dot = 0.5 * fx @ (J.T @ g.P + g.P @ J) @ fx
-    return Evaluation(J, sigma, V, V_dot, jnp.linalg.norm(fx), control_law(g, x))
+    return Evaluation(J, jnp.linalg.eigvals(J), sigma, V, V_dot, jnp.linalg.norm(fx), control_law(g, x))
 
 
 @jax.jit

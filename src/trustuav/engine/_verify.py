@@ -63,14 +63,25 @@ def switch_metrics(p, g, ts, ys, n_valid, status, y_stop, x_a, tol, check_inputs
     valid = (jnp.arange(N) < n_valid) & jnp.isfinite(ts) & jnp.all(jnp.isfinite(ys), axis=1)
     X = jnp.where(valid[:, None], ys[:, :4], y_stop[:4])  # masked rows: a harmless copy
     ev = jax.vmap(lambda x: evaluate(p, g, x))(X)
-    re = jnp.where(valid, jnp.linalg.eigvals(ev.jacobian).real.max(axis=1), -jnp.inf)
+    return reduce_metrics(
+        ts, valid, ev.eigenvalues.real.max(axis=1), ev.V_K_dot, ev.f_norm, ev.command,
+        p.u_lo, p.u_hi, status, y_stop, x_a, tol, check_inputs, parent_ok,
+    )  # fmt: skip
+
+
+def reduce_metrics(
+    ts, valid, re, V_K_dot, f_norm, command, u_lo, u_hi, status, y_stop, x_a, tol, check_inputs, parent_ok
+):
+    """The verdict and its metrics from the monitoring terms at the child's samples: the
+    one definition of convergence, the Jacobian test and the worst input violation."""
+    re = jnp.where(valid, re, -jnp.inf)
     i_re = jnp.argmax(re)
-    viol = jnp.where(valid[:, None], input_violation(ev.command, p.u_lo, p.u_hi), 0.0)
+    viol = jnp.where(valid[:, None], input_violation(command, u_lo, u_hi), 0.0)
     flat = jnp.argmax(viol)
     i_v, j_v = flat // viol.shape[1], flat % viol.shape[1]
     worst = viol[i_v, j_v]
-    below = ev.command[i_v, j_v] < p.u_lo[j_v]
-    kras_bad = valid & (ev.V_K_dot >= 0) & (ev.f_norm >= 1e-9)
+    below = command[i_v, j_v] < u_lo[j_v]
+    kras_bad = valid & (V_K_dot >= 0) & (f_norm >= 1e-9)
     first = jnp.where(kras_bad.any(), ts[jnp.argmax(kras_bad)], jnp.nan)
     dist = jnp.linalg.norm(y_stop[:4] - x_a)
     completed = status == Status.OK
@@ -107,15 +118,13 @@ def switch_metrics(p, g, ts, ys, n_valid, status, y_stop, x_a, tol, check_inputs
         worst_input=jnp.where(worst > 0, j_v, -1),
         worst_time=jnp.where(worst > 0, ts[i_v], jnp.nan),
         worst_below=below & (worst > 0),
-        max_V_K_dot=jnp.max(jnp.where(valid, ev.V_K_dot, -jnp.inf)),
+        max_V_K_dot=jnp.max(jnp.where(valid, V_K_dot, -jnp.inf)),
         krasovskii_first_increase=first,
     )
 
 
-@jax.jit
-def metrics_batch(p, g, ts, ys, n_valid, status, y_stop, x_a, tol, check_inputs, parent_ok):
-    """:func:`switch_metrics` over a leading batch axis."""
-    return jax.vmap(switch_metrics)(p, g, ts, ys, n_valid, status, y_stop, x_a, tol, check_inputs, parent_ok)
+reduce_batch = jax.jit(jax.vmap(reduce_metrics))
+"""``reduce_metrics`` over a leading batch axis, jitted."""
 
 
 def _child(

@@ -1,0 +1,748 @@
+"""Closed-loop switch benchmark: trustuav's batched engine against scipy, python-control and numba.
+
+Every row solves the same problem, the paper's switch: parent controller G3 flown from
+``x0 = [21.0210, 0.0002, 0.0001, 0.0001]`` from t = 0, switch to the child G1 at t_d = 3 s,
+the child flies a 10 s horizon (end at t = 13 s), rtol 1e-8, atol 1e-10, state
+``x = [V, alpha, theta, q]``, control law ``u = u_ref - G (x - x_ref)`` (no saturation).
+Gains, reference point and x0 come from ``src/trustuav/data/paper-values.toml``, the
+aircraft from ``src/trustuav/data/langelaan-mav.toml``, both read here as plain TOML.
+
+Rows (the ``engine`` names are a public contract):
+
+``scipy-rk45``
+    The baseline: ``scipy.integrate.solve_ivp(method="RK45")`` on a plain Python/NumPy
+    vector field (no JAX), two solves (parent 0→3 s, child 3→13 s), n = 1.
+``python-control``
+    ``control.input_output_response`` on the same vector field wrapped as ``control.nlsys``
+    (one closed-loop system per controller, two segments), RK45 at the same tolerances
+    (``solve_ivp_method``/``solve_ivp_kwargs``), n = 1.
+``numba-dopri5``
+    Dormand-Prince 5(4) with Hairer's PI step-size controller and initial step (as in his
+    DOPRI5), written in numba ``@njit``, one trajectory at a time in a compiled loop over
+    the batch, single-threaded. The compiled limit; compile time excluded.
+``trustuav``
+    ``trustuav.engine.fly_switches`` at n = 1, 10^3, 10^4, 10^5 (``--quick``: up to 10^4),
+    timed warm (one call per batch size first, to compile). Skipped, with a note, when
+    ``trustuav.engine`` is not importable.
+
+The batch members at n > 1 are member 0 = the paper's x0 and the others x0 perturbed
+(seeded: V ± 0.01 m/s, the other states ± 1e-4), the same set for every engine (each row
+at n uses the first n members). ``max_abs_err`` is the largest absolute difference of the
+final 4-state vector (t = 13 s) from scipy's DOP853 at rtol 1e-12, atol 1e-14 on the plain
+NumPy field, over up to 20 members spread over the batch. ``ratio_vs_rk45`` is how many
+times cheaper per trajectory a row is than the ``scipy-rk45`` row of the same run: the
+machines are shared, so ratios are what to compare, not milliseconds.
+
+Run::
+
+    make bench                                           # full run, writes benchmarks/RESULTS.md
+    .venv/bin/python benchmarks/bench.py --quick         # < 60 s, readable table
+    .venv/bin/python benchmarks/bench.py --quick --json  # exactly one JSON object on stdout
+    .venv/bin/python benchmarks/bench.py --markdown benchmarks/RESULTS.md
+
+Progress goes to stderr, so ``--json`` leaves stdout to the one JSON object. The exit status
+is 1 when ``trustuav.engine`` is there but a call fails (the other rows are still reported,
+the failure is in ``notes``). The numba rows need the ``bench`` extra
+(``pip install -e '.[bench]'``); without numba they are skipped with a note. numba keeps its
+compiled code in ``benchmarks/__pycache__``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import inspect
+import json
+import math
+import os
+import platform
+import resource
+import statistics
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import scipy
+from scipy.integrate import solve_ivp
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+ROOT = Path(__file__).resolve().parent.parent
+DATA = ROOT / "src" / "trustuav" / "data"
+
+T_D = 3.0
+HORIZON = 10.0
+RTOL, ATOL = 1e-8, 1e-10
+REF_RTOL, REF_ATOL = 1e-12, 1e-14
+SEED = 20170
+N_REF_MEMBERS = 20
+PARENT, CHILD = "G3", "G1"
+
+PROBLEM = (
+    f"paper closed loop: {PARENT} from x0 over [0, {T_D:g}] s, switch to {CHILD} at t_d = {T_D:g} s, "
+    f"child horizon {HORIZON:g} s (end t = {T_D + HORIZON:g} s), rtol {RTOL:g}, atol {ATOL:g}; "
+    "state [V, alpha, theta, q], u = u_ref - G (x - x_ref), no saturation; "
+    f"n > 1: member 0 = x0, others x0 + U(±0.01, ±1e-4, ±1e-4, ±1e-4), seed {SEED}; "
+    f"max_abs_err: final state vs scipy DOP853 rtol {REF_RTOL:g} atol {REF_ATOL:g}"
+)
+
+
+# --------------------------------------------------------------------------- the problem
+@dataclass(frozen=True)
+class Problem:
+    """The aircraft's parameters, the two gains, the reference point and x0, as plain floats."""
+
+    params: np.ndarray  # see PARAM_NAMES
+    drag_polar: np.ndarray  # highest power first
+    G_parent: np.ndarray  # (2, 4)
+    G_child: np.ndarray  # (2, 4)
+    x_ref: np.ndarray  # (4,)
+    u_ref: np.ndarray  # (2,)
+    x0: np.ndarray  # (4,)
+
+
+PARAM_NAMES = (
+    "mass",
+    "wing_area",
+    "chord",
+    "Iyy",
+    "rho",
+    "g",
+    "CL0",
+    "CL_alpha",
+    "CL_alphadot",
+    "CL_q",
+    "CL_de",
+    "CD_de",
+    "Cm0",
+    "Cm_alpha",
+    "Cm_q",
+    "Cm_de",
+)
+
+
+def load_problem() -> Problem:
+    """Read the aircraft and the paper's values from the package's TOML data files."""
+    mav = tomllib.loads((DATA / "langelaan-mav.toml").read_text(encoding="utf-8"))
+    paper = tomllib.loads((DATA / "paper-values.toml").read_text(encoding="utf-8"))
+    flat = {**mav["geometry"], **mav["environment"], **mav["aerodynamics"]}
+    flat.setdefault("CD_de", 0.0)
+    flat.setdefault("Cm0", 0.0)
+    return Problem(
+        params=np.array([float(flat[k]) for k in PARAM_NAMES]),
+        drag_polar=np.array(flat["drag_polar"], dtype=float),
+        G_parent=np.array(paper["controllers"][PARENT]["gain"], dtype=float),
+        G_child=np.array(paper["controllers"][CHILD]["gain"], dtype=float),
+        x_ref=np.array(paper["reference"]["x"], dtype=float),
+        u_ref=np.array(paper["reference"]["u"], dtype=float),
+        x0=np.array(paper["simulation"]["x0"], dtype=float),
+    )
+
+
+def batch_x0(prob: Problem, n: int) -> np.ndarray:
+    """(n, 4) initial states: member 0 the paper's x0, the others perturbed (seeded)."""
+    rng = np.random.default_rng(SEED)
+    half_width = np.array([1e-2, 1e-4, 1e-4, 1e-4])
+    X0 = prob.x0 + rng.uniform(-1.0, 1.0, size=(n, 4)) * half_width
+    X0[0] = prob.x0
+    return X0
+
+
+def numpy_field(prob: Problem, G: np.ndarray) -> Callable[[float, np.ndarray], np.ndarray]:
+    """The closed-loop vector field ``f(t, x)`` in plain Python floats / NumPy (no JAX)."""
+    m, S, c, Iyy, rho, g, CL0, CLa, CLad, CLq, CLde, CDde, Cm0, Cma, Cmq, Cmde = prob.params.tolist()
+    poly = prob.drag_polar.tolist()
+    (g00, g01, g02, g03), (g10, g11, g12, g13) = G.tolist()
+    xr0, xr1, xr2, xr3 = prob.x_ref.tolist()
+    ur0, ur1 = prob.u_ref.tolist()
+    half_rho_S_m = 0.5 * rho * S / m  # q̄S/m = half_rho_S_m V²
+    rate = rho * S * c / (4.0 * m)
+    k = 1.0 + rate * CLad
+    pitch = 0.5 * rho * S * c / Iyy  # q̄Sc/Iyy = pitch V²
+    cos, sin, array = math.cos, math.sin, np.array
+
+    def f(t, x):
+        V, alpha, theta, q = x.tolist()
+        e0, e1, e2, e3 = V - xr0, alpha - xr1, theta - xr2, q - xr3
+        CT = ur0 - (g00 * e0 + g01 * e1 + g02 * e2 + g03 * e3)
+        de = ur1 - (g10 * e0 + g11 * e1 + g12 * e2 + g13 * e3)
+        CL = CL0 + CLa * alpha
+        CD = 0.0
+        for a in poly:
+            CD = CD * CL + a
+        gamma = theta - alpha
+        qSm = half_rho_S_m * V * V
+        V_dot = qSm * (CT * cos(alpha) - CD + CDde * de) - g * sin(gamma)
+        alpha_dot = (q - qSm / V * CL - rate * CLq * q + g / V * cos(gamma)) / k - qSm / (k * V) * (
+            CT * sin(alpha) + CLde * de
+        )
+        q_dot = pitch * V * V * (Cm0 + Cma * alpha + c / (2.0 * V) * Cmq * q + Cmde * de)
+        return array([V_dot, alpha_dot, q, q_dot])
+
+    return f
+
+
+def check_field(prob: Problem) -> None:
+    """The NumPy field (and the numba one, if there) against trustuav's own dynamics, to 1e-12."""
+    import trustuav  # JAX is used here only, never inside a timed baseline
+
+    ac = trustuav.Aircraft.default()
+    ctrl = trustuav.paper_controllers(ac)
+    for name, G in ((PARENT, prob.G_parent), (CHILD, prob.G_child)):
+        if not np.array_equal(np.asarray(ctrl[name].gain), G):
+            raise SystemExit(f"bench: {name}'s gain in paper-values.toml differs from paper_controllers()")
+    rng = np.random.default_rng(1)
+    points = [prob.x0, prob.x_ref] + [
+        prob.x_ref + rng.uniform(-1, 1, 4) * np.array([3.0, 0.1, 0.1, 0.5]) for _ in range(4)
+    ]
+    for G in (prob.G_parent, prob.G_child):
+        f = numpy_field(prob, G)
+        for x in points:
+            u = prob.u_ref - G @ (x - prob.x_ref)
+            want = np.asarray(ac.dynamics(x, u), dtype=float)
+            got = f(0.0, x)
+            if not np.allclose(got, want, rtol=0.0, atol=1e-12):
+                raise SystemExit(f"bench: NumPy field differs from Aircraft.dynamics at {x}: {got - want}")
+            if numba is not None:
+                out = np.empty(4)
+                _nb_rhs(x, G, prob.x_ref, prob.u_ref, prob.params, prob.drag_polar, out)
+                if not np.allclose(out, want, rtol=0.0, atol=1e-12):
+                    raise SystemExit(f"bench: numba field differs from Aircraft.dynamics at {x}")
+
+
+# --------------------------------------------------------------------------- helpers
+def median_time(fn: Callable[[], object], repeats: int, inner: int = 1) -> float:
+    """Median wall time of ``fn()`` in seconds over ``repeats`` samples of ``inner`` calls each."""
+    samples = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        for _ in range(inner):
+            fn()
+        samples.append((time.perf_counter() - t) / inner)
+    return statistics.median(samples)
+
+
+class Reference:
+    """Final states from DOP853 at tight tolerances, cached per batch member."""
+
+    def __init__(self, prob: Problem, X0: np.ndarray):
+        self.X0 = X0
+        self.f_parent = numpy_field(prob, prob.G_parent)
+        self.f_child = numpy_field(prob, prob.G_child)
+        self.cache: dict[int, np.ndarray] = {}
+
+    def final(self, i: int) -> np.ndarray:
+        if i not in self.cache:
+            self.cache[i] = two_segments(
+                self.f_parent, self.f_child, self.X0[i], "DOP853", REF_RTOL, REF_ATOL
+            )
+        return self.cache[i]
+
+    def max_abs_err(self, x_final: np.ndarray) -> float:
+        """Max |x_final[i] - reference[i]| over up to N_REF_MEMBERS members spread over the batch."""
+        n = x_final.shape[0]
+        idx = np.unique(np.linspace(0, n - 1, min(n, N_REF_MEMBERS)).round().astype(int))
+        return float(max(np.abs(x_final[i] - self.final(i)).max() for i in idx))
+
+
+def two_segments(f_parent, f_child, x0, method: str, rtol: float, atol: float) -> np.ndarray:
+    """Parent over [0, t_d], child over [t_d, t_d + horizon] with scipy; the final state."""
+    s1 = solve_ivp(f_parent, (0.0, T_D), x0, method=method, rtol=rtol, atol=atol)
+    s2 = solve_ivp(f_child, (T_D, T_D + HORIZON), s1.y[:, -1], method=method, rtol=rtol, atol=atol)
+    if not (s1.success and s2.success):
+        raise RuntimeError(f"solve_ivp({method}) failed: {s1.message} / {s2.message}")
+    return s2.y[:, -1]
+
+
+# --------------------------------------------------------------------------- numba DOPRI5
+# Module-level functions (not closures), so that numba's on-disk cache (cache=True) finds them
+# again in the next process. Without numba they stay plain Python and the row is skipped.
+try:
+    import numba
+
+    _njit = numba.njit(cache=True, error_model="numpy")
+except ImportError:  # pragma: no cover
+    numba = None
+
+    def _njit(fn):
+        return fn
+
+
+@_njit
+def _nb_rhs(x, G, xr, ur, P, poly, out):
+    """The closed-loop field into ``out``; ``P`` in PARAM_NAMES order, ``poly`` the drag polar."""
+    V, alpha, theta, q = x[0], x[1], x[2], x[3]
+    CT = ur[0]
+    de = ur[1]
+    for j in range(4):
+        CT -= G[0, j] * (x[j] - xr[j])
+        de -= G[1, j] * (x[j] - xr[j])
+    m, S, c, Iyy, rho, g = P[0], P[1], P[2], P[3], P[4], P[5]
+    CL = P[6] + P[7] * alpha
+    CD = 0.0
+    for a in poly:
+        CD = CD * CL + a
+    rate = rho * S * c / (4.0 * m)
+    k = 1.0 + rate * P[8]
+    gamma = theta - alpha
+    qSm = 0.5 * rho * S / m * V * V
+    out[0] = qSm * (CT * math.cos(alpha) - CD + P[11] * de) - g * math.sin(gamma)
+    out[1] = (q - qSm / V * CL - rate * P[9] * q + g / V * math.cos(gamma)) / k - qSm / (k * V) * (
+        CT * math.sin(alpha) + P[10] * de
+    )
+    out[2] = q
+    pitch = 0.5 * rho * S * c / Iyy * V * V
+    out[3] = pitch * (P[12] + P[13] * alpha + c / (2.0 * V) * P[14] * q + P[15] * de)
+
+
+# Dormand-Prince 5(4): the tableau, the 5th-order weights (row 7, FSAL) and the error weights.
+_A21 = 1.0 / 5.0
+_A31, _A32 = 3.0 / 40.0, 9.0 / 40.0
+_A41, _A42, _A43 = 44.0 / 45.0, -56.0 / 15.0, 32.0 / 9.0
+_A51, _A52, _A53, _A54 = 19372.0 / 6561.0, -25360.0 / 2187.0, 64448.0 / 6561.0, -212.0 / 729.0
+_A61, _A62, _A63 = 9017.0 / 3168.0, -355.0 / 33.0, 46732.0 / 5247.0
+_A64, _A65 = 49.0 / 176.0, -5103.0 / 18656.0
+_A71, _A73, _A74, _A75, _A76 = 35.0 / 384.0, 500.0 / 1113.0, 125.0 / 192.0, -2187.0 / 6784.0, 11.0 / 84.0
+_E1, _E3, _E4 = 71.0 / 57600.0, -71.0 / 16695.0, 71.0 / 1920.0
+_E5, _E6, _E7 = -17253.0 / 339200.0, 22.0 / 525.0, -1.0 / 40.0
+# Hairer's DOPRI5 step-size control: safety, step ratio bounds, PI (Gustafsson) beta.
+_SAFE, _FAC1, _FAC2, _BETA = 0.9, 0.2, 10.0, 0.04
+
+
+@_njit
+def _nb_segment(y, t0, t1, G, xr, ur, P, poly, rtol, atol, max_steps, K, counts):
+    """Integrate ``y`` in place from t0 to t1; 0 on success, 1 too many steps, 2 not finite.
+
+    ``K`` is (7, 4) scratch; ``counts`` gets [accepted, rejected] steps added.
+    """
+    n = 4
+    yt = np.empty(n)
+    y1 = np.empty(n)
+    sk = np.empty(n)
+    expo1 = 0.2 - _BETA * 0.75
+    facold = 1e-4
+    hmax = t1 - t0
+    _nb_rhs(y, G, xr, ur, P, poly, K[0])
+    # Initial step: Hairer's HINIT for order 5.
+    dnf = 0.0
+    dny = 0.0
+    for i in range(n):
+        sk[i] = atol + rtol * abs(y[i])
+        dnf += (K[0, i] / sk[i]) ** 2
+        dny += (y[i] / sk[i]) ** 2
+    h = 0.01 if (dnf <= 1e-10 or dny <= 1e-10) else math.sqrt(dny / dnf) * 0.01
+    h = min(h, hmax)
+    for i in range(n):
+        yt[i] = y[i] + h * K[0, i]
+    _nb_rhs(yt, G, xr, ur, P, poly, K[1])
+    der2 = 0.0
+    for i in range(n):
+        der2 += ((K[1, i] - K[0, i]) / sk[i]) ** 2
+    der2 = math.sqrt(der2) / h
+    der12 = max(abs(der2), math.sqrt(dnf))
+    h1 = max(1e-6, abs(h) * 1e-3) if der12 <= 1e-15 else (0.01 / der12) ** 0.2
+    h = min(100.0 * abs(h), h1, hmax)
+
+    t = t0
+    reject = False
+    last = False
+    for _ in range(max_steps):
+        if t + 1.01 * h - t1 > 0.0:
+            h = t1 - t
+            last = True
+        for i in range(n):
+            yt[i] = y[i] + h * _A21 * K[0, i]
+        _nb_rhs(yt, G, xr, ur, P, poly, K[1])
+        for i in range(n):
+            yt[i] = y[i] + h * (_A31 * K[0, i] + _A32 * K[1, i])
+        _nb_rhs(yt, G, xr, ur, P, poly, K[2])
+        for i in range(n):
+            yt[i] = y[i] + h * (_A41 * K[0, i] + _A42 * K[1, i] + _A43 * K[2, i])
+        _nb_rhs(yt, G, xr, ur, P, poly, K[3])
+        for i in range(n):
+            yt[i] = y[i] + h * (_A51 * K[0, i] + _A52 * K[1, i] + _A53 * K[2, i] + _A54 * K[3, i])
+        _nb_rhs(yt, G, xr, ur, P, poly, K[4])
+        for i in range(n):
+            yt[i] = y[i] + h * (
+                _A61 * K[0, i] + _A62 * K[1, i] + _A63 * K[2, i] + _A64 * K[3, i] + _A65 * K[4, i]
+            )
+        _nb_rhs(yt, G, xr, ur, P, poly, K[5])
+        for i in range(n):
+            y1[i] = y[i] + h * (
+                _A71 * K[0, i] + _A73 * K[2, i] + _A74 * K[3, i] + _A75 * K[4, i] + _A76 * K[5, i]
+            )
+        _nb_rhs(y1, G, xr, ur, P, poly, K[6])
+        err = 0.0
+        for i in range(n):
+            ei = h * (
+                _E1 * K[0, i] + _E3 * K[2, i] + _E4 * K[3, i] + _E5 * K[4, i] + _E6 * K[5, i] + _E7 * K[6, i]
+            )
+            si = atol + rtol * max(abs(y[i]), abs(y1[i]))
+            err += (ei / si) ** 2
+        err = math.sqrt(err / n)
+        if not math.isfinite(err):
+            return 2
+        # PI step-size control (Hairer & Wanner II, DOPRI5); fac is h / h_new.
+        fac11 = err**expo1
+        fac = fac11 / facold**_BETA
+        fac = max(1.0 / _FAC2, min(1.0 / _FAC1, fac / _SAFE))
+        hnew = h / fac
+        if err <= 1.0:
+            counts[0] += 1
+            facold = max(err, 1e-4)
+            t += h
+            for i in range(n):
+                y[i] = y1[i]
+                K[0, i] = K[6, i]  # first same as last
+            if last:
+                return 0
+            hnew = min(hnew, hmax)
+            if reject:
+                hnew = min(hnew, h)
+            reject = False
+        else:
+            counts[1] += 1
+            hnew = h / min(1.0 / _FAC1, fac11 / _SAFE)
+            reject = True
+            last = False
+        h = hnew
+    return 1
+
+
+@_njit
+def _nb_fly_batch(X0, Gp, Gc, xr, ur, P, poly, t_d, horizon, rtol, atol):
+    """One trajectory after another: parent to t_d, child for the horizon.
+
+    Returns the final states (B, 4), the status (B,) and the [accepted, rejected] steps (B, 2).
+    """
+    B = X0.shape[0]
+    Xf = np.empty((B, 4))
+    status = np.zeros(B, dtype=np.int64)
+    steps = np.zeros((B, 2), dtype=np.int64)
+    y = np.empty(4)
+    K = np.empty((7, 4))
+    for b in range(B):
+        for i in range(4):
+            y[i] = X0[b, i]
+        s = _nb_segment(y, 0.0, t_d, Gp, xr, ur, P, poly, rtol, atol, 100000, K, steps[b])
+        if s == 0:
+            s = _nb_segment(y, t_d, t_d + horizon, Gc, xr, ur, P, poly, rtol, atol, 100000, K, steps[b])
+        status[b] = s
+        for i in range(4):
+            Xf[b, i] = y[i]
+    return Xf, status, steps
+
+
+# --------------------------------------------------------------------------- rows
+def row(engine: str, n: int, per_traj_s: float, err: float, **extra) -> dict:
+    return {"engine": engine, "n": n, "per_traj_ms": 1e3 * per_traj_s, "max_abs_err": err, **extra}
+
+
+def bench_scipy(prob: Problem, ref: Reference, repeats: int) -> dict:
+    fp, fc = numpy_field(prob, prob.G_parent), numpy_field(prob, prob.G_child)
+    x0 = prob.x0
+
+    def run():
+        return two_segments(fp, fc, x0, "RK45", RTOL, ATOL)
+
+    xf = run()
+    t = median_time(run, repeats)
+    s1 = solve_ivp(fp, (0.0, T_D), x0, method="RK45", rtol=RTOL, atol=ATOL)
+    s2 = solve_ivp(fc, (T_D, T_D + HORIZON), s1.y[:, -1], method="RK45", rtol=RTOL, atol=ATOL)
+    return row(
+        "scipy-rk45",
+        1,
+        t,
+        ref.max_abs_err(xf[None]),
+        notes=f"solve_ivp RK45, plain NumPy field; {s1.nfev + s2.nfev} f evaluations, "
+        f"{s1.t.size + s2.t.size - 2} steps; median of {repeats}",
+    )
+
+
+def bench_control(prob: Problem, ref: Reference, repeats: int) -> dict | str:
+    try:
+        import control
+    except ImportError:
+        return "python-control row skipped: control is not installed"
+    systems = []
+    for name, G in ((PARENT, prob.G_parent), (CHILD, prob.G_child)):
+        f = numpy_field(prob, G)
+        systems.append(
+            control.nlsys(
+                lambda t, x, u, params, f=f: f(t, x),
+                None,
+                inputs=0,
+                states=4,
+                name=f"closed loop {name}",
+            )
+        )
+    sys_p, sys_c = systems
+    kw = {"solve_ivp_method": "RK45", "solve_ivp_kwargs": {"rtol": RTOL, "atol": ATOL}}
+
+    def run():
+        r1 = control.input_output_response(sys_p, timepts=[0.0, T_D], initial_state=prob.x0, **kw)
+        x1 = r1.states[:, -1]
+        r2 = control.input_output_response(sys_c, timepts=[T_D, T_D + HORIZON], initial_state=x1, **kw)
+        return r2.states[:, -1]
+
+    xf = run()
+    t = median_time(run, repeats)
+    return row(
+        "python-control",
+        1,
+        t,
+        ref.max_abs_err(xf[None]),
+        notes=f"control {control.__version__} nlsys + input_output_response, RK45 via solve_ivp_method/"
+        f"solve_ivp_kwargs, output at the segment ends only; median of {repeats}",
+    )
+
+
+def bench_numba(prob: Problem, ref: Reference, X0: np.ndarray, sizes, repeats: int) -> list[dict] | str:
+    if numba is None:
+        return "numba-dopri5 rows skipped: numba is not installed (pip install -e '.[bench]')"
+    args = (prob.G_parent, prob.G_child, prob.x_ref, prob.u_ref, prob.params, prob.drag_polar)
+    t0 = time.perf_counter()
+    _nb_fly_batch(X0[:2], *args, T_D, HORIZON, RTOL, ATOL)  # compile, or load numba's on-disk cache
+    compile_s = time.perf_counter() - t0
+    rows = []
+    for n in sizes:
+        Xn = np.ascontiguousarray(X0[:n])
+
+        def run(Xn=Xn):
+            return _nb_fly_batch(Xn, *args, T_D, HORIZON, RTOL, ATOL)
+
+        xf, status, steps = run()
+        inner = max(1, 2000 // n)
+        t = median_time(run, repeats, inner=inner)
+        bad = int(np.count_nonzero(status))
+        acc, rej = steps.mean(axis=0)
+        rows.append(
+            row(
+                "numba-dopri5",
+                n,
+                t / n,
+                ref.max_abs_err(xf),
+                notes=f"numba {numba.__version__} @njit, Hairer PI controller, single thread; "
+                f"{acc:.0f} accepted + {rej:.0f} rejected steps per trajectory; median of {repeats}x{inner}; "
+                f"first call (compile or cache load) {compile_s:.1f} s"
+                + (f"; {bad} members failed" if bad else ""),
+            )
+        )
+    return rows
+
+
+def bench_trustuav(
+    ref: Reference, X0: np.ndarray, sizes, repeats_for, failures: list[str]
+) -> list[dict] | str:
+    """trustuav's rows; an engine that raises or answers in the wrong shape goes to ``failures``."""
+    import trustuav
+
+    try:
+        from trustuav.engine import fly_switches
+    except ImportError as e:
+        return f"trustuav rows skipped: trustuav.engine.fly_switches is not importable yet ({e})"
+    ac = trustuav.Aircraft.default()
+    ctrl = trustuav.paper_controllers(ac)
+    parent, child = ctrl[PARENT], ctrl[CHILD]
+    solver = inspect.signature(fly_switches).parameters.get("solver")
+    solver = f" (default solver {solver.default!r})" if solver is not None else ""
+    rows = []
+    for n in sizes:
+        Xn = np.ascontiguousarray(X0[:n])
+
+        def run(Xn=Xn):
+            return fly_switches(ac, parent, child, Xn, T_D, HORIZON, rtol=RTOL, atol=ATOL)
+
+        try:
+            t0 = time.perf_counter()
+            out = run()  # compile for this batch size
+            first_s = time.perf_counter() - t0
+            xf = np.asarray(out.x_final, dtype=float)
+            status = np.asarray(out.status)
+            if xf.shape != (n, 4) or status.shape != (n,):
+                raise ValueError(f"x_final {xf.shape}, status {status.shape}; expected ({n}, 4), ({n},)")
+            repeats = repeats_for(n)
+            t = median_time(run, repeats, inner=20 if n == 1 else 1)
+        except Exception as e:
+            failures.append(f"trustuav n={n} failed: {type(e).__name__}: {e}")
+            continue
+        bad = int(np.count_nonzero(status))
+        rows.append(
+            row(
+                "trustuav",
+                n,
+                t / n,
+                ref.max_abs_err(xf),
+                notes=f"trustuav.engine.fly_switches{solver}, warm; median of {repeats}"
+                + (" x 20 calls" if n == 1 else "")
+                + f"; first call (compile) {first_s:.1f} s"
+                + (f"; {bad} members with status != 0" if bad else ""),
+            )
+        )
+    return rows
+
+
+# --------------------------------------------------------------------------- machine, output
+def machine_info() -> dict:
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover
+        cores = os.cpu_count() or 1
+    versions = {"python": platform.python_version(), "numpy": np.__version__, "scipy": scipy.__version__}
+    for mod in ("jax", "numba", "control"):
+        try:
+            versions[mod] = __import__(mod).__version__
+        except ImportError:
+            versions[mod] = "not installed"
+    return {
+        "cpu": cpu,
+        "cores": cores,
+        "os": f"{platform.system()} {platform.release()} {platform.machine()}",
+        "versions": versions,
+        "date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
+    }
+
+
+def machine_line(info: dict) -> str:
+    v = ", ".join(f"{k} {val}" for k, val in info["versions"].items())
+    return f"{info['cpu']}, {info['cores']} cores, {info['os']}; {v}; {info['date']}"
+
+
+def table(report: dict) -> str:
+    head = ("engine", "n", "per traj (ms)", "x cheaper than rk45", "max abs err")
+    lines = [
+        "| " + " | ".join(head) + " |",
+        "|" + "|".join(["---", "--:", "--:", "--:", "--:"]) + "|",
+    ]
+    for r in report["results"]:
+        lines.append(
+            f"| {r['engine']} | {r['n']} | {r['per_traj_ms']:.4g} | {r['ratio_vs_rk45']:.3g} "
+            f"| {r['max_abs_err']:.2e} |"
+        )
+    return "\n".join(lines)
+
+
+def markdown(report: dict, argv: list[str]) -> str:
+    info = report["machine_info"]
+    out = [
+        "# Benchmark results",
+        "",
+        f"Generated by `python benchmarks/bench.py {' '.join(argv)}`; do not edit by hand.",
+        "",
+        "Machine: " + report["machine"],
+        "",
+        f"- CPU: {info['cpu']} ({info['cores']} cores available)",
+        f"- OS: {info['os']}",
+        "- Versions: " + ", ".join(f"{k} {v}" for k, v in info["versions"].items()),
+        f"- Date: {info['date']}",
+        "",
+        "Problem: " + report["problem"] + ".",
+        "",
+        table(report),
+        "",
+        "`x cheaper than rk45` is `ratio_vs_rk45`: the scipy-rk45 row's time per trajectory divided by the "
+        "row's, both from this run. Compare ratios, not milliseconds: the machine is shared.",
+        "",
+        f"Peak RSS: {report['peak_rss_mb']:.0f} MB.",
+        "",
+        "Notes:",
+        "",
+    ]
+    out += [f"- {r['engine']} n={r['n']}: {r['notes']}" for r in report["results"] if r.get("notes")]
+    out += [f"- {n}" for n in report["notes"]]
+    return "\n".join(out) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--quick", action="store_true", help="fewer repeats, trustuav n up to 10^4 (< 60 s)")
+    ap.add_argument("--json", action="store_true", help="print exactly one JSON object, nothing else")
+    ap.add_argument("--markdown", metavar="PATH", help="also write the table and machine to PATH")
+    args = ap.parse_args(argv)
+
+    def log(msg: str) -> None:
+        print(f"[bench] {msg}", file=sys.stderr, flush=True)
+
+    t_start = time.perf_counter()
+    quick = args.quick
+    sizes_trustuav = [1, 10**3, 10**4] if quick else [1, 10**3, 10**4, 10**5]
+    sizes_numba = [1, 10**3] if quick else [1, 10**3, 10**4]
+    prob = load_problem()
+    X0 = batch_x0(prob, max(sizes_trustuav + sizes_numba))
+    ref = Reference(prob, X0)
+    check_field(prob)
+    notes: list[str] = []
+    results: list[dict] = []
+
+    def collect(outcome: dict | list[dict] | str) -> None:
+        if isinstance(outcome, str):
+            notes.append(outcome)  # a skipped row
+        elif isinstance(outcome, dict):
+            results.append(outcome)
+        else:
+            results.extend(outcome)
+
+    log("scipy-rk45")
+    collect(bench_scipy(prob, ref, repeats=5 if quick else 21))
+    log("python-control")
+    collect(bench_control(prob, ref, repeats=3 if quick else 11))
+    log("numba-dopri5")
+    collect(bench_numba(prob, ref, X0, sizes_numba, repeats=3 if quick else 7))
+    log("trustuav")
+
+    def trustuav_repeats(n: int) -> int:
+        if quick:
+            return 3 if n <= 10**3 else 1
+        return 7 if n <= 10**3 else 3 if n <= 10**4 else 1  # one call at 10^5 is ~a minute here
+
+    failures: list[str] = []
+    collect(bench_trustuav(ref, X0, sizes_trustuav, trustuav_repeats, failures))
+    notes += failures
+
+    base = results[0]["per_traj_ms"]
+    for r in results:
+        r["ratio_vs_rk45"] = base / r["per_traj_ms"]
+    info = machine_info()
+    notes.append(f"total wall time {time.perf_counter() - t_start:.1f} s" + (" (--quick)" if quick else ""))
+    report = {
+        "machine": machine_line(info),
+        "problem": PROBLEM,
+        "results": results,
+        "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+        "machine_info": info,
+        "quick": quick,
+        "notes": notes,
+    }
+    if args.markdown:
+        Path(args.markdown).write_text(markdown(report, argv), encoding="utf-8")
+        log(f"wrote {args.markdown}")
+    if args.json:
+        print(json.dumps(report))
+    else:
+        print("machine: " + report["machine"])
+        print(table(report))
+        print(f"peak RSS {report['peak_rss_mb']:.0f} MB")
+        for n in notes:
+            print("note: " + n)
+    for f in failures:
+        log("FAILED: " + f)
+    return 1 if failures else 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,143 @@
+"""The compiled engine: compiled once per problem shape, batched equals single, status codes.
+
+The compile counter listens to JAX's own monitoring events: every trace of a function into a
+jaxpr and every XLA compilation is recorded, so "zero" means that the second call reused the
+program the first call built, with the new numbers passed as data.
+"""
+
+import contextlib
+
+import numpy as np
+import pytest
+
+import trustuav as tu
+from trustuav.engine import Status, fly_switches
+from trustuav.engine._config import jax_module
+
+jax = jax_module()
+_EVENTS = ("/jax/core/compile/jaxpr_trace_duration", "/jax/core/compile/backend_compile_duration")
+_COUNT = {"n": 0, "on": False}
+
+
+def _listener(event, duration, **kwargs):
+    if _COUNT["on"] and event in _EVENTS:
+        _COUNT["n"] += 1
+
+
+jax.monitoring.register_event_duration_secs_listener(_listener)
+
+
+@contextlib.contextmanager
+def count_compiles():
+    _COUNT.update(n=0, on=True)
+    box = {}
+    try:
+        yield box
+    finally:
+        _COUNT["on"] = False
+        box["n"] = _COUNT["n"]
+
+
+def _scaled_aircraft(tmp_path, aircraft_toml: str, **changes) -> tu.Aircraft:
+    text = aircraft_toml
+    for key, value in changes.items():
+        lines = [ln if not ln.startswith(f"{key} ") else f"{key} = {value}" for ln in text.splitlines()]
+        text = "\n".join(lines)
+    p = tmp_path / "other.toml"
+    p.write_text(text.replace('name = "langelaan-mav"', 'name = "other"'), encoding="utf-8")
+    return tu.load_aircraft(p)
+
+
+@pytest.fixture(scope="module")
+def default_toml():
+    from importlib import resources
+
+    return (resources.files("trustuav") / "data" / "langelaan-mav.toml").read_text(encoding="utf-8")
+
+
+def _everyday(aircraft, cs, x0, t_d, horizon, rtol):
+    """The everyday calls: a flight with a switch, an equilibrium, a verification, a monitor."""
+    tu.simulate(aircraft, cs["G3"], x0, t_d + horizon, switches=[(cs["G1"], t_d)], rtol=rtol)
+    tu.auxiliary_equilibrium(cs["G4"])
+    v = tu.verify_switch(cs["G3"], cs["G4"], x0, t_d, horizon=horizon)
+    tu.monitor(cs["G2"], v.trajectory.states[:50])
+    tu.linearize(aircraft, x0, [0.0163, 0.0])
+    tu.trim(aircraft, 21.0, 0.01)
+
+
+def test_second_call_with_new_data_compiles_nothing(tmp_path, default_toml, aircraft, controllers, x0):
+    _everyday(aircraft, controllers, x0, 3.0, 10.0, 1e-9)  # warm: compiles what it needs
+    other = _scaled_aircraft(tmp_path, default_toml, mass=1.05, Iyy=0.11)
+    assert other != aircraft
+    cs_other = tu.paper_controllers(other)
+    swapped = {"G3": controllers["G2"], "G1": controllers["G4"], "G4": controllers["G1"], "G2": controllers["G3"]}
+    with count_compiles() as c:
+        _everyday(aircraft, controllers, x0 + [0.002, 1e-4, -1e-4, 2e-3], 3.0, 10.0, 1e-9)  # new x0
+        _everyday(aircraft, swapped, x0, 2.5, 10.0, 1e-9)  # new gains, new t_d
+        _everyday(aircraft, controllers, x0, 3.0, 14.0, 1e-8)  # new horizon, new tolerance
+        _everyday(other, cs_other, x0, 3.0, 10.0, 1e-9)  # new aircraft file, same structure
+    assert c["n"] == 0, f"{c['n']} traces or compiles for calls that differ only in data"
+
+
+def test_aircraft_equality_compares_the_model_not_the_prose(tmp_path, default_toml, aircraft):
+    p = tmp_path / "same.toml"
+    p.write_text(default_toml.replace('description = "', 'description = "another text: '), encoding="utf-8")
+    same = tu.load_aircraft(p)
+    assert same == aircraft and hash(same) == hash(aircraft)
+    # a controller designed on one flies on the other
+    tu.simulate(same, tu.paper_controllers(aircraft)["G3"], tu.paper_x0(), 1.0)
+
+
+def test_batched_switches_equal_single_flights(aircraft, controllers, x0):
+    rng = np.random.default_rng(1)
+    X0 = x0 + rng.normal(size=(5, 4)) * [0.01, 1e-3, 1e-3, 1e-2]
+    t_d = np.array([1.0, 2.0, 3.0, 4.5, 6.0])
+    res = fly_switches(aircraft, controllers["G3"], controllers["G1"], X0, t_d, 10.0, rtol=1e-9, atol=1e-11)
+    assert np.all(res.status == Status.OK)
+    for i in range(5):
+        tr = tu.simulate(
+            aircraft, controllers["G3"], X0[i], t_d[i] + 10.0, switches=[(controllers["G1"], t_d[i])], dt=0.5
+        )
+        np.testing.assert_allclose(res.x_final[i], tr.states[-1], rtol=0, atol=1e-9)
+        np.testing.assert_allclose(res.position_final[i], tr.position[-1], rtol=0, atol=1e-7)
+        np.testing.assert_allclose(res.x_dp[i], tr.states[tr.active.index("G1")], rtol=0, atol=1e-9)
+
+
+def test_batched_switches_against_solve_ivp(aircraft, controllers, x0):
+    """Independent: scipy's DOP853 at rtol 1e-12 on the same vector field, two segments."""
+    from scipy.integrate import solve_ivp
+
+    from trustuav.simulate import closed_loop_vector_field
+
+    X0 = np.stack([x0, x0 + [0.02, 0.0, 0.0, 0.05]])
+    res = fly_switches(aircraft, controllers["G3"], controllers["G4"], X0, 3.0, 7.0, rtol=1e-10, atol=1e-12)
+    for i in range(2):
+        y = np.r_[X0[i], 0.0, 0.0]
+        for c, (a, b) in ((controllers["G3"], (0.0, 3.0)), (controllers["G4"], (3.0, 10.0))):
+            f = closed_loop_vector_field(aircraft, c)
+            y = solve_ivp(f, (a, b), y, method="DOP853", rtol=1e-12, atol=1e-14).y[:, -1]
+        np.testing.assert_allclose(res.x_final[i], y[:4], rtol=0, atol=1e-8)
+
+
+@pytest.mark.parametrize(
+    ("x0_change", "bounds", "expected"),
+    [
+        ([0.0, 0.0, 0.0, 3.0], None, {Status.ALPHA_LOW, Status.ALPHA_HIGH, Status.V_LOW, Status.V_HIGH}),
+        ([0.0, 0.0, 0.0, 0.0], ("theta", -0.005), {Status.USER_BOUND}),
+    ],
+)
+def test_status_codes(aircraft, controllers, x0, x0_change, bounds, expected):
+    lo, hi = np.full(4, -np.inf), np.full(4, np.inf)
+    if bounds:
+        lo[tu.STATE_NAMES.index(bounds[0])] = bounds[1]
+    tr = tu.simulate(aircraft, controllers["G3"], x0 + x0_change, 20.0, state_bounds=(lo, hi))
+    assert not tr.completed
+    assert Status(tr.status) in expected
+    if bounds:
+        assert tr.states[-1, 2] == pytest.approx(-0.005, abs=1e-9)  # stopped on the bound itself
+
+
+def test_step_budget_is_its_own_status(aircraft, controllers, x0):
+    tr = tu.simulate(aircraft, controllers["G3"], x0, 10.0, max_steps=5)
+    assert Status(tr.status) == Status.STEP_LIMIT
+    assert "step budget" in tr.message
