@@ -70,9 +70,14 @@ def test_second_call_with_new_data_compiles_nothing(tmp_path, default_toml, airc
     other = _scaled_aircraft(tmp_path, default_toml, mass=1.05, Iyy=0.11)
     assert other != aircraft
     cs_other = tu.paper_controllers(other)
-    swapped = {"G3": controllers["G2"], "G1": controllers["G4"], "G4": controllers["G1"], "G2": controllers["G3"]}
+    swapped = {
+        "G3": controllers["G2"],
+        "G1": controllers["G4"],
+        "G4": controllers["G1"],
+        "G2": controllers["G3"],
+    }
     with count_compiles() as c:
-        _everyday(aircraft, controllers, x0 + [0.002, 1e-4, -1e-4, 2e-3], 3.0, 10.0, 1e-9)  # new x0
+        _everyday(aircraft, controllers, x0 + np.array([0.002, 1e-4, -1e-4, 2e-3]), 3.0, 10.0, 1e-9)  # new x0
         _everyday(aircraft, swapped, x0, 2.5, 10.0, 1e-9)  # new gains, new t_d
         _everyday(aircraft, controllers, x0, 3.0, 14.0, 1e-8)  # new horizon, new tolerance
         _everyday(other, cs_other, x0, 3.0, 10.0, 1e-9)  # new aircraft file, same structure
@@ -109,7 +114,7 @@ def test_batched_switches_against_solve_ivp(aircraft, controllers, x0):
 
     from trustuav.simulate import closed_loop_vector_field
 
-    X0 = np.stack([x0, x0 + [0.02, 0.0, 0.0, 0.05]])
+    X0 = np.stack([x0, x0 + np.array([0.02, 0.0, 0.0, 0.05])])
     res = fly_switches(aircraft, controllers["G3"], controllers["G4"], X0, 3.0, 7.0, rtol=1e-10, atol=1e-12)
     for i in range(2):
         y = np.r_[X0[i], 0.0, 0.0]
