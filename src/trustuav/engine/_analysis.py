@@ -9,13 +9,13 @@ jax = jax_module()
 import jax.numpy as jnp  # noqa: E402
 import optimistix as optx  # noqa: E402
 
+from ._aot import kernel  # noqa: E402
 from ._dynamics import closed_loop, dynamics  # noqa: E402
 
 __all__ = ["equilibrium_batch", "linearization", "steady_jacobian", "steady_residual"]
 
 
-@jax.jit
-def linearization(p, x, u):
+def _linearization(p, x, u):
     """``(A, B, f)`` with ``A = ∂f/∂x``, ``B = ∂f/∂u`` (``jax.jacfwd``) and ``f = f(x, u)``."""
     A, B = jax.jacfwd(dynamics, argnums=(1, 2))(p, x, u)
     return A, B, dynamics(p, x, u)
@@ -34,8 +34,8 @@ def _steady(z, p, V, gamma, CT, mode):
     return jnp.stack([f[0], f[1], f[3]])
 
 
-steady_residual = jax.jit(_steady)
-steady_jacobian = jax.jit(jax.jacfwd(_steady))
+steady_residual = kernel(_steady, "steady_residual")
+steady_jacobian = kernel(jax.jacfwd(_steady), "steady_jacobian")
 
 
 def _equilibrium(p, g, x_lin, rtol, atol):
@@ -54,8 +54,11 @@ def _equilibrium(p, g, x_lin, rtol, atol):
     return x, jnp.linalg.norm(r), J
 
 
-@jax.jit
-def equilibrium_batch(p, g, x_lin, rtol, atol):
+def _equilibrium_batch(p, g, x_lin, rtol, atol):
     """Auxiliary equilibria ``f_G(x_a) = 0`` by Newton on the exact Jacobian (optimistix),
     from the linear predictions ``x_lin`` (B, 4): returns ``(x_a, residual, A_G(x_a))``."""
     return jax.vmap(_equilibrium)(p, g, x_lin, rtol, atol)
+
+
+linearization = kernel(_linearization, "linearization")
+equilibrium_batch = kernel(_equilibrium_batch, "equilibrium_batch")

@@ -22,7 +22,8 @@ import diffrax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import optimistix as optx  # noqa: E402
 
-from ._dynamics import closed_loop, control_law, dynamics, kinematics, margins  # noqa: E402
+from ._aot import kernel, register_pytree  # noqa: E402
+from ._dynamics import AircraftParams, Gains, closed_loop, control_law, dynamics, kinematics, margins  # noqa: E402
 from ._limits import apply_limits, input_violation  # noqa: E402
 from ._status import Status  # noqa: E402
 
@@ -109,8 +110,7 @@ def _flight(p, g, y0, t0, t1, ts, rtol, atol, x_lo, x_hi, saturate, *, solver, m
     return Flight(sol.ts[:-1], sol.ys[:-1], status, bound, t_stop, y_stop)
 
 
-@partial(jax.jit, static_argnames=("solver", "max_steps"))
-def flight_batch(
+def _flight_batch(
     p, g, y0, t0, t1, ts, rtol, atol, x_lo, x_hi, saturate, *, solver="tsit5", max_steps=200_000
 ):
     """Fly a batch of segments. Every argument has a leading batch axis B:
@@ -154,7 +154,11 @@ def evaluate(p, g, x):
     return Evaluation(J, jnp.linalg.eigvals(J), sigma, V, V_dot, jnp.linalg.norm(fx), control_law(g, x))
 
 
-@jax.jit
-def evaluate_batch(p, g, X):
+def _evaluate_batch(p, g, X):
     """:func:`evaluate` over ``X`` (B, N, 4) with ``p``, ``g`` batched along B."""
     return jax.vmap(lambda p, g, X: jax.vmap(lambda x: evaluate(p, g, x))(X))(p, g, X)
+
+
+register_pytree(AircraftParams, Gains, Flight, Evaluation)
+flight_batch = kernel(_flight_batch, "flight_batch", static=("solver", "max_steps"))
+evaluate_batch = kernel(_evaluate_batch, "evaluate_batch")

@@ -22,6 +22,7 @@ from ._config import jax_module
 jax = jax_module()
 import jax.numpy as jnp  # noqa: E402
 
+from ._aot import kernel, register_pytree  # noqa: E402
 from ._kernel import _flight, evaluate, input_violation  # noqa: E402
 from ._status import Status, Verdict  # noqa: E402
 
@@ -123,8 +124,9 @@ def reduce_metrics(
     )
 
 
-reduce_batch = jax.jit(jax.vmap(reduce_metrics))
-"""``reduce_metrics`` over a leading batch axis, jitted."""
+def _reduce_batch(*args):
+    """``reduce_metrics`` over a leading batch axis."""
+    return jax.vmap(reduce_metrics)(*args)
 
 
 def _child(
@@ -168,8 +170,7 @@ def _child(
     )
 
 
-@partial(jax.jit, static_argnames=("n_samples", "solver", "max_steps"))
-def child_batch(
+def _child_batch(
     p,
     g,
     y_dp,
@@ -245,8 +246,7 @@ def _switch(
     return fp.y_stop[:4], m
 
 
-@partial(jax.jit, static_argnames=("n_samples", "solver", "max_steps"))
-def switch_batch(
+def _switch_batch(
     p,
     gp,
     gc,
@@ -298,11 +298,17 @@ def _switch_states(p, gp, gc, x0, t_d, t_end, rtol, atol, x_lo, x_hi, saturate, 
     return fp.y_stop, fc.y_stop, status
 
 
-@partial(jax.jit, static_argnames=("solver", "max_steps"))
-def switch_states_batch(
+def _switch_states_batch(
     p, gp, gc, x0, t_d, t_end, rtol, atol, x_lo, x_hi, saturate, *, solver="tsit5", max_steps=20_000
 ):
     """Only the states: parent from ``x0`` to ``t_d``, child to ``t_end``; returns
     ``(y_dp (B, 6), y_end (B, 6), status (B,))``. The cheapest batched switch flight."""
     one = partial(_switch_states, solver=solver, max_steps=max_steps)
     return jax.vmap(one)(p, gp, gc, x0, t_d, t_end, rtol, atol, x_lo, x_hi, saturate)
+
+
+register_pytree(SwitchMetrics)
+reduce_batch = kernel(_reduce_batch, "reduce_batch")
+child_batch = kernel(_child_batch, "child_batch", static=("n_samples", "solver", "max_steps"))
+switch_batch = kernel(_switch_batch, "switch_batch", static=("n_samples", "solver", "max_steps"))
+switch_states_batch = kernel(_switch_states_batch, "switch_states_batch", static=("solver", "max_steps"))

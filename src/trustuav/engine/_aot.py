@@ -1,0 +1,102 @@
+"""Ahead-of-time kernels: trace once per machine, not once per process.
+
+JAX's persistent cache skips XLA compilation in a second process, but not tracing, and
+tracing a diffrax solve takes seconds. :func:`kernel` wraps a kernel so that, per argument
+shapes and static options, its traced program is exported (``jax.export``) to the cache
+directory and deserialised by later processes, which then only load the compiled program.
+The key holds the JAX version and a hash of the engine's source, so an edit or an upgrade
+re-traces. Without a cache directory, or where export fails, the kernel runs as plain ``jit``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import tempfile
+from functools import cache, partial
+from pathlib import Path
+
+import numpy as np
+
+from ._config import cache_dir, jax_module
+
+jax = jax_module()
+
+__all__ = ["kernel", "register_pytree"]
+
+_SOURCES = ("_aot.py", "_analysis.py", "_dynamics.py", "_kernel.py", "_limits.py", "_status.py", "_verify.py")
+
+
+@cache
+def _engine_hash() -> str:
+    h = hashlib.sha256(jax.__version__.encode())
+    here = Path(__file__).parent
+    for name in _SOURCES:
+        h.update((here / name).read_bytes())
+    return h.hexdigest()[:16]
+
+
+_REGISTERED: set = set()
+
+
+def register_pytree(*types) -> None:
+    """Let ``jax.export`` serialise these NamedTuple pytree types (arguments and results)."""
+    for t in types:
+        if t not in _REGISTERED:
+            jax.export.register_namedtuple_serialization(t, serialized_name=f"trustuav.{t.__qualname__}")
+            _REGISTERED.add(t)
+
+
+from ._dynamics import AircraftParams, Gains  # noqa: E402
+
+register_pytree(AircraftParams, Gains)
+
+
+def _structs(args):
+    return jax.tree.map(lambda a: jax.ShapeDtypeStruct(np.shape(a), np.result_type(a)), args)
+
+
+def kernel(fn, name: str, static: tuple[str, ...] = ()):
+    """Wrap ``fn`` (a pure function of arrays and pytrees; ``static`` names keyword options
+    that select a program) into a jitted kernel that is traced at most once per machine."""
+    jitted = jax.jit(fn, static_argnames=static) if static else jax.jit(fn)
+    programs: dict = {}
+
+    def call(*args, **options):
+        leaves, tree = jax.tree.flatten(args)
+        key = (
+            tuple(sorted(options.items())),
+            str(tree),
+            tuple((np.shape(a), np.result_type(a).str) for a in leaves),
+        )
+        prog = programs.get(key)
+        if prog is None:
+            prog = programs[key] = _program(fn, jitted, name, key, args, options)
+        return prog(*args)
+
+    call.__name__ = call.__qualname__ = name
+    call.__doc__ = fn.__doc__
+    call.__wrapped__ = fn
+    return call
+
+
+def _program(fn, jitted, name, key, args, options):
+    d = cache_dir()
+    plain = partial(jitted, **options)
+    if d is None or not hasattr(jax, "export"):
+        return plain
+    digest = hashlib.sha256(repr((key, _engine_hash())).encode()).hexdigest()[:32]
+    path = d / "aot" / f"{name}-{digest}.exported"
+    try:
+        if path.is_file():
+            exported = jax.export.deserialize(bytearray(path.read_bytes()))
+        else:
+            exported = jax.export.export(jax.jit(partial(fn, **options)))(*_structs(args))
+            path.parent.mkdir(parents=True, exist_ok=True)
+            fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
+            with os.fdopen(fd, "wb") as fh:
+                fh.write(exported.serialize())
+            os.replace(tmp, path)
+    except Exception:
+        return plain
+    return jax.jit(exported.call)
