@@ -92,8 +92,8 @@ def fly_segment(params, gains, y0, t0, t1, ts, *, rtol, atol, x_lo, x_hi, satura
     )
 
 
-CHUNK_SIZES = (1, 32, 512)
-"""Batches run in chunks of one of these sizes (the last chunk padded): three compiled
+CHUNK_SIZES = (1, 4, 32, 512)
+"""Batches run in chunks of one of these sizes (the last chunk padded): four compiled
 shapes serve every batch size."""
 
 
