@@ -411,7 +411,7 @@ def test_cli_trust_agreeing_switch_prints_no_disagreement(runner):
         (["trust", "--parent", "G9"], "no controller named 'G9'"),
         (
             ["trust", "--parent", "G3", "--children", "G4", "--input-policy", "clip"],
-            "input_policy must be one of",
+            "-input-policy must be one of",
         ),
     ],
 )
@@ -432,7 +432,7 @@ def test_bad_input_policy_is_refused_before_flying(controllers, x0, monkeypatch)
     def no_flight(*args, **kwargs):
         raise AssertionError("flew before checking input_policy")
 
-    monkeypatch.setattr(trust_mod, "simulate", no_flight)
+    monkeypatch.setattr(trust_mod, "simulate_many", no_flight)
     with pytest.raises(TrustUAVError, match="input_policy must be one of"):
         transcription(controllers, x0, 3.0, input_policy="clip")
 

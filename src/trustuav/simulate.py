@@ -331,6 +331,9 @@ def simulate(
     -------
     Trajectory
     """
+    from ._validate import check_simulate
+
+    check_simulate(**locals())  # every argument, named in any error, before any work
     if solver not in SOLVERS:
         raise SimulationError(f"unknown solver {solver!r}; expected one of {sorted(SOLVERS)}")
     x0 = np.asarray(x0, dtype=float).reshape(-1)
@@ -364,59 +367,160 @@ def simulate(
     grid = np.arange(t0, t_final + 0.5 * dt, dt) if timepts is None else np.asarray(timepts, dtype=float)
     grid = grid[(grid >= t0) & (grid <= t_final)]
 
-    from .engine._api import fly_segment
+    y = np.concatenate([x0, np.asarray(position0, dtype=float)])
+    opts = dict(
+        rtol=rtol, atol=atol, x_lo=x_lo, x_hi=x_hi, saturate=saturate, solver=solver, max_steps=max_steps
+    )
+    pieces, completed, message, status = fly_schedule(aircraft, schedule, y, float(t_final), grid, **opts)
+    return assemble(aircraft, pieces, saturate, completed, message, status, [t for _, t in schedule[1:]])
+
+
+def simulate_many(
+    aircraft: Aircraft,
+    controllers: Sequence[Controller],
+    x0s,
+    t_final: float,
+    *,
+    timepts=None,
+    dt: float = 0.01,
+    rtol: float = 1e-9,
+    atol: float = 1e-11,
+    saturate: bool = False,
+    solver: str = "tsit5",
+    max_steps: int = 200_000,
+) -> list[Trajectory]:
+    """Fly each ``controllers[i]`` from ``x0s[i]`` over ``[0, t_final]``, all in one batch.
+
+    The same flights as :func:`simulate` without switches, one engine call for the lot.
+
+    Parameters
+    ----------
+    aircraft : Aircraft
+    controllers : sequence of Controller
+    x0s : array_like, shape (B, 4)
+        One initial state per controller.
+    t_final : float
+        End time, s.
+    timepts : array_like, optional
+        Output times (default: a grid of step ``dt``).
+    dt : float
+        Output spacing when ``timepts`` is not given, s.
+    rtol, atol : float
+    saturate : bool
+    solver : {"tsit5", "dopri5", "dopri8"}
+    max_steps : int
+    """
+    X0 = np.atleast_2d(np.asarray(x0s, float))
+    if X0.shape != (len(controllers), 4):
+        raise SimulationError(
+            f"x0s must have one row [V, alpha, theta, q] per controller, got shape {X0.shape}"
+        )
+    for c, x in zip(controllers, X0):
+        if c.aircraft != aircraft:
+            raise SimulationError(
+                f"controller {c.name} was designed on another aircraft than {aircraft.name!r}"
+            )
+        why = aircraft.envelope_violation(x)
+        if why is not None:
+            raise SimulationError(f"initial condition {x.tolist()} is outside the envelope: {why}")
+    grid = np.arange(0.0, t_final + 0.5 * dt, dt) if timepts is None else np.asarray(timepts, dtype=float)
+    g = _segment_grid(grid, 0.0, float(t_final))
+    opts = dict(rtol=rtol, atol=atol, x_lo=np.full(4, -np.inf), x_hi=np.full(4, np.inf))
+    opts.update(saturate=saturate, solver=solver, max_steps=max_steps)
+    items = [(c, np.r_[x, 0.0, 0.0], 0.0, float(t_final), g) for c, x in zip(controllers, X0)]
+    out = []
+    for (c, *_), (seg_t, seg_y, status, message) in zip(items, fly_segments(aircraft, items, **opts)):
+        ok = int(status) == 0
+        msg = f"reached t_final = {t_final} s" if ok else message
+        out.append(assemble(aircraft, [(c, seg_t, seg_y)], saturate, ok, msg, status, []))
+    return out
+
+
+def fly_schedule(aircraft: Aircraft, schedule, y0, t_final: float, grid, **opts):
+    """Fly ``schedule`` (``[(controller, t_start), ...]``) from ``y0`` = ``[x, X, h]`` to
+    ``t_final``, one engine segment per controller, sampled on ``grid``. Returns
+    ``(pieces, completed, message, status)`` with ``pieces`` a list of
+    ``(controller, times, [x, X, h] rows)``; the run stops at the first segment that stops."""
     from .engine._status import Status
 
-    y = np.concatenate([x0, np.asarray(position0, dtype=float)])
-    times, ys, active = [], [], []
-    completed, message = True, f"reached t_final = {t_final} s"
     bounds = [t for _, t in schedule[1:]] + [float(t_final)]
-    status = Status.OK
+    pieces, y = [], np.asarray(y0, float)
     for (c, ta), tb in zip(schedule, bounds):
-        ts = np.concatenate([[ta], grid[(grid > ta) & (grid < tb)], [tb]])
-        seg_t, seg_y, status, bound, _, y_stop = fly_segment(
-            aircraft.params,
-            c.gains,
-            y,
-            ta,
-            tb,
-            ts,
-            rtol=rtol,
-            atol=atol,
-            x_lo=x_lo,
-            x_hi=x_hi,
-            saturate=saturate,
-            solver=solver,
-            max_steps=max_steps,
-        )
-        times.append(seg_t)
-        ys.append(seg_y)
-        active += [c.name] * seg_t.size
-        if status == Status.OK:
-            y = seg_y[-1]
-            continue
-        completed = False
+        (seg,) = fly_segments(aircraft, [(c, y, ta, tb, _segment_grid(grid, ta, tb))], **opts)
+        seg_t, seg_y, status, message = seg
+        pieces.append((c, seg_t, seg_y))
+        if status != Status.OK:
+            return pieces, False, message, status
+        y = seg_y[-1]
+    return pieces, True, f"reached t_final = {t_final} s", Status.OK
+
+
+def _segment_grid(grid, ta: float, tb: float) -> np.ndarray:
+    """The output times of a segment [ta, tb]: its ends and the grid points between them."""
+    return np.concatenate([[ta], grid[(grid > ta) & (grid < tb)], [tb]])
+
+
+def fly_segments(aircraft: Aircraft, items, *, rtol, atol, x_lo, x_hi, saturate, solver, max_steps):
+    """Fly single-controller segments as one batch: ``items`` is a list of ``(controller, y0,
+    t_start, t_end, output_times)``. Returns, per item, ``(times, rows, status, message)``
+    with the samples past a stop removed and the message naming why it stopped."""
+    from .engine._api import broadcast, capacity, run_chunked, stack
+    from .engine._kernel import flight_batch
+    from .engine._status import Status
+
+    B = len(items)
+    cap = capacity(max(len(it[4]) for it in items))
+    ts = np.empty((B, cap))
+    for i, it in enumerate(items):
+        n = len(it[4])
+        ts[i, :n], ts[i, n:] = it[4], it[3]
+    full = lambda v: np.full(B, float(v))  # noqa: E731
+    args = (
+        broadcast(aircraft.params, B),
+        stack([it[0].gains for it in items]),
+        np.stack([np.asarray(it[1], float) for it in items]),
+        np.array([it[2] for it in items], float),
+        np.array([it[3] for it in items], float),
+        ts,
+        full(rtol),
+        full(atol),
+        np.broadcast_to(np.asarray(x_lo, float), (B, 4)),
+        np.broadcast_to(np.asarray(x_hi, float), (B, 4)),
+        full(saturate),
+    )
+    fl = run_chunked(flight_batch, args, B, solver=solver, max_steps=int(max_steps))
+    out = []
+    for i, (c, _, ta, _, grid) in enumerate(items):
+        seg_t, seg_y = fl.ts[i, : len(grid)], fl.ys[i, : len(grid)]
+        keep = np.isfinite(seg_t) & np.all(np.isfinite(seg_y), axis=1)
+        seg_t, seg_y = seg_t[keep], seg_y[keep]
+        status = Status(int(fl.status[i]))
+        message = ""
         last = float(seg_t[-1]) if seg_t.size else ta
         if status in (Status.STEP_LIMIT, Status.SOLVER_FAILED):
             message = (
                 f"under {c.name} the solver gave up after t = {last:.4g} s (step budget of "
                 f"{max_steps} spent or step size collapsed): the closed loop is probably diverging"
             )
-        else:
+        elif status != Status.OK:
+            x_end = seg_y[-1, :4] if seg_t.size else fl.y_stop[i, :4]
             message = f"under {c.name} at t = {last:.4g} s: " + aircraft.stop_reason(
-                status, bound, seg_y[-1, :4] if seg_t.size else y_stop[:4], x_lo, x_hi
+                status, int(fl.bound[i]), x_end, x_lo, x_hi
             )
-        break
+        out.append((seg_t, seg_y, status, message))
+    return out
 
-    time = np.concatenate(times)
-    Y = np.vstack(ys)
+
+def assemble(aircraft: Aircraft, pieces, saturate: bool, completed: bool, message: str, status, switch_times):
+    """A :class:`Trajectory` from flown ``pieces`` ``[(controller, times, rows), ...]``: the
+    commands from the one control law, the applied inputs and the input report."""
+    time = np.concatenate([t for _, t, _ in pieces])
+    Y = np.vstack([y for _, _, y in pieces])
     states = Y[:, :4]
-    gains = {c.name: c for c, _ in schedule}
-    commands = np.empty((time.size, 2))
-    for name, c in gains.items():
-        rows = np.array([a == name for a in active])
-        commands[rows] = c.control(states[rows])
-    applied = apply_limits(commands, aircraft.u_lower, aircraft.u_upper, float(saturate))
+    active = tuple(c.name for c, t, _ in pieces for _ in range(t.size))
+    gains = {c.name: c for c, _, _ in pieces}
+    commands = np.vstack([c.control(y[:, :4]).reshape(-1, 2) for c, _, y in pieces])
+    applied = apply_limits(commands, aircraft.u_lower, aircraft.u_upper, bool(saturate))
     viol = aircraft.input_violation(commands)
     worst = float(viol.max()) if viol.size else 0.0
     if worst > 0:
@@ -430,8 +534,8 @@ def simulate(
         inputs=applied,
         commands=commands,
         position=Y[:, 4:6],
-        active=tuple(active),
-        switch_times=tuple(t for _, t in schedule[1:] if t <= time[-1]),
+        active=active,
+        switch_times=tuple(t for t in switch_times if t <= time[-1]),
         completed=completed,
         message=message,
         input_report=report,

@@ -34,16 +34,20 @@ from .engine._status import Verdict
 from .equilibria import FCM, auxiliary_equilibrium
 from .errors import TrustUAVError
 from .monitor import Monitor, monitor, monitor_trajectory
-from .simulate import Trajectory, simulate
+from .simulate import Trajectory, simulate_many
 
 __all__ = [
     "INPUT_POLICIES",
     "Candidate",
     "Transcription",
     "Verification",
+    "choose_parent",
     "criterion_windows",
+    "eq19",
+    "eq20",
     "transcription",
     "verify_switch",
+    "verify_switches",
 ]
 
 INPUT_POLICIES = ("check", "saturate", "ignore")
@@ -165,22 +169,106 @@ def verify_switch(
     child_fcm : FCM, optional
         The child's auxiliary equilibrium, if already computed.
     """
+    from ._validate import check_verify_switch
+
+    check_verify_switch(**locals())  # every argument, named in any error, before any work
+    return verify_switches(
+        parent, [child], x0, [t_d], horizon=horizon, tol=tol, input_policy=input_policy, dt=dt,
+        child_fcms=None if child_fcm is None else [child_fcm],
+    )[0]  # fmt: skip
+
+
+def verify_switches(
+    parent: Controller,
+    children: Sequence[Controller],
+    x0,
+    t_d,
+    *,
+    horizon=30.0,
+    tol: float = 1e-4,
+    input_policy: str = "check",
+    dt: float = 0.01,
+    child_fcms: Sequence[FCM] | None = None,
+) -> list[Verification]:
+    """:func:`verify_switch` for many switches from one ``x0``, as batches: the parent is flown
+    once (its state at each decision time seeds every child there), and the children fly
+    together in one engine call.
+
+    Parameters
+    ----------
+    parent : Controller
+    children : sequence of Controller
+        Switch ``i`` goes to ``children[i]``.
+    x0 : array_like, shape (4,)
+    t_d : float or sequence of float
+        Decision times, s (> 0), one per child (or one for all).
+    horizon : float or sequence of float
+        How long each child flies after its switch, s.
+    tol, input_policy, dt
+        As :func:`verify_switch`.
+    child_fcms : sequence of FCM, optional
+        The children's auxiliary equilibria, if already computed.
+    """
+    from .simulate import assemble, fly_schedule, fly_segments
+
+    children = list(children)
+    B = len(children)
+    t_ds = np.broadcast_to(np.asarray(t_d, float), (B,))
+    horizons = np.broadcast_to(np.asarray(horizon, float), (B,))
     if input_policy not in INPUT_POLICIES:
         raise TrustUAVError(f"input_policy must be one of {INPUT_POLICIES}, got {input_policy!r}")
-    if not t_d > 0:
-        raise TrustUAVError(f"the decision time t_d must be positive, got {t_d}")
-    if child.name == parent.name:
-        raise TrustUAVError(f"the child must differ from the parent; both are {parent.name}")
-    fcm = child_fcm or auxiliary_equilibrium(child)
-    traj = simulate(
-        child.aircraft,
-        parent,
-        x0,
-        t_d + horizon,
-        switches=[(child, t_d)],
-        dt=dt,
-        saturate=input_policy == "saturate",
-    )
+    if not np.all(t_ds > 0):
+        raise TrustUAVError(f"the decision time t_d must be positive, got {t_ds.min()}")
+    for child in children:
+        if child.name == parent.name:
+            raise TrustUAVError(f"the child must differ from the parent; both are {parent.name}")
+    fcms = list(child_fcms) if child_fcms is not None else [auxiliary_equilibrium(c) for c in children]
+    ac = parent.aircraft
+    ends = t_ds + horizons
+    grid = np.arange(0.0, float(ends.max()) + 0.5 * dt, dt)
+    opts = dict(rtol=1e-9, atol=1e-11, x_lo=np.full(4, -np.inf), x_hi=np.full(4, np.inf))
+    opts.update(saturate=input_policy == "saturate", solver="tsit5", max_steps=200_000)
+    # The parent once, in segments that end exactly at each decision time.
+    stops = np.unique(t_ds)
+    schedule = [(parent, 0.0)] + [(parent, float(t)) for t in stops[:-1]]
+    y0 = np.r_[np.asarray(x0, float).reshape(4), 0.0, 0.0]
+    p_pieces, p_done, p_message, p_status = fly_schedule(ac, schedule, y0, float(stops[-1]), grid, **opts)
+    reached = {float(t): k for k, t in enumerate(stops[: len(p_pieces)]) if p_done or k < len(p_pieces) - 1}
+
+    def parent_part(k: int) -> list:
+        # One parent stretch: the later segments without their first sample (the segment
+        # boundary, already the previous segment's last).
+        out = [p_pieces[0]]
+        out += [(c, t[1:], y[1:]) for c, t, y in p_pieces[1 : k + 1]]
+        return out
+
+    items, which = [], []
+    for i, child in enumerate(children):
+        k = reached.get(float(t_ds[i]))
+        if k is not None:
+            y_dp = p_pieces[k][2][-1]
+            g = np.concatenate([[t_ds[i]], grid[(grid > t_ds[i]) & (grid < ends[i])], [ends[i]]])
+            items.append((child, y_dp, float(t_ds[i]), float(ends[i]), g))
+            which.append(i)
+    flown = dict(zip(which, fly_segments(ac, items, **opts))) if items else {}
+    out = []
+    for i, child in enumerate(children):
+        if i in flown:
+            seg_t, seg_y, status, message = flown[i]
+            ok = int(status) == 0
+            pieces = [*parent_part(reached[float(t_ds[i])]), (child, seg_t, seg_y)]
+            msg = f"reached t_final = {float(ends[i])} s" if ok else message
+            traj = assemble(ac, pieces, opts["saturate"], ok, msg, status, [float(t_ds[i])])
+        else:
+            traj = assemble(ac, p_pieces, opts["saturate"], False, p_message, p_status, [])
+        out.append(
+            _verification(parent, child, float(t_ds[i]), float(horizons[i]), tol, input_policy, traj, fcms[i])
+        )
+    return out
+
+
+def _verification(parent, child, t_d, horizon, tol, input_policy, traj, fcm) -> Verification:
+    """Metrics (the engine's reduction), verdict code and reason text for one flown switch."""
     mon = monitor_trajectory(traj)
     after = (
         np.array([a == child.name for a in traj.active])
@@ -298,10 +386,29 @@ def reason_text(
 
 
 # --------------------------------------------------------------------------- criterion
+def choose_parent(sigma_max: Mapping[str, float]) -> str | None:
+    """The paper's parent: the controller with the smallest σmax(E) at t_d, among those with a
+    defined (finite) value; ``None`` when none has one. The one copy of this rule."""
+    finite = {n: float(v) for n, v in sigma_max.items() if v is not None and np.isfinite(v)}
+    return min(finite, key=finite.get) if finite else None
+
+
+def eq19(sigma_parent, sigma_child):
+    """TTT criterion (paper eq. 19): ``σmax(E_p(x_p(t_d))) < σmax(E_d(x_d(t_d)))``; False
+    where either is undefined (NaN). Works on numbers and arrays."""
+    return np.asarray(sigma_parent) < np.asarray(sigma_child)
+
+
+def eq20(sigma_parent_aux, sigma_child):
+    """SSTT criterion (paper eq. 20): eq. 19 with the parent at its auxiliary equilibrium."""
+    return eq19(sigma_parent_aux, sigma_child)
+
+
+# --------------------------------------------------------------------------- criterion
 def criterion_windows(time, sigma_parent, sigma_child) -> list[tuple[float, float]]:
     """Time intervals where eq. 19 holds, σ_p(x_p(t)) < σ_d(x_d(t)), as ``(start, end)``."""
     t = np.asarray(time, float)
-    ok = np.asarray(sigma_parent) < np.asarray(sigma_child)
+    ok = eq19(sigma_parent, sigma_child)
     out, start = [], None
     for i, flag in enumerate(ok):
         if flag and start is None:
@@ -386,10 +493,9 @@ class Transcription:
         return [n for n, c in self.candidates.items() if c.ttt]
 
     @property
-    def smallest_sigma(self) -> str:
+    def smallest_sigma(self) -> str | None:
         """The controller with the smallest σmax at t_d, among those that reached t_d."""
-        finite = {n: s for n, s in self.sigma_max.items() if np.isfinite(s)}
-        return min(finite, key=finite.get)
+        return choose_parent(self.sigma_max)
 
     def to_dict(self) -> dict:
         return {
@@ -435,6 +541,9 @@ def transcription(
     horizon, input_policy, dt
         As :func:`verify_switch`.
     """
+    from ._validate import check_transcription
+
+    check_transcription(**locals())  # every argument, and t_final after t_d, before any work
     cs = dict(controllers) if isinstance(controllers, Mapping) else {c.name: c for c in controllers}
     if not cs:
         raise TrustUAVError("no controllers given")
@@ -451,19 +560,20 @@ def transcription(
         if k not in cs:
             raise TrustUAVError(f"child {k!r} is not among the controllers {names}")
     involved = list(dict.fromkeys(([parent] if parent else []) + kids)) if parent else names
-    trajs, mons, sigma = {}, {}, {}
-    for n in involved:
-        tr = simulate(cs[n].aircraft, cs[n], x0, t_final, timepts=grid)
-        trajs[n] = tr
-        mons[n] = monitor_trajectory(tr)
-        # A controller that leaves the envelope before t_d has no x(t_d): σ is undefined.
-        sigma[n] = float(mons[n].sigma_max[mons[n].at(t_d)]) if tr.t_end >= t_d else float("nan")
-    reachable = {n: s for n, s in sigma.items() if np.isfinite(s)}
+    flown = simulate_many(
+        cs[involved[0]].aircraft, [cs[n] for n in involved], [x0] * len(involved), t_final, timepts=grid
+    )
+    trajs = dict(zip(involved, flown))
+    mons = {n: monitor_trajectory(tr) for n, tr in trajs.items()}
+    # A controller that leaves the envelope before t_d has no x(t_d): σ is undefined (NaN).
+    sigma = {
+        n: float(m.sigma_max[m.at(t_d)]) if trajs[n].t_end >= t_d else float("nan") for n, m in mons.items()
+    }
     auto = parent is None
     if auto:
-        if not reachable:
+        parent = choose_parent(sigma)
+        if parent is None:
             raise TrustUAVError(f"no controller flown from x0 reaches t_d = {t_d} s; pick another x0 or t_d")
-        parent = min(reachable, key=reachable.get)
         kids = [n for n in involved if n != parent] if children is None else [k for k in kids if k != parent]
     if not np.isfinite(sigma[parent]):
         raise TrustUAVError(
@@ -472,28 +582,27 @@ def transcription(
         )
     fcms = {n: auxiliary_equilibrium(cs[n]) for n in involved}
     p_aux = float(monitor(cs[parent], fcms[parent].state[None, :]).sigma_max[0])
-    cands = {}
     mp = mons[parent]
-    for k in kids:
+    verifications = verify_switches(
+        cs[parent],
+        [cs[k] for k in kids],
+        x0,
+        t_d,
+        horizon=horizon,
+        input_policy=input_policy,
+        dt=dt,
+        child_fcms=[fcms[k] for k in kids],
+    )
+    cands = {}
+    for k, v in zip(kids, verifications):
         md = mons[k]
         n_common = min(mp.time.size, md.time.size)
-        win = criterion_windows(mp.time[:n_common], mp.sigma_max[:n_common], md.sigma_max[:n_common])
-        v = verify_switch(
-            cs[parent],
-            cs[k],
-            x0,
-            t_d,
-            horizon=horizon,
-            input_policy=input_policy,
-            dt=dt,
-            child_fcm=fcms[k],
-        )
         cands[k] = Candidate(
             name=k,
             sigma_max=sigma[k],
-            ttt=bool(sigma[parent] < sigma[k]),  # False when σ_d is undefined (NaN)
-            sstt=bool(p_aux < sigma[k]),
-            windows=win,
+            ttt=bool(eq19(sigma[parent], sigma[k])),
+            sstt=bool(eq20(p_aux, sigma[k])),
+            windows=criterion_windows(mp.time[:n_common], mp.sigma_max[:n_common], md.sigma_max[:n_common]),
             verification=v,
         )
     return Transcription(
