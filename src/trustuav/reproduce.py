@@ -13,25 +13,34 @@ Writes into one directory:
 from __future__ import annotations
 
 import json
+import os
+import shutil
+import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
-from rich.console import Console
-from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
 from ._numerics import json_safe
-from .aircraft import Aircraft
+from .aircraft import INPUT_NAMES, Aircraft
 from .design import paper_controllers
 from .equilibria import auxiliary_equilibrium, classify_fcm
 from .errors import TrustUAVError
 from .linearize import linearize
 from .monitor import monitor_trajectory
 from .paper import paper_reference, paper_values, paper_x0
-from .simulate import simulate
-from .trust import INPUT_POLICIES, criterion_windows, transcription, verify_switch
+from .simulate import simulate, simulate_many
+from .trust import (
+    INPUT_POLICIES,
+    choose_parent,
+    criterion_windows,
+    eq19,
+    transcription,
+    verify_switch,
+    verify_switches,
+)
 
-__all__ = ["FIG10_INITIAL_CONDITIONS", "OUTPUT_FILES", "TOLERANCES", "reproduce"]
+__all__ = ["FIG10_INITIAL_CONDITIONS", "OUTPUT_FILES", "STEPS", "TOLERANCES", "compute", "render", "reproduce"]
 
 TOLERANCES = {
     "A_B": 1.5e-4,
@@ -56,6 +65,7 @@ FIG8_DECISIONS = (1.0, 3.0, 6.0, 10.0, 15.0)
 FIG8_T_FINAL = 40.0
 T_SIGMA = 10.0
 T_D = 3.0
+HORIZON = 30.0
 FIG11_CHILD = "G2"
 
 FIGURES = ("fig07.png", "fig08.png", "fig09.png", "fig10.png", "fig11.png", "fig12.png")
@@ -77,6 +87,12 @@ def _entry(name: str, d: np.ndarray) -> str:
 
 
 def _compare(results: dict, paper: dict) -> dict:
+    """Ours against the paper's printed values, entry by entry.
+
+    Only names present on both sides are compared; a name on one side only is listed under
+    ``only_ours`` / ``only_paper`` and makes the comparison of that set "differs" (never a
+    crash): an aircraft other than the shipped one may well give another parent.
+    """
     tol = TOLERANCES
     A, B = np.asarray(results["linearization"]["A"]), np.asarray(results["linearization"]["B"])
     Ap, Bp = np.asarray(paper["linearization"]["A"]), np.asarray(paper["linearization"]["B"])
@@ -94,6 +110,8 @@ def _compare(results: dict, paper: dict) -> dict:
         "eq23": {},
     }
     for n, c in results["controllers"].items():
+        if n not in paper["controllers"]:
+            continue
         ours = np.array([complex(*p) for p in c["poles"]])
         printed = np.array([complex(*p) for p in paper["controllers"][n]["poles"]])
         d = _match_poles(printed, ours)
@@ -103,6 +121,8 @@ def _compare(results: dict, paper: dict) -> dict:
             "within": bool(d <= tol["poles"]),
         }
     for n, row in results["table1"].items():
+        if n not in paper["table1"]:
+            continue
         p = paper["table1"][n]
         diffs = {
             "V": abs(row["state"][0] - p["state"][0]),
@@ -116,14 +136,27 @@ def _compare(results: dict, paper: dict) -> dict:
             "paper_label_same": row["paper_label"] == p["paper_label"],
         }
     e, pe = results["eq23"], paper["eq23"]
-    rel = {n: abs(e["sigma_max"][n] - pe["sigma_max"][n]) / pe["sigma_max"][n] for n in pe["sigma_max"]}
+    rel = {}
+    for n, ps in pe["sigma_max"].items():
+        s = e["sigma_max"].get(n)
+        if s is not None and np.isfinite(s):
+            rel[n] = abs(s - ps) / ps
+    same_parent = e["parent"] == pe["parent"]
+    ours_v, paper_v = e["verified"], pe["verified"]
     cmp["eq23"] = {
         "rel_diff": rel,
         "tolerance_rel": tol["sigma_rel"],
         "within": {n: bool(v <= tol["sigma_rel"]) for n, v in rel.items()},
-        "same_parent": e["parent"] == pe["parent"],
+        "same_parent": same_parent,
         "same_children": sorted(e["children"]) == sorted(pe["children"]),
-        "same_verified": {n: e["verified"][n] == pe["verified"][n] for n in pe["verified"]},
+        "children_only_ours": sorted(set(e["children"]) - set(pe["children"])),
+        "children_only_paper": sorted(set(pe["children"]) - set(e["children"])),
+        # A switch is the same only with the same parent; keyed by the paper's children.
+        "same_verified": {
+            n: bool(same_parent and n in ours_v and ours_v[n] == v) for n, v in paper_v.items()
+        },
+        "switches_only_ours": [f"{e['parent']}→{n}" for n in ours_v if not same_parent or n not in paper_v],
+        "switches_only_paper": [f"{pe['parent']}→{n}" for n in paper_v if not same_parent or n not in ours_v],
     }
     return cmp
 
@@ -150,10 +183,355 @@ def _paper_section(pv: dict) -> dict:
             "sigma_max": pv["eq23"]["sigma_max"],
             "parent": pv["eq23"]["parent"],
             "children": pv["eq23"]["children"],
-            # The paper reports both switches as stable (its Definition 5; Fig. 8).
-            "verified": {k: True for k in pv["eq23"]["children"]},
+            # paper-values.toml: the paper reports both switches stable (Definition 5, Fig. 8)
+            "verified": dict(pv["eq23"]["verified"]),
         },
+        "fig07": dict(pv.get("fig07", {})),
+        "fig09": dict(pv.get("fig09", {})),
+        # None where the paper states no limit (inf in the TOML file, not valid JSON)
+        "input_limits": {
+            k: [float(b) if np.isfinite(b) else None for b in v] for k, v in pv.get("input_limits", {}).items()
+        },
+        "x0": list(pv["simulation"]["x0"]),
     }
+
+
+# --------------------------------------------------------------------------- compute
+class _Run:
+    """What the steps share: the aircraft, the controllers, results.json as it grows, and the
+    flights the figures are drawn from (kept out of results.json)."""
+
+    def __init__(self, aircraft: Aircraft):
+        self.ac = aircraft
+        self.pv = paper_values()
+        self.x0 = paper_x0()
+        self.cs = paper_controllers(aircraft)
+        self.results: dict = {}
+        self.art: dict = {}
+        self.fcms: dict = {}
+
+
+def _setup(run: _Run) -> dict:
+    ac = run.ac
+    return {
+        "x0": run.x0.tolist(),
+        "t_d": T_D,
+        "t_sigma": T_SIGMA,
+        "horizon": HORIZON,
+        "fig8_decisions": list(FIG8_DECISIONS),
+        "fig8_t_final": FIG8_T_FINAL,
+        "fig10_initial_conditions": FIG10_INITIAL_CONDITIONS,
+        "fig11_child": FIG11_CHILD,
+        "input_limits": {n: [lo, hi] for n, lo, hi in zip(INPUT_NAMES, ac.input_lower, ac.input_upper)},
+        "envelope": {"V": list(ac.V_range), "alpha": list(ac.alpha_range)},
+        "input_policy": "check",
+    }
+
+
+def _step_model(run: _Run) -> None:
+    model = linearize(run.ac, *paper_reference())
+    run.results.update(
+        linearization={
+            "A": model.A.tolist(),
+            "B": model.B.tolist(),
+            "state": model.x_ref.tolist(),
+            "input": model.u_ref.tolist(),
+            "f_ref": model.f_ref.tolist(),
+        },
+        controllers={n: c.summary() for n, c in run.cs.items()},
+        aircraft={"name": run.ac.name, "source": run.ac.source},
+        setup=_setup(run),
+    )
+
+
+def _step_table1(run: _Run) -> None:
+    run.fcms = {n: auxiliary_equilibrium(c) for n, c in run.cs.items()}
+    run.results["table1"] = {n: f.to_dict() for n, f in run.fcms.items()}
+
+
+def _step_eq23(run: _Run) -> None:
+    cs, x0 = run.cs, run.x0
+    eq_set = {n: cs[n] for n in run.pv["eq23"]["sigma_max"] if n in cs}
+    tr = transcription(eq_set, x0, T_D, t_final=T_SIGMA, horizon=HORIZON, input_policy="check")
+    # The other readings of the input limits need only the switches flown again, as one
+    # batch each: the candidates' flights from x0 do not depend on the policy.
+    names = list(tr.candidates)
+    by_policy = {"check": {n: c.verification for n, c in tr.candidates.items()}}
+    for pol in INPUT_POLICIES:
+        if pol != "check" and names:
+            vs = verify_switches(
+                cs[tr.parent], [cs[n] for n in names], x0, T_D, horizon=HORIZON, input_policy=pol,
+                child_fcms=[tr.fcms[n] for n in names],
+            )  # fmt: skip
+            by_policy[pol] = dict(zip(names, vs))
+        elif pol != "check":
+            by_policy[pol] = {}
+    run.art["eq23"] = tr
+    run.results["eq23"] = {
+        "t_d": T_D,
+        "sigma_max": tr.sigma_max,
+        "parent": tr.parent,
+        "children": tr.children,
+        "verified": {n: c.verification.verified for n, c in tr.candidates.items()},
+        "input_policy": "check",
+        "reasons": {n: c.verification.reason for n, c in tr.candidates.items()},
+        "sstt": {n: c.sstt for n, c in tr.candidates.items()},
+        "sigma_parent_aux": tr.sigma_parent_aux,
+        "windows": {n: c.windows for n, c in tr.candidates.items()},
+        "verified_by_policy": {
+            pol: {n: {"verified": v.verified, "reason": v.reason} for n, v in vs.items()}
+            for pol, vs in by_policy.items()
+        },
+        "candidates": {n: c.to_dict() for n, c in tr.candidates.items()},
+    }
+
+
+def _step_fig07(run: _Run) -> None:
+    m7 = run.art["eq23"].monitors
+    run.results["fig07"] = {
+        "windows": {
+            f"{a}<{b}": criterion_windows(m7[a].time, m7[a].sigma_max, m7[b].sigma_max)
+            for a in m7
+            for b in m7
+            if a != b
+        }
+    }
+
+
+def _step_fig08(run: _Run) -> None:
+    tr, cs, x0 = run.art["eq23"], run.cs, run.x0
+    parent = tr.parent
+    run.art["fig08_parent"] = simulate(run.ac, cs[parent], x0, FIG8_T_FINAL, dt=0.05)
+    kids = list(tr.candidates)
+    switches = [(k, td) for k in kids for td in FIG8_DECISIONS]
+    # One batch: the parent flown once, every child from the parent's state at each t_d.
+    vs = verify_switches(
+        cs[parent],
+        [cs[k] for k, _ in switches],
+        x0,
+        [td for _, td in switches],
+        horizon=[FIG8_T_FINAL - td for _, td in switches],
+        input_policy="check",
+        dt=0.05,
+        child_fcms=[run.fcms[k] for k, _ in switches],
+    ) if switches else []  # fmt: skip
+    run.art["fig08_children"] = {
+        k: [v.trajectory for (kk, _), v in zip(switches, vs) if kk == k] for k in kids
+    }
+    verdicts: dict = {}
+    for (k, td), v in zip(switches, vs):
+        verdicts.setdefault(k, {})[f"{td:g}"] = {"verified": v.verified, "reason": v.reason}
+    run.results["fig08"] = {
+        "parent": parent,
+        "decision_times": list(FIG8_DECISIONS),
+        "verdicts": verdicts,
+        "all_converged": all(v.trajectory.completed for v in vs),
+    }
+
+
+def _step_fig09(run: _Run) -> None:
+    set9 = {n: run.cs[n] for n in ("G2", "G3", "G4") if n in run.cs}
+    tr9 = transcription(set9, run.x0, T_D, t_final=T_SIGMA, horizon=HORIZON, parent="G3")
+    run.art["fig09"] = tr9
+    run.results["fig09"] = {
+        "sigma_max_at_t_d": tr9.sigma_max,
+        "smallest_sigma_at_t_d": tr9.smallest_sigma,
+        "windows_G3_parent": {n: c.windows for n, c in tr9.candidates.items()},
+    }
+
+
+def _step_fig10(run: _Run) -> None:
+    set9 = [run.cs[n] for n in ("G2", "G3", "G4") if n in run.cs]
+    labels = list(FIG10_INITIAL_CONDITIONS)
+    grid = np.union1d(np.arange(0, T_SIGMA + 0.005, 0.01), [T_D])
+    # Every (x0, controller) flight in one batch.
+    flights = simulate_many(
+        run.ac,
+        [c for _ in labels for c in set9],
+        [FIG10_INITIAL_CONDITIONS[lab] for lab in labels for _ in set9],
+        T_SIGMA,
+        timepts=grid,
+    )
+    panels, fig10 = {}, {}
+    for i, label in enumerate(labels):
+        xi = FIG10_INITIAL_CONDITIONS[label]
+        trajs = dict(zip([c.name for c in set9], flights[i * len(set9) : (i + 1) * len(set9)]))
+        mons = {n: monitor_trajectory(t) for n, t in trajs.items()}
+        sig = {
+            n: float(m.sigma_max[m.at(T_D)]) if trajs[n].t_end >= T_D else float("nan")
+            for n, m in mons.items()
+        }
+        final = {n: float(m.sigma_max[-1]) for n, m in mons.items()}
+        panels[f"{label} = {xi}"] = mons
+        fig10[label] = {
+            "x0": xi,
+            "converged": {n: t.completed for n, t in trajs.items()},
+            "sigma_max_at_t_d": sig,
+            "smallest_sigma": choose_parent(sig),
+            "steady_state_order": sorted(final, key=final.get),
+        }
+    run.art["fig10"] = panels
+    run.results["fig10"] = fig10
+
+
+def _step_fig11(run: _Run) -> None:
+    cs = run.cs
+    v11 = verify_switch(
+        cs["G3"], cs[FIG11_CHILD], run.x0, T_D, horizon=T_SIGMA - T_D, child_fcm=run.fcms[FIG11_CHILD]
+    )
+    run.art["fig11"] = v11
+    s9 = run.results["fig09"]["sigma_max_at_t_d"]
+    run.results["fig11"] = {
+        "parent": "G3",
+        "child": FIG11_CHILD,
+        "t_d": T_D,
+        "verified": v11.verified,
+        "reason": v11.reason,
+        "ttt": bool(eq19(s9.get("G3", np.nan), s9.get(FIG11_CHILD, np.nan))),
+        "CT_min": float(v11.trajectory.inputs[:, 0].min()),
+    }
+
+
+def _step_compare(run: _Run) -> None:
+    r = run.results
+    r["paper"] = _paper_section(run.pv)
+    r["comparison"] = _compare(r, r["paper"])
+    r["tolerances"] = TOLERANCES
+    r["figures"] = list(FIGURES)
+    r["files"] = list(OUTPUT_FILES)
+
+
+STEPS = (
+    ("linearise and load G1..G4", _step_model),
+    ("auxiliary equilibria (Table 1)", _step_table1),
+    ("eq. 23 transcription at t_d = 3 s", _step_eq23),
+    ("Fig. 7 criterion windows", _step_fig07),
+    ("Fig. 8 flight paths (one batch)", _step_fig08),
+    ("Fig. 9", _step_fig09),
+    ("Fig. 10 (one batch)", _step_fig10),
+    ("Figs. 11-12", _step_fig11),
+    ("comparison with the paper", _step_compare),
+)
+"""The reproduction as a list of pure computing steps, in order."""
+
+
+def compute(aircraft: Aircraft | None = None, on_step=None) -> tuple[dict, dict]:
+    """Run every step of :data:`STEPS`; returns ``(results, artefacts)``, the content of
+    results.json and the flights the figures are drawn from.
+
+    Parameters
+    ----------
+    aircraft : Aircraft, optional
+        Defaults to the shipped reconstructed Langelaan MAV.
+    on_step : callable, optional
+        Called as ``on_step(i, n, description)`` before step ``i`` of ``n``.
+    """
+    run = _Run(aircraft or Aircraft.default())
+    for i, (what, step) in enumerate(STEPS):
+        if on_step is not None:
+            on_step(i, len(STEPS) + 1, what)
+        step(run)
+    return run.results, run.art
+
+
+# --------------------------------------------------------------------------- render
+def render(results: dict, art: dict, out: Path) -> None:
+    """Draw the figures and write every output file of ``results`` into the folder ``out``."""
+    from . import figures, report
+
+    def save(fig, name: str) -> None:
+        fig.savefig(out / name, dpi=130)
+        figures.plt.close(fig)
+
+    e = results["eq23"]
+    names7 = ", ".join(f"{n} {c}" for n, c in zip(art["eq23"].monitors, ("black", "blue", "red")))
+    save(
+        figures.sigma_plot(
+            art["eq23"].monitors,
+            t_d=e["t_d"],
+            title=f"Fig. 7: transcription criterion, σmax(E) from x0 ({names7})",
+        ),
+        "fig07.png",
+    )
+    parent = results["fig08"]["parent"]
+    save(
+        figures.flight_paths(
+            art["fig08_parent"],
+            art["fig08_children"],
+            title=f"Fig. 8: child FCMs branching from parent {parent} at decision points (from x0)",
+        ),
+        "fig08.png",
+    )
+    names9 = ", ".join(f"{n} {c}" for n, c in zip(art["fig09"].monitors, ("black", "blue", "red")))
+    save(
+        figures.sigma_plot(
+            art["fig09"].monitors,
+            t_d=e["t_d"],
+            title=f"Fig. 9: controller options, σmax(E) from x0 ({names9})",
+        ),
+        "fig09.png",
+    )
+    save(
+        figures.sigma_panels(
+            art["fig10"], t_d=e["t_d"], title="Fig. 10: initial conditions influencing transcriptions"
+        ),
+        "fig10.png",
+    )
+    f11, v11 = results["fig11"], art["fig11"]
+    lim = results["setup"]["input_limits"]["CT"]
+    switch = f"{f11['parent']} → {f11['child']} at t_d = {f11['t_d']:g} s"
+    save(
+        figures.control_transcription(
+            v11.trajectory,
+            input_index=0,
+            t_d=f11["t_d"],
+            limits=tuple(lim),
+            title=f"Fig. 11: control transcription, thrust coefficient ({switch})",
+            ylabel="thrust coefficient C_T (–)",
+        ),
+        "fig11.png",
+    )
+    save(
+        figures.control_transcription(
+            v11.trajectory,
+            input_index=1,
+            t_d=f11["t_d"],
+            title=f"Fig. 12: control transcription, elevator ({switch})",
+            ylabel="elevator δe (deg)",
+            scale=180.0 / np.pi,
+        ),
+        "fig12.png",
+    )
+    (out / "results.json").write_text(json.dumps(json_safe(results), indent=2), encoding="utf-8")
+    (out / "table1.json").write_text(json.dumps(json_safe(results["table1"]), indent=2), encoding="utf-8")
+    (out / "table1.md").write_text(
+        "# Table 1: auxiliary equilibria, the paper against trustuav\n\n"
+        + "\n".join(report.table1_markdown(results))
+        + "\n",
+        encoding="utf-8",
+    )
+    md = report.markdown_report(results)
+    (out / "report.md").write_text(md, encoding="utf-8")
+    (out / "report.html").write_text(report.html_report(md, out), encoding="utf-8")
+
+
+# --------------------------------------------------------------------------- write
+def _publish(staging: Path, out: Path) -> None:
+    """Move the finished set from ``staging`` into ``out`` as a unit where possible: when
+    ``out`` holds nothing but an earlier reproduction, the folders are swapped by two
+    renames, so an interrupt leaves the old set or the new one; otherwise each file is
+    replaced atomically, results.json last."""
+    ours = set(OUTPUT_FILES)
+    if out.is_dir() and {p.name for p in out.iterdir()} <= ours:
+        old = out.with_name(f".{out.name}.old-{os.getpid()}")
+        out.rename(old)
+        staging.rename(out)
+        shutil.rmtree(old, ignore_errors=True)
+        return
+    out.mkdir(parents=True, exist_ok=True)
+    for name in sorted(ours, key=lambda n: n == "results.json"):
+        os.replace(staging / name, out / name)
+    shutil.rmtree(staging, ignore_errors=True)
 
 
 def reproduce(
@@ -161,10 +539,13 @@ def reproduce(
     *,
     aircraft: Aircraft | None = None,
     overwrite: bool = False,
-    console: Console | None = None,
-    progress: bool = True,
+    on_step=None,
 ) -> dict:
     """Reproduce the paper's case study into ``out_dir``; returns ``results.json``'s content.
+
+    The steps compute first (:func:`compute`), then everything is drawn and written into a
+    staging folder beside ``out_dir`` (:func:`render`), and only then published; an
+    interrupted run leaves the earlier reproduction as it was.
 
     Parameters
     ----------
@@ -173,278 +554,37 @@ def reproduce(
         Defaults to the shipped reconstructed Langelaan MAV.
     overwrite : bool
         Replace the files of an earlier reproduction; without it, existing files are an error.
-    console : rich Console, optional
-        Where the progress display goes (stderr by default).
-    progress : bool
-        Show the progress display.
+    on_step : callable, optional
+        Progress: called as ``on_step(i, n, description)`` before each step.
     """
     t_start = time.perf_counter()
     out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise TrustUAVError(f"{out} exists and is not a folder; choose another output folder")
     existing = [f for f in OUTPUT_FILES if (out / f).exists()]
     if existing and not overwrite:
         raise TrustUAVError(
-            f"{out}/ already holds {', '.join(existing)}; pass --force (overwrite=True) to replace "
-            "them, or choose another --out"
+            f"{out}/ already holds {', '.join(existing)}; pass overwrite=True to replace them, "
+            "or choose another folder"
         )
-    out.mkdir(parents=True, exist_ok=True)
-    ac = aircraft or Aircraft.default()
-    pv = paper_values()
-    x0 = paper_x0()
-    console = console or Console(stderr=True)
-
-    from . import figures, report
-
-    steps = [
-        "linearise and load G1..G4",
-        "auxiliary equilibria (Table 1)",
-        "eq. 23 transcription at t_d = 3 s",
-        "Fig. 7",
-        "Fig. 8 flight paths",
-        "Fig. 9",
-        "Fig. 10",
-        "Figs. 11-12",
-        "report",
-    ]
-    prog = Progress(
-        TextColumn("[bold]{task.description}"),
-        BarColumn(),
-        TextColumn("{task.completed}/{task.total}"),
-        TimeElapsedColumn(),
-        console=console,
-        disable=not progress,
-        transient=False,
-    )
-    with prog:
-        task = prog.add_task(steps[0], total=len(steps))
-
-        def step(i: int) -> None:
-            prog.update(task, completed=i, description=steps[min(i, len(steps) - 1)])
-
-        # -- linearisation and controllers
-        model = linearize(ac, *paper_reference())
-        cs = paper_controllers(ac)
-        results: dict = {
-            "linearization": {
-                "A": model.A.tolist(),
-                "B": model.B.tolist(),
-                "state": model.x_ref.tolist(),
-                "input": model.u_ref.tolist(),
-                "f_ref": model.f_ref.tolist(),
-            },
-            "controllers": {n: c.summary() for n, c in cs.items()},
-            "aircraft": {"name": ac.name, "source": ac.source},
-        }
-        step(1)
-
-        # -- Table 1
-        fcms = {n: auxiliary_equilibrium(c) for n, c in cs.items()}
-        results["table1"] = {n: f.to_dict() for n, f in fcms.items()}
-        step(2)
-
-        # -- eq. 23
-        eq_set = {n: cs[n] for n in pv["eq23"]["sigma_max"]}
-        tr = transcription(eq_set, x0, T_D, t_final=T_SIGMA, input_policy="check")
-        # The other readings of the input limits need only the switch flown again, not the
-        # criterion: the candidates' flights from x0 do not depend on the policy.
-        by_policy = {"check": {n: c.verification for n, c in tr.candidates.items()}}
-        for pol in INPUT_POLICIES:
-            if pol != "check":
-                by_policy[pol] = {
-                    n: verify_switch(cs[tr.parent], cs[n], x0, T_D, input_policy=pol, child_fcm=tr.fcms[n])
-                    for n in tr.candidates
-                }
-        results["eq23"] = {
-            "t_d": T_D,
-            "sigma_max": tr.sigma_max,
-            "parent": tr.parent,
-            "children": tr.children,
-            "verified": {n: c.verification.verified for n, c in tr.candidates.items()},
-            "input_policy": "check",
-            "reasons": {n: c.verification.reason for n, c in tr.candidates.items()},
-            "sstt": {n: c.sstt for n, c in tr.candidates.items()},
-            "sigma_parent_aux": tr.sigma_parent_aux,
-            "windows": {n: c.windows for n, c in tr.candidates.items()},
-            "verified_by_policy": {
-                pol: {n: {"verified": v.verified, "reason": v.reason} for n, v in vs.items()}
-                for pol, vs in by_policy.items()
-            },
-            "candidates": {n: c.to_dict() for n, c in tr.candidates.items()},
-        }
-        step(3)
-
-        def save(fig, name: str) -> None:
-            fig.savefig(out / name, dpi=130)
-            figures.plt.close(fig)
-
-        # -- Fig. 7
-        m7 = tr.monitors
-        results["fig07"] = {
-            "windows": {
-                f"{a}<{b}": criterion_windows(m7[a].time, m7[a].sigma_max, m7[b].sigma_max)
-                for a in m7
-                for b in m7
-                if a != b
-            }
-        }
-        save(
-            figures.sigma_plot(
-                tr.monitors,
-                t_d=T_D,
-                title="Fig. 7: transcription criterion, σmax(E) from x0 (G1 black, G3 blue, G4 red)",
-            ),
-            "fig07.png",
-        )
-        step(4)
-
-        # -- Fig. 8
-        parent = tr.parent
-        ptraj = simulate(ac, cs[parent], x0, FIG8_T_FINAL, dt=0.05)
-        kids: dict = {}
-        fig8_verdicts: dict = {}
-        for k in tr.candidates:
-            kids[k] = []
-            for td in FIG8_DECISIONS:
-                v = verify_switch(
-                    cs[parent],
-                    cs[k],
-                    x0,
-                    td,
-                    horizon=FIG8_T_FINAL - td,
-                    input_policy="check",
-                    dt=0.05,
-                    child_fcm=fcms[k],
-                )
-                kids[k].append(v.trajectory)
-                fig8_verdicts.setdefault(k, {})[f"{td:g}"] = {
-                    "verified": v.verified,
-                    "reason": v.reason,
-                }
-        results["fig08"] = {
-            "parent": parent,
-            "decision_times": list(FIG8_DECISIONS),
-            "verdicts": fig8_verdicts,
-            "all_converged": all(t.completed for ts in kids.values() for t in ts),
-        }
-        save(
-            figures.flight_paths(
-                ptraj,
-                kids,
-                title=f"Fig. 8: child FCMs branching from parent {parent} at decision points (from x0)",
-            ),
-            "fig08.png",
-        )
-        step(5)
-
-        # -- Fig. 9
-        set9 = {n: cs[n] for n in ("G2", "G3", "G4")}
-        tr9 = transcription(set9, x0, T_D, t_final=T_SIGMA, parent="G3")
-        auto9 = min(tr9.sigma_max, key=tr9.sigma_max.get)
-        results["fig09"] = {
-            "sigma_max_at_t_d": tr9.sigma_max,
-            "smallest_sigma_at_t_d": auto9,
-            "windows_G3_parent": {n: c.windows for n, c in tr9.candidates.items()},
-        }
-        save(
-            figures.sigma_plot(
-                tr9.monitors,
-                t_d=T_D,
-                title="Fig. 9: controller options, σmax(E) from x0 (G2 black, G3 blue, G4 red)",
-            ),
-            "fig09.png",
-        )
-        step(6)
-
-        # -- Fig. 10
-        panels, fig10 = {}, {}
-        for label, xi in FIG10_INITIAL_CONDITIONS.items():
-            mons, ok = {}, {}
-            for n, c in set9.items():
-                traj = simulate(
-                    ac,
-                    c,
-                    xi,
-                    T_SIGMA,
-                    timepts=np.union1d(np.arange(0, T_SIGMA + 0.005, 0.01), [T_D]),
-                )
-                ok[n] = traj.completed
-                mons[n] = monitor_trajectory(traj)
-            sig = {n: float(m.sigma_max[m.at(T_D)]) for n, m in mons.items()}
-            final = {n: float(m.sigma_max[-1]) for n, m in mons.items()}
-            panels[f"{label} = {xi}"] = mons
-            fig10[label] = {
-                "x0": xi,
-                "converged": ok,
-                "sigma_max_at_t_d": sig,
-                "smallest_sigma": min(sig, key=sig.get),
-                "steady_state_order": sorted(final, key=final.get),
-            }
-        results["fig10"] = fig10
-        save(
-            figures.sigma_panels(
-                panels,
-                t_d=T_D,
-                title="Fig. 10: initial conditions influencing transcriptions (G2 black, G3 blue, G4 red)",
-            ),
-            "fig10.png",
-        )
-        step(7)
-
-        # -- Figs. 11-12
-        v11 = verify_switch(
-            cs["G3"], cs[FIG11_CHILD], x0, T_D, horizon=T_SIGMA - T_D, child_fcm=fcms[FIG11_CHILD]
-        )
-        results["fig11"] = {
-            "parent": "G3",
-            "child": FIG11_CHILD,
-            "t_d": T_D,
-            "verified": v11.verified,
-            "reason": v11.reason,
-            "ttt": bool(tr9.sigma_max["G3"] < tr9.sigma_max[FIG11_CHILD]),
-            "CT_min": float(v11.trajectory.inputs[:, 0].min()),
-        }
-        save(
-            figures.control_transcription(
-                v11.trajectory,
-                input_index=0,
-                t_d=T_D,
-                limits=(ac.input_lower[0], ac.input_upper[0]),
-                title="Fig. 11: control transcription, thrust coefficient "
-                f"(G3 → {FIG11_CHILD} at t_d = {T_D:g} s)",
-                ylabel="thrust coefficient C_T (–)",
-            ),
-            "fig11.png",
-        )
-        save(
-            figures.control_transcription(
-                v11.trajectory,
-                input_index=1,
-                t_d=T_D,
-                title=f"Fig. 12: control transcription, elevator (G3 → {FIG11_CHILD} at t_d = {T_D:g} s)",
-                ylabel="elevator δe (deg)",
-                scale=180.0 / np.pi,
-            ),
-            "fig12.png",
-        )
-        step(8)
-
-        # -- comparison, files, report
-        results["paper"] = _paper_section(pv)
-        results["comparison"] = _compare(results, results["paper"])
-        results["tolerances"] = TOLERANCES
-        results["figures"] = list(FIGURES)
-        results["files"] = list(OUTPUT_FILES)
+    parent = out.resolve().parent
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+        staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.new-", dir=parent))
+    except OSError as e:
+        raise TrustUAVError(
+            f"cannot write into {parent}: {e.strerror or e}; choose another output folder"
+        ) from None
+    try:
+        results, art = compute(aircraft, on_step)
+        if on_step is not None:
+            on_step(len(STEPS), len(STEPS) + 1, "figures and report")
         results["wall_time_s"] = time.perf_counter() - t_start
-        (out / "results.json").write_text(json.dumps(json_safe(results), indent=2), encoding="utf-8")
-        (out / "table1.json").write_text(json.dumps(json_safe(results["table1"]), indent=2), encoding="utf-8")
-        (out / "table1.md").write_text(
-            "# Table 1: auxiliary equilibria, the paper against trustuav\n\n"
-            + "\n".join(report.table1_markdown(results))
-            + "\n",
-            encoding="utf-8",
-        )
-        md = report.markdown_report(results)
-        (out / "report.md").write_text(md, encoding="utf-8")
-        (out / "report.html").write_text(report.html_report(md, out), encoding="utf-8")
-        step(9)
-    console.print(f"reproduced in {results['wall_time_s']:.1f} s → {out}/")
+        render(results, art, staging)
+        _publish(staging, out)
+    except OSError as e:
+        raise TrustUAVError(f"cannot write the reproduction into {out}: {e.strerror or e}") from None
+    finally:
+        if staging.exists():
+            shutil.rmtree(staging, ignore_errors=True)
     return results
