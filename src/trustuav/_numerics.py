@@ -36,6 +36,13 @@ def solve_root(
     return z, res, bool(np.isfinite(res) and res < tol)
 
 
+def runs(flags) -> list[slice]:
+    """The maximal stretches where ``flags`` is true, as index slices (run-length encoding)."""
+    f = np.concatenate([[False], np.asarray(flags, bool), [False]])
+    edges = np.flatnonzero(np.diff(f.astype(np.int8)))
+    return [slice(int(a), int(b)) for a, b in zip(edges[::2], edges[1::2])]
+
+
 def unit_eigvecs(M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Eigenvalues (sorted by real part, then imaginary) and unit-column eigenvectors."""
     lam, V = np.linalg.eig(np.asarray(M, dtype=float))

@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ._numerics import runs
 from .aircraft import INPUT_NAMES, Aircraft
 from .design import Controller
 from .engine._limits import apply_limits
@@ -124,13 +125,10 @@ class Trajectory:
 
     def segment(self, name: str) -> slice:
         """Index range of the first stretch flown by controller ``name``."""
-        idx = [i for i, a in enumerate(self.active) if a == name]
-        if not idx:
+        found = self._runs(name)
+        if not found:
             raise KeyError(f"controller {name} is not active in this trajectory")
-        end = idx[0]
-        while end + 1 < len(self.active) and self.active[end + 1] == name:
-            end += 1
-        return slice(idx[0], end + 1)
+        return found[0]
 
     def sample(self, times: Sequence[float]) -> Trajectory:
         """The samples at ``times`` (each must be an output time; pass them to
@@ -260,16 +258,7 @@ class Trajectory:
         return fig
 
     def _runs(self, name: str) -> list[slice]:
-        runs, start = [], None
-        for i, a in enumerate(self.active):
-            if a == name and start is None:
-                start = i
-            if a != name and start is not None:
-                runs.append(slice(start, i))
-                start = None
-        if start is not None:
-            runs.append(slice(start, len(self.active)))
-        return runs
+        return runs(np.array([a == name for a in self.active]))
 
 
 # --------------------------------------------------------------------------- solver

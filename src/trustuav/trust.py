@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ._numerics import runs
 from .aircraft import INPUT_NAMES
 from .design import Controller
 from .engine._status import Verdict
@@ -49,6 +50,10 @@ __all__ = [
     "verify_switch",
     "verify_switches",
 ]
+
+STEADY_TOL = 1e-4
+"""The parent is at steady state at t_d when ‖x_p(t_d) − x_a‖₂ is below this (the same
+tolerance as a verified child's convergence): then SSTT (eq. 20) applies, else TTT (eq. 19)."""
 
 INPUT_POLICIES = ("check", "saturate", "ignore")
 """How verification treats the input limits.
@@ -380,7 +385,7 @@ def reason_text(
         side = "below its lower" if met["worst_below"] else "above its upper"
         return (
             f"the child commands {met['worst_input']} {side} limit, by {met['worst_violation']:.3g} at "
-            f"t = {met['worst_time']:.3g} s (input_policy='check'; 'saturate' flies it clipped)"
+            f"t = {met['worst_time']:.3g} s (input policy 'check'; the policy 'saturate' flies it clipped)"
         )
     return "trustable"
 
@@ -408,17 +413,7 @@ def eq20(sigma_parent_aux, sigma_child):
 def criterion_windows(time, sigma_parent, sigma_child) -> list[tuple[float, float]]:
     """Time intervals where eq. 19 holds, σ_p(x_p(t)) < σ_d(x_d(t)), as ``(start, end)``."""
     t = np.asarray(time, float)
-    ok = eq19(sigma_parent, sigma_child)
-    out, start = [], None
-    for i, flag in enumerate(ok):
-        if flag and start is None:
-            start = t[i]
-        if not flag and start is not None:
-            out.append((float(start), float(t[i - 1])))
-            start = None
-    if start is not None:
-        out.append((float(start), float(t[-1])))
-    return out
+    return [(float(t[r.start]), float(t[r.stop - 1])) for r in runs(eq19(sigma_parent, sigma_child))]
 
 
 @dataclass(frozen=True, eq=False)
@@ -432,10 +427,17 @@ class Candidate:
     windows: list
     verification: Verification
 
+    criterion: str = "TTT"
+
+    @property
+    def qualifies(self) -> bool:
+        """The criterion that applies at t_d (:attr:`Transcription.criterion`) says yes."""
+        return self.sstt if self.criterion == "SSTT" else self.ttt
+
     @property
     def agree(self) -> bool:
-        """The criterion (eq. 19) and the verification reach the same verdict."""
-        return self.ttt == self.verification.verified
+        """The criterion that applies at t_d and the verification reach the same verdict."""
+        return self.qualifies == self.verification.verified
 
     def to_dict(self) -> dict:
         v = self.verification
@@ -448,6 +450,8 @@ class Candidate:
             "max_real_eig": v.max_real_eig,
             "sigma_max": self.sigma_max,
             "criterion_agrees": self.agree,
+            "criterion": self.criterion,
+            "qualifies": self.qualifies,
             "windows": [list(w) for w in self.windows],
             "verification": v.to_dict(),
         }
@@ -486,6 +490,14 @@ class Transcription:
     monitors: dict = field(repr=False)
     fcms: dict = field(repr=False)
     auto: bool = False
+    parent_distance: float = float("nan")
+    steady_tol: float = 1e-4
+
+    @property
+    def criterion(self) -> str:
+        """Which criterion applies at t_d: ``"SSTT"`` (eq. 20) when the parent has reached its
+        auxiliary equilibrium (‖x_p(t_d) − x_a‖₂ < ``steady_tol``), else ``"TTT"`` (eq. 19)."""
+        return "SSTT" if self.parent_distance < self.steady_tol else "TTT"
 
     @property
     def children(self) -> list[str]:
@@ -508,6 +520,9 @@ class Transcription:
             "smallest_sigma": self.smallest_sigma,
             "auto": self.auto,
             "x0": self.x0.tolist(),
+            "criterion": self.criterion,
+            "parent_distance_to_aux": self.parent_distance,
+            "qualified": [n for n, c in self.candidates.items() if c.qualifies],
         }
 
 
@@ -583,6 +598,8 @@ def transcription(
     fcms = {n: auxiliary_equilibrium(cs[n]) for n in involved}
     p_aux = float(monitor(cs[parent], fcms[parent].state[None, :]).sigma_max[0])
     mp = mons[parent]
+    p_dist = float(np.linalg.norm(trajs[parent].states[mp.at(t_d)] - fcms[parent].state))
+    applies = "SSTT" if p_dist < STEADY_TOL else "TTT"
     verifications = verify_switches(
         cs[parent],
         [cs[k] for k in kids],
@@ -604,6 +621,7 @@ def transcription(
             sstt=bool(eq20(p_aux, sigma[k])),
             windows=criterion_windows(mp.time[:n_common], mp.sigma_max[:n_common], md.sigma_max[:n_common]),
             verification=v,
+            criterion=applies,
         )
     return Transcription(
         parent=parent,
@@ -616,4 +634,6 @@ def transcription(
         monitors=mons,
         fcms=fcms,
         auto=auto,
+        parent_distance=p_dist,
+        steady_tol=STEADY_TOL,
     )
