@@ -385,7 +385,7 @@ def test_cli_trust_prints_the_disagreement(runner, far):
     res = runner.invoke(app, args)
     assert res.exit_code == 0, (res.output, res.exception)
     text = " ".join(res.stdout.split())
-    assert "G4: the criterion says yes but verification says no" in text
+    assert "G4: the TTT criterion says yes but verification says no" in text
     assert "the child diverged" in text
     d = ok_json(runner, [*args, "--json"])
     assert d["candidates"]["G4"]["criterion_agrees"] is False
