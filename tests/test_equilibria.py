@@ -27,7 +27,8 @@ def test_matches_table1(fcms, paper, name):
     assert np.all(np.abs(f.state - np.array(row["state"])) <= TABLE1_ATOL), (f.state, row)
     assert f.gamma == pytest.approx(row["gamma"], abs=0.0015)
     assert f.gamma == pytest.approx(f.state[2] - f.state[1], abs=1e-15)
-    assert f.state[3] == 0.0
+    # q_a is not snapped to zero: θ̇ = q is one of the equations, and Newton solves it
+    assert abs(f.state[3]) < 1e-14
 
 
 @pytest.mark.parametrize("name", NAMES)
@@ -104,3 +105,27 @@ def test_hold_tolerance_reaches_auxiliary_equilibrium(controllers):
         f = auxiliary_equilibrium(controllers[name], hold_tolerance=0.03)
         assert (f.fcm, f.paper_label) == ("hold", "Hold")
     assert HOLD_TOLERANCE == 1e-3
+
+
+def test_equilibrium_errors(aircraft, controllers):
+    """Every EquilibriumError: a singular A − BG, no convergence, and x_a outside the envelope."""
+    import dataclasses
+
+    from trustuav.design import Controller, paper_controllers
+    from trustuav.errors import EquilibriumError
+
+    c3 = controllers["G3"]
+    # A − BG singular: choose G's θ column so that B G e_θ = A e_θ, a zero column of A0.
+    G = c3.gain.copy()
+    G[:, 2] = np.linalg.lstsq(c3.model.B, c3.model.A[:, 2], rcond=None)[0]
+    sing = Controller("singular", G, c3.model)
+    assert abs(np.linalg.det(sing.A0)) < 1e-12
+    with pytest.raises(EquilibriumError, match="singular"):
+        auxiliary_equilibrium(sing)
+    # Outside the envelope: an aircraft whose envelope stops short of G1's x_a (V = 20.969 m/s).
+    narrow = dataclasses.replace(aircraft, V_range=(20.99, 21.05))
+    with pytest.raises(EquilibriumError, match="outside the envelope"):
+        auxiliary_equilibrium(paper_controllers(narrow)["G1"])
+    # No convergence: a residual tolerance nothing can meet.
+    with pytest.raises(EquilibriumError, match="no auxiliary equilibrium found"):
+        auxiliary_equilibrium(controllers["G2"], tol=0.0)

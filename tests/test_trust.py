@@ -94,7 +94,16 @@ def test_eq23_windows_hold_at_t_d(eq23):
         assert c.windows, k
         assert any(a <= T_D <= b for a, b in c.windows), (k, c.windows)
         mp, md = eq23.monitors["G3"], eq23.monitors[k]
-        assert c.windows == criterion_windows(mp.time, mp.sigma_max, md.sigma_max)
+        # A property, not the formula again: eq. 19 holds at every sample inside a window
+        # and fails at the samples just outside it.
+        t, below = mp.time, mp.sigma_max < md.sigma_max
+        for a, b in c.windows:
+            inside = (t >= a) & (t <= b)
+            assert below[inside].all(), (k, a, b)
+            i0, i1 = np.flatnonzero(inside)[[0, -1]]
+            assert i0 == 0 or not below[i0 - 1]
+            assert i1 == t.size - 1 or not below[i1 + 1]
+        assert below.sum() == sum(((t >= a) & (t <= b)).sum() for a, b in c.windows)
         # and eq. 19 holds at the end of the flight: G3 is below both at steady state
         assert c.windows[-1][1] == eq23.trajectories["G3"].t_end
 
