@@ -82,7 +82,7 @@ def test_user_file_with_same_schema_loads_and_changes_dynamics(tmp_path, aircraf
         pytest.param(
             "CL_alpha = ",
             "CL_alpah = ",
-            r"key 'aerodynamics\.CL_alpah': not a known key; check its spelling",
+            r"key 'aerodynamics\.CL_alpah': not a known key; did you mean 'CL_alpha'\?",
             id="unknown-key",
         ),
         pytest.param(

@@ -192,7 +192,7 @@ def test_simulate_csv_existsfails(runner, tmp_path):
         (["simulate", "--controller", "G9"], "no controller named 'G9'"),
         (["simulate", "--switch", "G1"], "--switch must be CHILD@T_D"),
         (["simulate", "--x0", "1,2"], "--x0 needs 4 numbers"),
-        (["simulate", "--switch", "G1@20"], "is not before t_final"),
+        (["simulate", "--switch", "G1@20"], "must be after 0 and before --t-final = 10 s"),
         (["trim", "--airspeed", "100"], "outside the aircraft's envelope"),
     ],
 )

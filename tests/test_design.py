@@ -23,7 +23,7 @@ from trustuav.design import (
     robust,
     save_controllers,
 )
-from trustuav.errors import ControllerFileError, DesignError, UnstableDesignWarning
+from trustuav.errors import ControllerFileError, DesignError, OutputError, UnstableDesignWarning
 from trustuav.linearize import LinearModel, linearize
 from trustuav.paper import paper_reference
 
@@ -195,7 +195,9 @@ def test_lqr_matches_riccati_solution(model, Q, R):
 def test_lqr_rejects_bad_weights(model):
     with pytest.raises(DesignError, match="R must be positive definite"):
         lqr(model, None, np.diag([1.0, 0.0]))
-    with pytest.raises(DesignError, match="Q must be 4x4 and R 2x2"):
+    with pytest.raises(
+        DesignError, match=r"Q must be 4 numbers \(the diagonal\) or a 4x4 matrix, got shape \(3, 3\)"
+    ):
         lqr(model, np.eye(3), None)
 
 
@@ -347,7 +349,7 @@ def test_save_refuses_to_overwrite(tmp_path, model):
     cs = lfc_family(model, PAPER_POLES, count=1)
     p = tmp_path / "ctl.toml"
     p.write_text("keep me\n", encoding="utf-8")
-    with pytest.raises(ControllerFileError, match=r"exists; choose another path or pass overwrite=True"):
+    with pytest.raises(OutputError, match=r"exists; choose another path or pass overwrite=True"):
         save_controllers(cs, p)
     assert p.read_text(encoding="utf-8") == "keep me\n"
     save_controllers(cs, p, overwrite=True)

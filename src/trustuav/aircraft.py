@@ -9,7 +9,9 @@ automatic differentiation. Loading a file does not import JAX.
 
 from __future__ import annotations
 
+import difflib
 import math
+import os
 import sys
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -80,6 +82,8 @@ class _Aerodynamics(_Strict):
 def _interval(lo_hi: list[float], what: str) -> list[float]:
     if len(lo_hi) != 2:
         raise ValueError(f"{what} must be [lower, upper], got {len(lo_hi)} numbers")
+    if any(math.isnan(v) for v in lo_hi):
+        raise ValueError(f"{what} must be [lower, upper] without NaN (inf for no bound), got {lo_hi}")
     if not lo_hi[0] < lo_hi[1]:
         raise ValueError(f"{what} must have lower < upper, got {lo_hi}")
     return lo_hi
@@ -121,19 +125,70 @@ class AircraftFile(_Strict):
     limits: _Limits = _Limits()
     envelope: _Envelope
 
+    @model_validator(mode="after")
+    def _alpha_dot_factor(self) -> AircraftFile:
+        # Paper eq. 6e divides the alpha equation by k = 1 + rho S c / (4 m) CL_alphadot.
+        g, e = self.geometry, self.environment
+        coupling = e.rho * g.wing_area * g.chord / (4.0 * g.mass)
+        k = 1.0 + coupling * self.aerodynamics.CL_alphadot
+        if not k > 0:
+            raise ValueError(
+                f"aerodynamics.CL_alphadot = {self.aerodynamics.CL_alphadot:g} makes "
+                f"k = 1 + rho*S*c/(4m)*CL_alphadot = {k:.4g} <= 0 (rho = {e.rho:g}, S = {g.wing_area:g}, "
+                f"c = {g.chord:g}, m = {g.mass:g}), and the alpha equation divides by k; "
+                f"CL_alphadot must be above -4m/(rho*S*c) = {-1.0 / coupling:.6g}"
+            )
+        return self
+
+
+SCHEMA_EXAMPLE = f"trustuav's data/{DEFAULT_AIRCRAFT}"
+
+
+def _short(value, limit: int = 40) -> str:
+    r = repr(value)
+    return r if len(r) <= limit else r[: limit - 3] + "..."
+
+
+def _problem(e: dict, example: str, missing: list[tuple]) -> str:
+    key = ".".join(str(p) for p in e["loc"])
+    kind = e["type"]
+    ctx = e.get("ctx") or {}
+    if kind == "missing":
+        msg = f"missing; add it (see {example})"
+    elif kind == "extra_forbidden":
+        loc = tuple(e["loc"])
+        near = [m[-1] for m in missing if m[:-1] == loc[:-1]]
+        close = difflib.get_close_matches(str(loc[-1]), [str(n) for n in near], n=1)
+        msg = (
+            f"not a known key; did you mean '{close[0]}'?" if close else "not a known key; check its spelling"
+        )
+    elif kind == "too_long":
+        msg = f"has {ctx.get('actual_length', 'too many')} entries, at most {ctx.get('max_length')} allowed"
+    elif kind == "too_short":
+        msg = f"has {ctx.get('actual_length', 'too few')} entries, at least {ctx.get('min_length')} needed"
+    elif kind in ("value_error", "assertion_error"):
+        msg = e["msg"].removeprefix("Value error, ").removeprefix("Assertion failed, ")
+    else:
+        msg = f"{e['msg']} (got {_short(e.get('input'))})"
+    return f"key '{key}': {msg}" if key else msg
+
+
+def schema_message(what: str, err: ValidationError, example: str) -> str:
+    """One line for a pydantic ``ValidationError``: the first problem, and how many more."""
+    errors = err.errors()
+    missing = [tuple(e["loc"]) for e in errors if e["type"] == "missing"]
+    # A misspelt key is both unknown and missing: say the unknown one first, with its fix.
+    errors.sort(key=lambda e: e["type"] != "extra_forbidden")
+    problems = [_problem(e, example, missing) for e in errors]
+    msg = f"{what} does not follow the schema: {problems[0]}"
+    if len(problems) > 1:
+        more = len(problems) - 1
+        msg += f"; and {more} more problem{'s' if more > 1 else ''}"
+    return msg
+
 
 def _format_validation_error(path: str, err: ValidationError) -> str:
-    lines = [f"aircraft file {path!s} does not follow the schema:"]
-    for e in err.errors():
-        key = ".".join(str(p) for p in e["loc"]) or "(top level)"
-        if e["type"] == "missing":
-            lines.append(f"  key '{key}': missing; add it (see data/langelaan-mav.toml)")
-        elif e["type"] == "extra_forbidden":
-            lines.append(f"  key '{key}': not a known key; check its spelling")
-        else:
-            got = e.get("input")
-            lines.append(f"  key '{key}': {e['msg']} (got {got!r})")
-    return "\n".join(lines)
+    return schema_message(f"aircraft file {path!s}", err, SCHEMA_EXAMPLE)
 
 
 # --------------------------------------------------------------------------- the model
@@ -336,20 +391,23 @@ def load_aircraft(path: str | Path | None = None) -> Aircraft:
     Raises
     ------
     AircraftFileError
-        When the file is missing, is not TOML, or a key is missing, unknown or of the
-        wrong type. The message names the file and the key.
+        When the file is missing, a directory or a device, unreadable, not UTF-8 text, larger
+        than 1 MiB, not TOML, or a key is missing, unknown or of the wrong type or value. The
+        message (one line) names the file and the key.
     """
+    from ._io import read_data_file
+
     if path is None:
         ref = resources.files("trustuav") / "data" / DEFAULT_AIRCRAFT
         text, source = ref.read_text(encoding="utf-8"), f"trustuav/data/{DEFAULT_AIRCRAFT}"
     else:
+        if not isinstance(path, (str, os.PathLike)):
+            from ._validate import _fail
+
+            raise _fail("path", "the path of an aircraft file, or None", path)
         p = Path(path)
-        if not p.is_file():
-            raise AircraftFileError(
-                f"aircraft file {p} does not exist; pass the path of a TOML file like "
-                f"trustuav's data/{DEFAULT_AIRCRAFT}"
-            )
-        text, source = p.read_text(encoding="utf-8"), str(p)
+        hint = f"pass the path of a TOML file like {SCHEMA_EXAMPLE}"
+        text, source = read_data_file(p, "aircraft file", AircraftFileError, hint), str(p)
     try:
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:

@@ -21,19 +21,21 @@ model's own linearisation at ``(x_ref, u_ref)``. Design methods:
 from __future__ import annotations
 
 import json
+import os
 import warnings
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
 
 import numpy as np
 import scipy.linalg
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
+from . import _validate as check
 from ._numerics import sort_poles, unit_eigvecs
-from .aircraft import Aircraft, tomllib
-from .errors import ControllerFileError, DesignError, UnstableDesignWarning
+from .aircraft import Aircraft, schema_message, tomllib
+from .errors import ArgumentError, ControllerFileError, DesignError, UnstableDesignWarning
 from .linearize import LinearModel, linearize
 
 __all__ = [
@@ -52,6 +54,10 @@ __all__ = [
 
 _CONJ_TOL = 1e-9
 _SINGULAR_COND = 1e12
+MAX_POLE = 1e6
+"""Largest pole magnitude a design accepts, rad/s; beyond it the gains overflow."""
+MAX_CONTROLLERS = 1000
+"""Most controllers one controller file may hold."""
 
 
 # --------------------------------------------------------------------------- the object
@@ -80,6 +86,14 @@ class Controller:
     method: str = "given"
     requested_poles: np.ndarray | None = None
     info: dict = field(default_factory=dict)
+
+    def __repr__(self) -> str:
+        try:
+            poles = ", ".join(_fmt(complex(p)) for p in self.poles)
+            extra = f", poles=[{poles}], kappa={self.kappa:.4g}"
+        except (np.linalg.LinAlgError, ValueError):
+            extra = ""
+        return f"Controller(name={self.name!r}, method={self.method!r}{extra})"
 
     @property
     def x_ref(self) -> np.ndarray:
@@ -186,6 +200,9 @@ class Controller:
 
 
 # --------------------------------------------------------------------------- pole input
+_POLE_HELP = "expected a number like -5, -5+5.5j or -5±5.5j"
+
+
 def parse_poles(text: str | Sequence) -> np.ndarray:
     """Parse poles from text such as ``"-5+5.5j,-5-5.5j,-2±2.5j"``; never evaluated as code.
 
@@ -196,17 +213,29 @@ def parse_poles(text: str | Sequence) -> np.ndarray:
     ----------
     text : str or sequence
         Comma-separated poles, or a sequence of numbers or strings.
+
+    Raises
+    ------
+    DesignError
+        For text that is not a pole, a NaN or infinite pole, or one farther than
+        :data:`MAX_POLE` from the origin.
     """
     if isinstance(text, str):
         tokens = [t for t in text.replace(";", ",").split(",") if t.strip()]
+    elif isinstance(text, (Sequence, np.ndarray)) and not isinstance(text, bytes):
+        tokens = list(np.asarray(text).reshape(-1)) if isinstance(text, np.ndarray) else list(text)
     else:
-        tokens = list(text)
+        raise DesignError(f"poles must be text like '-5±5.5j,-2±2.5j' or a sequence of numbers, got {text!r}")
     out: list[complex] = []
     for tok in tokens:
+        if isinstance(tok, (bool, np.bool_)):
+            raise DesignError(f"could not parse pole {tok!r}: {_POLE_HELP}")
         if isinstance(tok, (int, float, complex, np.number)):
             out.append(complex(tok))
             continue
-        s = str(tok).strip().replace(" ", "").replace("i", "j").replace("−", "-")
+        if not isinstance(tok, str):
+            raise DesignError(f"could not parse pole {tok!r}: {_POLE_HELP}")
+        s = tok.strip().replace(" ", "").replace("i", "j").replace("−", "-")
         for pm in ("±", "+-", "+/-"):
             if pm in s:
                 re_s, im_s = s.split(pm, 1)
@@ -214,9 +243,7 @@ def parse_poles(text: str | Sequence) -> np.ndarray:
                     re_v = float(re_s) if re_s else 0.0
                     im_v = complex("+" + im_s if not im_s.startswith(("+", "-")) else im_s)
                 except ValueError:
-                    raise DesignError(
-                        f"could not parse pole {tok!r}: expected a number like -5, -5+5.5j or -5±5.5j"
-                    ) from None
+                    raise DesignError(f"could not parse pole {tok!r}: {_POLE_HELP}") from None
                 b = abs(im_v.imag if im_v.imag else im_v.real)
                 out += [complex(re_v, b), complex(re_v, -b)]
                 break
@@ -224,11 +251,15 @@ def parse_poles(text: str | Sequence) -> np.ndarray:
             try:
                 out.append(complex(s))
             except ValueError:
-                raise DesignError(
-                    f"could not parse pole {tok!r}: expected a number like -5, -5+5.5j or -5±5.5j"
-                ) from None
+                raise DesignError(f"could not parse pole {tok!r}: {_POLE_HELP}") from None
     if not all(np.isfinite(p.real) and np.isfinite(p.imag) for p in out):
         raise DesignError(f"poles must be finite, got {out}")
+    big = [p for p in out if abs(p) > MAX_POLE]
+    if big:
+        raise DesignError(
+            f"pole {_fmt(big[0])} is farther than {MAX_POLE:g} rad/s from the origin; no gain for this "
+            "model places it without overflowing: choose poles nearer the open-loop ones"
+        )
     return np.asarray(out, dtype=complex)
 
 
@@ -240,9 +271,8 @@ def _fmt(p: complex, exact: bool = False) -> str:
     return f"{f(float(p.real))}{'' if im.startswith('-') else '+'}{im}j"
 
 
-def _check_poles(poles, A: np.ndarray, B: np.ndarray, allow_unstable: bool) -> np.ndarray:
-    poles = parse_poles(poles) if isinstance(poles, str) else np.asarray(poles, dtype=complex)
-    n = A.shape[0]
+def _check_pole_set(poles: np.ndarray, n: int, rank_B: int) -> None:
+    """Conjugate pairs complete, ``n`` poles, none repeated more than ``rank_B`` times."""
     for p in poles:
         if abs(p.imag) > _CONJ_TOL:
             n_p = np.sum(np.abs(poles - p) < _CONJ_TOL * max(1.0, abs(p)))
@@ -253,7 +283,6 @@ def _check_poles(poles, A: np.ndarray, B: np.ndarray, allow_unstable: bool) -> n
                 )
     if poles.shape != (n,):
         raise DesignError(f"need {n} poles for this {n}-state model, got {poles.size}")
-    rank_B = np.linalg.matrix_rank(B)
     for p in poles:
         mult = int(np.sum(np.abs(poles - p) < 1e-8 * max(1.0, abs(p))))
         if mult > rank_B:
@@ -262,16 +291,33 @@ def _check_poles(poles, A: np.ndarray, B: np.ndarray, allow_unstable: bool) -> n
                 f"rank(B) = {rank_B} inputs can place a pole at most {rank_B} times; "
                 "move the copies apart"
             )
+
+
+def _check_poles(poles, A: np.ndarray, B: np.ndarray, allow_unstable: bool) -> np.ndarray:
+    if poles is None:
+        raise DesignError(f"this design needs {check.name('poles')}, e.g. '-5±5.5j,-2±2.5j'")
+    poles = parse_poles(poles)
+    check.flag(allow_unstable, "allow_unstable")
+    _check_pole_set(poles, A.shape[0], np.linalg.matrix_rank(B))
     _check_controllable(A, B)
     if np.any(poles.real >= 0) and not allow_unstable:
         bad = ", ".join(_fmt(p) for p in poles if p.real >= 0)
         warnings.warn(
             f"requested poles {bad} are not in the open left half plane: the closed loop is "
-            "unstable (pass allow_unstable=True / --allow-unstable to mean it)",
+            f"unstable (pass {check.fix('allow_unstable')} to mean it)",
             UnstableDesignWarning,
             stacklevel=3,
         )
     return sort_poles(poles)
+
+
+def _finite_gain(G: np.ndarray, what: str) -> np.ndarray:
+    if not np.all(np.isfinite(G)):
+        raise DesignError(
+            f"the {what} gain came out non-finite: the poles or weights are too extreme for this model; "
+            "choose poles nearer the open-loop ones or milder weights"
+        )
+    return G
 
 
 def _check_controllable(A: np.ndarray, B: np.ndarray) -> None:
@@ -303,6 +349,7 @@ def _warn_if_unstable(c: Controller, allow_unstable: bool) -> Controller:
 
 
 def _model(model: LinearModel | None, aircraft: Aircraft | None) -> LinearModel:
+    check.linear_model_arg(model, "model")
     if model is not None:
         return model
     from .paper import paper_reference
@@ -310,10 +357,17 @@ def _model(model: LinearModel | None, aircraft: Aircraft | None) -> LinearModel:
     return linearize(aircraft or Aircraft.default(), *paper_reference())
 
 
+def _name(name, default: str) -> str:
+    check.text(name, "name")
+    if not name.strip() or not name.isprintable():
+        raise ArgumentError(f"{check.name('name')} must be printable text, got {name!r}", check.name("name"))
+    return name
+
+
 # --------------------------------------------------------------------------- given
 def given(
-    gain,
     model: LinearModel | None = None,
+    gain=None,
     *,
     name: str = "G",
     poles=None,
@@ -321,25 +375,48 @@ def given(
 ) -> Controller:
     """A controller from a gain typed in (``method = "given"``).
 
+    ``given(model, gain)``, the model first as in :func:`lfc`, :func:`robust` and
+    :func:`lqr`. The older order ``given(gain, model)`` (and ``given(gain)``) still works,
+    with a ``DeprecationWarning``.
+
     Parameters
     ----------
+    model : LinearModel or None
+        None: the default aircraft linearised at the paper's reference point.
     gain : array_like, shape (2, 4)
-    model : LinearModel, optional
-        Defaults to the default aircraft linearised at the paper's reference point.
     name : str
     poles : optional
-        The poles the gain is meant to place (kept for comparison with what it places).
+        The poles the gain is meant to place (kept for comparison with what it places):
+        conjugate pairs complete, one per state, none repeated more than rank(B) times.
     allow_unstable : bool
         Silence the warning for a gain that does not stabilise A − B G.
     """
+    if (
+        model is not None
+        and not isinstance(model, LinearModel)
+        and (gain is None or isinstance(gain, LinearModel))
+    ):
+        warnings.warn(
+            "given(gain, model) is deprecated; pass the model first: given(model, gain)",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        model, gain = gain, model
+    if gain is None:
+        raise ArgumentError("given needs a gain: given(model, gain)", "gain")
     model = _model(model, None)
-    G = np.asarray(gain, dtype=float)
+    name = _name(name, "G")
+    check.flag(allow_unstable, "allow_unstable")
     n, m = model.B.shape
-    if G.shape != (m, n):
-        raise DesignError(f"gain {name} must be {m}x{n} (inputs x states), got shape {G.shape}")
-    if not np.all(np.isfinite(G)):
-        raise DesignError(f"gain {name} has non-finite entries")
-    req = None if poles is None else sort_poles(parse_poles(poles))
+    try:
+        G = check.array(gain, "gain", (m, n), what=f"a {m}x{n} matrix (inputs x states)")
+    except ArgumentError as e:
+        raise DesignError(f"gain {name}: {e}") from None
+    req = None
+    if poles is not None:
+        req = parse_poles(poles)
+        _check_pole_set(req, n, np.linalg.matrix_rank(model.B))
+        req = sort_poles(req)
     return _warn_if_unstable(Controller(name, G, model, "given", req), allow_unstable)
 
 
@@ -403,25 +480,46 @@ def lfc(
         pair, a wrong number of free parameters, or a singular eigenvector matrix.
     """
     model = _model(model, None)
+    name = _name(name, "LFC")
     A, B = model.A, model.B
     m = B.shape[1]
     P = _check_poles(poles, A, B, allow_unstable)
     reps = _representatives(P)
-    w = [np.asarray(wi, dtype=complex).reshape(-1) for wi in w]
+    if isinstance(w, (str, bytes)) or not isinstance(w, (Sequence, np.ndarray)):
+        raise DesignError(f"w must be a sequence of free-parameter vectors, got {w!r}")
+    try:
+        w = [np.asarray(wi, dtype=complex).reshape(-1) for wi in w]
+    except (TypeError, ValueError):
+        raise DesignError("each free-parameter vector w must hold numbers") from None
+    if not all(np.all(np.isfinite(wi)) for wi in w):
+        raise DesignError("the free-parameter vectors w must be finite")
     if len(w) != len(reps):
         raise DesignError(
             f"need {len(reps)} free-parameter vectors w (one per conjugate pair and per real "
             f"pole), got {len(w)}"
         )
-    V_cols, W_cols = [], []
     for lam, wi in zip(reps, w):
         if wi.size != m:
             raise DesignError(f"each free-parameter vector w must have {m} entries, got {wi.size}")
         if not np.any(wi):
             raise DesignError("a free-parameter vector w is zero; it must be nonzero")
+        if lam.imag == 0 and np.any(np.abs(wi.imag) > 0):
+            raise DesignError(f"w for the real pole {_fmt(lam)} must be real, got {wi}")
+    try:
+        G = _lfc_gain(A, B, reps, w)
+    except (np.linalg.LinAlgError, FloatingPointError, OverflowError):
+        raise DesignError(
+            f"the LFC design failed numerically for poles {', '.join(_fmt(p) for p in P)}: they are "
+            "too extreme for this model; choose poles nearer the open-loop ones"
+        ) from None
+    info = {"w": [[complex(z) for z in wi] for wi in w]}
+    return Controller(name, _finite_gain(np.ascontiguousarray(G), "LFC"), model, "lfc", P, info)
+
+
+def _lfc_gain(A, B, reps, w) -> np.ndarray:
+    V_cols, W_cols = [], []
+    for lam, wi in zip(reps, w):
         if lam.imag == 0:
-            if np.any(np.abs(wi.imag) > 0):
-                raise DesignError(f"w for the real pole {_fmt(lam)} must be real, got {wi}")
             v, ww = _eigvec_pair(A, B, lam.real, wi.real)
             V_cols.append(v)
             W_cols.append(ww)
@@ -441,8 +539,7 @@ def lfc(
     G = np.linalg.solve(V.T, W.T).T  # G = W V⁻¹
     if np.max(np.abs(G.imag)) > 1e-8 * max(1.0, np.max(np.abs(G.real))):
         raise DesignError("the LFC gain came out complex; conjugate poles need conjugate w")
-    info = {"w": [[complex(z) for z in wi] for wi in w]}
-    return Controller(name, np.ascontiguousarray(G.real), model, "lfc", P, info)
+    return G.real
 
 
 def lfc_family(
@@ -473,8 +570,11 @@ def lfc_family(
     list of Controller
         Named ``{name}1``, ``{name}2``, ...; draws that make V singular are redrawn.
     """
-    if count < 1:
-        raise DesignError(f"count must be at least 1, got {count}")
+    count = check.integer(count, "count", lo=1, hi=check.MAX_COUNT)
+    if seed is not None:
+        seed = check.integer(seed, "seed", lo=0)
+    check.flag(best, "best")
+    name = _name(name, "LFC")
     model = _model(model, None)
     P = _check_poles(poles, model.A, model.B, allow_unstable)
     reps = _representatives(P)
@@ -519,6 +619,7 @@ def robust(
         scipy's algorithm; both minimise the sensitivity (κ) of the modal matrix.
     """
     model = _model(model, None)
+    name = _name(name, "RPA")
     if method not in ("YT", "KNV0"):
         raise DesignError(f"robust method must be 'YT' or 'KNV0', got {method!r}")
     P = _check_poles(poles, model.A, model.B, allow_unstable)
@@ -526,9 +627,44 @@ def robust(
         raise DesignError("KNV0 places real poles only; use method 'YT' for complex poles")
     import scipy.signal
 
-    res = scipy.signal.place_poles(model.A, model.B, P, method=method, maxiter=100)
+    try:
+        res = scipy.signal.place_poles(model.A, model.B, P, method=method, maxiter=100)
+    except (np.linalg.LinAlgError, ValueError, FloatingPointError) as e:
+        raise DesignError(
+            f"robust pole placement ({method}) failed for poles {', '.join(_fmt(p) for p in P)}: {e}"
+        ) from None
     info = {"algorithm": method, "rtol": float(res.rtol), "iterations": int(res.nb_iter)}
-    return Controller(name, np.asarray(res.gain_matrix), model, "robust", P, info)
+    G = _finite_gain(np.asarray(res.gain_matrix, dtype=float), "robust")
+    return Controller(name, G, model, "robust", P, info)
+
+
+def _weight(W, arg: str, k: int) -> np.ndarray:
+    """A weight matrix from ``None`` (identity), its diagonal (k numbers) or the full k×k."""
+    if W is None:
+        return np.eye(k)
+    what = f"{k} numbers (the diagonal) or a {k}x{k} matrix"
+    try:
+        raw = np.asarray(W)
+    except (TypeError, ValueError):
+        raise DesignError(f"{check.name(arg)} must be {what}, got {W!r}") from None
+    if isinstance(W, (str, bytes)) or raw.dtype.kind not in "iuf":
+        raise DesignError(f"{check.name(arg)} must be {what} of real numbers, got {W!r}")
+    M = raw.astype(float)
+    if M.shape == (k,):
+        M = np.diag(M)
+    if M.shape != (k, k):
+        raise DesignError(f"{check.name(arg)} must be {what}, got shape {raw.shape}")
+    if not np.all(np.isfinite(M)):
+        raise DesignError(f"{check.name(arg)} must hold finite numbers, got {M.tolist()}")
+    scale = float(np.max(np.abs(M)))
+    if not np.allclose(M, M.T, rtol=1e-10, atol=1e-12 * max(1.0, scale)):
+        raise DesignError(f"{check.name(arg)} must be symmetric, got {M.tolist()}")
+    if scale > 1e12 or (scale and scale < 1e-12):
+        raise DesignError(
+            f"{check.name(arg)}'s largest entry must lie between 1e-12 and 1e12 in size, got {scale:g}; "
+            "weights only matter relative to each other: scale them"
+        )
+    return M
 
 
 def lqr(
@@ -544,29 +680,33 @@ def lqr(
     ----------
     model : LinearModel or None
     Q : array_like, shape (4, 4) or (4,), default identity
-        State weight (a vector is the diagonal).
+        State weight, symmetric positive semidefinite (a vector is the diagonal).
     R : array_like, shape (2, 2) or (2,), default identity
-        Input weight (a vector is the diagonal).
+        Input weight, symmetric positive definite (a vector is the diagonal).
     name : str
     """
     import control
 
     model = _model(model, None)
+    name = _name(name, "LQR")
     n, m = model.B.shape
-    Qm = np.eye(n) if Q is None else np.asarray(Q, float)
-    Rm = np.eye(m) if R is None else np.asarray(R, float)
-    Qm = np.diag(Qm) if Qm.ndim == 1 else Qm
-    Rm = np.diag(Rm) if Rm.ndim == 1 else Rm
-    if Qm.shape != (n, n) or Rm.shape != (m, m):
-        raise DesignError(f"Q must be {n}x{n} and R {m}x{m}; got {Qm.shape} and {Rm.shape}")
-    if np.any(np.linalg.eigvalsh((Qm + Qm.T) / 2) < -1e-12):
-        raise DesignError("Q must be positive semidefinite")
-    if np.any(np.linalg.eigvalsh((Rm + Rm.T) / 2) <= 0):
-        raise DesignError("R must be positive definite")
+    Qm, Rm = _weight(Q, "Q", n), _weight(R, "R", m)
+    if np.any(np.linalg.eigvalsh(Qm) < -1e-12 * max(1.0, float(np.max(np.abs(Qm))))):
+        raise DesignError(f"{check.name('Q')} must be positive semidefinite")
+    if np.any(np.linalg.eigvalsh(Rm) <= 0):
+        raise DesignError(f"{check.name('R')} must be positive definite")
     _check_controllable(model.A, model.B)
-    K, _, E = control.lqr(model.A, model.B, Qm, Rm)
+    try:
+        K, _, E = control.lqr(model.A, model.B, Qm, Rm)
+    except Exception as e:  # python-control raises its own ControlArgument, LinAlgError, ValueError
+        raise DesignError(f"lqr failed for these weights: {e}") from None
     info = {"Q": Qm.tolist(), "R": Rm.tolist()}
-    return Controller(name, np.asarray(K), model, "lqr", sort_poles(E), info)
+    K = _finite_gain(np.asarray(K, dtype=float), "LQR")
+    return Controller(name, K, model, "lqr", sort_poles(E), info)
+
+
+METHODS = ("lfc", "robust", "lqr")
+"""Design methods :func:`design` dispatches to."""
 
 
 def design(
@@ -574,53 +714,121 @@ def design(
     model: LinearModel | None = None,
     *,
     poles=None,
-    count: int = 1,
-    seed: int | None = 0,
+    count: int | None = None,
+    seed: int | None = None,
     best: bool = False,
     Q=None,
     R=None,
-    robust_method: str = "YT",
+    robust_method: str | None = None,
     allow_unstable: bool = False,
 ) -> list[Controller]:
-    """Dispatch to a design method by name (``"lfc"``, ``"robust"``, ``"lqr"``)."""
+    """Dispatch to a design method by name (``"lfc"``, ``"robust"``, ``"lqr"``).
+
+    An argument the method does not use is an error, not ignored: ``poles`` with
+    ``"lqr"``, ``Q``/``R`` without it, ``count``/``seed``/``best`` other than for
+    ``"lfc"``, ``robust_method`` other than for ``"robust"``. Defaults: ``count=1``,
+    ``seed=0``, ``robust_method="YT"``.
+    """
+    check.choice(method, "method", METHODS)
+    uses = {
+        "poles": (poles is not None, ("lfc", "robust")),
+        "Q": (Q is not None, ("lqr",)),
+        "R": (R is not None, ("lqr",)),
+        "count": (count is not None, ("lfc",)),
+        "seed": (seed is not None, ("lfc",)),
+        "best": (bool(best), ("lfc",)),
+        "robust_method": (robust_method is not None, ("robust",)),
+    }
+    for arg, (given_, methods) in uses.items():
+        if given_ and method not in methods:
+            how = {
+                "lqr": f"it places its poles by {check.name('Q')} and {check.name('R')}",
+                "lfc": "it places the poles given",
+                "robust": "it places the poles given",
+            }[method]
+            raise DesignError(
+                f"{check.name(arg)} does not apply to method '{method}' ({how}); drop it, or choose "
+                + " or ".join(f"{check.name('method')} {m}" for m in methods)
+            )
     if method == "lfc":
         if poles is None:
-            raise DesignError("method 'lfc' needs poles")
-        return lfc_family(model, poles, count=count, seed=seed, best=best, allow_unstable=allow_unstable)
+            raise DesignError(f"method 'lfc' needs {check.name('poles')}, e.g. '-5±5.5j,-2±2.5j'")
+        return lfc_family(
+            model,
+            poles,
+            count=1 if count is None else count,
+            seed=0 if seed is None else seed,
+            best=best,
+            allow_unstable=allow_unstable,
+        )
     if method == "robust":
         if poles is None:
-            raise DesignError("method 'robust' needs poles")
-        return [robust(model, poles, method=robust_method, allow_unstable=allow_unstable)]
-    if method == "lqr":
-        return [lqr(model, Q, R)]
-    raise DesignError(f"unknown design method {method!r}; expected 'lfc', 'robust' or 'lqr'")
+            raise DesignError(f"method 'robust' needs {check.name('poles')}, e.g. '-5±5.5j,-2±2.5j'")
+        return [
+            robust(
+                model,
+                poles,
+                method="YT" if robust_method is None else robust_method,
+                allow_unstable=allow_unstable,
+            )
+        ]
+    return [lqr(model, Q, R)]
 
 
 # --------------------------------------------------------------------------- files
-class _GainEntry(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+class _Strict(BaseModel):
+    # As the aircraft file: a string or a boolean where a number belongs is an error.
+    model_config = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False)
+
+
+class _GainEntry(_Strict):
     gain: list[list[float]]
-    poles: list[str | float] | None = None
+    poles: list[str | float] | None = Field(default=None, max_length=64)
     method: str = "given"
 
     @field_validator("gain")
     @classmethod
     def _shape(cls, g):
         if len(g) != 2 or any(len(r) != 4 for r in g):
-            raise ValueError(f"gain must be 2 rows of 4 numbers (inputs x states), got {g}")
+            shape = f"{len(g)} rows of {sorted({len(r) for r in g})} numbers"
+            raise ValueError(f"gain must be 2 rows of 4 numbers (inputs x states), got {shape}")
         return g
 
+    @field_validator("method")
+    @classmethod
+    def _method(cls, m):
+        if m not in ("given", *METHODS):
+            raise ValueError(f"method must be one of 'given', 'lfc', 'robust', 'lqr', got {m!r}")
+        return m
 
-class _Reference(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+
+class _Reference(_Strict):
     x: list[float] = Field(min_length=4, max_length=4)
     u: list[float] = Field(min_length=2, max_length=2)
 
+    @model_validator(mode="after")
+    def _airspeed(self) -> _Reference:
+        if not self.x[0] > 0:
+            raise ValueError(
+                f"x: the airspeed V = {self.x[0]:g} m/s must be positive (the model divides by V)"
+            )
+        return self
 
-class _ControllerFile(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+
+class _ControllerFile(_Strict):
     reference: _Reference | None = None
-    controllers: dict[str, _GainEntry] = Field(min_length=1)
+    controllers: dict[str, _GainEntry] = Field(min_length=1, max_length=MAX_CONTROLLERS)
+
+    @field_validator("controllers")
+    @classmethod
+    def _names(cls, cs):
+        for n in cs:
+            if not n.strip() or not n.isprintable() or len(n) > 64:
+                raise ValueError(f"controller names must be 1 to 64 printable characters, got {n!r}")
+        return cs
+
+
+_CONTROLLER_EXAMPLE = "`trustuav design --save` writes one; see the README"
 
 
 def load_controllers(
@@ -634,6 +842,11 @@ def load_controllers(
     :func:`save_controllers` writes; the paper's gains are the same sections of
     ``data/paper-values.toml``).
 
+    Numbers must be numbers (a string or a boolean is an error, not converted), unknown
+    keys are errors, the reference point must lie in the aircraft's envelope, and poles
+    must be a full set (conjugate pairs complete, one per state, none repeated more than
+    rank(B) times).
+
     Parameters
     ----------
     path : str, Path or None
@@ -643,42 +856,63 @@ def load_controllers(
         omitted. The reference defaults to the paper's when the file has none.
     allow_unstable : bool
         Silence the warning for a gain that does not stabilise A − B G.
+
+    Raises
+    ------
+    ControllerFileError
+        One line naming the file, the key and the problem.
     """
+    from ._io import read_data_file
+
+    if aircraft is not None:
+        check.aircraft_arg(aircraft)
+    check.flag(allow_unstable, "allow_unstable")
     if path is None or str(path) == "paper":
         from .paper import paper_values
 
         pv = paper_values()
         raw, source = {k: pv[k] for k in ("reference", "controllers")}, "trustuav/data/paper-values.toml"
     else:
+        if not isinstance(path, (str, os.PathLike)):
+            raise check._fail("path", "the path of a controller file, 'paper' or None", path)
         p = Path(path)
-        if not p.is_file():
-            raise ControllerFileError(
-                f"controller file {p} does not exist; pass 'paper' or the path of a TOML file "
-                "written by `trustuav design --save`"
-            )
+        hint = "pass 'paper' or the path of a TOML file written by `trustuav design --save`"
+        text = read_data_file(p, "controller file", ControllerFileError, hint)
         source = str(p)
         try:
-            raw = tomllib.loads(p.read_text("utf-8"))
+            raw = tomllib.loads(text)
         except tomllib.TOMLDecodeError as e:
             raise ControllerFileError(f"controller file {source} is not valid TOML: {e}") from None
     try:
         f = _ControllerFile.model_validate(raw)
     except ValidationError as e:
-        lines = [f"controller file {source} does not follow the schema:"]
-        for err in e.errors():
-            key = ".".join(str(k) for k in err["loc"])
-            lines.append(f"  key '{key}': {err['msg']}")
-        raise ControllerFileError("\n".join(lines)) from None
+        raise ControllerFileError(
+            schema_message(f"controller file {source}", e, _CONTROLLER_EXAMPLE)
+        ) from None
+    ac = aircraft or Aircraft.default()
     if f.reference is None:
         from .paper import paper_reference
 
         x_ref, u_ref = paper_reference()
     else:
         x_ref, u_ref = np.asarray(f.reference.x), np.asarray(f.reference.u)
-    model = linearize(aircraft or Aircraft.default(), x_ref, u_ref)
+        why = ac.envelope_violation(x_ref)
+        if why is not None:
+            raise ControllerFileError(
+                f"controller file {source}: key 'reference.x' = {x_ref.tolist()} is outside the envelope of "
+                f"aircraft {ac.name!r}: {why}"
+            )
+    model = linearize(ac, x_ref, u_ref)
+    if not (np.all(np.isfinite(model.A)) and np.all(np.isfinite(model.B))):
+        raise ControllerFileError(
+            f"controller file {source}: the aircraft's linearisation at key 'reference' is not finite"
+        )
     out = {}
     for name, entry in f.controllers.items():
-        c = given(entry.gain, model, name=name, poles=entry.poles, allow_unstable=allow_unstable)
+        try:
+            c = given(model, entry.gain, name=name, poles=entry.poles, allow_unstable=allow_unstable)
+        except DesignError as e:
+            raise ControllerFileError(f"controller file {source}: key 'controllers.{name}': {e}") from None
         if entry.method != "given":
             c = Controller(name, c.gain, model, entry.method, c.requested_poles, {"from": source})
         out[name] = c
@@ -699,7 +933,9 @@ def paper_controllers(aircraft: Aircraft | None = None) -> dict[str, Controller]
 def save_controllers(controllers: Sequence[Controller], path: str | Path, *, overwrite: bool = False) -> Path:
     """Write controllers to a TOML file that :func:`load_controllers` reads back.
 
-    Refuses to overwrite an existing file unless ``overwrite=True``.
+    Refuses to overwrite an existing file unless ``overwrite=True``. The file is written
+    atomically (a temporary file in the same folder, then renamed): a failed write leaves
+    no partial file and an existing one untouched.
 
     Parameters
     ----------
@@ -707,12 +943,31 @@ def save_controllers(controllers: Sequence[Controller], path: str | Path, *, ove
         All on the same reference point.
     path : str or Path
     overwrite : bool
+
+    Raises
+    ------
+    OutputError
+        When ``path`` exists (without ``overwrite``), is a directory or a device, lies under
+        a file or in a folder that cannot be written, or the disk is full.
     """
-    p = Path(path)
-    if p.exists() and not overwrite:
-        raise ControllerFileError(f"{p} exists; choose another path or pass overwrite=True (--force)")
+    from ._io import atomic_write_text, check_output
+
+    if isinstance(controllers, Controller):
+        controllers = [controllers]
+    if isinstance(controllers, (str, bytes, Mapping)) or not isinstance(controllers, Sequence):
+        raise check._fail("controllers", "a sequence of Controllers", controllers)
+    for i, c in enumerate(controllers):
+        check.controller_arg(c, f"controllers[{i}]")
+    check.flag(overwrite, "overwrite")
+    if not isinstance(path, (str, os.PathLike)):
+        raise check._fail("path", "a file path", path)
     if not controllers:
         raise ControllerFileError("no controllers to save")
+    names = [c.name for c in controllers]
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        raise ControllerFileError(f"controller names must be unique in one file; {', '.join(dup)} repeats")
+    p = check_output(path, overwrite=overwrite, arg="path")
     ref = controllers[0].model
     lines = [
         "# trustuav controllers: u = u_ref - G (x - x_ref)",
@@ -734,6 +989,4 @@ def save_controllers(controllers: Sequence[Controller], path: str | Path, *, ove
             f'method = "{c.method}"',
             f"# kappa = {c.kappa:.6g}",
         ]
-    p.parent.mkdir(parents=True, exist_ok=True)
-    p.write_text("\n".join(lines) + "\n", encoding="utf-8")
-    return p
+    return atomic_write_text(p, "\n".join(lines) + "\n", overwrite=overwrite, arg="path")

@@ -8,9 +8,11 @@ from __future__ import annotations
 
 __all__ = [
     "AircraftFileError",
+    "ArgumentError",
     "ControllerFileError",
     "DesignError",
     "EquilibriumError",
+    "OutputError",
     "SimulationError",
     "TrimError",
     "TrustUAVError",
@@ -20,6 +22,26 @@ __all__ = [
 
 class TrustUAVError(ValueError):
     """Base class of every error trustuav raises on bad input or an impossible request."""
+
+
+class ArgumentError(TrustUAVError):
+    """An argument of a public function has the wrong type, shape or value.
+
+    Attributes
+    ----------
+    argument : str or None
+        The argument's name, as the caller spells it (``"t_final"`` from Python,
+        ``"--t-final"`` from the command line).
+    """
+
+    def __init__(self, message: str, argument: str | None = None):
+        super().__init__(message)
+        self.argument = argument
+
+
+class OutputError(TrustUAVError):
+    """An output file cannot be written: it exists, is a directory or a device, its folder
+    is read-only or under a file, or the disk is full. Nothing is left half written."""
 
 
 class AircraftFileError(TrustUAVError):

@@ -1,8 +1,17 @@
-"""Shared pieces of the command line: the app, the consoles, common options, error handling."""
+"""Shared pieces of the command line: the app, the consoles, common options, error handling.
+
+Every failure is one line on stderr, ``error: ...``, with exit status 2: a library error
+(:class:`~trustuav.errors.TrustUAVError`), a file that cannot be read or written, and a
+usage error (an unknown option, a value of the wrong type). Messages name flags, never the
+Python arguments behind them (:data:`FLAGS`). Anything else is a bug: one line saying so,
+exit status 1 (``TRUSTUAV_DEBUG=1`` shows the traceback).
+"""
 
 from __future__ import annotations
 
 import json
+import math
+import os
 import sys
 import warnings
 from functools import wraps
@@ -13,19 +22,135 @@ import numpy as np
 import typer
 from rich.console import Console
 from rich.markup import escape
+from typer.core import TyperGroup
 
+from .. import _validate as check
 from .._numerics import json_safe
 from ..errors import TrustUAVError
 
+# click's exception classes, wherever this typer keeps click (its own copy since 0.17).
+_ClickException = next(c for c in typer.BadParameter.__mro__ if c.__name__ == "ClickException")
+
+FLAGS = {
+    "airspeed": "--airspeed",
+    "allow_unstable": "--allow-unstable",
+    "atol": "--atol",
+    "best": "--best",
+    "children": "--children",
+    "controllers": "--controllers",
+    "count": "--count",
+    "dt": "--dt",
+    "gamma": "--gamma",
+    "hold_tolerance": "--hold-tol",
+    "horizon": "--horizon",
+    "input_policy": "--input-policy",
+    "max_steps": "--max-steps",
+    "method": "--method",
+    "out": "--out",
+    "overwrite": "--force",
+    "parent": "--parent",
+    "poles": "--poles",
+    "Q": "--q",
+    "R": "--r",
+    "robust_method": "--robust-method",
+    "rtol": "--rtol",
+    "seed": "--seed",
+    "state_bounds": "--bound",
+    "switches": "--switch",
+    "t0": "the start time",
+    "t_d": "--t-d",
+    "t_final": "--t-final",
+    "timepts": "--at",
+    "x0": "--x0",
+}
+"""Library argument → command-line flag, for messages (see :func:`trustuav._validate.cli_flags`)."""
+
+
+def _one_line(text: str) -> str:
+    return " ".join(str(text).split())
+
+
+class _Group(TyperGroup):
+    """The app's group: usage errors as one line, flags without a ``<bool>`` type in help."""
+
+    def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True, **extra):
+        try:
+            rv = super().main(
+                args=args, prog_name=prog_name, complete_var=complete_var, standalone_mode=False, **extra
+            )
+        except _ClickException as e:
+            if not standalone_mode:
+                raise
+            if type(e).__name__ == "NoArgsIsHelpError":  # bare `trustuav`: the help, as click does
+                typer.echo(e.format_message(), err=True)
+                sys.exit(e.exit_code)
+            msg = _one_line(e.format_message())
+            ctx = getattr(e, "ctx", None)
+            if ctx is not None:
+                msg += f"; see '{ctx.command_path} --help'"
+            err.print("[bold red]error:[/] " + escape(msg), highlight=False, soft_wrap=True)
+            sys.exit(2 if e.exit_code == 1 else e.exit_code)
+        except typer.Abort:
+            if not standalone_mode:
+                raise
+            err.print("[bold red]error:[/] aborted", highlight=False, soft_wrap=True)
+            sys.exit(1)
+        if not standalone_mode:
+            return rv
+        sys.exit(rv if isinstance(rv, int) else 0)
+
+    def get_command(self, ctx, cmd_name):
+        cmd = super().get_command(ctx, cmd_name)
+        if cmd is not None:
+            _quiet_flags(cmd, ctx)
+        return cmd
+
+    def get_params(self, ctx):
+        _quiet_flags(self, ctx)
+        return super().get_params(ctx)
+
+
+def _quiet_flags(cmd, ctx) -> None:
+    """A flag takes no value: show no ``<bool>`` type for it in the help."""
+    params = list(cmd.params)
+    help_opt = cmd.get_help_option(ctx)
+    if help_opt is not None:
+        params.append(help_opt)
+    for p in params:
+        if getattr(p, "is_flag", False) and getattr(p, "metavar", None) is None:
+            p.metavar = ""
+
+
 app = typer.Typer(
+    cls=_Group,
     help="Trustable controller switching between UAV flight control modes (Ashokkumar, York & Gruber 2017).",
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
 )
 # Piped output is not squeezed into 80 columns: tables stay readable in a log or a file.
-out = Console(width=None if sys.stdout.isatty() else 150)
-err = Console(stderr=True, width=None if sys.stderr.isatty() else 150)
+# No emoji codes: a controller named ":x:" stays ":x:".
+out = Console(width=None if sys.stdout.isatty() else 150, emoji=False)
+err = Console(stderr=True, width=None if sys.stderr.isatty() else 150, emoji=False)
+
+
+def _version(value: bool) -> None:
+    if value:
+        from .. import __version__
+
+        typer.echo(f"trustuav {__version__}")
+        raise typer.Exit(0)
+
+
+@app.callback()
+def _main(
+    version: Annotated[
+        bool,
+        typer.Option("--version", help="Print the version and exit.", is_eager=True, callback=_version),
+    ] = False,
+) -> None:
+    """Trustable controller switching between UAV flight control modes (Ashokkumar, York & Gruber 2017)."""
+
 
 AircraftOpt = Annotated[
     Path | None,
@@ -37,18 +162,61 @@ ControllersOpt = Annotated[
 ]
 
 
-def _floats(text: str, n: int | None, what: str) -> np.ndarray:
+# --------------------------------------------------------------------------- parsing
+def _floats(text: str, n: int | None, what: str, *, max_count: int = check.MAX_SAMPLES) -> np.ndarray:
+    """Comma-separated finite numbers (``;`` separates too), ``n`` of them if given."""
+    parts = [v for v in text.replace(";", ",").split(",") if v.strip()]
+    if len(parts) > max_count:
+        raise TrustUAVError(f"{what} takes at most {max_count} numbers, got {len(parts)}")
     try:
-        vals = np.array([float(v) for v in text.replace(";", ",").split(",") if v.strip()])
+        vals = np.array([float(v) for v in parts], dtype=float)
     except ValueError:
         raise TrustUAVError(f"{what} must be comma-separated numbers, got {text!r}") from None
     if n is not None and vals.size != n:
         raise TrustUAVError(f"{what} needs {n} numbers, got {vals.size} in {text!r}")
+    if not np.all(np.isfinite(vals)):
+        raise TrustUAVError(f"{what} must be finite numbers, got {text!r}")
     return vals
 
 
+def _matrix(text: str, k: int, what: str) -> np.ndarray:
+    """A k×k weight: k numbers (the diagonal), k*k numbers (row by row), or k rows split by ``;``."""
+    rows = [r for r in text.split(";") if r.strip()]
+    if len(rows) > 1:
+        if len(rows) != k:
+            raise TrustUAVError(f"{what} needs {k} rows separated by ';', got {len(rows)} in {text!r}")
+        return np.vstack([_floats(r, k, f"each row of {what}") for r in rows])
+    vals = _floats(text, None, what, max_count=k * k)
+    if vals.size == k:
+        return vals
+    if vals.size == k * k:
+        return vals.reshape(k, k)
+    raise TrustUAVError(
+        f"{what} needs {k} numbers (the diagonal) or {k * k} (the matrix, row by row), got {vals.size}"
+    )
+
+
+def _finite(value: float, flag: str) -> float:
+    if not math.isfinite(value):
+        raise TrustUAVError(f"{flag} must be a finite number, got {value}")
+    return value
+
+
+def _positive(value: float, flag: str, unit: str = "") -> float:
+    _finite(value, flag)
+    if not value > 0:
+        raise TrustUAVError(f"{flag} must be positive, got {value:g}{unit}")
+    return value
+
+
+# --------------------------------------------------------------------------- output
 def _emit(obj) -> None:
     sys.stdout.write(json.dumps(json_safe(obj), indent=2, allow_nan=False) + "\n")
+
+
+def _error(message: str) -> typer.Exit:
+    err.print("[bold red]error:[/] " + escape(_one_line(message)), highlight=False, soft_wrap=True)
+    return typer.Exit(2)
 
 
 def _command(fn):
@@ -56,18 +224,34 @@ def _command(fn):
 
     @wraps(fn)
     def run(*args, **kwargs):
-        with warnings.catch_warnings(record=True) as caught:
+        with warnings.catch_warnings(record=True) as caught, check.cli_flags(FLAGS):
             warnings.simplefilter("always")
             try:
                 result = fn(*args, **kwargs)
+            except (typer.Exit, typer.Abort, _ClickException):
+                raise
             except TrustUAVError as e:
-                err.print("[bold red]error:[/] " + escape(str(e)), highlight=False, soft_wrap=True)
-                raise typer.Exit(2) from None
+                raise _error(str(e)) from None
+            except OSError as e:  # a file the library could not read or write
+                where = f"{e.filename}: " if getattr(e, "filename", None) else ""
+                raise _error(f"{where}{e.strerror or e}") from None
+            except Exception as e:
+                if os.environ.get("TRUSTUAV_DEBUG"):
+                    raise
+                err.print(
+                    "[bold red]internal error:[/] "
+                    + escape(_one_line(f"{type(e).__name__}: {e}"))
+                    + " (a bug in trustuav: please report it with the command line; "
+                    "TRUSTUAV_DEBUG=1 shows the traceback)",
+                    highlight=False,
+                    soft_wrap=True,
+                )
+                raise typer.Exit(1) from None
             finally:
                 for w in caught:
                     if issubclass(w.category, UserWarning) and "trustuav" in str(w.filename):
                         err.print(
-                            "[yellow]warning:[/] " + escape(str(w.message)),
+                            "[yellow]warning:[/] " + escape(_one_line(str(w.message))),
                             highlight=False,
                             soft_wrap=True,
                         )
@@ -76,6 +260,7 @@ def _command(fn):
     return run
 
 
+# --------------------------------------------------------------------------- inputs
 def _aircraft(path: Path | None):
     from ..aircraft import load_aircraft
 

@@ -18,7 +18,8 @@ from ._common import (
     _command,
     _controllers,
     _emit,
-    _floats,
+    _finite,
+    _matrix,
     _vec,
     app,
     out,
@@ -37,6 +38,8 @@ def trim(
     """Trim for steady flight at an airspeed and flight-path angle."""
     from ..trim import trim as trim_fn
 
+    _finite(airspeed, "--airspeed")
+    _finite(gamma, "--gamma")
     op = trim_fn(_aircraft(aircraft), airspeed, gamma)
     if as_json:
         _emit(
@@ -67,8 +70,12 @@ def linearize(
     at: Annotated[
         str, typer.Option("--at", help="'paper' (the paper's reference point) or 'trim'.")
     ] = "paper",
-    airspeed: Annotated[float, typer.Option("--airspeed", help="Airspeed for --at trim, m/s.")] = 21.021,
-    gamma: Annotated[float, typer.Option("--gamma", help="Flight-path angle for --at trim, rad.")] = 0.0,
+    airspeed: Annotated[
+        float | None, typer.Option("--airspeed", help="Airspeed for --at trim, m/s (default: 21.021).")
+    ] = None,
+    gamma: Annotated[
+        float | None, typer.Option("--gamma", help="Flight-path angle for --at trim, rad (default: 0).")
+    ] = None,
     aircraft: AircraftOpt = None,
     as_json: JsonOpt = False,
 ):
@@ -77,14 +84,20 @@ def linearize(
     from ..paper import paper_reference
     from ..trim import trim as trim_fn
 
+    if at not in ("paper", "trim"):
+        raise TrustUAVError(f"--at must be 'paper' or 'trim', got {at!r}")
+    if at == "paper" and (airspeed is not None or gamma is not None):
+        raise TrustUAVError(
+            "--airspeed and --gamma apply to --at trim only; --at paper is the paper's fixed point"
+        )
+    airspeed = 21.021 if airspeed is None else _finite(airspeed, "--airspeed")
+    gamma = 0.0 if gamma is None else _finite(gamma, "--gamma")
     ac = _aircraft(aircraft)
     if at == "paper":
         x, u = paper_reference()
-    elif at == "trim":
+    else:
         op = trim_fn(ac, airspeed, gamma)
         x, u = op.state, op.input
-    else:
-        raise TrustUAVError(f"--at must be 'paper' or 'trim', got {at!r}")
     m = lin(ac, x, u)
     if as_json:
         _emit(
@@ -115,14 +128,33 @@ def design(
         typer.Option("--poles", help="Closed-loop poles, e.g. '-5+5.5j,-5-5.5j,-2±2.5j'."),
     ] = None,
     method: Annotated[str, typer.Option("--method", help="lfc, robust or lqr.")] = "lfc",
-    count: Annotated[int, typer.Option("--count", help="lfc: how many family members to draw.")] = 1,
-    seed: Annotated[int, typer.Option("--seed", help="lfc: random seed of the draw.")] = 0,
+    count: Annotated[
+        int | None,
+        typer.Option("--count", help="lfc: how many family members to draw (1 to 1000; default 1)."),
+    ] = None,
+    seed: Annotated[
+        int | None, typer.Option("--seed", help="lfc: random seed of the draw, >= 0 (default 0).")
+    ] = None,
     best: Annotated[
         bool, typer.Option("--best", help="lfc: keep only the member with the smallest κ.")
     ] = False,
-    robust_method: Annotated[str, typer.Option("--robust-method", help="robust: YT or KNV0.")] = "YT",
-    q: Annotated[str | None, typer.Option("--q", help="lqr: diagonal of Q, 4 numbers.")] = None,
-    r: Annotated[str | None, typer.Option("--r", help="lqr: diagonal of R, 2 numbers.")] = None,
+    robust_method: Annotated[
+        str | None, typer.Option("--robust-method", help="robust: YT or KNV0 (default: YT).")
+    ] = None,
+    q: Annotated[
+        str | None,
+        typer.Option(
+            "--q",
+            help="lqr: Q, 4 numbers (the diagonal), 16 (row by row) or 4 rows split by ';' (default: I).",
+        ),
+    ] = None,
+    r: Annotated[
+        str | None,
+        typer.Option(
+            "--r",
+            help="lqr: R, 2 numbers (the diagonal), 4 (row by row) or 2 rows split by ';' (default: I).",
+        ),
+    ] = None,
     allow_unstable: Annotated[
         bool,
         typer.Option("--allow-unstable", help="Accept poles outside the open left half plane."),
@@ -135,11 +167,18 @@ def design(
     as_json: JsonOpt = False,
 ):
     """Design state-feedback controllers on the model's own linearisation at the paper's point."""
+    from .._io import check_output
+    from ..design import METHODS, save_controllers
     from ..design import design as design_fn
-    from ..design import save_controllers
     from ..linearize import linearize as lin
     from ..paper import paper_reference
 
+    if method not in METHODS:
+        raise TrustUAVError(f"--method must be one of {', '.join(METHODS)}, got {method!r}")
+    if save is not None:
+        check_output(save, overwrite=force, arg="--save")
+    Q = None if q is None else _matrix(q, 4, "--q")
+    R = None if r is None else _matrix(r, 2, "--r")
     model = lin(_aircraft(aircraft), *paper_reference())
     cs = design_fn(
         method,
@@ -148,8 +187,8 @@ def design(
         count=count,
         seed=seed,
         best=best,
-        Q=None if q is None else _floats(q, 4, "--q"),
-        R=None if r is None else _floats(r, 2, "--r"),
+        Q=Q,
+        R=R,
         robust_method=robust_method,
         allow_unstable=allow_unstable,
     )
@@ -158,13 +197,13 @@ def design(
     if as_json:
         _emit({"controllers": [{"name": c.name, **c.summary()} for c in cs]})
         return
-    t = Table(title=f"{method} design" + (f", poles {poles}" if poles else ""))
+    t = Table(title=escape(f"{method} design" + (f", poles {poles}" if poles else "")))
     for col in ("name", "gain G (rows CT, δe)", "poles placed", "κ(V)", "R/κ"):
         t.add_column(col)
     for c in cs:
         g = "\n".join(_vec(row) for row in c.gain)
         p = ", ".join(f"{z.real:.4g}{z.imag:+.4g}j" for z in c.poles)
-        t.add_row(c.name, g, p, f"{c.kappa:.4g}", f"{c.bauer_fike_radius:.4g}")
+        t.add_row(escape(c.name), g, p, f"{c.kappa:.4g}", f"{c.bauer_fike_radius:.4g}")
     out.print(t)
     if save is not None:
         out.print(escape(f"saved to {save}"))
@@ -184,6 +223,9 @@ def aux(
     """Auxiliary equilibria and flight control modes of each controller (paper Table 1)."""
     from ..equilibria import LABEL_NOTE, auxiliary_equilibrium
 
+    _finite(hold_tolerance, "--hold-tol")
+    if not hold_tolerance >= 0:
+        raise TrustUAVError(f"--hold-tol must be zero or positive, got {hold_tolerance:g} rad")
     cs = _controllers(controllers, _aircraft(aircraft))
     fcms = {n: auxiliary_equilibrium(c, hold_tolerance=hold_tolerance) for n, c in cs.items()}
     if as_json:
@@ -203,7 +245,7 @@ def aux(
         t.add_column(col, justify="right")
     for n, f in fcms.items():
         t.add_row(
-            n,
+            escape(n),
             f"{f.state[0]:.4f}",
             f"{f.state[1]:.5f}",
             f"{f.state[2]:.5f}",

@@ -21,10 +21,59 @@ from ._common import (
     _emit,
     _floats,
     _pick,
+    _positive,
     app,
     err,
     out,
 )
+
+DEFAULT_MAX_STEPS = 200_000
+"""The step budget per segment of :func:`trustuav.simulate`'s default."""
+TRUST_DT = 0.01
+"""The output spacing of :func:`trustuav.transcription`'s flights (its default ``dt``)."""
+
+
+def _bound(b: str, names) -> tuple[int, float, float]:
+    """``NAME=LO:HI`` (either side may be empty: no bound) as ``(index, lo, hi)``."""
+    name, sep, rng = b.partition("=")
+    lo_s, sep2, hi_s = rng.partition(":")
+    name = name.strip()
+    if not (sep and sep2) or name not in names:
+        raise TrustUAVError(f"--bound must be NAME=LO:HI with NAME one of {', '.join(names)}, got {b!r}")
+    vals = []
+    for side, text, empty in (("LO", lo_s, -np.inf), ("HI", hi_s, np.inf)):
+        if not text.strip():
+            vals.append(empty)
+            continue
+        try:
+            v = float(text)
+        except ValueError:
+            raise TrustUAVError(f"--bound {b!r}: {side} must be a number or empty, got {text!r}") from None
+        if np.isnan(v):
+            raise TrustUAVError(f"--bound {b!r}: {side} must be a number or empty, not nan")
+        vals.append(v)
+    if not vals[0] < vals[1]:
+        raise TrustUAVError(f"--bound {b!r}: LO must be below HI")
+    return names.index(name), vals[0], vals[1]
+
+
+def _rows_at_round_times(time: np.ndarray, rows: int = 11) -> list[int]:
+    """About ``rows`` sample indices at round times (0, 1, 2, ... or 0, 2, 4, ...) and the last."""
+    t0, t1 = float(time[0]), float(time[-1])
+    span = t1 - t0
+    if span <= 0:
+        return [0]
+    raw = span / (rows - 1)
+    mag = 10 ** np.floor(np.log10(raw))
+    step = next(m * mag for m in (1, 2, 2.5, 5, 10) if m * mag >= raw - 1e-12 * mag)
+    targets = np.arange(np.ceil(t0 / step - 1e-9) * step, t1 + 1e-9 * step, step)
+    idx = []
+    for tt in [*targets, t1]:
+        # the last sample at the time nearest the target (the child's, at a switch time)
+        k = int(np.argmin(np.abs(time - tt)))
+        hits = np.flatnonzero(np.isclose(time, time[k], rtol=0, atol=1e-12))
+        idx.append(int(hits[-1]))
+    return sorted(set(idx))
 
 
 # --------------------------------------------------------------------------- simulate
@@ -48,43 +97,70 @@ def simulate(
     ] = None,
     rtol: Annotated[float, typer.Option("--rtol", help="Relative tolerance of the solver.")] = 1e-9,
     atol: Annotated[float, typer.Option("--atol", help="Absolute tolerance of the solver.")] = 1e-11,
+    max_steps: Annotated[
+        int,
+        typer.Option("--max-steps", help="Step budget of the solver per segment (between switches)."),
+    ] = DEFAULT_MAX_STEPS,
     csv: Annotated[Path | None, typer.Option("--csv", help="Write the trajectory to this CSV file.")] = None,
-    plot: Annotated[Path | None, typer.Option("--plot", help="Save a plot of the trajectory (PNG).")] = None,
+    plot: Annotated[
+        Path | None,
+        typer.Option(
+            "--plot", help="Save a plot of the trajectory; the suffix picks the format (.png, .pdf, .svg)."
+        ),
+    ] = None,
     force: Annotated[bool, typer.Option("--force", help="Overwrite --csv/--plot files that exist.")] = False,
     controllers: ControllersOpt = "paper",
     aircraft: AircraftOpt = None,
     as_json: JsonOpt = False,
 ):
     """Fly the nonlinear closed loop, optionally switching controllers at decision times."""
+    from .. import _validate as check
+    from .._io import PLOT_SUFFIXES, atomic_path, check_output
     from ..aircraft import STATE_NAMES
+    from ..engine._status import Status
     from ..paper import paper_x0
     from ..simulate import simulate as sim
 
-    for p in (csv, plot):
-        if p is not None and p.exists() and not force:
-            raise TrustUAVError(f"{p} exists; choose another path or pass --force")
+    # Every argument and every output path is checked before anything flies.
+    _positive(t_final, "--t-final", " s")
+    _positive(dt, "--dt", " s")
+    _positive(rtol, "--rtol")
+    _positive(atol, "--atol")
+    check.integer(max_steps, "max_steps", lo=1, hi=check.MAX_STEPS)
+    check.samples(
+        t_final / dt + 1, f"--t-final {t_final:g} s at --dt {dt:g} s", "raise --dt or shorten --t-final"
+    )
+    if csv is not None:
+        check_output(csv, overwrite=force, arg="--csv")
+    if plot is not None:
+        check_output(plot, overwrite=force, arg="--plot", suffixes=PLOT_SUFFIXES)
+    if csv is not None and plot is not None and csv.resolve() == plot.resolve():
+        raise TrustUAVError(f"--csv and --plot are the same file {csv}; give two paths")
     lo, hi = np.full(4, -np.inf), np.full(4, np.inf)
     for b in bound or []:
-        name, sep, rng = b.partition("=")
-        lo_s, sep2, hi_s = rng.partition(":")
-        if not (sep and sep2) or name not in STATE_NAMES:
-            raise TrustUAVError(
-                f"--bound must be NAME=LO:HI with NAME one of {', '.join(STATE_NAMES)}, got {b!r}"
-            )
-        i = STATE_NAMES.index(name)
-        lo[i] = float(lo_s) if lo_s else -np.inf
-        hi[i] = float(hi_s) if hi_s else np.inf
-    ac = _aircraft(aircraft)
-    cs = _controllers(controllers, ac)
-    parent = _pick(cs, controller)
-    switches = []
+        i, lo[i], hi[i] = _bound(b, STATE_NAMES)
+    x_init = paper_x0() if x0 is None else _floats(x0, 4, "--x0")
+    at_times = None if at is None else _floats(at, None, "--at")
+    if at_times is not None:
+        if at_times.size == 0:
+            raise TrustUAVError("--at names no time; give times like 5,10")
+        if np.any(at_times < 0) or np.any(at_times > t_final):
+            raise TrustUAVError(f"--at times must lie in [0, --t-final = {t_final:g}] s, got {at}")
+    switch_specs = []
     for s in switch or []:
         name, sep, t = s.partition("@")
         if not sep:
             raise TrustUAVError(f"--switch must be CHILD@T_D like G1@3.0, got {s!r}")
-        switches.append((_pick(cs, name), float(_floats(t, 1, "--switch time")[0])))
-    x_init = paper_x0() if x0 is None else _floats(x0, 4, "--x0")
-    at_times = None if at is None else _floats(at, None, "--at")
+        t_d = float(_floats(t, 1, f"--switch {s!r}: the time")[0])
+        if not 0 < t_d < t_final:
+            raise TrustUAVError(
+                f"--switch {s!r}: the switch time must be after 0 and before --t-final = {t_final:g} s"
+            )
+        switch_specs.append((name.strip(), t_d))
+    ac = _aircraft(aircraft)
+    cs = _controllers(controllers, ac)
+    parent = _pick(cs, controller)
+    switches = [(_pick(cs, name), t_d) for name, t_d in switch_specs]
     grid = np.arange(0.0, t_final + 0.5 * dt, dt)
     if at_times is not None:
         grid = np.union1d(grid, at_times)
@@ -99,16 +175,31 @@ def simulate(
         rtol=rtol,
         atol=atol,
         state_bounds=(lo, hi) if bound else None,
+        max_steps=max_steps,
     )
     if csv is not None:
-        traj.to_csv(csv, overwrite=force)
+        with atomic_path(csv) as tmp:
+            traj.to_csv(tmp, overwrite=True)
     if plot is not None:
         import matplotlib
 
         matplotlib.use("Agg")
-        traj.plot().savefig(plot, dpi=120)
+        import matplotlib.pyplot as plt
+
+        fig = traj.plot()
+        try:
+            with atomic_path(plot) as tmp:
+                fig.savefig(tmp, dpi=120, format=plot.suffix.lstrip(".").lower())
+        finally:
+            plt.close(fig)
+    why = traj.message
+    if traj.status == Status.STEP_LIMIT:
+        why = (
+            f"the solver's step budget of {max_steps} steps per segment ran out at t = {traj.t_end:.4g} s, "
+            "before --t-final; raise it with --max-steps, or loosen --rtol/--atol"
+        )
     if not traj.completed:
-        err.print("[yellow]stopped early:[/] " + escape(traj.message), highlight=False, soft_wrap=True)
+        err.print("[yellow]stopped early:[/] " + escape(why), highlight=False, soft_wrap=True)
     if not traj.input_report.within_limits:
         ir = traj.input_report
         err.print(
@@ -121,7 +212,7 @@ def simulate(
     if as_json:
         _emit(shown.to_dict())
         return
-    t = Table(title=escape(f"Closed loop {' → '.join(dict.fromkeys(traj.active))}: {traj.message}"))
+    t = Table(title=escape(f"Closed loop {' → '.join(dict.fromkeys(traj.active))}: {why}"))
     for col in (
         "t (s)",
         "V (m/s)",
@@ -135,11 +226,7 @@ def simulate(
         "active",
     ):
         t.add_column(col, justify="right")
-    idx = (
-        range(shown.time.size)
-        if at_times is not None
-        else np.unique(np.linspace(0, shown.time.size - 1, 11).astype(int))
-    )
+    idx = range(shown.time.size) if at_times is not None else _rows_at_round_times(shown.time)
     for i in idx:
         t.add_row(
             f"{shown.time[i]:.3f}",
@@ -147,12 +234,12 @@ def simulate(
             *[f"{v:.5g}" for v in shown.inputs[i]],
             f"{shown.X[i]:.2f}",
             f"{shown.h[i]:.3f}",
-            shown.active[i],
+            escape(shown.active[i]),
         )
     out.print(t)
     for p in (csv, plot):
         if p is not None:
-            out.print(escape(f"wrote {p}"))
+            out.print(escape(f"wrote {p}"), highlight=False)
 
 
 # --------------------------------------------------------------------------- trust
@@ -177,9 +264,13 @@ def trust(
         float, typer.Option("--horizon", help="How long the child flies after t_d, s.")
     ] = 30.0,
     t_final: Annotated[
-        float,
-        typer.Option("--t-final", help="Length of the flights from x0 for the criterion windows, s."),
-    ] = 20.0,
+        float | None,
+        typer.Option(
+            "--t-final",
+            help="Length of the flights from x0 for the criterion windows, s; after --t-d "
+            "(default: 20, or --t-d + 10 when that is later).",
+        ),
+    ] = None,
     input_policy: Annotated[
         str,
         typer.Option(
@@ -201,9 +292,45 @@ def trust(
         )
     if parent is not None and auto:
         raise TrustUAVError("--parent and --auto exclude each other")
+    from .. import _validate as check
+    from ..trust import INPUT_POLICIES
+
+    _positive(t_d, "--t-d", " s")
+    _positive(horizon, "--horizon", " s")
+    if t_final is None:
+        t_final = max(20.0, t_d + 10.0)
+    _positive(t_final, "--t-final", " s")
+    if not t_final > t_d:
+        raise TrustUAVError(
+            f"--t-final ({t_final:g} s) must be after --t-d ({t_d:g} s): the flights from x0 must pass "
+            f"the decision time; pass --t-final {t_d + 10:g} for instance, or leave it out"
+        )
+    longest = max(t_final, t_d + horizon)
+    check.samples(
+        longest / TRUST_DT + 1,
+        f"a flight of {longest:g} s at trust's {TRUST_DT:g} s spacing",
+        "shorten --t-d, --horizon or --t-final",
+    )
+    if input_policy not in INPUT_POLICIES:
+        raise TrustUAVError(
+            f"--input-policy must be one of {', '.join(INPUT_POLICIES)}, got {input_policy!r}"
+        )
+    kids = None if children is None else [k.strip() for k in children.split(",") if k.strip()]
+    if kids is not None:
+        if not kids:
+            raise TrustUAVError(
+                f"--children names no controller (got {children!r}); give names like G1,G4, or leave it out"
+            )
+        dup = sorted({k for k in kids if kids.count(k) > 1})
+        if dup:
+            raise TrustUAVError(f"--children names {', '.join(dup)} twice")
+        if parent is not None and parent in kids:
+            raise TrustUAVError(
+                f"--children includes the parent {parent}; a controller cannot switch to itself"
+            )
+    x_init = paper_x0() if x0 is None else _floats(x0, 4, "--x0")
     ac = _aircraft(aircraft)
     cs = _controllers(controllers, ac)
-    kids = None if children is None else [k.strip() for k in children.split(",") if k.strip()]
     for n in ([parent] if parent else []) + (kids or []):
         _pick(cs, n)
     if auto and kids is not None:
@@ -211,7 +338,6 @@ def trust(
         pool, kids = {n: cs[n] for n in kids}, None
     else:
         pool = cs if kids is None else {n: cs[n] for n in [parent, *kids]}
-    x_init = paper_x0() if x0 is None else _floats(x0, 4, "--x0")
     tr = transcription(
         pool,
         x_init,
@@ -231,19 +357,19 @@ def trust(
     t.add_column("role")
     for n, sv in tr.sigma_max.items():
         t.add_row(
-            n,
+            escape(n),
             f"{sv:.4f}",
             "parent" if n == tr.parent else ("child candidate" if n in tr.candidates else ""),
         )
     out.print(t)
-    t = Table(title=f"Switch {tr.parent} → child at t_d = {t_d} s (input policy: {input_policy})")
+    t = Table(title=escape(f"Switch {tr.parent} → child at t_d = {t_d} s (input policy: {input_policy})"))
     for col in ("child", "TTT eq.19", "SSTT eq.20", "verified", "max Re λ(A_G)", "final distance"):
         t.add_column(col)
     for n, c in tr.candidates.items():
         v = c.verification
         yes = lambda b: "[green]yes[/]" if b else "[red]no[/]"  # noqa: E731
         t.add_row(
-            n,
+            escape(n),
             yes(c.ttt),
             yes(c.sstt),
             yes(v.verified),
@@ -252,11 +378,11 @@ def trust(
         )
     out.print(t)
     for n, c in tr.candidates.items():
-        out.print(f"{n}: " + escape(c.verification.reason), highlight=False, soft_wrap=True)
+        out.print(escape(f"{n}: {c.verification.reason}"), highlight=False, soft_wrap=True)
     for n, c in tr.candidates.items():
         if not c.agree:
             out.print(
-                f"[yellow]{n}: the criterion says {'yes' if c.ttt else 'no'} but verification says "
+                f"[yellow]{escape(n)}: the criterion says {'yes' if c.ttt else 'no'} but verification says "
                 f"{'yes' if c.verification.verified else 'no'}[/]: " + escape(c.verification.reason),
                 soft_wrap=True,
             )
@@ -275,10 +401,14 @@ def reproduce(
     aircraft: AircraftOpt = None,
 ):
     """Reproduce the paper's case study: Table 1, eq. 23, Figures 7-12 and a report."""
+    from .._io import check_output_dir
     from ..reproduce import reproduce as run
 
+    check_output_dir(out_dir, arg="--out")
     res = run(out_dir, aircraft=_aircraft(aircraft), overwrite=force, console=err)
     out.print(
-        f"wrote {len(res['files'])} files to {out_dir}/ in {res['wall_time_s']:.1f} s; "
-        f"open {out_dir / 'report.html'}"
+        escape(
+            f"wrote {len(res['files'])} files to {out_dir}/ in {res['wall_time_s']:.1f} s; "
+            f"open {out_dir / 'report.html'}"
+        )
     )

@@ -1,0 +1,283 @@
+"""Files in and out: data files read with clear errors, output files checked before any work
+and written atomically (a temporary file in the same folder, then ``os.replace``), so that a
+failed write never leaves a half-written file or destroys the one that was there.
+
+:func:`check_output`
+    whether a path can take an output file; call it before the computation.
+:func:`atomic_path`
+    a context manager that yields a temporary path next to the target and moves it into
+    place when the block succeeds (for writers that want a path: matplotlib, csv).
+:func:`atomic_write_text`
+    check, then write a string atomically.
+:func:`read_data_file`
+    the UTF-8 text of a small data file, or an error saying what the path is instead.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import errno
+import os
+import stat
+import tempfile
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+
+from ._validate import fix, name
+from .errors import OutputError, TrustUAVError
+
+__all__ = [
+    "MAX_DATA_FILE_BYTES",
+    "PLOT_SUFFIXES",
+    "atomic_path",
+    "atomic_write_text",
+    "check_output",
+    "check_output_dir",
+    "read_data_file",
+]
+
+MAX_DATA_FILE_BYTES = 1 << 20
+"""A data file (aircraft, controllers) is at most 1 MiB; the shipped ones are about 1 kB."""
+
+PLOT_SUFFIXES = (".png", ".pdf", ".svg", ".svgz", ".jpg", ".jpeg", ".eps", ".ps", ".tif", ".tiff", ".webp")
+"""Suffixes matplotlib writes without extra software; the suffix picks the format."""
+
+
+def _what(mode: int) -> str:
+    if stat.S_ISDIR(mode):
+        return "a directory"
+    if stat.S_ISCHR(mode):
+        return "a character device"
+    if stat.S_ISBLK(mode):
+        return "a block device"
+    if stat.S_ISFIFO(mode):
+        return "a named pipe"
+    if stat.S_ISSOCK(mode):
+        return "a socket"
+    return "not a regular file"
+
+
+def _strerror(e: OSError) -> str:
+    return e.strerror or str(e)
+
+
+def _file_ancestor(p: Path) -> Path | None:
+    """The nearest ancestor of ``p`` that exists and is not a directory, if any."""
+    for a in p.parents:
+        try:
+            if a.exists():
+                return None if a.is_dir() else a
+        except OSError:
+            return None
+    return None
+
+
+# --------------------------------------------------------------------------- reading
+def read_data_file(path, kind: str, error: type[TrustUAVError], hint: str) -> str:
+    """The text of the data file ``path``.
+
+    Parameters
+    ----------
+    path : str or Path
+    kind : str
+        What the file is, for messages (``"aircraft file"``).
+    error : type
+        The :class:`TrustUAVError` subclass to raise.
+    hint : str
+        What the caller should pass instead, appended to a "not a file" message.
+    """
+    p = Path(path)
+    try:
+        st = p.stat()
+    except FileNotFoundError:
+        raise error(f"{kind} {p} does not exist; {hint}") from None
+    except NotADirectoryError:
+        a = _file_ancestor(p)
+        under = f": {a} is a file, not a folder" if a else ""
+        raise error(f"{kind} {p} does not exist{under}; {hint}") from None
+    except OSError as e:
+        raise error(f"cannot read {kind} {p}: {_strerror(e)}") from None
+    if stat.S_ISDIR(st.st_mode):
+        raise error(f"{kind} {p} is a directory, not a file; {hint}")
+    if not stat.S_ISREG(st.st_mode):
+        raise error(f"{kind} {p} is {_what(st.st_mode)}, not a data file; {hint}")
+    if st.st_size > MAX_DATA_FILE_BYTES:
+        raise error(
+            f"{kind} {p} is {st.st_size} bytes, more than the {MAX_DATA_FILE_BYTES} bytes (1 MiB) a data "
+            "file may have; is it the right file?"
+        )
+    try:
+        data = p.read_bytes()
+    except PermissionError:
+        raise error(f"cannot read {kind} {p}: permission denied; check the file's permissions") from None
+    except OSError as e:
+        raise error(f"cannot read {kind} {p}: {_strerror(e)}") from None
+    if b"\x00" in data:
+        raise error(f"{kind} {p} is a binary file, not TOML text; {hint}")
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as e:
+        line = data[: e.start].count(b"\n") + 1
+        raise error(
+            f"{kind} {p} is not UTF-8 text (byte 0x{data[e.start]:02x} on line {line}); save it as UTF-8"
+        ) from None
+    return text.removeprefix("\ufeff")
+
+
+# --------------------------------------------------------------------------- writing
+def check_output(
+    path,
+    *,
+    overwrite: bool = False,
+    arg: str = "path",
+    suffixes: Sequence[str] | None = None,
+) -> Path:
+    """Refuse, before any work, a path that cannot take an output file.
+
+    Missing folders are fine (they are created); a path that exists (without
+    ``overwrite``), is a directory or a device, lies under a file, sits in a folder that
+    cannot be written, or has a suffix not in ``suffixes`` is an :class:`OutputError`.
+
+    Parameters
+    ----------
+    path : str or Path
+    overwrite : bool
+        Whether an existing regular file may be replaced.
+    arg : str
+        The argument's name for messages (spelled as the caller spells it).
+    suffixes : sequence of str, optional
+        Allowed suffixes, lower case with the dot (``(".png", ".pdf")``).
+    """
+    if isinstance(path, str) and not path.strip():
+        raise OutputError(f"{name(arg)} is empty; give a file path")
+    p = Path(path)
+    if suffixes is not None and p.suffix.lower() not in suffixes:
+        got = f"'{p.suffix}'" if p.suffix else "no suffix"
+        raise OutputError(
+            f"{name(arg)} {p} has {got}; the suffix picks the format: use one of {', '.join(suffixes)}"
+        )
+    try:
+        st = p.stat()
+    except FileNotFoundError:
+        st = None
+    except NotADirectoryError:
+        a = _file_ancestor(p)
+        raise OutputError(f"cannot write {p}: {a or p.parent} is a file, not a folder") from None
+    except OSError as e:
+        raise OutputError(f"cannot write {p}: {_strerror(e)}") from None
+    if st is not None:
+        if stat.S_ISDIR(st.st_mode):
+            raise OutputError(f"{name(arg)} {p} is a directory; give the path of a file")
+        if not stat.S_ISREG(st.st_mode):
+            raise OutputError(f"{name(arg)} {p} is {_what(st.st_mode)}; give the path of a regular file")
+        if not overwrite:
+            raise OutputError(f"{p} exists; choose another path or pass {fix('overwrite')}")
+    _check_folder(p.parent, p)
+    return p
+
+
+def check_output_dir(path, *, arg: str = "out") -> Path:
+    """Refuse, before any work, a directory that cannot take output files: a path that is a
+    file or a device, under a file, or in a folder that cannot be written."""
+    if isinstance(path, str) and not path.strip():
+        raise OutputError(f"{name(arg)} is empty; give a directory")
+    p = Path(path)
+    try:
+        st = p.stat()
+    except FileNotFoundError:
+        st = None
+    except NotADirectoryError:
+        a = _file_ancestor(p)
+        raise OutputError(f"cannot create {p}: {a or p.parent} is a file, not a folder") from None
+    except OSError as e:
+        raise OutputError(f"cannot create {p}: {_strerror(e)}") from None
+    if st is not None and not stat.S_ISDIR(st.st_mode):
+        what = "a file" if stat.S_ISREG(st.st_mode) else _what(st.st_mode)
+        raise OutputError(f"{name(arg)} {p} is {what}, not a directory; give a directory")
+    _check_folder(p if st is not None else p.parent, p)
+    return p
+
+
+def _check_folder(folder: Path, target: Path) -> None:
+    """The nearest existing ancestor of ``folder`` (itself included) must be a writable folder."""
+    existing = folder
+    for a in (folder, *folder.parents):
+        try:
+            if a.exists():
+                existing = a
+                break
+        except OSError:
+            continue
+    if not existing.is_dir():
+        raise OutputError(f"cannot write {target}: {existing} is a file, not a folder")
+    try:
+        fd, probe = tempfile.mkstemp(dir=existing, prefix=".trustuav-probe-")
+    except PermissionError:
+        raise OutputError(
+            f"cannot write {target}: the folder {existing} is not writable (permission denied)"
+        ) from None
+    except OSError as e:
+        raise OutputError(f"cannot write {target}: {_strerror(e)} (in {existing})") from None
+    os.close(fd)
+    with contextlib.suppress(OSError):
+        os.unlink(probe)
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+@contextlib.contextmanager
+def atomic_path(path, *, overwrite: bool = True) -> Iterator[Path]:
+    """Yield a temporary path in ``path``'s folder; move it onto ``path`` when the block ends
+    without an error, remove it otherwise.
+
+    The temporary file keeps ``path``'s suffix (writers that pick a format by suffix work)
+    and ends up with the mode a new file would have (or the replaced file's). An
+    ``OSError`` (a full disk, a read-only folder) becomes an :class:`OutputError`; nothing
+    is left behind and an existing ``path`` is untouched.
+
+    Example
+    -------
+    >>> with atomic_path("run.png") as tmp:  # doctest: +SKIP
+    ...     fig.savefig(tmp)
+    """
+    p = Path(path)
+    try:
+        p.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp_name = tempfile.mkstemp(dir=p.parent, prefix=f".{p.name}.", suffix=".tmp" + p.suffix)
+    except FileExistsError:
+        raise OutputError(
+            f"cannot write {p}: {_file_ancestor(p) or p.parent} is a file, not a folder"
+        ) from None
+    except OSError as e:
+        raise OutputError(f"cannot write {p}: {_strerror(e)}") from None
+    os.close(fd)
+    tmp = Path(tmp_name)
+    try:
+        yield tmp
+        try:
+            mode = stat.S_IMODE(p.stat().st_mode)
+        except OSError:
+            mode = 0o666 & ~_umask()
+        os.chmod(tmp, mode)
+        if not overwrite and p.exists():
+            raise OutputError(f"{p} exists; choose another path or pass {fix('overwrite')}")
+        os.replace(tmp, p)
+    except OSError as e:
+        if e.errno == errno.ENOSPC:
+            raise OutputError(f"cannot write {p}: the disk is full (no space left on device)") from None
+        raise OutputError(f"cannot write {p}: {_strerror(e)}") from None
+    finally:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+
+
+def atomic_write_text(path, text: str, *, overwrite: bool = False, arg: str = "path") -> Path:
+    """Check ``path`` (:func:`check_output`), then write ``text`` (UTF-8) to it atomically."""
+    p = check_output(path, overwrite=overwrite, arg=arg)
+    with atomic_path(p, overwrite=overwrite) as tmp:
+        tmp.write_text(text, encoding="utf-8")
+    return p
