@@ -1,4 +1,4 @@
-"""The aircraft model and its data file (SPEC.md §1, §3)."""
+"""The aircraft model and its data file (docs/model.md#the-aircraft-model, §3)."""
 
 from __future__ import annotations
 
@@ -28,7 +28,7 @@ def _replace_once(text: str, old: str, new: str) -> str:
 
 
 def _spec_dynamics(ac: Aircraft, x, u) -> np.ndarray:
-    """SPEC.md §1 written out again in plain numpy, as an independent check of the model."""
+    """model.md#the-aircraft-model written out again in plain numpy, as an independent check of the model."""
     V, alpha, theta, q = x
     CT, de = u
     m, S, c, rho, g = ac.mass, ac.wing_area, ac.chord, ac.rho, ac.g
@@ -148,7 +148,7 @@ def test_dynamics_at_reference_point_matches_spec(aircraft):
     x, u = paper_reference()
     f = np.asarray(aircraft.dynamics(x, u))
     assert_allclose(f, [-0.00137, -0.01208, 0.0, 0.0], atol=1e-5, rtol=0)
-    # lift exceeds weight by about 2.6 % at the reference point (SPEC §3)
+    # lift exceeds weight by about 2.6 % at the reference point (docs/model.md#flight-control-modes)
     qbar = 0.5 * aircraft.rho * x[0] ** 2
     lift_over_weight = qbar * aircraft.wing_area * aircraft.CL0 / (aircraft.mass * aircraft.g)
     assert lift_over_weight == pytest.approx(1.026, abs=0.002)

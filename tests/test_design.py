@@ -1,4 +1,4 @@
-"""Controller design: the paper's gains, LFC, robust placement, LQR (SPEC.md §2, §7)."""
+"""Controller design: the paper's gains, LFC, robust placement, LQR (model.md#linear-model-and-gains, §7)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Auxiliary equilibria and flight control modes (paper eq. 10, Table 1, SPEC.md §3)."""
+"""Auxiliary equilibria and flight control modes (paper eq. 10, Table 1, model.md#flight-control-modes)."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from trustuav.equilibria import HOLD_TOLERANCE, LABEL_NOTE, auxiliary_equilibriu
 from trustuav.simulate import simulate
 
 NAMES = ["G1", "G2", "G3", "G4"]
-# SPEC §6: V_a within 0.002 m/s, alpha_a within 0.0003 rad, theta_a within 0.0015 rad
+# model.md#reproduction-tolerances: V_a within 0.002 m/s, alpha_a within 0.0003 rad, theta_a within 0.0015 rad
 TABLE1_ATOL = np.array([0.002, 0.0003, 0.0015, 1e-12])
 PHYSICAL = {"G1": "descent", "G2": "ascent", "G3": "descent", "G4": "ascent"}
 

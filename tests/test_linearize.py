@@ -1,4 +1,4 @@
-"""Linearisation by automatic differentiation (paper eq. 7, SPEC.md §2)."""
+"""Linearisation by automatic differentiation (paper eq. 7, docs/model.md#linear-model-and-gains)."""
 
 from __future__ import annotations
 
@@ -45,7 +45,7 @@ def test_paper_point_fields(paper_model, aircraft):
     assert_allclose(paper_model.x_ref, x, rtol=0, atol=0)
     assert_allclose(paper_model.u_ref, u, rtol=0, atol=0)
     assert_allclose(paper_model.f_ref, np.asarray(aircraft.dynamics(x, u)), rtol=0, atol=1e-15)
-    # the reference point is not an equilibrium (SPEC §3)
+    # the reference point is not an equilibrium (docs/model.md#flight-control-modes)
     assert_allclose(paper_model.f_ref, [-0.00137, -0.01208, 0, 0], atol=1e-5, rtol=0)
     assert paper_model.aircraft is aircraft
 

@@ -1,7 +1,7 @@
-"""Monitoring along a trajectory (paper eqs. 11-18, SPEC.md §4), checked against numpy.
+"""Monitoring along a trajectory (paper eqs. 11-18, docs/model.md#monitoring), checked against numpy.
 
 The reference values here are computed independently of trustuav's jax code: the closed
-loop is written again in plain numpy from SPEC.md §1's equations, its Jacobian and the
+loop is written again in plain numpy from docs/model.md#the-aircraft-model's equations, its Jacobian and the
 linear model come from central differences, the eigen-analysis from numpy and the
 Lyapunov equation from a Kronecker-product solve.
 """
@@ -25,7 +25,7 @@ FAR_X0 = [21.021, 0.0, 0.0, 1.0]
 
 # --------------------------------------------------------------------------- numpy reference
 def _dynamics(ac, x, u):
-    """ẋ = f(x, u), SPEC.md §1, in plain numpy floats."""
+    """ẋ = f(x, u), docs/model.md#the-aircraft-model, in plain numpy floats."""
     V, alpha, theta, Q = (float(v) for v in x)
     CT, de = (float(v) for v in u)
     m, S, c = ac.mass, ac.wing_area, ac.chord

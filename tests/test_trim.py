@@ -1,4 +1,4 @@
-"""Trim: steady flight at an airspeed and flight-path angle (SPEC.md §3)."""
+"""Trim: steady flight at an airspeed and flight-path angle (docs/model.md#flight-control-modes)."""
 
 from __future__ import annotations
 

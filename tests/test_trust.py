@@ -1,4 +1,4 @@
-"""Transcription and trust (paper eqs. 19-23, Definitions 2-5, SPEC.md §5)."""
+"""Transcription and trust (paper eqs. 19-23, Definitions 2-5, docs/model.md#transcription-and-trust)."""
 
 from __future__ import annotations
 

@@ -11,7 +11,7 @@ model's own linearisation at ``(x_ref, u_ref)``. Design methods:
     a gain typed in, or the paper's G1..G4 (:func:`paper_controllers`).
 ``lfc``
     the paper's "linear functional controllers": pole placement with the eigenvector
-    freedom a multi-input system leaves (SPEC.md §7, :func:`lfc`, :func:`lfc_family`).
+    freedom a multi-input system leaves (docs/model.md#lfc-family, :func:`lfc`, :func:`lfc_family`).
 ``robust``
     scipy's robust pole placement, Tits-Yang or KNV0 (:func:`robust`).
 ``lqr``
@@ -433,7 +433,7 @@ def _representatives(poles: np.ndarray) -> list[complex]:
 
 
 def _eigvec_pair(A, B, lam: complex, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(v, w) with (A − λI) v = B w (SPEC.md §7)."""
+    """(v, w) with (A − λI) v = B w (docs/model.md#lfc-family)."""
     n = A.shape[0]
     M = A - lam * np.eye(n)
     if np.linalg.cond(M) < 1e10:
@@ -452,7 +452,7 @@ def lfc(
     name: str = "LFC",
     allow_unstable: bool = False,
 ) -> Controller:
-    """A linear functional controller: poles placed, eigenvectors chosen (SPEC.md §7).
+    """A linear functional controller: poles placed, eigenvectors chosen (docs/model.md#lfc-family).
 
     For each pole λᵢ the closed-loop eigenvector is ``vᵢ = (A − λᵢI)⁻¹ B wᵢ`` and
     ``G = W V⁻¹``. The ``wᵢ`` are the free parameters.

@@ -1,4 +1,4 @@
-"""The paper's printed numbers (signs restored, SPEC.md §2-§5), shipped as ``data/*.toml``."""
+"""The paper's printed numbers, signs restored (docs/model.md#linear-model-and-gains), as ``data/*.toml``."""
 
 from __future__ import annotations
 
