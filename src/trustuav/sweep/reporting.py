@@ -1,0 +1,392 @@
+"""``trustuav sweep-report``: figures and ``summary.json`` from a sweep's result.
+
+- ``trustable_fraction.png``: the trustable fraction against t_d, one panel per parent, one
+  line per child (solid: verified; dashed: predicted by TTT, eq. 19);
+- ``confusion.png``: the paper's criterion against verification (the criterion that applies
+  at t_d; TTT and SSTT alone beside it), with precision and recall;
+- ``regions_<a>_<b>_td<t>.png``: 2-D slices of the initial-condition space (a grid's other
+  axes fixed at their middle value; for random samples, a projection of all of them) for the
+  first axis pair below and up to three t_d: the diagonal panels show each controller's own
+  stability region S_G, the others the verdict of switching row → column at t_d;
+- ``overlap_<a>_<b>.png`` (up to two axis pairs that the samples vary, V-α and V-q first): how
+  many controllers' regions hold each x0, and how many pairs are trustable at each t_d;
+- ``summary.json``: the confusion counts, precision and recall, the per-pair fractions.
+
+**The criterion is the one that applies at t_d** (trustuav.trust's rule): TTT (eq. 19), or
+SSTT (eq. 20) once the parent is at steady state (‖x_p(t_d) − x_a(G_p)‖₂ < STEADY_TOL). The
+verification flies the child from x_p(t_d), and eq. 19 compares σmax(E_p) at exactly that
+state; eq. 20 compares σmax(E_p) at the parent's auxiliary equilibrium, which is that state
+only once the parent has settled, so SSTT is the criterion only there. TTT and SSTT alone
+are reported beside it. Members whose parent left the envelope before t_d are left out of
+the confusion matrices (neither the criterion nor the verification is defined there) and
+counted as ``excluded_parent_not_reached``.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from ..engine._status import Verdict
+from ..errors import TrustUAVError
+
+__all__ = ["confusion", "open_result", "report", "summarize"]
+
+VERDICT_COLOURS = {
+    Verdict.TRUSTABLE: "#2ca02c",
+    Verdict.PARENT_NOT_REACHED: "#d0d0d0",
+    Verdict.DIVERGED: "#d62728",
+    Verdict.NOT_CONVERGED: "#ff7f0e",
+    Verdict.NOT_HURWITZ: "#9467bd",
+    Verdict.INPUT_LIMIT: "#1f77b4",
+}
+_AXES = {
+    "V": ("V (m/s)", 1.0),
+    "alpha": ("α (deg)", 180 / np.pi),
+    "theta": ("θ (deg)", 180 / np.pi),
+    "q": ("q (deg/s)", 180 / np.pi),
+}
+_PREFERRED = [("V", "alpha"), ("V", "q"), ("alpha", "q"), ("alpha", "theta"), ("V", "theta"), ("theta", "q")]
+
+
+def open_result(path: str | Path):
+    """Open a sweep result (NetCDF) into memory as an xarray Dataset."""
+    import xarray as xr
+
+    p = Path(path)
+    if not p.is_file():
+        raise TrustUAVError(f"sweep result {p} does not exist; run 'trustuav sweep CONFIG --out {p}' first")
+    try:
+        with xr.open_dataset(p, engine="h5netcdf") as ds:
+            ds = ds.load()
+    except (OSError, ValueError) as e:
+        raise TrustUAVError(f"{p} is not a NetCDF file trustuav can read: {e}") from None
+    if "verdict" not in ds or "ttt" not in ds:
+        raise TrustUAVError(f"{p} is not a trustuav sweep result (no 'verdict' and 'ttt' variables)")
+    return ds
+
+
+def confusion(predicted, verified) -> dict:
+    """Counts, precision and recall of boolean ``predicted`` against ``verified`` (trustable)."""
+    p = np.asarray(predicted, bool).ravel()
+    v = np.asarray(verified, bool).ravel()
+    tp, fp = int(np.sum(p & v)), int(np.sum(p & ~v))
+    fn, tn = int(np.sum(~p & v)), int(np.sum(~p & ~v))
+    ratio = lambda a, b: None if b == 0 else a / b  # noqa: E731
+    return {
+        "tp": tp,
+        "fp": fp,
+        "fn": fn,
+        "tn": tn,
+        "precision": ratio(tp, tp + fp),
+        "recall": ratio(tp, tp + fn),
+        "accuracy": ratio(tp + tn, tp + fp + fn + tn),
+    }
+
+
+def summarize(ds) -> dict:
+    """The numbers of the report: confusion matrices, precision, recall, per-pair fractions."""
+    verdict = ds["verdict"].values
+    reached = verdict != Verdict.PARENT_NOT_REACHED
+    trust = ds["trustable"].values.astype(bool)
+    ttt = ds["ttt"].values.astype(bool)
+    sstt = ds["sstt"].values.astype(bool)
+    qual = ds["qualifies"].values.astype(bool)
+    applies = ds["sstt_applies"].values.astype(bool)
+    choice = ds["parent_is_choice"].values.astype(bool)
+    t_d = ds["t_d"].values.tolist()
+    pairs = {}
+    for k, lab in enumerate(ds["pair"].values.tolist()):
+        v = verdict[:, :, k]
+        pairs[lab] = {
+            "parent": str(ds["parent"].values[k]),
+            "child": str(ds["child"].values[k]),
+            "t_d": t_d,
+            "trustable": trust[:, :, k].mean(axis=0).tolist(),
+            "ttt": ttt[:, :, k].mean(axis=0).tolist(),
+            "qualifies": qual[:, :, k].mean(axis=0).tolist(),
+            "verdicts": {e.name.lower(): np.sum(v == e, axis=0).tolist() for e in Verdict},
+        }
+    regions = {
+        str(c): float(ds["in_region"].values[:, i].mean()) for i, c in enumerate(ds["controller"].values)
+    }
+    return {
+        "criterion": "the criterion that applies at t_d: TTT (eq. 19), or SSTT (eq. 20) once the parent "
+        "is at steady state",
+        "n_samples": int(ds.sizes["sample"]),
+        "n_t_d": int(ds.sizes["t_d"]),
+        "n_pairs": int(ds.sizes["pair"]),
+        "input_policy": str(ds.attrs.get("input_policy", "")),
+        "excluded_parent_not_reached": int(np.sum(~reached)),
+        "sstt_applies": int(np.sum(applies & reached)),
+        "confusion": confusion(qual[reached], trust[reached]),
+        "confusion_ttt": confusion(ttt[reached], trust[reached]),
+        "confusion_sstt": confusion(sstt[reached], trust[reached]),
+        "confusion_paper_parent": confusion(qual[reached & choice], trust[reached & choice]),
+        "trustable_fraction": float(trust.mean()),
+        "region_fraction": regions,
+        "pairs": pairs,
+    }
+
+
+# --------------------------------------------------------------------------- figures
+def _fig_fraction(ds, summ, plt):
+    parents = list(dict.fromkeys(ds["parent"].values.tolist()))
+    children = ds["controller"].values.tolist()
+    n = len(parents)
+    cols = min(n, 2)
+    rows = int(np.ceil(n / cols))
+    fig, axs = plt.subplots(rows, cols, figsize=(5.2 * cols, 3.8 * rows), squeeze=False, layout="constrained")
+    colours = {c: f"C{i}" for i, c in enumerate(children)}
+    for ax, par in zip(axs.ravel(), parents):
+        for d in summ["pairs"].values():
+            if d["parent"] != par:
+                continue
+            c = colours[d["child"]]
+            ax.plot(d["t_d"], d["trustable"], "o-", color=c, lw=2, label=f"→ {d['child']}")
+            ax.plot(d["t_d"], d["qualifies"], "x--", color=c, lw=1, alpha=0.7)
+        ax.set_title(f"parent {par}")
+        ax.set_xlabel("decision time t_d (s)")
+        ax.set_ylabel("fraction of initial conditions")
+        ax.set_ylim(-0.03, 1.03)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=9, title="child (solid: trustable,\ndashed: criterion predicts)", title_fontsize=8)
+    for ax in axs.ravel()[n:]:
+        ax.set_visible(False)
+    fig.suptitle(
+        f"Trustable switches against t_d ({summ['n_samples']} initial conditions, "
+        f"input policy {summ['input_policy']})"
+    )
+    return fig
+
+
+def _fig_confusion(summ, plt):
+    fig, axs = plt.subplots(1, 3, figsize=(15, 4.8), layout="constrained")
+    for ax, key, name in (
+        (
+            axs[0],
+            "confusion",
+            f"the criterion that applies\n(SSTT in {summ['sstt_applies']} cases, else TTT)",
+        ),
+        (axs[1], "confusion_ttt", "TTT alone, eq. 19"),
+        (axs[2], "confusion_sstt", "SSTT alone, eq. 20"),
+    ):
+        c = summ[key]
+        M = np.array([[c["tp"], c["fp"]], [c["fn"], c["tn"]]])
+        total = max(int(M.sum()), 1)
+        ax.imshow(M, cmap="Blues", vmin=0, vmax=max(int(M.max()), 1))
+        for (i, j), v in np.ndenumerate(M):
+            colour = "white" if v > 0.6 * M.max() else "black"
+            ax.text(
+                j, i, f"{v}\n{100 * v / total:.1f} %", ha="center", va="center", fontsize=13, color=colour
+            )
+        ax.set_xticks([0, 1], ["verified trustable", "verified not"])
+        ax.set_yticks([0, 1], ["predicted\ntrustable", "predicted\nnot"])
+        f = lambda x: "n/a" if x is None else f"{x:.3f}"  # noqa: E731
+        ax.set_title(f"{name}\nprecision {f(c['precision'])}, recall {f(c['recall'])}")
+    fig.suptitle(
+        f"Criterion against verification: {summ['n_samples']} x0 × {summ['n_t_d']} t_d × "
+        f"{summ['n_pairs']} pairs "
+        f"({summ['excluded_parent_not_reached']} left out: parent left the envelope before t_d)",
+        fontsize=10,
+    )
+    return fig
+
+
+def _slice_axes(ds):
+    x0 = ds["x0"].values
+    names = ds["state"].values.tolist()
+    varying = [n for i, n in enumerate(names) if np.unique(x0[:, i]).size > 1]
+    chosen = [ab for ab in _PREFERRED if ab[0] in varying and ab[1] in varying][:2]
+    return chosen, names
+
+
+def _slice(ds, a: str, b: str):
+    """Sample indices of the 2-D slice (a, b): a grid's other axes fixed at their middle value,
+    or every sample (a projection) when the samples are not a grid. Returns (idx, is_grid)."""
+    x0 = ds["x0"].values
+    names = ds["state"].values.tolist()
+    uniq = [np.unique(x0[:, i]) for i in range(4)]
+    is_grid = int(np.prod([u.size for u in uniq])) == x0.shape[0]
+    if not is_grid:
+        return np.arange(x0.shape[0]), False
+    keep = np.ones(x0.shape[0], bool)
+    for i, n in enumerate(names):
+        if n in (a, b):
+            continue
+        mid = uniq[i][(uniq[i].size - 1) // 2]
+        keep &= x0[:, i] == mid
+    return np.flatnonzero(keep), True
+
+
+def _edges(v: np.ndarray) -> np.ndarray:
+    """Cell edges around sorted cell centres ``v``."""
+    if v.size == 1:
+        w = 0.5 * max(abs(float(v[0])) * 1e-3, 1e-6)
+        return np.array([v[0] - w, v[0] + w])
+    mid = 0.5 * (v[1:] + v[:-1])
+    return np.concatenate([[2 * v[0] - mid[0]], mid, [2 * v[-1] - mid[-1]]])
+
+
+def _draw(ax, x, y, values, colours, is_grid):
+    """Cells coloured by ``values`` (integer codes into ``colours``) at (x, y)."""
+    from matplotlib.colors import ListedColormap
+
+    cmap = ListedColormap(colours)
+    if is_grid:
+        xs, ys = np.unique(x), np.unique(y)
+        Z = np.full((ys.size, xs.size), np.nan)
+        Z[np.searchsorted(ys, y), np.searchsorted(xs, x)] = values
+        ax.pcolormesh(_edges(xs), _edges(ys), Z, cmap=cmap, vmin=-0.5, vmax=len(colours) - 0.5)
+    else:
+        ax.scatter(
+            x, y, c=values, cmap=cmap, vmin=-0.5, vmax=len(colours) - 0.5, s=10, marker="s", linewidths=0
+        )
+
+
+def _fig_regions(ds, a, b, ti, plt):
+    from matplotlib.patches import Patch
+
+    idx, is_grid = _slice(ds, a, b)
+    names = ds["state"].values.tolist()
+    ia, ib = names.index(a), names.index(b)
+    (la, sa), (lb, sb) = _AXES[a], _AXES[b]
+    x = ds["x0"].values[idx, ia] * sa
+    y = ds["x0"].values[idx, ib] * sb
+    ctrl = ds["controller"].values.tolist()
+    K = len(ctrl)
+    fig, axs = plt.subplots(
+        K,
+        K,
+        figsize=(2.9 * K + 1.5, 2.6 * K + 0.8),
+        squeeze=False,
+        sharex=True,
+        sharey=True,
+        layout="constrained",
+    )
+    vcol = [VERDICT_COLOURS[e] for e in Verdict]
+    pairs = {(str(p), str(c)): k for k, (p, c) in enumerate(zip(ds["parent"].values, ds["child"].values))}
+    for r, par in enumerate(ctrl):
+        for c, chi in enumerate(ctrl):
+            ax = axs[r, c]
+            if r == c:
+                ir = ds["in_region"].values[idx, r].astype(int)
+                _draw(ax, x, y, ir, ["#f2c6c6", "#2ca02c"], is_grid)
+                ax.set_title(f"S_{par}: {par} alone", fontsize=9)
+            elif (par, chi) in pairs:
+                v = ds["verdict"].values[idx, ti, pairs[(par, chi)]]
+                _draw(ax, x, y, v, vcol, is_grid)
+                ax.set_title(f"{par} → {chi}", fontsize=9)
+            else:
+                ax.set_axis_off()
+            if r == K - 1:
+                ax.set_xlabel(la)
+            if c == 0:
+                ax.set_ylabel(lb)
+    handles = [
+        Patch(color="#2ca02c", label="converges alone / trustable"),
+        Patch(color="#f2c6c6", label="does not converge alone"),
+    ]
+    handles += [
+        Patch(color=VERDICT_COLOURS[e], label=e.name.lower().replace("_", " "))
+        for e in Verdict
+        if e != Verdict.TRUSTABLE
+    ]
+    fig.legend(handles=handles, loc="outside lower center", ncol=4, fontsize=9)
+    td = float(ds["t_d"].values[ti])
+    how = "slice, other axes at their middle value" if is_grid else "projection of all samples"
+    fig.suptitle(
+        f"Initial conditions ({how}): stability regions (diagonal) and switch verdicts "
+        f"at t_d = {td:g} s (row → column)",
+        fontsize=10,
+    )
+    return fig
+
+
+def _fig_overlap(ds, a, b, plt):
+    import matplotlib as mpl
+
+    idx, is_grid = _slice(ds, a, b)
+    names = ds["state"].values.tolist()
+    (la, sa), (lb, sb) = _AXES[a], _AXES[b]
+    x = ds["x0"].values[idx, names.index(a)] * sa
+    y = ds["x0"].values[idx, names.index(b)] * sb
+    K, T, P = ds.sizes["controller"], ds.sizes["t_d"], ds.sizes["pair"]
+    fig, axs = plt.subplots(
+        1, T + 1, figsize=(3.9 * (T + 1), 3.7), squeeze=False, sharex=True, sharey=True, layout="constrained"
+    )
+    panels = [(ds["in_region"].values[idx].sum(axis=1), K, "controllers that converge alone")]
+    for t in range(T):
+        td = float(ds["t_d"].values[t])
+        panels.append((ds["trustable"].values[idx, t].sum(axis=1), P, f"trustable pairs, t_d = {td:g} s"))
+    for ax, (n, top, title) in zip(axs[0], panels):
+        cmap = plt.get_cmap("viridis", top + 1)
+        _draw(ax, x, y, n, [cmap(i) for i in range(top + 1)], is_grid)
+        ax.set_title(title, fontsize=9)
+        ax.set_xlabel(la)
+        sm = mpl.cm.ScalarMappable(norm=mpl.colors.Normalize(-0.5, top + 0.5), cmap=cmap)
+        ticks = range(0, top + 1, max(1, (top + 1) // 6))
+        fig.colorbar(sm, ax=ax, ticks=list(ticks), shrink=0.85, pad=0.02)
+    axs[0, 0].set_ylabel(lb)
+    how = "slice" if is_grid else "projection"
+    fig.suptitle(f"Where the stability regions overlap ({how} of the initial conditions)", fontsize=10)
+    return fig
+
+
+def report(ds, out_dir: str | Path, *, force: bool = False) -> dict:
+    """Draw the sweep's figures into ``out_dir`` and write ``summary.json`` there.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset or path
+        A sweep result (:func:`trustuav.sweep.run_sweep`'s output).
+    out_dir : path
+    force : bool
+        Overwrite files that exist.
+
+    Returns
+    -------
+    dict
+        The summary (as in ``summary.json``), with ``"figures"``: the files written.
+    """
+    import matplotlib
+
+    if matplotlib.get_backend().lower() not in ("agg", "pdf", "svg", "ps", "cairo"):
+        matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    if not hasattr(ds, "data_vars"):
+        ds = open_result(ds)
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise TrustUAVError(f"{out} is a file; --out must name a folder")
+    summ = summarize(ds)
+    figs = {
+        "trustable_fraction.png": lambda: _fig_fraction(ds, summ, plt),
+        "confusion.png": lambda: _fig_confusion(summ, plt),
+    }
+    chosen, _ = _slice_axes(ds)
+    T = ds.sizes["t_d"]
+    tis = sorted(set(np.linspace(0, T - 1, min(T, 3)).round().astype(int).tolist()))
+    for n, (a, b) in enumerate(chosen):
+        for ti in tis if n == 0 else []:
+            td = f"{float(ds['t_d'].values[ti]):g}".replace(".", "p")
+            figs[f"regions_{a}_{b}_td{td}.png"] = lambda a=a, b=b, ti=ti: _fig_regions(ds, a, b, ti, plt)
+        figs[f"overlap_{a}_{b}.png"] = lambda a=a, b=b: _fig_overlap(ds, a, b, plt)
+    names = [*figs, "summary.json"]
+    if not force:
+        clash = [n for n in names if (out / n).exists()]
+        if clash:
+            raise TrustUAVError(f"{out / clash[0]} exists; choose another --out or pass --force to overwrite")
+    out.mkdir(parents=True, exist_ok=True)
+    written = []
+    for name, make in figs.items():
+        fig = make()
+        fig.savefig(out / name, dpi=110)
+        plt.close(fig)
+        written.append(name)
+    summ["figures"] = written
+    (out / "summary.json").write_text(json.dumps(summ, indent=1, allow_nan=False) + "\n", encoding="utf-8")
+    return summ

@@ -1,0 +1,683 @@
+"""Running a sweep: chunks, the part store, in-process or Dask execution, the merged Dataset.
+
+A sweep's initial conditions are cut into chunks of ``chunk_size`` (the last one padded by
+repeating its last row, the padding dropped afterwards), so every chunk runs the same
+compiled program (:mod:`trustuav.sweep._kernel`). Chunks are independent tasks. Each
+finished chunk is written at once to ``RESULT.nc.parts/chunk-NNNNN.npz`` (a temporary file,
+then a rename), beside a manifest holding the hash of the normalised configuration; when
+every chunk is there they are merged into ``RESULT.nc`` and the parts are removed. A sweep
+that is interrupted keeps its finished chunks, and running the same command again resumes
+it; a changed configuration is refused rather than mixed in.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import shutil
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..aircraft import INPUT_NAMES, STATE_NAMES, STATE_UNITS
+from ..engine._status import Status, Verdict
+from ..errors import TrustUAVError
+from . import criterion
+from .config import SweepConfig, SweepPlan, plan
+
+__all__ = ["SweepError", "SweepResult", "build_dataset", "problem_arrays", "run_sweep"]
+
+PART_FORMAT = 1
+MANIFEST = "sweep.json"
+
+VERDICT_TEXT = {
+    Verdict.TRUSTABLE: "the child converged to its own x_a, A_G(x) stayed Hurwitz and the inputs "
+    "stayed within their limits (as the input policy asks)",
+    Verdict.PARENT_NOT_REACHED: "the parent, flown alone from x0, left the envelope before t_d",
+    Verdict.DIVERGED: "the child's flight stopped: it left the envelope, went non-finite or ran out of steps",
+    Verdict.NOT_CONVERGED: "the child did not come within the convergence tolerance of its x_a by "
+    "t_d + horizon",
+    Verdict.NOT_HURWITZ: "A_G(x) had an eigenvalue with Re >= 0 at a monitoring sample",
+    Verdict.INPUT_LIMIT: "a command left its limits at a monitoring sample (input policy 'check')",
+}
+
+
+class SweepError(TrustUAVError):
+    """A sweep cannot start or finish: an existing result, a part store of another config,
+    a chunk that failed on every retry."""
+
+
+@dataclass(frozen=True)
+class SweepResult:
+    """What :func:`run_sweep` did.
+
+    Attributes
+    ----------
+    out : Path
+        The result file (written only when ``complete``).
+    parts : Path
+        The part store.
+    complete : bool
+    chunks_done, n_chunks : int
+    ran : int
+        Chunks computed in this call (the others were resumed from the part store).
+    seconds : float
+        Wall time of this call.
+    """
+
+    out: Path
+    parts: Path
+    complete: bool
+    chunks_done: int
+    n_chunks: int
+    ran: int
+    seconds: float
+
+    def dataset(self):
+        """The result, opened with xarray (loaded into memory)."""
+        import xarray as xr
+
+        with xr.open_dataset(self.out, engine="h5netcdf") as ds:
+            return ds.load()
+
+
+# --------------------------------------------------------------------------- the task
+def problem_arrays(p: SweepPlan) -> dict:
+    """Everything a chunk needs besides its initial states, as numpy arrays and numbers."""
+    from ..engine._api import stack
+
+    cfg = p.config
+    return {
+        "params": p.aircraft.params,
+        "gains": stack([p.controllers[n].gains for n in p.names]),
+        "x_a": p.x_a,
+        "t_d": p.t_d,
+        "s": p.sample_grid(),
+        "horizon": float(cfg.horizon),
+        "tol": float(cfg.tolerances.convergence),
+        "rtol": float(cfg.tolerances.rtol),
+        "atol": float(cfg.tolerances.atol),
+        "saturate": float(cfg.input_policy == "saturate"),
+        "check_inputs": cfg.input_policy == "check",
+        "parent": np.array([i for i, _ in p.pairs], np.int32),
+        "child": np.array([j for _, j in p.pairs], np.int32),
+        "solver": cfg.solver,
+        "max_steps": int(cfg.max_steps),
+    }
+
+
+def chunk_task(problem: dict, x0: np.ndarray, size: int, index: int, hook: Callable | None = None) -> dict:
+    """Run chunk ``index``: ``x0`` holds its real rows, padded here to ``size`` rows by repeating
+    the last; the padding is dropped from the result. ``hook(index)`` runs first (tests)."""
+    if hook is not None:
+        hook(index)
+    from ._kernel import run_chunk
+
+    n = x0.shape[0]
+    pad = np.concatenate([x0, np.repeat(x0[-1:], size - n, axis=0)]) if n < size else x0
+    out = run_chunk(problem, pad)
+    out = {k: v[:n] for k, v in out.items()}
+    out["x0"] = np.asarray(x0, float)
+    return out
+
+
+class FailOnce:
+    """A test hook: the first time a chunk named in ``how`` runs, fail it: ``"raise"`` an
+    exception, or ``"die"`` (end the worker's process at once, as a crashed worker does).
+    Marker files in ``folder`` remember what happened, across processes.
+
+    Parameters
+    ----------
+    folder : path
+    how : dict of int to str
+        Chunk index to ``"raise"`` or ``"die"``.
+    """
+
+    def __init__(self, folder, how: dict):
+        self.folder, self.how = str(folder), {int(k): str(v) for k, v in how.items()}
+
+    def __call__(self, index: int) -> None:
+        if index not in self.how:
+            return
+        marker = Path(self.folder) / f"failed-{index}"
+        try:
+            fd = os.open(marker, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+        except FileExistsError:
+            return
+        os.close(fd)
+        if self.how[index] == "die":
+            os._exit(1)
+        raise RuntimeError(f"chunk {index} failed on purpose (test hook)")
+
+
+# --------------------------------------------------------------------------- part store
+class PartStore:
+    """``RESULT.nc.parts/``: a manifest and one ``.npz`` per finished chunk."""
+
+    def __init__(self, folder: Path, p: SweepPlan, *, force: bool):
+        self.folder = folder
+        self.plan = p
+        manifest = folder / MANIFEST
+        want = {
+            "format": PART_FORMAT,
+            "config_hash": p.config_hash,
+            "n_samples": int(p.x0.shape[0]),
+            "chunk_size": p.config.chunk_size,
+            "n_chunks": p.n_chunks,
+            "config": p.normalised,
+        }
+        if manifest.is_file():
+            try:
+                have = json.loads(manifest.read_text(encoding="utf-8"))
+            except (OSError, ValueError):
+                have = {}
+            if have.get("config_hash") != p.config_hash or have.get("format") != PART_FORMAT:
+                if not force:
+                    raise SweepError(
+                        f"{folder} holds the parts of a sweep with another configuration "
+                        f"(hash {str(have.get('config_hash'))[:12]}, this one {p.config_hash[:12]}); "
+                        "run that configuration to finish it, delete the folder, "
+                        "or pass --force to discard it"
+                    )
+                shutil.rmtree(folder)
+        elif folder.exists() and any(folder.iterdir()):
+            if not force:
+                raise SweepError(
+                    f"{folder} exists without a sweep manifest; delete it or pass --force to discard it"
+                )
+            shutil.rmtree(folder)
+        folder.mkdir(parents=True, exist_ok=True)
+        if not manifest.is_file():
+            _atomic_write(manifest, lambda fh: fh.write(json.dumps(want, indent=1).encode()))
+
+    def path(self, i: int) -> Path:
+        return self.folder / f"chunk-{i:05d}.npz"
+
+    def done(self) -> list[int]:
+        return [i for i in range(self.plan.n_chunks) if self.path(i).is_file()]
+
+    def write(self, i: int, arrays: dict) -> None:
+        _atomic_write(self.path(i), lambda fh: np.savez(fh, **arrays))
+
+    def read(self, i: int) -> dict:
+        with np.load(self.path(i)) as z:
+            return {k: z[k] for k in z.files}
+
+
+def _atomic_write(path: Path, write: Callable) -> None:
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    with open(tmp, "wb") as fh:
+        write(fh)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+
+
+# --------------------------------------------------------------------------- executors
+def _chunk_x0(p: SweepPlan, i: int) -> np.ndarray:
+    cs = p.config.chunk_size
+    return p.x0[i * cs : (i + 1) * cs]
+
+
+def _in_process(p, problem, todo, hook, retries):
+    for i in todo:
+        yield i, chunk_task(problem, _chunk_x0(p, i), p.config.chunk_size, i, hook)
+
+
+def _dask(p, problem, todo, hook, retries, *, workers, scheduler):
+    try:
+        from distributed import Client, LocalCluster, as_completed
+    except ImportError:  # pragma: no cover
+        raise SweepError("--workers and --scheduler need dask.distributed: pip install distributed") from None
+    cluster = None
+    if scheduler is not None:
+        try:
+            client = Client(scheduler, timeout="20s")
+        except (OSError, TimeoutError) as e:
+            raise SweepError(f"cannot reach the Dask scheduler at {scheduler}: {e}") from None
+    else:
+        cluster = LocalCluster(
+            n_workers=int(workers),
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=":0",
+            silence_logs=logging.ERROR,
+        )
+        client = Client(cluster)
+    try:
+        futures = {}
+        for i in todo:
+            f = client.submit(
+                chunk_task,
+                problem,
+                _chunk_x0(p, i),
+                p.config.chunk_size,
+                i,
+                hook,
+                key=f"trustuav-sweep-{p.config_hash[:12]}-{i:05d}",
+                retries=retries,
+                pure=False,
+            )
+            futures[f.key] = (i, f)
+        for fut in as_completed([f for _, f in futures.values()]):
+            i = futures[fut.key][0]
+            try:
+                res = fut.result()
+            except Exception as e:  # a chunk that failed on every retry
+                for _, f in futures.values():
+                    f.cancel()
+                raise SweepError(
+                    f"chunk {i} failed after {retries} retries ({type(e).__name__}: {e}); the finished "
+                    "chunks are kept: run the same command to resume"
+                ) from None
+            yield i, res
+            fut.release()
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+# --------------------------------------------------------------------------- run
+def run_sweep(
+    config: SweepConfig | SweepPlan | str | Path,
+    out: str | Path,
+    *,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    force: bool = False,
+    progress: bool = True,
+    retries: int = 3,
+    max_chunks: int | None = None,
+    hook: Callable | None = None,
+) -> SweepResult:
+    """Run a sweep and write its result (an xarray Dataset) to ``out`` as NetCDF.
+
+    Parameters
+    ----------
+    config : SweepPlan, SweepConfig or the path of a TOML file
+        Validated (and resolved by :func:`~trustuav.sweep.config.plan`) before any work.
+    out : path
+        The result file. Finished chunks go to ``out`` + ``.parts/`` as they complete.
+    workers : int, optional
+        Start a local dask.distributed cluster of this many worker processes.
+    scheduler : str, optional
+        Use the Dask scheduler at this address (``tcp://host:8786``) instead.
+    force : bool
+        Overwrite an existing ``out``, and discard parts of another configuration.
+    progress : bool
+        Show a progress bar (count, rate, ETA) on stderr.
+    retries : int
+        How often Dask retries a chunk whose task failed or whose worker died.
+    max_chunks : int, optional
+        Compute at most this many new chunks in this call, then stop (the sweep resumes on
+        the next call).
+    hook : callable, optional
+        ``hook(chunk_index)`` runs before each chunk, on the worker (tests).
+    """
+    t0 = time.perf_counter()
+    p = config if isinstance(config, SweepPlan) else plan(config)
+    out = Path(out)
+    if workers is not None and scheduler is not None:
+        raise SweepError("give --workers or --scheduler, not both")
+    if workers is not None and workers < 1:
+        raise SweepError(f"--workers must be at least 1, got {workers}")
+    if out.exists() and not force:
+        raise SweepError(f"{out} exists; choose another --out or pass --force to overwrite it")
+    if out.suffix not in (".nc", ".nc4", ".netcdf"):
+        raise SweepError(f"--out must name a NetCDF file ending in .nc, got {out}")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    parts = out.with_name(out.name + ".parts")
+    store = PartStore(parts, p, force=force)
+    done = set(store.done())
+    todo = [i for i in range(p.n_chunks) if i not in done]
+    if max_chunks is not None:
+        todo = todo[: max(0, int(max_chunks))]
+    problem = problem_arrays(p)
+    if workers is None and scheduler is None:
+        results = _in_process(p, problem, todo, hook, retries)
+    else:
+        results = _dask(p, problem, todo, hook, retries, workers=workers, scheduler=scheduler)
+    ran = 0
+    with _progress(p, done, enabled=progress) as advance:
+        for i, arrays in results:
+            store.write(i, arrays)
+            ran += 1
+            advance(i)
+    n_done = len(store.done())
+    complete = n_done == p.n_chunks
+    if complete:
+        merged = _merge(store)
+        ds = build_dataset(p, merged)
+        tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp")
+        ds.to_netcdf(tmp, engine="h5netcdf")
+        os.replace(tmp, out)
+        shutil.rmtree(parts)
+    return SweepResult(out, parts, complete, n_done, p.n_chunks, ran, time.perf_counter() - t0)
+
+
+class _progress:
+    """A rich progress bar on stderr counting child flights (trajectories): count, rate, ETA."""
+
+    def __init__(self, p: SweepPlan, done: set, *, enabled: bool):
+        self.p, self.finished, self.enabled = p, done, enabled
+
+    def __enter__(self):
+        p = self.p
+        per_chunk = p.config.chunk_size * p.t_d.size * len(p.pairs)
+        last = p.n_trajectories - (p.n_chunks - 1) * per_chunk
+        sizes = lambda i: last if i == p.n_chunks - 1 else per_chunk  # noqa: E731
+        if not self.enabled:
+            return lambda i: None
+        from rich.console import Console
+        from rich.progress import (
+            BarColumn,
+            MofNCompleteColumn,
+            Progress,
+            TaskProgressColumn,
+            TextColumn,
+            TimeElapsedColumn,
+            TimeRemainingColumn,
+        )
+
+        self.bar = Progress(
+            TextColumn("[bold]sweep[/]"),
+            BarColumn(),
+            TaskProgressColumn(),
+            MofNCompleteColumn(),
+            TextColumn("trajectories"),
+            TextColumn("[cyan]{task.fields[rate]}[/]"),
+            TextColumn("chunks {task.fields[chunks]}"),
+            TimeElapsedColumn(),
+            TextColumn("ETA"),
+            TimeRemainingColumn(),
+            console=Console(stderr=True),
+        )
+        self.done = len(self.finished)
+        start = sum(sizes(i) for i in self.finished)
+        self.bar.start()
+        self.t0 = time.perf_counter()
+        self.count = 0
+        self.task = self.bar.add_task(
+            "sweep",
+            total=p.n_trajectories,
+            completed=start,
+            rate="-",
+            chunks=f"{self.done}/{p.n_chunks}",
+        )
+
+        def advance(i):
+            self.done += 1
+            n = sizes(i)
+            self.count += n
+            rate = self.count / max(time.perf_counter() - self.t0, 1e-9)
+            self.bar.update(self.task, advance=n, rate=f"{rate:,.0f}/s", chunks=f"{self.done}/{p.n_chunks}")
+
+        return advance
+
+    def __exit__(self, *exc):
+        if self.enabled:
+            self.bar.stop()
+        return False
+
+
+def _merge(store: PartStore) -> dict:
+    p = store.plan
+    parts = [store.read(i) for i in range(p.n_chunks)]
+    merged = {k: np.concatenate([a[k] for a in parts]) for k in parts[0]}
+    if merged["x0"].shape != p.x0.shape or not np.array_equal(merged["x0"], p.x0):
+        raise SweepError(f"the parts in {store.folder} do not match this sweep's initial conditions")
+    return merged
+
+
+# --------------------------------------------------------------------------- dataset
+def _flags(enum) -> dict:
+    return {
+        "flag_values": np.array([int(e) for e in enum], np.int8),
+        "flag_meanings": " ".join(e.name.lower() for e in enum),
+    }
+
+
+def build_dataset(p: SweepPlan, a: dict):
+    """The merged chunk arrays as an xarray Dataset: dims sample × t_d × pair (and controller,
+    state), coordinates and units as attributes, codes explained in the attributes."""
+    import xarray as xr
+
+    from .. import __version__
+
+    cfg = p.config
+    K, T = len(p.names), p.t_d.size
+    par = np.array([i for i, _ in p.pairs])
+    chi = np.array([j for _, j in p.pairs])
+    sigma = np.transpose(a["sigma"], (0, 2, 1))  # (S, T, K)
+    sigma_p = sigma[:, :, par]
+    sigma_c = sigma[:, :, chi]
+    chosen = criterion.choose_parent(sigma, axis=-1)  # (S, T)
+    x_solo = np.transpose(a["solo_x"], (0, 2, 1, 3))  # (S, T, K, 4)
+    with np.errstate(invalid="ignore"):
+        p_dist = np.linalg.norm(x_solo[:, :, par] - p.x_a[par][None, None], axis=-1)  # (S, T, P)
+    p_dist = np.where(np.isfinite(p_dist), p_dist, np.nan)
+    ttt = criterion.ttt(sigma_p, sigma_c)
+    sstt = criterion.sstt(p.sigma_aux[par][None, None, :], sigma_c)
+    steady = criterion.steady(p_dist)
+    solo_conv = (a["solo_status"] == Status.OK) & (a["solo_distance"] < cfg.tolerances.convergence)
+    dims3 = ("sample", "t_d", "pair")
+    verdict = a["verdict"].astype(np.int8)
+    # Where the parent did not reach t_d the child never flew: its metrics are undefined
+    # (as in trust.verify_switch).
+    a = dict(a)
+    gone = verdict == Verdict.PARENT_NOT_REACHED
+    for k, fill in (
+        ("final_distance", np.nan),
+        ("max_real_eig", np.nan),
+        ("t_max_real_eig", np.nan),
+        ("worst_violation", 0.0),
+        ("worst_input", -1),
+        ("worst_time", np.nan),
+        ("max_V_K_dot", np.nan),
+        ("child_status", int(Status.NOT_STARTED)),
+    ):
+        a[k] = np.where(gone, fill, a[k])
+    v_flags = _flags(Verdict)
+    s_flags = _flags(Status)
+    pol = cfg.input_policy
+    data = {
+        "x0": (("sample", "state"), a["x0"], {"long_name": "initial state", "units": ", ".join(STATE_UNITS)}),
+        "x_a": (("controller", "state"), p.x_a, {"long_name": "auxiliary equilibrium (eq. 10)"}),
+        "sigma_aux": (
+            ("controller",),
+            p.sigma_aux,
+            {"long_name": "sigma_max(E_c(x_a(c))), for eq. 20", "units": "1/s"},
+        ),
+        "x_solo": (
+            ("sample", "t_d", "controller", "state"),
+            x_solo,
+            {
+                "long_name": "state at t_d of each controller flown alone from x0 (a parent's x_p(t_d))",
+                "units": ", ".join(STATE_UNITS),
+                "note": "inf where the flight stopped before t_d",
+            },
+        ),
+        "sigma_max": (
+            ("sample", "t_d", "controller"),
+            sigma,
+            {
+                "long_name": "sigma_max(E_c(x_c(t_d))), each controller flown alone from x0 (eq. 19, 23)",
+                "units": "1/s",
+                "note": "NaN where the controller left the envelope before t_d",
+            },
+        ),
+        "solo_status": (
+            ("sample", "controller"),
+            a["solo_status"].astype(np.int8),
+            {"long_name": "how each controller's own flight from x0 over the horizon ended", **s_flags},
+        ),
+        "solo_final_distance": (
+            ("sample", "controller"),
+            a["solo_distance"],
+            {
+                "long_name": "||x(horizon) - x_a||_2 of each controller flown alone",
+                "units": "mixed (state units)",
+            },
+        ),
+        "in_region": (
+            ("sample", "controller"),
+            solo_conv,
+            {
+                "long_name": "x0 in the controller's stability region S_G: flown alone it converges to its "
+                "x_a within the horizon (Definition 1)"
+            },
+        ),
+        "chosen_parent": (
+            ("sample", "t_d"),
+            chosen.astype(np.int8),
+            {
+                "long_name": "the paper's parent: index into 'controller' of the smallest sigma_max at t_d",
+                "note": "-1 where no controller reached t_d",
+            },
+        ),
+        "sigma_parent": (dims3, sigma_p, {"long_name": "sigma_max(E_p(x_p(t_d)))", "units": "1/s"}),
+        "sigma_child": (
+            dims3,
+            sigma_c,
+            {"long_name": "sigma_max(E_d(x_d(t_d))), the child flown alone", "units": "1/s"},
+        ),
+        "ttt": (
+            dims3,
+            ttt,
+            {"long_name": "TTT criterion, eq. 19: sigma_parent < sigma_child"},
+        ),
+        "sstt": (
+            dims3,
+            sstt,
+            {"long_name": "SSTT criterion, eq. 20: sigma_max(E_p(x_a(p))) < sigma_child"},
+        ),
+        "parent_distance": (
+            dims3,
+            p_dist,
+            {"long_name": "||x_p(t_d) - x_a(p)||_2, the parent's distance to its steady state"},
+        ),
+        "sstt_applies": (
+            dims3,
+            steady,
+            {
+                "long_name": "the parent is at steady state at t_d, so SSTT applies, else TTT",
+                "steady_tol": criterion.STEADY_TOL,
+            },
+        ),
+        "qualifies": (
+            dims3,
+            criterion.qualifies(ttt, sstt, steady),
+            {"long_name": "the criterion that applies at t_d (TTT, or SSTT at steady state) says yes"},
+        ),
+        "parent_is_choice": (
+            dims3,
+            chosen[:, :, None] == par[None, None, :],
+            {"long_name": "the pair's parent is the paper's choice at this sample and t_d"},
+        ),
+        "verdict": (
+            dims3,
+            verdict,
+            {
+                "long_name": "verified verdict of the switch, the first reason that applies",
+                **v_flags,
+                "flag_descriptions": "; ".join(
+                    f"{int(k)} {k.name.lower()}: {t}" for k, t in VERDICT_TEXT.items()
+                ),
+            },
+        ),
+        "trustable": (dims3, verdict == Verdict.TRUSTABLE, {"long_name": "verdict == trustable"}),
+        "child_status": (
+            dims3,
+            a["child_status"].astype(np.int8),
+            {
+                "long_name": "how the child's flight over the horizon ended",
+                "note": "not_started: the parent did not reach t_d",
+                **s_flags,
+            },
+        ),
+        "final_distance": (
+            dims3,
+            a["final_distance"],
+            {
+                "long_name": "||x - x_a(child)||_2 at t_d + horizon or where the flight stopped",
+                "units": "mixed (state units)",
+                "note": "NaN where the parent did not reach t_d (so are the child's other metrics)",
+            },
+        ),
+        "max_real_eig": (
+            dims3,
+            a["max_real_eig"],
+            {
+                "long_name": "worst (largest) Re lambda(A_G(x)) over the child's monitoring samples",
+                "units": "1/s",
+            },
+        ),
+        "t_max_real_eig": (
+            dims3,
+            a["t_max_real_eig"],
+            {"long_name": "when max_real_eig occurred", "units": "s"},
+        ),
+        "worst_violation": (
+            dims3,
+            a["worst_violation"],
+            {
+                "long_name": "largest distance of a command outside its limit over the child's samples",
+                "note": "0: within the limits",
+            },
+        ),
+        "worst_input": (
+            dims3,
+            a["worst_input"].astype(np.int8),
+            {
+                "long_name": "the input of worst_violation",
+                "flag_values": np.array([-1, 0, 1], np.int8),
+                "flag_meanings": "none " + " ".join(INPUT_NAMES),
+            },
+        ),
+        "worst_time": (dims3, a["worst_time"], {"long_name": "when worst_violation occurred", "units": "s"}),
+        "max_V_K_dot": (
+            dims3,
+            a["max_V_K_dot"],
+            {
+                "long_name": "largest Krasovskii derivative over the child's samples",
+                "note": "reported, not part of the verdict",
+            },
+        ),
+    }
+    coords = {
+        "sample": ("sample", np.arange(p.x0.shape[0]), {"long_name": "initial-condition index"}),
+        "t_d": ("t_d", p.t_d, {"long_name": "decision time", "units": "s"}),
+        "pair": ("pair", p.pair_labels, {"long_name": "switch parent>child"}),
+        "parent": ("pair", [p.names[i] for i in par], {"long_name": "parent controller"}),
+        "child": ("pair", [p.names[j] for j in chi], {"long_name": "child controller"}),
+        "controller": ("controller", p.names),
+        "state": ("state", list(STATE_NAMES), {"units": ", ".join(STATE_UNITS)}),
+    }
+    del K, T
+    attrs = {
+        "title": "trustuav sweep: the paper's transcription criterion against verification",
+        "trustuav_version": __version__,
+        "source_config": p.source,
+        "config": json.dumps(p.normalised, sort_keys=True),
+        "config_hash": p.config_hash,
+        "aircraft": p.aircraft.name,
+        "input_policy": pol,
+        "horizon_s": float(cfg.horizon),
+        "rtol": cfg.tolerances.rtol,
+        "atol": cfg.tolerances.atol,
+        "convergence_tol": cfg.tolerances.convergence,
+        "samples_per_flight": cfg.samples_per_flight,
+        "sample_spacing": cfg.sample_spacing,
+        "solver": cfg.solver,
+        "criterion": "TTT (eq. 19): sigma_max(E_p(x_p(t_d))) < sigma_max(E_d(x_d(t_d))); SSTT (eq. 20) with "
+        "x_a(p) in place of x_p(t_d); both False where a sigma is NaN. 'qualifies': the one that applies "
+        f"at t_d, SSTT once ||x_p(t_d) - x_a(p)||_2 < {criterion.STEADY_TOL:g}, else TTT (trustuav.trust).",
+        "verification": "the child flown from x_p(t_d) over the horizon, reduced by the engine's "
+        "switch_metrics at samples_per_flight samples",
+    }
+    return xr.Dataset(data_vars=data, coords=coords, attrs=attrs)
