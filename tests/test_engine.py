@@ -146,3 +146,19 @@ def test_step_budget_is_its_own_status(aircraft, controllers, x0):
     tr = tu.simulate(aircraft, controllers["G3"], x0, 10.0, max_steps=5)
     assert Status(tr.status) == Status.STEP_LIMIT
     assert "step budget" in tr.message
+
+
+def test_import_and_help_do_not_import_jax():
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, trustuav\n"
+        "from typer.testing import CliRunner\n"
+        "from trustuav.cli import app\n"
+        "r = CliRunner().invoke(app, ['--help'])\n"
+        "assert r.exit_code == 0, r.output\n"
+        "print(sorted(m for m in sys.modules if m == 'jax' or m.startswith(('jax.', 'diffrax'))))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]", out.stdout
