@@ -1,18 +1,26 @@
-"""The reproduction report: Markdown, and a self-contained HTML page with the figures embedded."""
+"""The reproduction report: Markdown, and a self-contained HTML page with the figures embedded.
+
+The Markdown is a list of sections, each rendered by its own function from ``results.json``'s
+content (:data:`SECTIONS`). A section whose results are absent (the trust-map sweep, the trust
+matrices) is left out, and the numbering and the table of contents follow.
+"""
 
 from __future__ import annotations
 
 import base64
+import html as _html
 import re
+from collections.abc import Callable
 from pathlib import Path
 
 import markdown
 
 from . import __version__
+from . import reproduce_text as tx
 from .equilibria import LABEL_NOTE
 from .reproduce_text import CAPTIONS, DIFFERENCES
 
-__all__ = ["html_report", "markdown_report", "table1_markdown"]
+__all__ = ["SECTIONS", "html_report", "markdown_report", "table1_markdown"]
 
 
 def _ok(flag: bool) -> str:
@@ -30,13 +38,20 @@ def _table(header: list[str], rows: list[list]) -> str:
     return "\n".join(lines)
 
 
+def _pct(x) -> str:
+    return f"{100 * x:.1f} %" if tx.finite(x) else "n/a"
+
+
+# --------------------------------------------------------------------------- Table 1
 def table1_markdown(r: dict) -> list[str]:
     """Table 1, paper against ours, as Markdown lines (also written alone as table1.md)."""
     p, cmp, tol = r["paper"], r["comparison"], r["tolerances"]
     rows = []
     names = {"V": ("V_a (m/s)", 0), "alpha": ("α_a (rad)", 1), "theta": ("θ_a (rad)", 2)}
     for n, row in r["table1"].items():
-        pr, c = p["table1"][n], cmp["table1"][n]
+        pr, c = p["table1"].get(n), cmp["table1"].get(n)
+        if pr is None or c is None:
+            continue
         for k, (label, idx) in names.items():
             rows.append(
                 [
@@ -68,7 +83,7 @@ def table1_markdown(r: dict) -> list[str]:
             f"{row['climb_rate']:+.3f}",
             row["fcm"],
             row["paper_label"],
-            p["table1"][n]["paper_label"],
+            p["table1"].get(n, {}).get("paper_label", "–"),
         ]
         for n, row in r["table1"].items()
     ]
@@ -90,190 +105,208 @@ def table1_markdown(r: dict) -> list[str]:
     return out
 
 
-def markdown_report(r: dict) -> str:
-    """The report as Markdown, from ``results.json``'s content."""
-    p, cmp, tol = r["paper"], r["comparison"], r["tolerances"]
-    e, pe = r["eq23"], p["eq23"]
+# --------------------------------------------------------------------------- sections
+def _summary(r: dict) -> list[str]:
+    cmp, tol = r["comparison"], r["tolerances"]
+    e, pe = r["eq23"], r["paper"]["eq23"]
     lin = cmp["linearization"]
     t1_ok = all(all(v["within"].values()) for v in cmp["table1"].values())
-    eq_ok = all(cmp["eq23"]["within"].values())
-    out = [
-        "# trustuav: the paper's case study, reproduced",
-        "",
-        "Ashokkumar, York & Gruber, *Trustable UAV for Higher Level Control Architectures*, "
-        "Aerospace Science and Technology (2017). Every number below was computed by "
-        f"trustuav {__version__} from the aircraft data file `{r['aircraft']['source']}`, "
-        f"in {r['wall_time_s']:.1f} s.",
-        "",
-        "## Summary",
-        "",
-        _table(
-            ["check", "result", "tolerance", "within"],
+    rel = cmp["eq23"]["rel_diff"]
+    eq_ok = bool(rel) and all(cmp["eq23"]["within"].values()) and len(rel) == len(pe["sigma_max"])
+    poles_in = [n for n, c in cmp["poles"].items() if c["within"]]
+    poles_out = [n for n, c in cmp["poles"].items() if not c["within"]]
+    rows = [
+        [
+            "A and B at the paper's reference point",
+            f"max \\|Δ\\| = {max(lin['max_abs_diff_A'], lin['max_abs_diff_B']):.2e} ({lin['worst_entry']})",
+            f"{tol['A_B']:g}",
+            _ok(lin["within"]),
+        ]
+    ]
+    if poles_in:
+        rows.append(
             [
-                [
-                    "A and B at the paper's reference point",
-                    f"max \\|Δ\\| = {max(lin['max_abs_diff_A'], lin['max_abs_diff_B']):.2e} "
-                    f"({lin['worst_entry']})",
-                    f"{tol['A_B']:g}",
-                    _ok(lin["within"]),
-                ],
-                [
-                    "poles of G1..G3",
-                    ", ".join(f"{n}: {cmp['poles'][n]['max_abs_diff']:.4f}" for n in ("G1", "G2", "G3")),
-                    f"{tol['poles']:g}",
-                    _ok(all(cmp["poles"][n]["within"] for n in ("G1", "G2", "G3"))),
-                ],
-                [
-                    "poles of G4 (as printed)",
-                    f"{cmp['poles']['G4']['max_abs_diff']:.3f}",
-                    f"{tol['poles']:g}",
-                    _ok(cmp["poles"]["G4"]["within"]) + " (explained below)",
-                ],
-                [
-                    "Table 1, auxiliary equilibria",
-                    "all entries" if t1_ok else "see §3",
-                    "SPEC §6",
-                    _ok(t1_ok),
-                ],
-                [
-                    "eq. 23, σmax at t_d = 3 s",
-                    ", ".join(f"{n}: {100 * v:.1f} %" for n, v in cmp["eq23"]["rel_diff"].items()),
-                    f"{100 * tol['sigma_rel']:g} %",
-                    _ok(eq_ok),
-                ],
-                [
-                    "eq. 23, parent and children",
-                    f"parent {e['parent']}, children {', '.join(e['children'])}",
-                    "same as paper",
-                    _ok(cmp["eq23"]["same_parent"] and cmp["eq23"]["same_children"]),
-                ],
-                [
-                    "switches verified trustable (inputs within limits)",
-                    ", ".join(f"{n}: {'yes' if v else 'no'}" for n, v in e["verified"].items()),
-                    "paper: both",
-                    _ok(all(cmp["eq23"]["same_verified"].values())) + " (explained below)",
-                ],
-            ],
+                f"poles of {tx.names(poles_in)}",
+                ", ".join(f"{n}: {cmp['poles'][n]['max_abs_diff']:.4f}" for n in poles_in),
+                f"{tol['poles']:g}",
+                _ok(True),
+            ]
+        )
+    if poles_out:
+        rows.append(
+            [
+                f"poles of {tx.names(poles_out)} (as printed)",
+                ", ".join(f"{n}: {cmp['poles'][n]['max_abs_diff']:.3f}" for n in poles_out),
+                f"{tol['poles']:g}",
+                _ok(False) + " (see §6)",
+            ]
+        )
+    missing = [n for n in pe["sigma_max"] if n not in rel]
+    rows += [
+        [
+            "Table 1, auxiliary equilibria",
+            "every entry within" if t1_ok else "see §3",
+            tx.doc("reproduction-tolerances"),
+            _ok(t1_ok),
+        ],
+        [
+            f"eq. 23, σmax at t_d = {e['t_d']:g} s",
+            ", ".join(f"{n}: {_pct(v)}" for n, v in rel.items())
+            + (f"; no value for {tx.names(missing)}" if missing else ""),
+            f"{100 * tol['sigma_rel']:g} %",
+            _ok(eq_ok),
+        ],
+        [
+            "eq. 23, parent and children",
+            f"parent {e['parent']}, children {tx.names(e['children'])}",
+            f"paper: parent {pe['parent']}, children {tx.names(pe['children'])}",
+            _ok(cmp["eq23"]["same_parent"] and cmp["eq23"]["same_children"])
+            + ("" if cmp["eq23"]["same_parent"] and cmp["eq23"]["same_children"] else " (differs)"),
+        ],
+    ]
+    same_v = cmp["eq23"]["same_verified"]
+    all_same = bool(same_v) and all(same_v.values()) and not cmp["eq23"].get("switches_only_ours")
+    rows.append(
+        [
+            "switches verified trustable (inputs within limits)",
+            ", ".join(f"{tx.switch(e['parent'], n)}: {tx.yes_no(v)}" for n, v in e["verified"].items())
+            or "none",
+            "paper: "
+            + ", ".join(f"{tx.switch(pe['parent'], n)}: {tx.yes_no(v)}" for n, v in pe["verified"].items()),
+            _ok(all_same) + ("" if all_same else " (see §6)"),
+        ]
+    )
+    return [_table(["check", "result", "paper or tolerance", "same or within"], rows)]
+
+
+def _linear_model(r: dict) -> list[str]:
+    p, tol = r["paper"], r["tolerances"]
+    lin = r["linearization"]
+    out = [
+        f"x_ref = {lin['state']}, u_ref = {lin['input']}. The model's own Jacobians (automatic "
+        "differentiation) against the paper's printed A and B (4 decimals). At this point "
+        f"f(x_ref, u_ref) = [{', '.join(f'{v:.5f}' for v in lin['f_ref'])}]"
+        + (
+            ": it is not an exact equilibrium, which is why each gain flies its own FCM."
+            if any(abs(v) > 1e-12 for v in lin["f_ref"])
+            else ": an exact equilibrium."
         ),
-        "",
-        "## 1. Linear model at the paper's reference point",
-        "",
-        f"x_ref = {r['linearization']['state']}, u_ref = {r['linearization']['input']}. "
-        f"The model's own Jacobians (automatic differentiation) against the paper's printed A "
-        f"and B (4 decimals). At this point f(x_ref, u_ref) = "
-        f"[{', '.join(f'{v:.5f}' for v in r['linearization']['f_ref'])}]: it is not an exact "
-        "equilibrium, which is why each gain flies its own FCM.",
         "",
     ]
     rows = []
     for mat in ("A", "B"):
-        ours, pap = r["linearization"][mat], p["linearization"][mat]
+        ours, pap = lin[mat], p["linearization"][mat]
         for i, row in enumerate(ours):
             for j, v in enumerate(row):
                 d = abs(v - pap[i][j])
                 if pap[i][j] != 0 or abs(v) > 1e-12:
                     rows.append(
-                        [
-                            f"{mat}[{i},{j}]",
-                            f"{pap[i][j]:.4f}",
-                            f"{v:.6f}",
-                            f"{d:.1e}",
-                            _ok(d <= tol["A_B"]),
-                        ]
+                        [f"{mat}[{i},{j}]", f"{pap[i][j]:.4f}", f"{v:.6f}", f"{d:.1e}", _ok(d <= tol["A_B"])]
                     )
-    out += [
+    return [
+        *out,
         _table(["entry", "paper", "ours", "\\|Δ\\|", "within"], rows),
         "",
         "(Entries that are zero in both are left out.)",
-        "",
     ]
 
-    out += ["## 2. Controllers: the poles they place", ""]
+
+def _controllers(r: dict) -> list[str]:
+    p, cmp = r["paper"], r["comparison"]
     rows = []
     for n, c in r["controllers"].items():
+        printed = p["controllers"].get(n)
+        pc = cmp["poles"].get(n)
         rows.append(
             [
                 n,
-                ", ".join(_pole(z) for z in p["controllers"][n]["poles"]),
+                ", ".join(_pole(z) for z in printed["poles"]) if printed else "–",
                 ", ".join(_pole(z) for z in c["poles"]),
-                f"{cmp['poles'][n]['max_abs_diff']:.4f}",
+                f"{pc['max_abs_diff']:.4f}" if pc else "–",
                 f"{c['kappa']:.2f}",
                 f"{c['bauer_fike_radius']:.4f}",
-                _ok(cmp["poles"][n]["within"]),
+                _ok(pc["within"]) if pc else "–",
             ]
         )
-    out += [
-        _table(
-            [
-                "G",
-                "paper's poles",
-                "placed by the printed gain",
-                "max \\|Δ\\|",
-                "κ(V)",
-                "R/κ",
-                "within",
-            ],
-            rows,
-        ),
+    header = ["G", "paper's poles", "placed by the printed gain", "max \\|Δ\\|", "κ(V)", "R/κ", "within"]
+    return [
+        _table(header, rows),
         "",
         "κ(V) is the condition number of A0's unit-column eigenvector matrix; R/κ is the "
         "Bauer-Fike radius: σmax(E) below it guarantees a Hurwitz closed-loop Jacobian.",
-        "",
-        "## 3. Auxiliary equilibria and flight control modes (Table 1)",
+    ]
+
+
+def _table1(r: dict) -> list[str]:
+    return table1_markdown(r)
+
+
+def _eq23(r: dict) -> list[str]:
+    cmp, st = r["comparison"], tx.setup(r)
+    e, pe = r["eq23"], r["paper"]["eq23"]
+    x0 = st.get("x0")
+    x0_text = f"x0 = [{', '.join(f'{v:.4f}' for v in x0)}]" if x0 else "x0"
+    tol_pct = f"{100 * r['tolerances']['sigma_rel']:g} %"
+    out = [
+        f"Each controller is flown alone from the paper's {x0_text}; σmax(E) at t_d = {e['t_d']:g} s "
+        "picks the parent (smallest) and the children (eq. 19).",
         "",
     ]
-    out += table1_markdown(r)
-    out += [
-        "",
-        "## 4. Transcription at t_d = 3 s (eq. 23) and verification",
-        "",
-        "Each controller is flown alone from the paper's x0 = [21.0210, 0.0002, 0.0001, 0.0001]; "
-        "σmax(E) at t_d picks the parent (smallest) and the children (eq. 19).",
-        "",
-    ]
-    rows = [
-        [
-            n,
-            f"{pe['sigma_max'][n]:.4f}",
-            f"{e['sigma_max'][n]:.4f}",
-            f"{100 * cmp['eq23']['rel_diff'][n]:.1f} %",
-            _ok(cmp["eq23"]["within"][n]),
-        ]
-        for n in pe["sigma_max"]
-    ]
-    out += [
-        _table(["G", "paper σmax", "ours σmax", "rel. Δ", "within 10 %"], rows),
-        "",
-        f"Parent: paper **{pe['parent']}**, ours **{e['parent']}**. Children by eq. 19: paper "
-        f"{', '.join(pe['children'])}; ours {', '.join(e['children'])}. σmax of the parent at its "
-        f"own auxiliary equilibrium (eq. 20) = {e['sigma_parent_aux']:.4f}.",
-        "",
-        "Verification flies the child from the switch point x_p(t_d) for 30 s. Three ways of "
-        "treating the input limits (C_T ≥ 0, |δe| ≤ 0.35 rad):",
-        "",
-    ]
+    names = list(dict.fromkeys([*pe["sigma_max"], *e["sigma_max"]]))
     rows = []
-    for n in e["verified"]:
-        vb = e["verified_by_policy"]
-        cand = e["candidates"][n]
+    for n in names:
+        ps, s, rel = pe["sigma_max"].get(n), e["sigma_max"].get(n), cmp["eq23"]["rel_diff"].get(n)
         rows.append(
             [
-                f"{e['parent']} → {n}",
-                _ok(cand["ttt"]),
-                _ok(cand["sstt"]),
-                _ok(vb["ignore"][n]["verified"]),
-                _ok(vb["check"][n]["verified"]),
-                _ok(vb["saturate"][n]["verified"]),
-                f"{cand['max_real_eig']:.3f}",
-                "yes" if pe["verified"].get(n) else "no",
+                n,
+                tx.num(ps, ".4f"),
+                tx.num(s, ".4f"),
+                _pct(rel),
+                _ok(cmp["eq23"]["within"][n]) if n in cmp["eq23"]["within"] else "–",
+            ]
+        )
+    same_p = "the same" if cmp["eq23"]["same_parent"] else "**differs**"
+    same_c = "the same" if cmp["eq23"]["same_children"] else "**differs**"
+    out += [
+        _table(["G", "paper σmax", "ours σmax", "rel. Δ", f"within {tol_pct}"], rows),
+        "",
+        f"Parent: paper **{pe['parent']}**, ours **{e['parent']}** ({same_p}). Children by eq. 19: "
+        f"paper {tx.names(pe['children'])}; ours {tx.names(e['children'])} ({same_c}). σmax of the "
+        f"parent at its own auxiliary equilibrium (eq. 20) = {tx.num(e['sigma_parent_aux'], '.4f')}.",
+        "",
+        tx.criterion_sentence(r),
+        "",
+    ]
+    horizon = st.get("horizon")
+    crit = tx.criterion_at_td(r)
+    out += [
+        "Verification flies the child from the switch point x_p(t_d)"
+        + (f" for {horizon:g} s" if tx.finite(horizon) else "")
+        + f". Three ways of treating the input limits ({tx.limits_text(r)}):",
+        "",
+    ]
+    vb = e["verified_by_policy"]
+    same_parent = e["parent"] == pe["parent"]
+    rows = []
+    for n in e["verified"]:
+        cand = e["candidates"][n]
+        paper_v = pe["verified"].get(n) if same_parent else None
+        rows.append(
+            [
+                tx.switch(e["parent"], n),
+                _ok(cand[crit["key"]]),
+                _ok(vb["ignore"][n]["verified"]) if n in vb.get("ignore", {}) else "–",
+                _ok(vb["check"][n]["verified"]) if n in vb.get("check", {}) else "–",
+                _ok(vb["saturate"][n]["verified"]) if n in vb.get("saturate", {}) else "–",
+                tx.num(cand["max_real_eig"]),
+                "–" if paper_v is None else tx.yes_no(paper_v),
             ]
         )
     out += [
         _table(
             [
                 "switch",
-                "TTT (eq. 19)",
-                "SSTT (eq. 20)",
+                f"criterion at t_d: {crit['name']} ({crit['eq']})",
                 "stable, paper's Def. 5 (`ignore`)",
                 "inputs within limits (`check`, default)",
                 "flown clipped (`saturate`)",
@@ -284,56 +317,273 @@ def markdown_report(r: dict) -> str:
         ),
         "",
     ]
-    for pol in ("check", "saturate"):
-        for n, v in e["verified_by_policy"][pol].items():
-            out.append(f"- `{pol}`, {e['parent']} → {n}: {v['reason']}")
-    out += ["", "## 5. Figures", ""]
-    for f in r["figures"]:
+    if not same_parent:
         out += [
-            f"### {CAPTIONS[f]['title']}",
-            "",
-            f"![{CAPTIONS[f]['title']}]({f})",
-            "",
-            CAPTIONS[f]["text"](r),
+            f"The paper's switches start from {pe['parent']}, ours from {e['parent']}: the "
+            "'paper' column has no verdict for a switch the paper does not make.",
             "",
         ]
-    out += ["## 6. What differs from the paper, and why", ""]
+    for pol in ("check", "saturate"):
+        for n, v in vb.get(pol, {}).items():
+            out.append(f"- `{pol}`, {tx.switch(e['parent'], n)}: {v['reason']}")
+    return out
+
+
+def _figures(r: dict) -> list[str]:
+    out: list[str] = []
+    for f in r["figures"]:
+        cap = CAPTIONS.get(f)
+        title = cap["title"] if cap else f
+        out += [f"### {title}", "", f"![{title}]({f})", "", cap["text"](r) if cap else "", ""]
+    return out[:-1]
+
+
+def _differences(r: dict) -> list[str]:
+    out: list[str] = []
     for title, text in DIFFERENCES:
         out += [f"**{title}.** " + (text(r) if callable(text) else text), ""]
+    return out[:-1]
+
+
+# ---- sections that render only when their results exist
+def _sweep(r: dict) -> list[str]:
+    """The trust-map sweep: the criterion (TTT, eq. 19) against the verification over many
+    switches.
+
+    Expected shape of ``results["sweep"]`` (every key optional but ``confusion``)::
+
+        {"description": str, "n_switches": int,
+         "confusion": {"tp": int, "fp": int, "fn": int, "tn": int},
+         "precision": float | None, "recall": float | None,
+         "pairs": [{"parent": str, "child": str, "n": int,
+                    "trustable_fraction": float, "criterion_fraction": float}, ...],
+         "figures": [file name, ...]}
+
+    Positive means trustable: the criterion predicts, the verification decides.
+    """
+    s = r["sweep"]
+    c = s.get("confusion", {})
+    tp, fp, fn, tn = (int(c.get(k, 0)) for k in ("tp", "fp", "fn", "tn"))
+    total = tp + fp + fn + tn
+    prec = s.get("precision", tp / (tp + fp) if tp + fp else None)
+    rec = s.get("recall", tp / (tp + fn) if tp + fn else None)
+    out = []
+    if s.get("description"):
+        out += [s["description"], ""]
+    out += [
+        f"{s.get('n_switches', total)} switches, each judged by the criterion (TTT, eq. 19) and by "
+        "the verification (flown; positive = trustable).",
+        "",
+        _table(
+            ["", "verified trustable", "verified not trustable"],
+            [["criterion says yes", tp, fp], ["criterion says no", fn, tn]],
+        ),
+        "",
+        f"Precision (of the criterion's yes, the share verified trustable): {_pct(prec)}. "
+        f"Recall (of the trustable switches, the share the criterion finds): {_pct(rec)}."
+        + ("" if total else " The sweep holds no switch."),
+    ]
+    pairs = s.get("pairs") or []
+    if pairs:
+        rows = [
+            [
+                tx.switch(p.get("parent", "?"), p.get("child", "?")),
+                p.get("n", "–"),
+                _pct(p.get("trustable_fraction")),
+                _pct(p.get("criterion_fraction")),
+            ]
+            for p in pairs
+        ]
+        out += ["", _table(["switch", "switches", "verified trustable", "criterion says yes"], rows)]
+    for f in s.get("figures") or []:
+        out += ["", f"![trust map: {f}]({f})"]
+    return out
+
+
+def _matrix(name: str, m: dict) -> list[str]:
+    ns = m.get("names") or []
+    sstt, ttt = m.get("sstt"), m.get("ttt_fraction")
+    rows = []
+    for i, p in enumerate(ns):
+        cells = [f"**{p}**"]
+        for j, _ in enumerate(ns):
+            if i == j:
+                cells.append("–")
+                continue
+            bits = []
+            if sstt is not None:
+                bits.append(f"SSTT {'✓' if sstt[i][j] else '✗'}")
+            if ttt is not None:
+                bits.append(f"TTT {_pct(ttt[i][j])}")
+            cells.append(", ".join(bits) or "–")
+        rows.append(cells)
+    out = [f"**{name}** ({len(ns)} controllers; row = parent, column = child)", ""]
+    out += [_table(["parent \\ child", *ns], rows)] if ns else ["(no controllers)"]
+    if m.get("figure"):
+        out += ["", f"![trust matrix, {name}]({m['figure']})"]
+    return out
+
+
+def _trust_matrices(r: dict) -> list[str]:
+    """Expected shape of ``results["trust_matrices"]``: ``{set name: {"names": [...],
+    "sstt": [[bool]], "ttt_fraction": [[float]], "figure": file (optional)}}``, e.g. sets
+    ``"paper"`` and ``"library"``. ``sstt[i][j]``: the SSTT criterion (eq. 20) holds for parent
+    ``names[i]`` → child ``names[j]``; ``ttt_fraction[i][j]``: the share of decision times at
+    which TTT (eq. 19) holds."""
+    out = [
+        "For each pair, SSTT (eq. 20): whether the criterion holds once the parent is at its "
+        "auxiliary equilibrium; TTT (eq. 19): the share of decision times in the transient at "
+        "which it holds.",
+    ]
+    for name, m in r["trust_matrices"].items():
+        if isinstance(m, dict):
+            out += ["", *_matrix(name, m)]
+    return out
+
+
+Section = tuple[str, Callable[[dict], str], Callable[[dict], list[str]], Callable[[dict], bool]]
+
+
+def _always(r: dict) -> bool:
+    return True
+
+
+SECTIONS: list[Section] = [
+    ("summary", lambda r: "Summary", _summary, _always),
+    ("linear-model", lambda r: "Linear model at the paper's reference point", _linear_model, _always),
+    ("controllers", lambda r: "Controllers: the poles they place", _controllers, _always),
+    ("table-1", lambda r: "Auxiliary equilibria and flight control modes (Table 1)", _table1, _always),
+    (
+        "eq-23",
+        lambda r: f"Transcription at t_d = {r['eq23']['t_d']:g} s (eq. 23) and verification",
+        _eq23,
+        _always,
+    ),
+    ("figures", lambda r: "Figures", _figures, lambda r: bool(r.get("figures"))),
+    ("differences", lambda r: "What differs from the paper, and why", _differences, _always),
+    (
+        "sweep",
+        lambda r: "Trust map: the criterion against the verification",
+        _sweep,
+        lambda r: bool(r.get("sweep")),
+    ),
+    ("trust-matrices", lambda r: "Trust matrices", _trust_matrices, lambda r: bool(r.get("trust_matrices"))),
+]
+"""(anchor, title(results), renderer(results) -> Markdown lines, present(results)), in order.
+The summary is unnumbered; the others are numbered in the order they appear."""
+
+
+def _outline(r: dict) -> list[tuple[str, str, Callable]]:
+    out, k = [], 0
+    for anchor, title, render, present in SECTIONS:
+        if not present(r):
+            continue
+        t = title(r)
+        if anchor != "summary":
+            k += 1
+            t = f"{k}. {t}"
+        out.append((anchor, t, render))
+    return out
+
+
+def markdown_report(r: dict) -> str:
+    """The report as Markdown, from ``results.json``'s content."""
+    outline = _outline(r)
+    wall = r.get("wall_time_s")
+    out = [
+        "# trustuav: the paper's case study, reproduced",
+        "",
+        "Ashokkumar, York & Gruber, *Trustable UAV for Higher Level Control Architectures*, "
+        "Aerospace Science and Technology (2017). Every number below was computed by "
+        f"trustuav {__version__} from the aircraft data file `{r['aircraft']['source']}`"
+        + (f", in {wall:.1f} s." if tx.finite(wall) else ".")
+        + " The paper's numbers are its printed values (signs restored); the model and the method "
+        f"are in {tx.doc('transcription-and-trust')}.",
+        "",
+        "**Contents**",
+        "",
+        *[f"- [{t}](#{a})" for a, t, _ in outline],
+        "",
+    ]
+    for anchor, t, render in outline:
+        out += [f'<a id="{anchor}"></a>', "", f"## {t}", "", *render(r), ""]
     return "\n".join(out)
 
 
+# --------------------------------------------------------------------------- HTML
 _CSS = """
-body { font-family: system-ui, -apple-system, 'Segoe UI', Roboto, sans-serif; color: #1d2430;
-       max-width: 1050px; margin: 2em auto; padding: 0 1.2em; line-height: 1.5; }
-h1 { border-bottom: 3px solid #2a6fb0; padding-bottom: .3em; }
-h2 { margin-top: 2em; border-bottom: 1px solid #d0d7de; padding-bottom: .2em; }
+:root { --ink: #1d2430; --rule: #d0d7de; --accent: #2a6fb0; }
+* { box-sizing: border-box; }
+body { font-family: system-ui, -apple-system, 'Segoe UI', Roboto, sans-serif; color: var(--ink);
+       max-width: 1050px; margin: 2em auto; padding: 0 1.2em; line-height: 1.5;
+       overflow-wrap: break-word; }
+h1 { border-bottom: 3px solid var(--accent); padding-bottom: .3em; line-height: 1.25; }
+h2 { margin-top: 2em; border-bottom: 1px solid var(--rule); padding-bottom: .2em; }
 h3 { margin-top: 1.6em; }
-table { border-collapse: collapse; margin: 1em 0; font-size: 0.9em; }
-th, td { border: 1px solid #d0d7de; padding: 4px 9px; text-align: left; vertical-align: top; }
+a { color: var(--accent); }
+nav.toc { background: #f6f8fa; border: 1px solid var(--rule); border-radius: 6px;
+          padding: .6em 1.2em; }
+nav.toc ul { margin: .3em 0; padding-left: 1.2em; }
+.scroll { overflow-x: auto; margin: 1em 0; -webkit-overflow-scrolling: touch; }
+table { border-collapse: collapse; font-size: 0.9em; }
+th, td { border: 1px solid var(--rule); padding: 4px 9px; text-align: left; vertical-align: top; }
 th { background: #eef3f8; }
+td { white-space: nowrap; }
 tr:nth-child(even) td { background: #f8fafc; }
 td.ok { color: #116329; font-weight: 600; }
 td.bad { color: #b42318; font-weight: 600; background: #fff1f0 !important; }
-img { max-width: 100%; border: 1px solid #d0d7de; border-radius: 4px; }
-code { background: #f3f4f6; padding: 0 .25em; border-radius: 3px; }
+figure { margin: 1em 0 2em; }
+figure img { display: block; max-width: 100%; height: auto; border: 1px solid var(--rule);
+             border-radius: 4px; }
+figcaption { margin-top: .5em; font-size: .95em; }
+code { background: #f3f4f6; padding: 0 .25em; border-radius: 3px; overflow-wrap: anywhere; }
+@media (max-width: 600px) {
+  body { margin: 1em auto; padding: 0 .7em; font-size: 15px; }
+  h1 { font-size: 1.5em; }
+  table { font-size: .82em; }
+}
 """
 
 
 def html_report(md: str, figure_dir: str | Path) -> str:
-    """A self-contained HTML page of the Markdown report, with the PNGs embedded."""
+    """A self-contained HTML page of the Markdown report, with the PNGs embedded: a table of
+    contents, each figure a ``<figure>`` with its caption, each table scrolling sideways on a
+    narrow screen."""
     body = markdown.markdown(md, extensions=["tables"])
     fdir = Path(figure_dir)
 
     def embed(m: re.Match) -> str:
-        data = base64.b64encode((fdir / m.group(1)).read_bytes()).decode("ascii")
+        path = fdir / m.group(1)
+        if not path.is_file():
+            return m.group(0)
+        data = base64.b64encode(path.read_bytes()).decode("ascii")
         return f'src="data:image/png;base64,{data}"'
 
-    body = re.sub(r'src="(fig\d\d\.png)"', embed, body)
+    # a figure: heading, picture paragraph, caption paragraph
+    body = re.sub(
+        r'<p>(<img alt="[^"]*" src="[^"]+" />)</p>\n<p>(.*?)</p>',
+        r"<figure>\1<figcaption>\2</figcaption></figure>",
+        body,
+        flags=re.S,
+    )
+    body = re.sub(r'<p>(<img alt="[^"]*" src="[^"]+" />)</p>', r"<figure>\1</figure>", body)
+    body = re.sub(r'src="([\w.-]+\.png)"', embed, body)
+    body = re.sub(
+        r"<table>.*?</table>", lambda m: f'<div class="scroll">{m.group(0)}</div>', body, flags=re.S
+    )
+    body = re.sub(r'<p><a id="([\w-]+)"></a></p>', r'<a id="\1"></a>', body)
+    body = re.sub(
+        r"<p><strong>Contents</strong></p>\n<ul>(.*?)</ul>",
+        r'<nav class="toc" aria-label="Contents"><strong>Contents</strong><ul>\1</ul></nav>',
+        body,
+        count=1,
+        flags=re.S,
+    )
     body = body.replace("<td>✓ yes", '<td class="ok">✓ yes').replace("<td>✗ no", '<td class="bad">✗ no')
+    title = _html.escape("trustuav: reproduction report")
     return (
         "<!DOCTYPE html>\n<html lang='en'><head><meta charset='utf-8'>"
         "<meta name='viewport' content='width=device-width, initial-scale=1'>"
-        "<title>trustuav: reproduction report</title>"
+        f"<title>{title}</title>"
         f"<style>{_CSS}</style></head><body>\n{body}\n</body></html>\n"
     )
