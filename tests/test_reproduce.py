@@ -37,7 +37,7 @@ TOL = {"V": 0.002, "alpha": 0.0003, "theta": 0.0015, "gamma": 0.0015, "sigma_rel
 @pytest.fixture(scope="module")
 def repro(tmp_path_factory):
     out = tmp_path_factory.mktemp("reproduce")
-    res = rp.reproduce(out, progress=False)
+    res = rp.reproduce(out)
     return out, res
 
 
@@ -326,19 +326,19 @@ def test_refuses_to_overwrite(repro):
     out, _ = repro
     before = {f: (out / f).stat().st_mtime_ns for f in rp.OUTPUT_FILES}
     with pytest.raises(TrustUAVError) as e:
-        rp.reproduce(out, progress=False)
+        rp.reproduce(out)
     msg = str(e.value)
     for f in rp.OUTPUT_FILES:
         assert f in msg, f
-    assert "overwrite=True" in msg
-    assert "--force" in msg
+    assert "overwrite=True" in msg  # the library speaks in arguments, the CLI in flags
+    assert "--force" not in msg
     assert {f: (out / f).stat().st_mtime_ns for f in rp.OUTPUT_FILES} == before
 
 
 def test_refuses_when_one_output_file_exists(tmp_path):
     (tmp_path / "fig08.png").write_bytes(b"keep")
     with pytest.raises(TrustUAVError, match=r"already holds fig08\.png;"):
-        rp.reproduce(tmp_path, progress=False)
+        rp.reproduce(tmp_path)
     assert (tmp_path / "fig08.png").read_bytes() == b"keep"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["fig08.png"]
 

@@ -6,7 +6,7 @@ Writes into one directory:
 - ``results.json``: linearisation, controllers, Table 1, eq. 23, the paper's printed values
   under ``"paper"``, the comparison, and the list of figures (schema:
   ``data/results.schema.json``);
-- ``fig07.png`` ... ``fig12.png``: the paper's Figures 7-12 (SPEC.md §6);
+- ``fig07.png`` ... ``fig12.png``: the paper's Figures 7-12 (docs/model.md#reproduction-tolerances);
 - ``report.md`` and ``report.html`` (self-contained, figures embedded).
 """
 
@@ -40,7 +40,15 @@ from .trust import (
     verify_switches,
 )
 
-__all__ = ["FIG10_INITIAL_CONDITIONS", "OUTPUT_FILES", "STEPS", "TOLERANCES", "compute", "render", "reproduce"]
+__all__ = [
+    "FIG10_INITIAL_CONDITIONS",
+    "OUTPUT_FILES",
+    "STEPS",
+    "TOLERANCES",
+    "compute",
+    "render",
+    "reproduce",
+]
 
 TOLERANCES = {
     "A_B": 1.5e-4,
@@ -51,7 +59,7 @@ TOLERANCES = {
     "gamma": 0.0015,
     "sigma_rel": 0.10,
 }
-"""Reproduction tolerances (SPEC.md §6; A and B as in the tests)."""
+"""Reproduction tolerances (docs/model.md#reproduction-tolerances; A and B as in the tests)."""
 
 FIG10_INITIAL_CONDITIONS = {
     "x0_a": [21.021, 0.01, 0.01, 0.05],
@@ -66,6 +74,7 @@ FIG8_T_FINAL = 40.0
 T_SIGMA = 10.0
 T_D = 3.0
 HORIZON = 30.0
+CONVERGE_TOL = 1e-4
 FIG11_CHILD = "G2"
 
 FIGURES = ("fig07.png", "fig08.png", "fig09.png", "fig10.png", "fig11.png", "fig12.png")
@@ -190,7 +199,8 @@ def _paper_section(pv: dict) -> dict:
         "fig09": dict(pv.get("fig09", {})),
         # None where the paper states no limit (inf in the TOML file, not valid JSON)
         "input_limits": {
-            k: [float(b) if np.isfinite(b) else None for b in v] for k, v in pv.get("input_limits", {}).items()
+            k: [float(b) if np.isfinite(b) else None for b in v]
+            for k, v in pv.get("input_limits", {}).items()
         },
         "x0": list(pv["simulation"]["x0"]),
     }
@@ -225,6 +235,7 @@ def _setup(run: _Run) -> dict:
         "input_limits": {n: [lo, hi] for n, lo, hi in zip(INPUT_NAMES, ac.input_lower, ac.input_upper)},
         "envelope": {"V": list(ac.V_range), "alpha": list(ac.alpha_range)},
         "input_policy": "check",
+        "converge_tol": CONVERGE_TOL,
     }
 
 
@@ -333,10 +344,13 @@ def _step_fig09(run: _Run) -> None:
     set9 = {n: run.cs[n] for n in ("G2", "G3", "G4") if n in run.cs}
     tr9 = transcription(set9, run.x0, T_D, t_final=T_SIGMA, horizon=HORIZON, parent="G3")
     run.art["fig09"] = tr9
+    windows = {n: c.windows for n, c in tr9.candidates.items()}
     run.results["fig09"] = {
         "sigma_max_at_t_d": tr9.sigma_max,
         "smallest_sigma_at_t_d": tr9.smallest_sigma,
-        "windows_G3_parent": {n: c.windows for n, c in tr9.candidates.items()},
+        "parent": tr9.parent,
+        "windows": windows,
+        "windows_G3_parent": windows,
     }
 
 
@@ -389,6 +403,10 @@ def _step_fig11(run: _Run) -> None:
         "reason": v11.reason,
         "ttt": bool(eq19(s9.get("G3", np.nan), s9.get(FIG11_CHILD, np.nan))),
         "CT_min": float(v11.trajectory.inputs[:, 0].min()),
+        "input_range": {
+            n: [float(v11.trajectory.inputs[:, j].min()), float(v11.trajectory.inputs[:, j].max())]
+            for j, n in enumerate(INPUT_NAMES)
+        },
     }
 
 
@@ -444,7 +462,7 @@ def render(results: dict, art: dict, out: Path) -> None:
         figures.plt.close(fig)
 
     e = results["eq23"]
-    names7 = ", ".join(f"{n} {c}" for n, c in zip(art["eq23"].monitors, ("black", "blue", "red")))
+    names7 = figures.colour_key(art["eq23"].monitors)
     save(
         figures.sigma_plot(
             art["eq23"].monitors,
@@ -462,7 +480,7 @@ def render(results: dict, art: dict, out: Path) -> None:
         ),
         "fig08.png",
     )
-    names9 = ", ".join(f"{n} {c}" for n, c in zip(art["fig09"].monitors, ("black", "blue", "red")))
+    names9 = figures.colour_key(art["fig09"].monitors)
     save(
         figures.sigma_plot(
             art["fig09"].monitors,

@@ -76,6 +76,19 @@ def _rows_at_round_times(time: np.ndarray, rows: int = 11) -> list[int]:
     return sorted(set(idx))
 
 
+def _progress():
+    """A progress display on stderr: step, bar, count, elapsed time."""
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+    return Progress(
+        TextColumn("[bold]{task.description}"),
+        BarColumn(),
+        TextColumn("{task.completed}/{task.total}"),
+        TimeElapsedColumn(),
+        console=err,
+    )
+
+
 # --------------------------------------------------------------------------- simulate
 @app.command()
 @_command
@@ -362,8 +375,30 @@ def trust(
             "parent" if n == tr.parent else ("child candidate" if n in tr.candidates else ""),
         )
     out.print(t)
+    applies = tr.criterion
+    eq = (
+        "eq. 20, the parent is at steady state"
+        if applies == "SSTT"
+        else "eq. 19, the parent is in its transient"
+    )
+    out.print(
+        escape(
+            f"At t_d = {t_d} s the {applies} criterion applies "
+            f"({eq}: ‖x_p(t_d) − x_a‖ = {tr.parent_distance:.2g})."
+        ),
+        highlight=False,
+        soft_wrap=True,
+    )
     t = Table(title=escape(f"Switch {tr.parent} → child at t_d = {t_d} s (input policy: {input_policy})"))
-    for col in ("child", "TTT eq.19", "SSTT eq.20", "verified", "max Re λ(A_G)", "final distance"):
+    mark = {"TTT": " ←" if applies == "TTT" else "", "SSTT": " ←" if applies == "SSTT" else ""}
+    for col in (
+        "child",
+        f"TTT eq.19{mark['TTT']}",
+        f"SSTT eq.20{mark['SSTT']}",
+        "verified",
+        "max Re λ(A_G)",
+        "final distance",
+    ):
         t.add_column(col)
     for n, c in tr.candidates.items():
         v = c.verification
@@ -382,8 +417,9 @@ def trust(
     for n, c in tr.candidates.items():
         if not c.agree:
             out.print(
-                f"[yellow]{escape(n)}: the criterion says {'yes' if c.ttt else 'no'} but verification says "
-                f"{'yes' if c.verification.verified else 'no'}[/]: " + escape(c.verification.reason),
+                f"[yellow]{escape(n)}: the {applies} criterion says {'yes' if c.qualifies else 'no'} but "
+                f"verification says {'yes' if c.verification.verified else 'no'}[/]: "
+                + escape(c.verification.reason),
                 soft_wrap=True,
             )
 
@@ -405,7 +441,22 @@ def reproduce(
     from ..reproduce import reproduce as run
 
     check_output_dir(out_dir, arg="--out")
-    res = run(out_dir, aircraft=_aircraft(aircraft), overwrite=force, console=err)
+    from ..reproduce import OUTPUT_FILES
+
+    existing = [f for f in OUTPUT_FILES if (out_dir / f).exists()]
+    if existing and not force:
+        raise TrustUAVError(
+            f"{out_dir}/ already holds {', '.join(existing)}; pass --force to replace them, "
+            "or choose another --out"
+        )
+    with _progress() as prog:
+        task = prog.add_task("reproduce", total=1)
+
+        def on_step(i: int, n: int, what: str) -> None:
+            prog.update(task, total=n, completed=i, description=escape(what))
+
+        res = run(out_dir, aircraft=_aircraft(aircraft), overwrite=True, on_step=on_step)
+        prog.update(task, completed=prog.tasks[0].total, description="done")
     out.print(
         escape(
             f"wrote {len(res['files'])} files to {out_dir}/ in {res['wall_time_s']:.1f} s; "
