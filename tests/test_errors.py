@@ -623,3 +623,11 @@ def test_unwired_functions_raise_argument_errors(aircraft, controllers, call):
 def test_error_helper_still_matches(runner):
     # cli_helpers.fails is the suite's older helper; it agrees with one_line.
     assert fails(runner, ["simulate", "--dt", "0"]).startswith("error: --dt must be positive")
+
+
+def test_nul_in_a_path(runner):
+    assert "has a NUL character in its name" in one_line(runner, ["aux", "--controllers=x\x00y"])
+    with pytest.raises(OutputError, match="NUL character"):
+        _io.check_output("a\x00b.csv")
+    with pytest.raises(OutputError, match="NUL character"):
+        _io.check_output_dir("a\x00b")

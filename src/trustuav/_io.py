@@ -86,6 +86,8 @@ def read_data_file(path, kind: str, error: type[TrustUAVError], hint: str) -> st
     hint : str
         What the caller should pass instead, appended to a "not a file" message.
     """
+    if "\x00" in str(path):
+        raise error(f"{kind} {str(path)!r} has a NUL character in its name; {hint}")
     p = Path(path)
     try:
         st = p.stat()
@@ -150,6 +152,8 @@ def check_output(
     """
     if isinstance(path, str) and not path.strip():
         raise OutputError(f"{name(arg)} is empty; give a file path")
+    if "\x00" in str(path):
+        raise OutputError(f"{name(arg)} {str(path)!r} has a NUL character in its name; give a file path")
     p = Path(path)
     if suffixes is not None and p.suffix.lower() not in suffixes:
         got = f"'{p.suffix}'" if p.suffix else "no suffix"
@@ -181,6 +185,8 @@ def check_output_dir(path, *, arg: str = "out") -> Path:
     file or a device, under a file, or in a folder that cannot be written."""
     if isinstance(path, str) and not path.strip():
         raise OutputError(f"{name(arg)} is empty; give a directory")
+    if "\x00" in str(path):
+        raise OutputError(f"{name(arg)} {str(path)!r} has a NUL character in its name; give a directory")
     p = Path(path)
     try:
         st = p.stat()
