@@ -126,6 +126,6 @@ def test_equilibrium_errors(aircraft, controllers):
     narrow = dataclasses.replace(aircraft, V_range=(20.99, 21.05))
     with pytest.raises(EquilibriumError, match="outside the envelope"):
         auxiliary_equilibrium(paper_controllers(narrow)["G1"])
-    # No convergence: a residual tolerance nothing can meet.
+    # No convergence: a residual tolerance below what float64 can reach.
     with pytest.raises(EquilibriumError, match="no auxiliary equilibrium found"):
-        auxiliary_equilibrium(controllers["G2"], tol=0.0)
+        auxiliary_equilibrium(controllers["G2"], tol=1e-300)

@@ -601,10 +601,6 @@ def test_validators_of_unwired_functions_on_values(aircraft, controllers):
         _validate.check_auxiliary_equilibrium(controllers["G3"], hold_tolerance=-1.0)
 
 
-_UNWIRED = "validator in trustuav._validate, to be called at the top of this function by its owner"
-
-
-@pytest.mark.xfail(reason=_UNWIRED, strict=False)
 @pytest.mark.parametrize(
     "call",
     [
@@ -615,7 +611,7 @@ _UNWIRED = "validator in trustuav._validate, to be called at the top of this fun
     ],
     ids=["trim", "linearize", "monitor", "auxiliary_equilibrium"],
 )
-def test_unwired_functions_raise_argument_errors(aircraft, controllers, call):
+def test_analysis_functions_raise_argument_errors(aircraft, controllers, call):
     with pytest.raises(ArgumentError):
         call(aircraft, controllers["G3"])
 

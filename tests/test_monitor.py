@@ -305,7 +305,7 @@ def test_monitor_is_batched(controllers, samples):
         assert_allclose(one.jacobian[0], m.jacobian[i], rtol=1e-13, atol=1e-14)
     # distinct states give distinct answers: the batch is not one state broadcast
     assert np.unique(np.round(m.sigma_max, 12)).size == N
-    with pytest.raises(ValueError, match="4 columns"):
+    with pytest.raises(ValueError, match=r"shape \(N, 4\)"):
         monitor(c, np.zeros((3, 5)))
     with pytest.raises(KeyError, match="not a sample"):
         m.at(0.5)

@@ -11,7 +11,7 @@ import pytest
 from numpy.testing import assert_allclose, assert_array_equal
 from scipy.integrate import solve_ivp
 
-from trustuav.errors import SimulationError
+from trustuav.errors import SimulationError, TrustUAVError
 from trustuav.simulate import closed_loop_vector_field, simulate
 
 TIGHT = {"rtol": 1e-11, "atol": 1e-13}
@@ -241,7 +241,7 @@ def test_to_csv_round_trip_and_no_overwrite(g3_g1, tmp_path):
     loaded = np.genfromtxt(p, delimiter=",", skip_header=1, usecols=range(9))
     assert_array_equal(loaded[:, 1:5], g3_g1.states)
     before = p.read_bytes()
-    with pytest.raises(SimulationError, match="exists; choose another path"):
+    with pytest.raises(TrustUAVError, match="exists; choose another path"):
         g3_g1.to_csv(p)
     assert p.read_bytes() == before
     g3_g1.to_csv(p, overwrite=True)

@@ -36,6 +36,32 @@ def solve_root(
     return z, res, bool(np.isfinite(res) and res < tol)
 
 
+class ShortRepr:
+    """A dataclass mixin whose repr shows numbers and names in full and arrays by shape, so
+    that a result prints in a line or two instead of dumping its samples."""
+
+    def __repr__(self) -> str:
+        import dataclasses
+
+        parts = []
+        for f in dataclasses.fields(self):
+            if not f.repr:
+                continue
+            v = getattr(self, f.name)
+            if isinstance(v, np.ndarray):
+                text = f"array{v.shape}" if v.size > 6 else np.array2string(v, precision=5, separator=", ")
+            elif isinstance(v, (dict, list, tuple)) and len(v) > 6:
+                text = f"{type(v).__name__}({len(v)} items)"
+            elif isinstance(v, dict):
+                text = "{" + ", ".join(map(str, v)) + "}"
+            elif hasattr(v, "name") and not isinstance(v, (str, int, float)):
+                text = f"<{type(v).__name__} {v.name}>"
+            else:
+                text = repr(v)
+            parts.append(f"{f.name}={text}")
+        return f"{type(self).__name__}({', '.join(parts)})"
+
+
 def runs(flags) -> list[slice]:
     """The maximal stretches where ``flags`` is true, as index slices (run-length encoding)."""
     f = np.concatenate([[False], np.asarray(flags, bool), [False]])

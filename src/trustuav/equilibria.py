@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._numerics import ShortRepr
 from .design import Controller
 from .errors import EquilibriumError
 
@@ -49,8 +50,8 @@ def classify_fcm(gamma: float, tol: float = HOLD_TOLERANCE) -> tuple[str, str]:
     return "hold", "Hold"
 
 
-@dataclass(frozen=True, eq=False)
-class FCM:
+@dataclass(frozen=True, eq=False, repr=False)
+class FCM(ShortRepr):
     """A flight control mode: a controller and the auxiliary equilibrium it flies to.
 
     Attributes
@@ -97,6 +98,17 @@ class FCM:
         """ḣ = V sin γ at x_a, m/s."""
         return float(self.state[0] * np.sin(self.gamma))
 
+    @property
+    def input_violation(self) -> np.ndarray:
+        """How far each steady input ``[CT, delta_e]`` is outside the aircraft's limits (0 inside)."""
+        return np.asarray(self.controller.aircraft.input_violation(self.input), float)
+
+    @property
+    def within_limits(self) -> bool:
+        """Whether the steady inputs at x_a are within the aircraft's limits: an FCM that needs,
+        say, C_T < 0 cannot be flown."""
+        return bool(np.all(self.input_violation == 0))
+
     def to_dict(self) -> dict:
         return {
             "state": self.state.tolist(),
@@ -108,6 +120,8 @@ class FCM:
             "residual_norm": self.residual_norm,
             "climb_rate": self.climb_rate,
             "stable": self.stable,
+            "within_limits": self.within_limits,
+            "input_violation": self.input_violation.tolist(),
         }
 
 
@@ -129,6 +143,9 @@ def auxiliary_equilibrium(
     EquilibriumError
         When the solve does not converge, or lands outside the aircraft's envelope.
     """
+    from ._validate import check_auxiliary_equilibrium
+
+    check_auxiliary_equilibrium(**locals())  # every argument, named in any error, before any work
     c = controller
     ac = c.aircraft
     try:

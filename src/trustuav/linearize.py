@@ -6,13 +6,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._numerics import ShortRepr
 from .aircraft import INPUT_NAMES, STATE_NAMES, Aircraft
 
 __all__ = ["LinearModel", "linearize"]
 
 
-@dataclass(frozen=True, eq=False)
-class LinearModel:
+@dataclass(frozen=True, eq=False, repr=False)
+class LinearModel(ShortRepr):
     """``Δẋ = A Δx + B Δu`` about the reference point ``(x_ref, u_ref)`` (paper eq. 7).
 
     Attributes
@@ -62,6 +63,9 @@ def linearize(aircraft: Aircraft, x, u) -> LinearModel:
     u : array_like, shape (2,)
         ``[CT, delta_e]``.
     """
+    from ._validate import check_linearize
+
+    check_linearize(**locals())  # every argument, named in any error, before any work
     x = np.asarray(x, dtype=float).reshape(4)
     u = np.asarray(u, dtype=float).reshape(2)
     from .engine._analysis import linearization

@@ -20,13 +20,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._numerics import ShortRepr
 from .design import Controller
 
 __all__ = ["Monitor", "error_matrix", "monitor", "monitor_trajectory"]
 
 
-@dataclass(frozen=True, eq=False)
-class Monitor:
+@dataclass(frozen=True, eq=False, repr=False)
+class Monitor(ShortRepr):
     """Paper eqs. 13-18 evaluated at each sample of a trajectory.
 
     Attributes
@@ -144,6 +145,9 @@ def monitor(controller: Controller, states, time=None) -> Monitor:
     time : array_like, shape (N,), optional
         Sample times, s (default 0, 1, 2, ...).
     """
+    from ._validate import check_monitor
+
+    check_monitor(**locals())  # every argument, named in any error, before any work
     X = np.atleast_2d(np.asarray(states, dtype=float))
     if X.shape[1] != 4:
         raise ValueError(f"states must have 4 columns [V, alpha, theta, q], got shape {X.shape}")

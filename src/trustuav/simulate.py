@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ._numerics import runs
+from ._numerics import ShortRepr, runs
 from .aircraft import INPUT_NAMES, Aircraft
 from .design import Controller
 from .engine._limits import apply_limits
@@ -59,8 +59,8 @@ class InputReport:
         return dict(self.__dict__)
 
 
-@dataclass(frozen=True, eq=False)
-class Trajectory:
+@dataclass(frozen=True, eq=False, repr=False)
+class Trajectory(ShortRepr):
     """A simulated flight (python-control's ``TimeResponseData``, with flight data).
 
     Attributes
@@ -178,13 +178,13 @@ class Trajectory:
     def to_csv(self, path: str | Path, *, overwrite: bool = False) -> Path:
         """Write one row per sample: t, states, inputs, X, h, active controller.
 
-        Refuses to overwrite an existing file unless ``overwrite=True``.
+        Refuses to overwrite an existing file unless ``overwrite=True``; the file appears
+        whole or not at all (written to a temporary file, then renamed).
         """
-        p = Path(path)
-        if p.exists() and not overwrite:
-            raise SimulationError(f"{p} exists; choose another path or pass overwrite=True (--force)")
-        p.parent.mkdir(parents=True, exist_ok=True)
-        with p.open("w", newline="", encoding="utf-8") as fh:
+        from ._io import atomic_path, check_output
+
+        p = check_output(path, overwrite=overwrite, arg="path")
+        with atomic_path(p, overwrite=overwrite) as tmp, tmp.open("w", newline="", encoding="utf-8") as fh:
             w = csv.writer(fh)
             w.writerow(
                 [
@@ -488,8 +488,11 @@ def fly_segments(aircraft: Aircraft, items, *, rtol, atol, x_lo, x_hi, saturate,
         last = float(seg_t[-1]) if seg_t.size else ta
         if status in (Status.STEP_LIMIT, Status.SOLVER_FAILED):
             message = (
-                f"under {c.name} the solver gave up after t = {last:.4g} s (step budget of "
-                f"{max_steps} spent or step size collapsed): the closed loop is probably diverging"
+                f"under {c.name} the solver's step budget of {max_steps} steps per segment ran out "
+                f"at t = {last:.4g} s; raise max_steps or loosen rtol/atol"
+                if status == Status.STEP_LIMIT
+                else f"under {c.name} the solver stopped at t = {last:.4g} s (the step size collapsed): "
+                "the closed loop is probably diverging"
             )
         elif status != Status.OK:
             x_end = seg_y[-1, :4] if seg_t.size else fl.y_stop[i, :4]

@@ -10,15 +10,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._numerics import solve_root
+from ._numerics import ShortRepr, solve_root
 from .aircraft import Aircraft
 from .errors import TrimError
 
 __all__ = ["OperatingPoint", "trim"]
 
 
-@dataclass(frozen=True, eq=False)
-class OperatingPoint:
+@dataclass(frozen=True, eq=False, repr=False)
+class OperatingPoint(ShortRepr):
     """A trimmed flight condition (python-control's ``OperatingPoint``, with flight data).
 
     Attributes
@@ -80,6 +80,9 @@ def trim(
         the message names the steepest γ reachable at the thrust limit, and
         ``err.nearest`` holds it.
     """
+    from ._validate import check_trim
+
+    check_trim(**locals())  # every argument, named in any error, before any work
     V = float(airspeed)
     gamma = float(gamma)
     lo, hi = aircraft.V_range

@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ._numerics import runs
+from ._numerics import ShortRepr, runs
 from .aircraft import INPUT_NAMES
 from .design import Controller
 from .engine._status import Verdict
@@ -64,8 +64,8 @@ INPUT_POLICIES = ("check", "saturate", "ignore")
 """
 
 
-@dataclass(frozen=True, eq=False)
-class Verification:
+@dataclass(frozen=True, eq=False, repr=False)
+class Verification(ShortRepr):
     """A switch parent → child at t_d, flown and checked (Definitions 2-5).
 
     Attributes
@@ -416,8 +416,8 @@ def criterion_windows(time, sigma_parent, sigma_child) -> list[tuple[float, floa
     return [(float(t[r.start]), float(t[r.stop - 1])) for r in runs(eq19(sigma_parent, sigma_child))]
 
 
-@dataclass(frozen=True, eq=False)
-class Candidate:
+@dataclass(frozen=True, eq=False, repr=False)
+class Candidate(ShortRepr):
     """One child candidate at t_d: the criterion and the verification side by side."""
 
     name: str
@@ -457,8 +457,8 @@ class Candidate:
         }
 
 
-@dataclass(frozen=True, eq=False)
-class Transcription:
+@dataclass(frozen=True, eq=False, repr=False)
+class Transcription(ShortRepr):
     """The paper's transcription analysis at one decision point (eqs. 19-23).
 
     Attributes
