@@ -1,0 +1,65 @@
+"""``mission``: fly a mission file under the supervisor and write its log, pictures and page."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.markup import escape
+from rich.table import Table
+
+from ._common import JsonOpt, _command, _emit, app, err, out
+
+
+@app.command()
+@_command
+def mission(
+    path: Annotated[Path, typer.Argument(help="Mission TOML file (see missions/).", show_default=False)],
+    out_dir: Annotated[
+        Path,
+        typer.Option(
+            "--out", help="Directory for events.jsonl, trajectory.csv, the pictures and mission.html."
+        ),
+    ] = Path("out/mission"),
+    force: Annotated[
+        bool, typer.Option("--force", help="Replace the files of an earlier run in --out.")
+    ] = False,
+    json_out: JsonOpt = False,
+) -> None:
+    """Fly a mission: the supervisor switches FCMs only where the switch verifies, and logs why."""
+    from .._io import check_output_dir
+    from ..supervisor.mission import load_mission, run_mission
+    from ..supervisor.report import OUTPUT_FILES, write_outputs
+
+    check_output_dir(out_dir, arg="--out")
+    existing = [f for f in OUTPUT_FILES if (out_dir / f).exists()]
+    if existing and not force:
+        from ..errors import OutputError
+
+        raise OutputError(f"{out_dir}/ already holds {', '.join(existing)}; pass --force to replace them")
+    m = load_mission(path)
+    res = run_mission(m)
+    summ = write_outputs(res, out_dir, overwrite=force)
+    if json_out:
+        _emit(
+            {k: v for k, v in summ.items() if k != "fcms"}
+            | {"out": str(out_dir), "files": list(OUTPUT_FILES)}
+        )
+        return
+    t = Table(title=f"mission {m.name}", show_lines=False)
+    for c in ("t (s)", "event", "from", "to", "verified", "reason"):
+        t.add_column(c, overflow="fold")
+    for e in res.events:
+        if e["kind"] == "check" and e["verified"]:
+            continue  # the switch line that follows says it
+        v = "" if e["verified"] is None else ("yes" if e["verified"] else "no")
+        t.add_row(
+            f"{e['t']:.4g}", e["kind"], str(e["from"]), str(e["to"] or ""), v, escape(e["reason"][:220])
+        )
+    out.print(t)
+    for p in summ["text"]:
+        out.print(escape(p), highlight=False, soft_wrap=True)
+    err.print(
+        f"wrote {len(OUTPUT_FILES)} files to {out_dir}/; open {out_dir / 'mission.html'}", highlight=False
+    )

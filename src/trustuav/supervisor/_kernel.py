@@ -1,0 +1,393 @@
+"""The supervisor's kernels, on the engine's pure functions (:mod:`trustuav.engine._dynamics`).
+
+The engine's flight kernel has no disturbance input and stops only at the envelope and the
+run's state bounds. The supervisor needs both a wind disturbance and, for verification, an
+exact stop where a command leaves its limits, so its flights are written here, in the style
+of :func:`trustuav.engine._kernel._flight` (diffrax, Tsit5, float64, an event root-found at
+the crossing), with the engine's ``dynamics``, ``control_law``, ``kinematics``, ``margins``
+and ``evaluate`` as the only model.
+
+Wind is a disturbance on the rates of V and α (docs/supervisor.md#uncertainty)::
+
+    ẋ = f(x, u) + [d_V(t), d_α(t), 0, 0],   d(t) = const + amp · sin(ω t + phase)
+
+Every kernel is wrapped with :func:`trustuav.engine._aot.kernel` (traced once per machine);
+its name carries a hash of this file, so an edit here re-traces.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from functools import partial
+from pathlib import Path
+from typing import NamedTuple
+
+from ..engine._config import jax_module
+
+jax = jax_module()
+import diffrax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+
+from ..engine._aot import kernel, register_pytree  # noqa: E402
+from ..engine._dynamics import closed_loop, control_law, dynamics, kinematics, margins  # noqa: E402
+from ..engine._kernel import SOLVERS, evaluate  # noqa: E402
+from ..engine._limits import apply_limits, input_violation  # noqa: E402
+from ..engine._status import Status, Verdict  # noqa: E402
+
+__all__ = [
+    "INPUT_STOP",
+    "Check",
+    "Segment",
+    "Wind",
+    "equilibrium_w_batch",
+    "segment_batch",
+    "sigma_batch",
+    "verify_batch",
+]
+
+_SRC = hashlib.sha256(Path(__file__).read_bytes()).hexdigest()[:10]
+
+INPUT_STOP = 20
+"""Status of a verification flight stopped where a command crossed one of its limits
+(``bound`` then indexes ``[CT lo, δe lo, CT hi, δe hi]`` after the 12 state margins)."""
+
+N_STATE_MARGINS = 12
+
+
+class Wind(NamedTuple):
+    """A disturbance on ``[V̇, α̇]``: ``const + amp · sin(omega · t + phase)``.
+
+    Shapes (unbatched): const (2,) in m/s² and rad/s, amp (2,), omega () rad/s, phase (2,) rad.
+    """
+
+    const: object
+    amp: object
+    omega: object
+    phase: object
+
+
+def disturbance(w: Wind, t):
+    """``[d_V(t), d_α(t), 0, 0]``."""
+    d = w.const + w.amp * jnp.sin(w.omega * t + w.phase)
+    return jnp.concatenate([d, jnp.zeros(2)])
+
+
+def _rhs(t, y, args):
+    p, g, sat, wind = args[0], args[1], args[2], args[3]
+    x = y[:4]
+    u = apply_limits(control_law(g, x), p.u_lo, p.u_hi, sat)
+    return jnp.concatenate([dynamics(p, x, u) + disturbance(wind, t), kinematics(x)])
+
+
+def _all_margins(p, g, x, x_lo, x_hi, check):
+    """The engine's 12 state margins, then the 4 input margins ``[CT − lo, δe − lo, hi − CT,
+    hi − δe]`` where ``check`` is set (``inf`` otherwise)."""
+    u = control_law(g, x)
+    m_in = jnp.concatenate([u - p.u_lo, p.u_hi - u])
+    return jnp.concatenate([margins(p, x, x_lo, x_hi), jnp.where(check > 0, m_in, jnp.inf)])
+
+
+def _leave(t, y, args, **kwargs):
+    p, g, x_lo, x_hi, check = args[0], args[1], args[4], args[5], args[6]
+    m = jnp.min(_all_margins(p, g, y[:4], x_lo, x_hi, check))
+    return jnp.where(jnp.all(jnp.isfinite(y)), m, -1.0)
+
+
+class Segment(NamedTuple):
+    """One flight: ``ts`` (N,), ``ys`` (N, 6) (``inf`` past a stop), ``status`` (an engine
+    :class:`~trustuav.engine.Status`, or :data:`INPUT_STOP`), ``bound`` (index into the 16
+    margins, −1 when none), ``t_stop``, ``y_stop``."""
+
+    ts: object
+    ys: object
+    status: object
+    bound: object
+    t_stop: object
+    y_stop: object
+
+
+def _fly(p, g, y0, t0, t1, ts, rtol, atol, x_lo, x_hi, saturate, check, wind, *, solver, max_steps):
+    sol = diffrax.diffeqsolve(
+        diffrax.ODETerm(_rhs),
+        SOLVERS[solver](),
+        t0,
+        t1,
+        None,
+        y0,
+        args=(p, g, saturate, wind, x_lo, x_hi, check),
+        saveat=diffrax.SaveAt(ts=ts, t1=True),
+        stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol),
+        event=diffrax.Event(_leave, root_finder=None, direction=False),
+        max_steps=max_steps,
+        adjoint=diffrax.ForwardMode(),
+        throw=False,
+    )
+    fin = jnp.isfinite(sol.ts) & jnp.all(jnp.isfinite(sol.ys), axis=1)
+    last = jnp.where(fin.any(), sol.ts.shape[0] - 1 - jnp.argmax(fin[::-1]), sol.ts.shape[0] - 1)
+    t_stop, y_stop = sol.ts[last], sol.ys[last]
+    ok = sol.result == diffrax.RESULTS.successful
+    event = sol.result == diffrax.RESULTS.event_occurred
+    steps = sol.result == diffrax.RESULTS.max_steps_reached
+    mg = _all_margins(p, g, y_stop[:4], x_lo, x_hi, check)
+    k = jnp.argmin(mg)
+    scale = 1.0 + jnp.abs(y_stop[:4]).max()
+    at_bound = mg[k] < 1e-6 * scale  # without a root finder the stop lies just past the bound
+    on_event = jnp.where(
+        at_bound,
+        jnp.where(k < 4, k + 1, jnp.where(k < N_STATE_MARGINS, Status.USER_BOUND, INPUT_STOP)),
+        Status.NONFINITE,
+    )
+    status = jnp.where(
+        ok, Status.OK, jnp.where(event, on_event, jnp.where(steps, Status.STEP_LIMIT, Status.SOLVER_FAILED))
+    )
+    bound = jnp.where(event & at_bound, k, -1)
+    return Segment(sol.ts[:-1], sol.ys[:-1], status, bound, t_stop, y_stop)
+
+
+def _segment_batch(
+    p, g, y0, t0, t1, rtol, atol, x_lo, x_hi, saturate, wind, *, n_out=3, solver="tsit5", max_steps=20_000
+):
+    """The flown aircraft over one control period ``[t0, t1]``, ``n_out`` evenly spaced
+    outputs; inputs are never a stop here (the truth flies on and is flagged)."""
+
+    def one(p, g, y0, t0, t1, rtol, atol, x_lo, x_hi, saturate, wind):
+        ts = t0 + (t1 - t0) * jnp.linspace(0.0, 1.0, n_out)
+        return _fly(
+            p,
+            g,
+            y0,
+            t0,
+            t1,
+            ts,
+            rtol,
+            atol,
+            x_lo,
+            x_hi,
+            saturate,
+            0.0,
+            wind,
+            solver=solver,
+            max_steps=max_steps,
+        )
+
+    return jax.vmap(one)(p, g, y0, t0, t1, rtol, atol, x_lo, x_hi, saturate, wind)
+
+
+class Check(NamedTuple):
+    """One candidate flown from the decision state and reduced (leading batch axis when
+    batched).
+
+    verdict : engine :class:`~trustuav.engine.Verdict` code; status, bound : how the flight
+    ended; t_stop, x_stop; final_distance : ‖x_stop − x_a‖; tail_distance : the largest
+    ‖x − x_a‖ over the last quarter of the horizon and the end; max_real_eig (of A_G at the
+    sample nearest instability), t_max_real_eig;
+    worst_violation, worst_input (−1 none), worst_time, worst_below : the worst sampled input
+    violation (or, for a flight stopped at a limit, the crossing); sigma0 : σmax(E) of the
+    candidate at the decision state (the criterion's value); u_min, u_max : (2,) the range of
+    the commands over the samples.
+    """
+
+    verdict: object
+    status: object
+    bound: object
+    t_stop: object
+    x_stop: object
+    final_distance: object
+    tail_distance: object
+    max_real_eig: object
+    t_max_real_eig: object
+    worst_violation: object
+    worst_input: object
+    worst_time: object
+    worst_below: object
+    sigma0: object
+    u_min: object
+    u_max: object
+
+
+def _routh_hurwitz_margin(J):
+    """Positive exactly when the 4×4 ``J`` is Hurwitz: the smallest of the Routh-Hurwitz
+    conditions of ``s⁴ + a1 s³ + a2 s² + a3 s + a4`` (coefficients by Faddeev-LeVerrier), each
+    scaled to be dimensionless."""
+    eye = jnp.eye(4)
+    M = eye
+    a1 = -jnp.trace(J)
+    M = J @ M + a1 * eye
+    a2 = -jnp.trace(J @ M) / 2
+    M = J @ M + a2 * eye
+    a3 = -jnp.trace(J @ M) / 3
+    M = J @ M + a3 * eye
+    a4 = -jnp.trace(J @ M) / 4
+    r = jnp.maximum(jnp.abs(a1), 1e-12)  # a scale, s⁻¹
+    d2 = a1 * a2 - a3
+    d3 = a3 * d2 - a1**2 * a4
+    return jnp.min(jnp.stack([a1 / r, a3 / r**3, a4 / r**4, d2 / r**3, d3 / r**6]))
+
+
+def _verify(
+    p,
+    g,
+    y0,
+    t0,
+    horizon,
+    x_a,
+    tol,
+    rtol,
+    atol,
+    x_lo,
+    x_hi,
+    saturate,
+    check,
+    wind,
+    *,
+    n_samples,
+    solver,
+    max_steps,
+):
+    ts = t0 + horizon * jnp.linspace(0.0, 1.0, n_samples)
+    fl = _fly(
+        p,
+        g,
+        y0,
+        t0,
+        t0 + horizon,
+        ts,
+        rtol,
+        atol,
+        x_lo,
+        x_hi,
+        saturate,
+        check,
+        wind,
+        solver=solver,
+        max_steps=max_steps,
+    )
+    valid = jnp.isfinite(fl.ts) & jnp.all(jnp.isfinite(fl.ys), axis=1)
+    X = jnp.where(valid[:, None], fl.ys[:, :4], fl.y_stop[:4])
+    # A_G(x) Hurwitz at every sample by the Routh-Hurwitz conditions on its characteristic
+    # polynomial (no eigenvalue solve per sample); the eigenvalues only at the worst sample.
+    J = jax.vmap(jax.jacfwd(lambda x: closed_loop(p, g, x)))(X)
+    rh = jnp.where(valid, jax.vmap(_routh_hurwitz_margin)(J), jnp.inf)
+    i_re = jnp.argmin(rh)
+    worst_re = jnp.max(jnp.linalg.eigvals(J[i_re]).real)
+    hurwitz_all = rh[i_re] > 0
+    cmd = control_law(g, X)
+    viol = jnp.where(valid[:, None], input_violation(cmd, p.u_lo, p.u_hi), 0.0)
+    flat = jnp.argmax(viol)
+    i_v, j_v = flat // 2, flat % 2
+    worst = viol[i_v, j_v]
+    below = cmd[i_v, j_v] < p.u_lo[j_v]
+    completed = fl.status == Status.OK
+    input_stop = fl.status == INPUT_STOP
+    # A flight stopped where a command crossed a limit: that crossing is the worst known.
+    j_stop = jnp.clip(fl.bound - N_STATE_MARGINS, 0, 3)
+    worst_input = jnp.where(input_stop, j_stop % 2, jnp.where(worst > 0, j_v, -1))
+    worst_time = jnp.where(input_stop, fl.t_stop, jnp.where(worst > 0, ts[i_v], jnp.nan))
+    worst_below = jnp.where(input_stop, j_stop < 2, below & (worst > 0))
+    dist = jnp.linalg.norm(X - x_a, axis=1)
+    tail = valid & (ts >= t0 + 0.75 * horizon)
+    final = jnp.linalg.norm(fl.y_stop[:4] - x_a)
+    tail_d = jnp.maximum(jnp.max(jnp.where(tail, dist, 0.0)), final)
+    converged = completed & (tail_d < tol)
+    hurwitz = hurwitz_all & (worst_re < 0)
+    inputs_bad = check > 0
+    inputs_bad = inputs_bad & (input_stop | (worst > 0))
+    verdict = jnp.where(
+        input_stop,
+        Verdict.INPUT_LIMIT,
+        jnp.where(
+            ~completed,
+            Verdict.DIVERGED,
+            jnp.where(
+                ~converged,
+                Verdict.NOT_CONVERGED,
+                jnp.where(
+                    ~hurwitz,
+                    Verdict.NOT_HURWITZ,
+                    jnp.where(inputs_bad, Verdict.INPUT_LIMIT, Verdict.TRUSTABLE),
+                ),
+            ),
+        ),
+    )
+    big = jnp.where(valid[:, None], cmd, jnp.inf)
+    small = jnp.where(valid[:, None], cmd, -jnp.inf)
+    return Check(
+        verdict=verdict,
+        status=fl.status,
+        bound=fl.bound,
+        t_stop=fl.t_stop,
+        x_stop=fl.y_stop[:4],
+        final_distance=final,
+        tail_distance=tail_d,
+        max_real_eig=worst_re,
+        t_max_real_eig=ts[i_re],
+        worst_violation=jnp.where(input_stop, 0.0, worst),
+        worst_input=worst_input,
+        worst_time=worst_time,
+        worst_below=worst_below,
+        sigma0=evaluate(p, g, X[0]).sigma_max,
+        u_min=big.min(axis=0),
+        u_max=small.max(axis=0),
+    )
+
+
+def _verify_batch(
+    p,
+    g,
+    y0,
+    t0,
+    horizon,
+    x_a,
+    tol,
+    rtol,
+    atol,
+    x_lo,
+    x_hi,
+    saturate,
+    check,
+    wind,
+    *,
+    n_samples=26,
+    solver="tsit5",
+    max_steps=20_000,
+):
+    """Fly each member's candidate from ``y0`` (B, 6) at ``t0`` (B,) over ``horizon`` (B,),
+    under its own aircraft ``p`` and wind, and reduce to :class:`Check`. Every argument has a
+    leading batch axis; ``check`` (B,) 1 stops a flight where a command crosses its limits."""
+    one = partial(_verify, n_samples=n_samples, solver=solver, max_steps=max_steps)
+    return jax.vmap(one)(p, g, y0, t0, horizon, x_a, tol, rtol, atol, x_lo, x_hi, saturate, check, wind)
+
+
+def _equilibrium_w(p, g, d, x_guess):
+    """Newton on ``f_G(x) + [d, 0, 0] = 0`` with the exact Jacobian, a fixed 24 iterations
+    (quadratic convergence from the nominal equilibrium takes about 5)."""
+
+    def F(x):
+        return closed_loop(p, g, x) + jnp.concatenate([d, jnp.zeros(2)])
+
+    def body(_, x):
+        step = jnp.linalg.solve(jax.jacfwd(F)(x), F(x))
+        x_new = x - step
+        return jnp.where(jnp.all(jnp.isfinite(x_new)), x_new, x)
+
+    x = jax.lax.fori_loop(0, 24, body, x_guess)
+    J = jax.jacfwd(F)(x)
+    return x, jnp.linalg.norm(F(x)), jnp.linalg.eigvals(J)
+
+
+def _equilibrium_w_batch(p, g, d, x_guess):
+    """Equilibria of the closed loop under a constant disturbance ``d`` (B, 2) on [V̇, α̇],
+    from ``x_guess`` (B, 4): ``(x (B, 4), residual (B,), eigenvalues of A_G (B, 4))``."""
+    return jax.vmap(_equilibrium_w)(p, g, d, x_guess)
+
+
+def _sigma_batch(p, g, x):
+    """σmax(E_G(x)) (paper eq. 16) of each member's controller at its state ``x`` (B, 4)."""
+    return jax.vmap(lambda p, g, x: evaluate(p, g, x).sigma_max)(p, g, x)
+
+
+register_pytree(Wind, Segment, Check)
+segment_batch = kernel(_segment_batch, f"supervisor_segment_{_SRC}", static=("n_out", "solver", "max_steps"))
+verify_batch = kernel(_verify_batch, f"supervisor_verify_{_SRC}", static=("n_samples", "solver", "max_steps"))
+equilibrium_w_batch = kernel(_equilibrium_w_batch, f"supervisor_equilibrium_{_SRC}")
+sigma_batch = kernel(_sigma_batch, f"supervisor_sigma_{_SRC}")

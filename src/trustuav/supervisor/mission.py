@@ -1,0 +1,441 @@
+"""Mission files: the aircraft, the FCM set, the initial state, the planner's instructions, the
+limits, the uncertainty, the re-check interval and the timeout, in one TOML file; and the loop
+that flies one (:func:`run_mission`): the supervisor's :meth:`~Supervisor.step` once per control
+period, each period flown with the supervisor's kernel (the engine's dynamics, plus the wind).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from ..errors import TrustUAVError
+from .core import Settings, Supervisor
+from .instructions import Instruction
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+__all__ = ["Mission", "MissionError", "MissionResult", "load_mission", "mission_from_dict", "run_mission"]
+
+
+class MissionError(TrustUAVError):
+    """A mission file is missing, not TOML, or does not follow the schema."""
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=True, allow_inf_nan=False)
+
+
+def _pair(v, what):
+    if v is None:
+        return v
+    if len(v) != 2 or any(math.isnan(a) for a in v) or not v[0] < v[1]:
+        raise ValueError(f"{what} must be [lower, upper] with lower < upper, got {v}")
+    return v
+
+
+class _Limits(_Strict):
+    model_config = ConfigDict(allow_inf_nan=True)
+    CT: list[float] | None = None
+    delta_e: list[float] | None = None
+    policy: str = "check"
+    V: list[float] | None = None
+    alpha: list[float] | None = None
+    theta: list[float] | None = None
+    q: list[float] | None = None
+
+    @model_validator(mode="after")
+    def _check(self):
+        for k in ("CT", "delta_e", "V", "alpha", "theta", "q"):
+            _pair(getattr(self, k), k)
+        if self.policy not in ("check", "saturate"):
+            raise ValueError(f"policy must be 'check' or 'saturate', got {self.policy!r}")
+        return self
+
+
+class _Verification(_Strict):
+    horizon: float = Field(default=10.0, gt=0, le=600)
+    samples: int = Field(default=26, ge=2, le=2001)
+    tolerance: float = Field(default=1e-4, gt=0)
+    rtol: float = Field(default=1e-7, gt=0, lt=1)
+    atol: float = Field(default=1e-9, gt=0, lt=1)
+    recheck: float = Field(default=1.0, gt=0)
+    timeout: float = Field(default=10.0, ge=0)
+    settle: float = Field(default=1e-3, gt=0)
+    max_candidates: int = Field(default=4, ge=1, le=64)
+    two_hop: bool = True
+
+
+class _Wind(_Strict):
+    V: float = 0.0
+    alpha: float = 0.0
+    gust_V: float = Field(default=0.0, ge=0)
+    gust_alpha: float = Field(default=0.0, ge=0)
+    gust_period: float = Field(default=5.0, gt=0)
+
+
+class _Uncertainty(_Strict):
+    variants: int = Field(default=1, ge=1, le=512)
+    seed: int = 0
+    relative: dict[str, float] = Field(default_factory=dict)
+    wind: _Wind = _Wind()
+
+    @model_validator(mode="after")
+    def _fields(self):
+        from .uncertainty import UNCERTAIN_FIELDS
+
+        for k, r in self.relative.items():
+            if k not in UNCERTAIN_FIELDS:
+                raise ValueError(
+                    f"relative: {k!r} is not an aircraft parameter; use {', '.join(UNCERTAIN_FIELDS)}"
+                )
+            if not 0 <= r < 1:
+                raise ValueError(f"relative.{k} must be in [0, 1), got {r}")
+        return self
+
+
+class MissionFile(_Strict):
+    """Schema of a mission file (docs/supervisor.md#mission-files)."""
+
+    name: str = ""
+    description: str = ""
+    aircraft: str = "default"
+    controllers: str = "paper"
+    initial_fcm: str
+    x0: list[float] | None = Field(default=None, min_length=4, max_length=4)
+    position0: list[float] = Field(default=[0.0, 100.0], min_length=2, max_length=2)
+    duration: float = Field(gt=0, le=3600)
+    control_period: float = Field(default=0.1, gt=0, le=10)
+    limits: _Limits = _Limits()
+    verification: _Verification = _Verification()
+    uncertainty: _Uncertainty = _Uncertainty()
+    instructions: list[Instruction] = Field(default_factory=list, max_length=1000)
+
+    @model_validator(mode="after")
+    def _times(self):
+        last = -math.inf
+        for i, ins in enumerate(self.instructions):
+            if ins.at is not None:
+                if ins.at < last:
+                    raise ValueError(
+                        f"instructions[{i}].at = {ins.at:g} s comes before instructions[{i - 1}]'s "
+                        f"{last:g} s; timed instructions must be in time order"
+                    )
+                if ins.at >= self.duration:
+                    raise ValueError(
+                        f"instructions[{i}].at = {ins.at:g} s is not before duration = {self.duration:g} s"
+                    )
+                last = ins.at
+        return self
+
+
+@dataclass(frozen=True, eq=False)
+class Mission:
+    """A loaded mission: the file's content with the aircraft, FCMs and supervisor settings built."""
+
+    spec: MissionFile
+    source: str
+    aircraft: object = field(repr=False)
+    fcms: object = field(repr=False)
+    settings: Settings
+    x0: np.ndarray
+
+    @property
+    def name(self) -> str:
+        return self.spec.name or Path(self.source).stem
+
+    def supervisor(self, **kwargs) -> Supervisor:
+        """A fresh supervisor for this mission, its instructions queued."""
+        sup = Supervisor(
+            self.fcms, self.spec.initial_fcm, settings=self.settings, position0=self.spec.position0, **kwargs
+        )
+        for ins in self.spec.instructions:
+            sup.request(ins)
+        return sup
+
+    def wind(self):
+        """The wind the flown aircraft meets (variant 0's), unbatched."""
+        return self.fcms.variants.one(0)[1]
+
+
+def _resolve(spec: str, base: Path, what: str) -> Path:
+    p = Path(spec).expanduser()
+    if not p.is_absolute():
+        p = base / p
+    if not p.exists():
+        raise MissionError(
+            f"{what} {spec!r} not found (looked for {p}; relative paths start at the mission's folder)"
+        )
+    return p
+
+
+def load_mission(path) -> Mission:
+    """Read and check a mission file; every problem is a :class:`MissionError` before anything flies.
+
+    Checks: TOML and the schema (unknown keys, wrong types, strict numbers), timed instructions
+    in time order and before the end, every FCM named (``initial_fcm``, ``do = "fcm"``) in the
+    set, ``x0`` in the envelope, and the initial FCM usable.
+    """
+    from .._io import read_data_file
+
+    p = Path(path)
+    text = read_data_file(
+        p, "mission file", MissionError, "pass the path of a mission TOML file (see missions/)"
+    )
+    source = str(p)
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise MissionError(f"mission file {source} is not valid TOML: {e}") from None
+    return mission_from_dict(raw, source=source, base=p.resolve().parent)
+
+
+def mission_from_dict(raw: dict, *, source: str = "<mission>", base=".") -> Mission:
+    """A mission from the parsed content of a mission file (relative paths start at ``base``);
+    the same checks as :func:`load_mission`."""
+    from ..aircraft import load_aircraft, schema_message
+    from ..design import load_controllers
+    from .fcms import fcm_set
+    from .uncertainty import sample_variants
+
+    try:
+        spec = MissionFile.model_validate(raw)
+    except ValidationError as e:
+        raise MissionError(schema_message(f"mission file {source}", e, "missions/paper.toml")) from None
+    base = Path(base)
+    try:
+        ac = load_aircraft(None if spec.aircraft == "default" else _resolve(spec.aircraft, base, "aircraft"))
+        if spec.controllers == "paper":
+            cs = load_controllers(None, ac)
+        else:
+            cs = load_controllers(_resolve(spec.controllers, base, "controller file"), ac)
+    except MissionError:
+        raise
+    except TrustUAVError as e:
+        raise MissionError(f"mission file {source}: {e}") from None
+    names = list(cs)
+    if spec.initial_fcm not in cs:
+        raise MissionError(
+            f"mission file {source}: key 'initial_fcm': unknown FCM {spec.initial_fcm!r}; "
+            f"the set has {', '.join(names)}"
+        )
+    for i, ins in enumerate(spec.instructions):
+        if ins.do == "fcm":
+            bad = [n for n in ins.names if n not in cs]
+            if bad:
+                raise MissionError(
+                    f"mission file {source}: key 'instructions.{i}.fcm': unknown FCM "
+                    f"{', '.join(map(repr, bad))}; "
+                    f"the set has {', '.join(names)}"
+                )
+    lim = spec.limits
+    lo = np.array([(lim.CT or [ac.input_lower[0]])[0], (lim.delta_e or [ac.input_lower[1]])[0]], float)
+    hi = np.array([(lim.CT or [0, ac.input_upper[0]])[1], (lim.delta_e or [0, ac.input_upper[1]])[1]], float)
+    params = ac.params._replace(u_lo=lo, u_hi=hi)
+    u = spec.uncertainty
+    variants = sample_variants(
+        params,
+        u.variants,
+        seed=u.seed,
+        relative=u.relative,
+        wind_const=(u.wind.V, u.wind.alpha),
+        gust=(u.wind.gust_V, u.wind.gust_alpha),
+        gust_period=u.wind.gust_period,
+    )
+    fcms = fcm_set(cs, ac, u_lower=lo, u_upper=hi, variants=variants)
+    if fcms[spec.initial_fcm].problem:
+        raise MissionError(
+            f"mission file {source}: the initial FCM {spec.initial_fcm} cannot be flown: "
+            f"{fcms[spec.initial_fcm].problem}"
+        )
+    x0 = np.asarray(spec.x0, float) if spec.x0 is not None else fcms[spec.initial_fcm].state.copy()
+    why = ac.envelope_violation(x0)
+    if why is not None:
+        raise MissionError(f"mission file {source}: key 'x0' = {x0.tolist()} is outside the envelope: {why}")
+    xl = [(getattr(lim, k) or [-math.inf, math.inf])[0] for k in ("V", "alpha", "theta", "q")]
+    xu = [(getattr(lim, k) or [-math.inf, math.inf])[1] for k in ("V", "alpha", "theta", "q")]
+    if np.any(x0 < xl) or np.any(x0 > xu):
+        raise MissionError(f"mission file {source}: key 'x0' = {x0.tolist()} is outside the state limits")
+    v = spec.verification
+    settings = Settings(
+        horizon=v.horizon,
+        samples=v.samples,
+        tolerance=v.tolerance,
+        rtol=v.rtol,
+        atol=v.atol,
+        input_policy=lim.policy,
+        recheck=v.recheck,
+        timeout=v.timeout,
+        settle=v.settle,
+        max_candidates=v.max_candidates,
+        two_hop=v.two_hop,
+        x_lower=tuple(xl),
+        x_upper=tuple(xu),
+    )
+    return Mission(spec, source, ac, fcms, settings, x0)
+
+
+# --------------------------------------------------------------------------- flying it
+@dataclass(frozen=True, eq=False)
+class MissionResult:
+    """A flown mission.
+
+    Attributes
+    ----------
+    mission : Mission
+    time : ndarray (N,)
+        A switch time appears twice (the old FCM's last sample, the new one's first).
+    states : ndarray (N, 4)
+    inputs : ndarray (N, 2)
+        As applied (clipped under ``saturate``).
+    commands : ndarray (N, 2)
+        Before clipping.
+    position : ndarray (N, 2)
+        ``[X, h]``.
+    active : tuple of str
+    events : list of dict
+    completed : bool
+    message : str
+    supervisor : Supervisor
+    """
+
+    mission: Mission
+    time: np.ndarray
+    states: np.ndarray
+    inputs: np.ndarray
+    commands: np.ndarray
+    position: np.ndarray
+    active: tuple
+    events: list
+    completed: bool
+    message: str
+    supervisor: Supervisor = field(repr=False)
+
+    def switches(self) -> list[dict]:
+        return [e for e in self.events if e["kind"] == "switch"]
+
+
+def fly_period(params, gains, y, t0, t1, *, rtol, atol, x_lo, x_hi, saturate, wind, n_out=3, batched=False):
+    """One control period ``[t0, t1]`` under ``gains``, with ``wind``: ``(ts, ys, status, bound,
+    t_stop, y_stop)`` as numpy, samples past a stop removed. With ``batched``, ``params``,
+    ``gains`` and ``wind`` already carry a batch axis of one (a loop builds them once)."""
+    from ..engine._api import broadcast
+    from ._kernel import segment_batch
+
+    if not batched:
+        params, gains, wind = broadcast(params, 1), broadcast(gains, 1), broadcast(wind, 1)
+    one = lambda a: np.asarray(a, float)[None]  # noqa: E731
+    seg = segment_batch(
+        params,
+        gains,
+        one(y),
+        one(t0),
+        one(t1),
+        one(rtol),
+        one(atol),
+        one(x_lo),
+        one(x_hi),
+        one(float(saturate)),
+        wind,
+        n_out=n_out,
+    )
+    ts, ys = np.asarray(seg.ts)[0], np.asarray(seg.ys)[0]
+    keep = np.isfinite(ts) & np.all(np.isfinite(ys), axis=1)
+    return (
+        ts[keep],
+        ys[keep],
+        int(np.asarray(seg.status)[0]),
+        int(np.asarray(seg.bound)[0]),
+        float(np.asarray(seg.t_stop)[0]),
+        np.asarray(seg.y_stop)[0],
+    )
+
+
+def run_mission(mission: Mission | str | Path, *, on_event=None) -> MissionResult:
+    """Fly a mission: :meth:`Supervisor.step` at every control period (and exactly at each
+    timed instruction and re-check), each period flown with the active FCM's continuous
+    control law on the nominal aircraft in the declared wind."""
+    from ..engine._dynamics import control_law
+    from ..engine._status import Status
+
+    m = mission if isinstance(mission, Mission) else load_mission(mission)
+    sup = m.supervisor(on_event=on_event)
+    s = m.settings
+    from ..engine._api import broadcast
+
+    params, wind = broadcast(m.fcms.params, 1), broadcast(m.wind(), 1)
+    gains1 = {n: broadcast(m.fcms[n].controller.gains, 1) for n in m.fcms}
+    x_lo, x_hi = np.asarray(s.x_lower, float), np.asarray(s.x_upper, float)
+    T, t_end = m.spec.control_period, m.spec.duration
+    y = np.r_[m.x0, m.spec.position0]
+    t = 0.0
+    T_rows, Y_rows, A_rows = [], [], []
+    completed, message = True, f"reached the end of the mission at t = {t_end:g} s"
+    prev_active, last_end = None, None
+    k = 0
+    while t < t_end - 1e-9:
+        sup.step(t, y)
+        name = sup.active
+        if prev_active is not None and name != prev_active and last_end is not None:
+            T_rows.append(last_end[0])
+            Y_rows.append(last_end[1])
+            A_rows.append(prev_active)
+        k += 1
+        t1 = min(k * T, t_end)  # the period grid, not drifting
+        t1 = min(t1, sup.next_deadline(t))
+        if t1 <= t + 1e-9:
+            t1 = min(t + T, t_end)
+        ts, ys, status, bound, t_stop, y_stop = fly_period(
+            params,
+            gains1[name],
+            y,
+            t,
+            t1,
+            rtol=s.rtol,
+            atol=s.atol,
+            x_lo=x_lo,
+            x_hi=x_hi,
+            saturate=sup.saturate,
+            wind=wind,
+            batched=True,
+        )
+        if abs(t1 - k * T) > 1e-9 and t1 < k * T:
+            k -= 1  # a period cut at a deadline: the next one finishes it
+        T_rows += list(ts[:-1])
+        Y_rows += list(ys[:-1])
+        A_rows += [name] * (len(ts) - 1)
+        if status != Status.OK:
+            completed = False
+            why = m.aircraft.stop_reason(status, bound, y_stop[:4], x_lo, x_hi)
+            message = f"the flight stopped at t = {t_stop:.4g} s under {name}: {why}"
+            T_rows.append(t_stop)
+            Y_rows.append(y_stop)
+            A_rows.append(name)
+            break
+        last_end = (ts[-1], ys[-1])
+        prev_active = name
+        t, y = float(ts[-1]), ys[-1]
+    else:
+        sup.step(t, y)  # decisions due at the very end are logged
+        T_rows.append(t)
+        Y_rows.append(y)
+        A_rows.append(sup.active)
+    time = np.asarray(T_rows, float)
+    Y = np.asarray(Y_rows, float)
+    states = Y[:, :4]
+    commands = np.empty((time.size, 2))
+    for n in set(A_rows):
+        rows = np.array([a == n for a in A_rows])
+        commands[rows] = control_law(m.fcms[n].controller.gains, states[rows])
+    inputs = np.clip(commands, m.fcms.u_lower, m.fcms.u_upper) if sup.saturate else commands.copy()
+    return MissionResult(
+        m, time, states, inputs, commands, Y[:, 4:6], tuple(A_rows), sup.events, completed, message, sup
+    )
