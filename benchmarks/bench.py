@@ -33,12 +33,23 @@ NumPy field, over up to 20 members spread over the batch. ``ratio_vs_rk45`` is h
 times cheaper per trajectory a row is than the ``scipy-rk45`` row of the same run: the
 machines are shared, so ratios are what to compare, not milliseconds.
 
+``--supervisor`` (a mode of its own)
+    The supervisor's decision latency (docs/supervisor.md): active FCM G3 in its transient
+    (flown from x0 to t = 3 s), an instruction naming 4 candidate FCMs (G1, G2, G4 and an LQR
+    gain G5), each verified from the current state over a 10 s horizon, 26 monitoring
+    samples, rtol 1e-7, in one batched call; then the same with 32 aircraft variants (mass ±1 %,
+    C_Lα and C_mα ±10 %, seeded, a gust on V and α; rtol 1e-6 and convergence to 0.04, as in
+    missions/profile-uncertain.toml): 128 flights. Medians of warm calls. Prints
+    ``{"decision_ms", "decision_uncertain_ms", "candidates": 4, "variants": 32, ...}`` with
+    ``--json`` (these keys are a contract; more may be added).
+
 Run::
 
     make bench                                           # full run, writes benchmarks/RESULTS.md
     .venv/bin/python benchmarks/bench.py --quick         # < 60 s, readable table
     .venv/bin/python benchmarks/bench.py --quick --json  # exactly one JSON object on stdout
     .venv/bin/python benchmarks/bench.py --markdown benchmarks/RESULTS.md
+    .venv/bin/python benchmarks/bench.py --supervisor --json    # the supervisor's decision latency
 
 Progress goes to stderr, so ``--json`` leaves stdout to the one JSON object. The exit status
 is 1 when ``trustuav.engine`` is there but a call fails (the other rows are still reported,
@@ -667,13 +678,75 @@ def markdown(report: dict, argv: list[str]) -> str:
     return "\n".join(out) + "\n"
 
 
+def bench_supervisor(repeats: int = 31) -> dict:
+    """Warm median latency of one supervisor decision: 4 candidates, then 32 variants × 4."""
+    import trustuav as tu
+    from trustuav.supervisor import Settings, Supervisor, fcm_set, sample_variants
+
+    ac = tu.load_aircraft()
+    cs = tu.paper_controllers(ac)
+    cs["G5"] = tu.lqr(cs["G3"].model, [1.0, 1.0, 1.0, 1.0], [1.0, 1.0], name="G5")
+    x = tu.simulate(ac, cs["G3"], tu.paper_x0(), 3.0).states[-1]
+    ins = {"do": "fcm", "fcm": ["G1", "G2", "G4", "G5"]}
+    settings = Settings(horizon=HORIZON, samples=26, two_hop=False, track_variants=False)
+
+    def timed(sup) -> tuple[float, object]:
+        d = sup.decide(ins, T_D, x)  # compile / load
+        ts = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            d = sup.decide(ins, T_D, x)
+            ts.append(time.perf_counter() - t0)
+        return statistics.median(ts) * 1e3, d
+
+    nominal = fcm_set(cs)
+    ms, d = timed(Supervisor(nominal, "G3", settings=settings))
+    variants = sample_variants(
+        nominal.params, 32, seed=SEED, relative={"mass": 0.01, "CL_alpha": 0.1, "Cm_alpha": 0.1},
+        gust=(0.02, 0.001), gust_period=6.0,
+    )  # fmt: skip
+    # as missions/profile-uncertain.toml: a gust keeps every variant off its equilibrium, so
+    # convergence is to within 0.04 and the solver runs at rtol 1e-6
+    import dataclasses
+
+    settings_u = dataclasses.replace(settings, tolerance=0.04, rtol=1e-6, atol=1e-8)
+    ms_u, d_u = timed(Supervisor(fcm_set(cs, variants=variants), "G3", settings=settings_u))
+    verified = [c["name"] for c in d.candidates if c["verified"]]
+    return {
+        "decision_ms": ms,
+        "decision_uncertain_ms": ms_u,
+        "candidates": len([c for c in d.candidates if c.get("verified") is not None]),
+        "variants": variants.count,
+        "flights_uncertain": len(d_u.candidates) * variants.count,
+        "verified": verified,
+        "verified_uncertain": [c["name"] for c in d_u.candidates if c["verified"]],
+        "horizon_s": HORIZON,
+        "samples": 26,
+        "repeats": repeats,
+        "machine": machine_line(machine_info()),
+        "load_average": list(os.getloadavg()),
+    }
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="fewer repeats, trustuav n up to 10^4 (< 60 s)")
     ap.add_argument("--json", action="store_true", help="print exactly one JSON object, nothing else")
     ap.add_argument("--markdown", metavar="PATH", help="also write the table and machine to PATH")
+    ap.add_argument("--supervisor", action="store_true", help="the supervisor's decision latency only")
     args = ap.parse_args(argv)
+    if args.supervisor:
+        rep = bench_supervisor(11 if args.quick else 31)
+        if args.json:
+            print(json.dumps(rep))
+        else:
+            print(
+                f"supervisor decision: {rep['decision_ms']:.2f} ms for {rep['candidates']} candidates; "
+                f"{rep['decision_uncertain_ms']:.2f} ms with {rep['variants']} variants "
+                f"({rep['flights_uncertain']} flights); {rep['machine']}; load {rep['load_average'][0]:.1f}"
+            )
+        return 0
 
     def log(msg: str) -> None:
         print(f"[bench] {msg}", file=sys.stderr, flush=True)
