@@ -75,8 +75,14 @@ def test_output_files(repro):
     for f in rp.OUTPUT_FILES:
         assert (out / f).is_file(), f
         assert (out / f).stat().st_size > 1000, f
-    assert sorted(p.name for p in out.iterdir()) == sorted(rp.OUTPUT_FILES)
+    # and the trust map's figures, in their own folder
+    assert sorted(p.name for p in out.iterdir()) == sorted([*rp.OUTPUT_FILES, rp.SWEEP_DIR])
     assert res["files"] == list(rp.OUTPUT_FILES)
+    sweep_figs = res["sweep"]["figures"]
+    assert len(sweep_figs) >= 3 and all(f.startswith(f"{rp.SWEEP_DIR}/") for f in sweep_figs)
+    for f in sweep_figs:
+        assert (out / f).stat().st_size > 1000, f
+    assert (out / rp.SWEEP_DIR / "summary.json").is_file()
     assert res["figures"] == list(FIGURES)
 
 
@@ -282,7 +288,7 @@ def test_report_md(repro, results):
     out, _ = repro
     md = (out / "report.md").read_text(encoding="utf-8")
     refs = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", md)
-    assert refs == list(FIGURES)
+    assert refs == [*FIGURES, *results["sweep"]["figures"]]
     for f in refs:
         assert (out / f).is_file()
     for title in SECTIONS:
@@ -301,18 +307,19 @@ def test_report_html_is_self_contained(repro, results):
     out, _ = repro
     html = (out / "report.html").read_text(encoding="utf-8")
     assert html.startswith("<!DOCTYPE html>")
+    pictures = [*FIGURES, *results["sweep"]["figures"]]
     srcs = re.findall(r"""\bsrc\s*=\s*["']([^"']*)["']""", html)
-    assert len(srcs) == 6
+    assert len(srcs) == len(pictures)
     assert all(s.startswith("data:") for s in srcs)
     hrefs = re.findall(r"""\bhref\s*=\s*["']([^"']*)["']""", html)
     assert all(h.startswith(("#", "data:")) for h in hrefs), hrefs
     assert "<link" not in html
     assert "url(" not in html
     assert "<script" not in html
-    assert html.count("data:image/png;base64,") == 6
+    assert html.count("data:image/png;base64,") == len(pictures)
     # the embedded pictures are the figure files, in order
     blobs = re.findall(r'src="data:image/png;base64,([A-Za-z0-9+/=]+)"', html)
-    assert [base64.b64decode(b) for b in blobs] == [(out / f).read_bytes() for f in FIGURES]
+    assert [base64.b64decode(b) for b in blobs] == [(out / f).read_bytes() for f in pictures]
     assert html.count("<table>") >= 6
     assert "|---|" not in html  # every Markdown table was rendered
     for title in SECTIONS:

@@ -567,7 +567,7 @@ def html_report(md: str, figure_dir: str | Path) -> str:
         flags=re.S,
     )
     body = re.sub(r'<p>(<img alt="[^"]*" src="[^"]+" />)</p>', r"<figure>\1</figure>", body)
-    body = re.sub(r'src="([\w.-]+\.png)"', embed, body)
+    body = re.sub(r'src="([\w./-]+\.png)"', embed, body)
     body = re.sub(
         r"<table>.*?</table>", lambda m: f'<div class="scroll">{m.group(0)}</div>', body, flags=re.S
     )

@@ -79,6 +79,8 @@ FIG11_CHILD = "G2"
 
 FIGURES = ("fig07.png", "fig08.png", "fig09.png", "fig10.png", "fig11.png", "fig12.png")
 OUTPUT_FILES = ("results.json", "table1.json", "table1.md", *FIGURES, "report.md", "report.html")
+SWEEP_DIR = "sweep"
+"""The trust map's figures and summary.json go into this sub-folder of the output."""
 
 
 def _poles(ps) -> list[list[float]]:
@@ -410,6 +412,69 @@ def _step_fig11(run: _Run) -> None:
     }
 
 
+SWEEP_CONFIG = "sweep-paper.toml"
+"""The trust map of the report: ``data/sweep-paper.toml``, which ``sweeps/paper.toml`` links to."""
+
+
+def _step_sweep(run: _Run) -> None:
+    """The shipped trust map (paper's four gains): its summary into results.json, its dataset
+    for the figures. The result is kept in the cache directory under a key of the configuration,
+    the aircraft, trustuav's version and the engine's source, so a second reproduction loads it."""
+    import hashlib
+    from importlib import resources
+
+    from . import __version__
+    from .engine._aot import _engine_hash
+    from .engine._config import cache_dir
+    from .sweep import plan, run_sweep, summarize
+    from .sweep.reporting import open_result
+
+    if run.ac != Aircraft.default():
+        run.results["sweep"] = None  # the shipped map is for the shipped aircraft
+        return
+    with resources.as_file(resources.files("trustuav") / "data" / SWEEP_CONFIG) as cfg:
+        p = plan(cfg)
+    key = hashlib.sha256(f"{p.config_hash}|{__version__}|{_engine_hash()}".encode()).hexdigest()[:16]
+    base = cache_dir() or Path(tempfile.gettempdir()) / "trustuav"
+    store = base / "sweeps" / f"paper-{key}.nc"
+    if not store.is_file():
+        store.parent.mkdir(parents=True, exist_ok=True)
+        run_sweep(p, store, force=True, progress=False)
+        shutil.rmtree(Path(f"{store}.parts"), ignore_errors=True)
+    ds = open_result(store)
+    summ = summarize(ds)
+    run.art["sweep"] = ds
+    c = summ["confusion"]
+    n_td = summ["n_t_d"]
+    pairs = []
+    for v in summ["pairs"].values():
+        n = summ["n_samples"] * n_td - sum(v["verdicts"]["parent_not_reached"])
+        pairs.append(
+            {
+                "parent": v["parent"],
+                "child": v["child"],
+                "n": int(n),
+                "trustable_fraction": float(np.mean(v["trustable"])),
+                "criterion_fraction": float(np.mean(v["qualifies"])),
+            }
+        )
+    run.results["sweep"] = {
+        "description": (
+            f"The shipped trust map (`sweeps/paper.toml`): {summ['n_samples']} initial conditions around "
+            f"the paper's x0 × {n_td} decision times × {summ['n_pairs']} ordered pairs of the paper's gains, "
+            f"input policy '{summ['input_policy']}'; {summ['excluded_parent_not_reached']} switches whose "
+            "parent left the envelope before t_d are left out. The criterion is the one that applies at "
+            "t_d (TTT, or SSTT once the parent is at steady state)."
+        ),
+        "n_switches": int(c["tp"] + c["fp"] + c["fn"] + c["tn"]),
+        "confusion": {k: int(c[k]) for k in ("tp", "fp", "fn", "tn")},
+        "precision": c.get("precision"),
+        "recall": c.get("recall"),
+        "pairs": pairs,
+        "summary": summ,
+    }
+
+
 def _step_compare(run: _Run) -> None:
     r = run.results
     r["paper"] = _paper_section(run.pv)
@@ -428,6 +493,7 @@ STEPS = (
     ("Fig. 9", _step_fig09),
     ("Fig. 10 (one batch)", _step_fig10),
     ("Figs. 11-12", _step_fig11),
+    ("trust map (sweeps/paper.toml)", _step_sweep),
     ("comparison with the paper", _step_compare),
 )
 """The reproduction as a list of pure computing steps, in order."""
@@ -520,6 +586,12 @@ def render(results: dict, art: dict, out: Path) -> None:
         ),
         "fig12.png",
     )
+    if art.get("sweep") is not None:
+        from .sweep import report as sweep_report
+
+        drawn = sweep_report(art["sweep"], out / SWEEP_DIR)
+        figs = [f for f in drawn.get("figures", []) if f.endswith(".png")]
+        results["sweep"]["figures"] = [f"{SWEEP_DIR}/{f}" for f in figs]
     (out / "results.json").write_text(json.dumps(json_safe(results), indent=2), encoding="utf-8")
     (out / "table1.json").write_text(json.dumps(json_safe(results["table1"]), indent=2), encoding="utf-8")
     (out / "table1.md").write_text(
@@ -539,7 +611,7 @@ def _publish(staging: Path, out: Path) -> None:
     ``out`` holds nothing but an earlier reproduction, the folders are swapped by two
     renames, so an interrupt leaves the old set or the new one; otherwise each file is
     replaced atomically, results.json last."""
-    ours = set(OUTPUT_FILES)
+    ours = {*OUTPUT_FILES, SWEEP_DIR}
     if out.is_dir() and {p.name for p in out.iterdir()} <= ours:
         old = out.with_name(f".{out.name}.old-{os.getpid()}")
         out.rename(old)
@@ -547,7 +619,10 @@ def _publish(staging: Path, out: Path) -> None:
         shutil.rmtree(old, ignore_errors=True)
         return
     out.mkdir(parents=True, exist_ok=True)
-    for name in sorted(ours, key=lambda n: n == "results.json"):
+    if (staging / SWEEP_DIR).is_dir():
+        shutil.rmtree(out / SWEEP_DIR, ignore_errors=True)
+        os.replace(staging / SWEEP_DIR, out / SWEEP_DIR)
+    for name in sorted(OUTPUT_FILES, key=lambda n: n == "results.json"):
         os.replace(staging / name, out / name)
     shutil.rmtree(staging, ignore_errors=True)
 
