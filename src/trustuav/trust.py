@@ -393,7 +393,13 @@ def reason_text(
 # --------------------------------------------------------------------------- criterion
 def choose_parent(sigma_max: Mapping[str, float]) -> str | None:
     """The paper's parent: the controller with the smallest σmax(E) at t_d, among those with a
-    defined (finite) value; ``None`` when none has one. The one copy of this rule."""
+    defined (finite) value; ``None`` when none has one. The one copy of this rule.
+
+    Parameters
+    ----------
+    sigma_max : mapping of str to float
+        σmax(E) at t_d of each controller flown from x0 (NaN or None where undefined).
+    """
     finite = {n: float(v) for n, v in sigma_max.items() if v is not None and np.isfinite(v)}
     return min(finite, key=finite.get) if finite else None
 
