@@ -184,30 +184,8 @@ class Trajectory(ShortRepr):
         from ._io import atomic_path, check_output
 
         p = check_output(path, overwrite=overwrite, arg="path")
-        with atomic_path(p, overwrite=overwrite) as tmp, tmp.open("w", newline="", encoding="utf-8") as fh:
-            w = csv.writer(fh)
-            w.writerow(
-                [
-                    "t_s",
-                    "V_mps",
-                    "alpha_rad",
-                    "theta_rad",
-                    "q_radps",
-                    "CT",
-                    "delta_e_rad",
-                    "X_m",
-                    "h_m",
-                    "active",
-                ]
-            )
-            for i in range(self.time.size):
-                w.writerow(
-                    [repr(float(self.time[i]))]
-                    + [repr(float(v)) for v in self.states[i]]
-                    + [repr(float(v)) for v in self.inputs[i]]
-                    + [repr(float(v)) for v in self.position[i]]
-                    + [self.active[i]]
-                )
+        with atomic_path(p, overwrite=overwrite) as tmp:
+            write_csv(tmp, self.time, self.states, self.inputs, self.position, self.active)
         return p
 
     def plot(self, fig=None):
@@ -259,6 +237,36 @@ class Trajectory(ShortRepr):
 
     def _runs(self, name: str) -> list[slice]:
         return runs(np.array([a == name for a in self.active]))
+
+
+CSV_COLUMNS = (
+    "t_s",
+    "V_mps",
+    "alpha_rad",
+    "theta_rad",
+    "q_radps",
+    "CT",
+    "delta_e_rad",
+    "X_m",
+    "h_m",
+    "active",
+)
+"""The trajectory CSV format: one row per sample, SI units in the column names."""
+
+
+def write_csv(path: Path, time, states, inputs, position, active) -> None:
+    """Write a flight in the trajectory CSV format (:data:`CSV_COLUMNS`), numbers exact."""
+    with Path(path).open("w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh)
+        w.writerow(CSV_COLUMNS)
+        for i in range(len(time)):
+            w.writerow(
+                [repr(float(time[i]))]
+                + [repr(float(v)) for v in states[i]]
+                + [repr(float(v)) for v in inputs[i]]
+                + [repr(float(v)) for v in position[i]]
+                + [active[i]]
+            )
 
 
 # --------------------------------------------------------------------------- solver

@@ -13,7 +13,6 @@
 from __future__ import annotations
 
 import base64
-import csv
 import html
 import io
 import json
@@ -427,6 +426,7 @@ def write_outputs(result, out_dir, *, overwrite: bool = False) -> dict:
     ones without ``overwrite``. Returns the summary."""
     from .._io import atomic_path, check_output_dir
     from ..errors import OutputError
+    from ..simulate import write_csv
 
     out = check_output_dir(out_dir, arg="out")
     existing = [f for f in OUTPUT_FILES if (out / f).exists()]
@@ -441,30 +441,7 @@ def write_outputs(result, out_dir, *, overwrite: bool = False) -> dict:
             for ev in result.events:
                 fh.write(json.dumps(json_safe(ev), allow_nan=False) + "\n")
     with atomic_path(out / "trajectory.csv") as tmp:
-        with tmp.open("w", newline="", encoding="utf-8") as fh:
-            w = csv.writer(fh)
-            w.writerow(
-                [
-                    "t_s",
-                    "V_mps",
-                    "alpha_rad",
-                    "theta_rad",
-                    "q_radps",
-                    "CT",
-                    "delta_e_rad",
-                    "X_m",
-                    "h_m",
-                    "active",
-                ]
-            )
-            for i in range(result.time.size):
-                w.writerow(
-                    [repr(float(result.time[i]))]
-                    + [repr(float(v)) for v in result.states[i]]
-                    + [repr(float(v)) for v in result.inputs[i]]
-                    + [repr(float(v)) for v in result.position[i]]
-                    + [result.active[i]]
-                )
+        write_csv(tmp, result.time, result.states, result.inputs, result.position, result.active)
     p1 = _png(flight_path_figure(result))
     p2 = _png(controls_figure(result))
     for name, data in (("flight_path.png", p1), ("controls.png", p2)):
