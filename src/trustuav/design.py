@@ -785,6 +785,9 @@ class _GainEntry(_Strict):
     gain: list[list[float]]
     poles: list[str | float] | None = Field(default=None, max_length=64)
     method: str = "given"
+    # The FCM a library member flies (x_a, gamma, kappa, ...), as `trustuav library build`
+    # writes it; informational here, checked by trustuav.library.load_library.
+    fcm: dict | None = None
 
     @field_validator("gain")
     @classmethod
@@ -876,6 +879,10 @@ def load_controllers(
         if not isinstance(path, (str, os.PathLike)):
             raise check._fail("path", "the path of a controller file, 'paper' or None", path)
         p = Path(path)
+        if str(path) == "library" and not p.exists():  # the shipped FCM library
+            from .library import library_path
+
+            p = library_path()
         hint = "pass 'paper' or the path of a TOML file written by `trustuav design --save`"
         text = read_data_file(p, "controller file", ControllerFileError, hint)
         source = str(p)

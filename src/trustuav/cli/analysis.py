@@ -22,6 +22,7 @@ from ._common import (
     _matrix,
     _vec,
     app,
+    err,
     out,
 )
 
@@ -163,15 +164,28 @@ def design(
         Path | None, typer.Option("--save", help="Write the controllers to this TOML file.")
     ] = None,
     force: Annotated[bool, typer.Option("--force", help="Overwrite --save's file if it exists.")] = False,
+    at: Annotated[
+        str,
+        typer.Option(
+            "--at", help="Reference point: 'paper', 'trim' (at --airspeed, --gamma) or a file with x and u."
+        ),
+    ] = "paper",
+    airspeed: Annotated[
+        float | None, typer.Option("--airspeed", help="Airspeed of --at trim, m/s [default: 21.021].")
+    ] = None,
+    gamma: Annotated[
+        float | None, typer.Option("--gamma", help="Flight-path angle of --at trim, rad [default: 0].")
+    ] = None,
     aircraft: AircraftOpt = None,
     as_json: JsonOpt = False,
 ):
-    """Design state-feedback controllers on the model's own linearisation at the paper's point."""
+    """Design state-feedback controllers on the model's own linearisation at a reference point.
+
+    At the paper's point (default) each gain flies its own FCM; at an exact trim (--at trim)
+    every gain's auxiliary equilibrium is that trim (the gain-scheduled design)."""
     from .._io import check_output
     from ..design import METHODS, save_controllers
     from ..design import design as design_fn
-    from ..linearize import linearize as lin
-    from ..paper import paper_reference
 
     if method not in METHODS:
         raise TrustUAVError(f"--method must be one of {', '.join(METHODS)}, got {method!r}")
@@ -179,7 +193,9 @@ def design(
         check_output(save, overwrite=force, arg="--save")
     Q = None if q is None else _matrix(q, 4, "--q")
     R = None if r is None else _matrix(r, 2, "--r")
-    model = lin(_aircraft(aircraft), *paper_reference())
+    from ..synthesis import reference_model
+
+    model = reference_model(_aircraft(aircraft), at, airspeed=airspeed, gamma=gamma)
     cs = design_fn(
         method,
         model,
@@ -241,6 +257,7 @@ def aux(
         "FCM",
         "paper's label",
         "linear prediction",
+        "inputs",
     ):
         t.add_column(col, justify="right")
     for n, f in fcms.items():
@@ -253,6 +270,22 @@ def aux(
             f.fcm,
             f.paper_label,
             _vec(f.linear_prediction),
+            "within limits" if f.within_limits else "[red]OUTSIDE LIMITS[/]",
         )
     out.print(t)
     out.print(LABEL_NOTE)
+    for n, f in fcms.items():
+        if not f.within_limits:
+            bad = ", ".join(
+                f"{k} = {v:.5g} (outside by {d:.3g})"
+                for k, v, d in zip(("CT", "delta_e"), f.input, f.input_violation)
+                if d > 0
+            )
+            err.print(
+                "[yellow]warning:[/] "
+                + escape(
+                    f"{n}: the FCM needs {bad}, outside the aircraft's input limits: it cannot be flown"
+                ),
+                highlight=False,
+                soft_wrap=True,
+            )

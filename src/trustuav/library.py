@@ -1,0 +1,644 @@
+"""An FCM library: a named set of synthesised controllers, one per flight control mode, and
+the trust matrix between them (docs/design-for-trust.md).
+
+- :func:`load_spec`, :func:`build_library`: design a library from a spec such as the shipped
+  ``data/fcm-library-spec.toml`` (hold, climbs and descents at chosen γ*);
+- :func:`save_library`, :func:`load_library`: the controller file ``trustuav design --save``
+  writes, with its ``[reference]`` and an ``[controllers.NAME.fcm]`` table per member (x_a,
+  γ, climb rate, the input at x_a, κ, poles); ``load_controllers`` reads it too, and
+  ``--controllers library`` loads the shipped ``data/fcm-library.toml``;
+- :func:`trust_matrix`: for every ordered pair (parent, child), whether the switch verifies
+  from the parent's steady state (SSTT) and the fraction of decision times from x0 for which
+  it verifies (TTT), input limits enforced; :func:`plot_trust_matrix` draws it.
+
+Every flight goes through the engine's batched kernels (``switch_batch``, ``child_batch``).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+
+from . import _validate as check
+from .aircraft import Aircraft, schema_message, tomllib
+from .design import Controller, _fmt
+from .errors import ControllerFileError, TrustUAVError
+
+__all__ = [
+    "DEFAULT_TD_GRID",
+    "Library",
+    "LibrarySpecError",
+    "build_library",
+    "library_path",
+    "load_library",
+    "load_spec",
+    "plot_trust_matrix",
+    "save_library",
+    "spec_path",
+    "steady_verdicts",
+    "switch_verdicts",
+    "trust_matrix",
+]
+
+DEFAULT_TD_GRID = tuple(float(t) for t in np.arange(1.0, 20.01, 1.0))
+"""Decision times of the TTT fraction: 1, 2, ..., 20 s."""
+HORIZON = 30.0
+"""How long the child flies after a switch, s (as ``trust``)."""
+N_SAMPLES = 3001
+"""Samples of the child's flight checked for Hurwitz-ness and the input limits (every 0.01 s)."""
+MAX_MEMBERS = 8
+"""Most FCMs one library holds (each member's transients from the others' steady states are
+covered: at most 8 starting states, x0 among them)."""
+
+
+class LibrarySpecError(TrustUAVError):
+    """A library spec is missing, not TOML, or does not follow the schema."""
+
+
+def library_path() -> Path:
+    """The shipped library, ``data/fcm-library.toml``."""
+    return Path(str(resources.files("trustuav") / "data" / "fcm-library.toml"))
+
+
+def spec_path() -> Path:
+    """The shipped spec it is built from, ``data/fcm-library-spec.toml``."""
+    return Path(str(resources.files("trustuav") / "data" / "fcm-library-spec.toml"))
+
+
+# --------------------------------------------------------------------------- verdicts
+def _policy(input_policy: str) -> tuple[float, bool]:
+    from .trust import INPUT_POLICIES
+
+    check.choice(input_policy, "input_policy", INPUT_POLICIES)
+    return float(input_policy == "saturate"), input_policy == "check"
+
+
+def _x_a(c: Controller) -> np.ndarray:
+    from .equilibria import auxiliary_equilibrium
+
+    return auxiliary_equilibrium(c).state
+
+
+def _switches(pairs, x0, t_ds, horizon, tol, input_policy, x_as):
+    """Verdicts of parent → child switched at each ``t_d`` after flying the parent from ``x0``:
+    ``pairs`` [(parent, child)], one batch for all of them. Returns (P, T) booleans."""
+    from .engine._api import broadcast, run_chunked, stack
+    from .engine._status import Verdict
+    from .engine._verify import switch_batch
+
+    sat, chk = _policy(input_policy)
+    t_ds = np.asarray(t_ds, float)
+    T = t_ds.size
+    B = len(pairs) * T
+    if B == 0:
+        return np.zeros((len(pairs), T), bool)
+    ac = pairs[0][0].aircraft
+    gp = stack([p.gains for p, _ in pairs for _ in range(T)])
+    gc = stack([c.gains for _, c in pairs for _ in range(T)])
+    xa = np.stack([x_as[c.name] for _, c in pairs for _ in range(T)])
+    full = lambda v: np.full(B, float(v))  # noqa: E731
+    args = (
+        broadcast(ac.params, B),
+        gp,
+        gc,
+        np.broadcast_to(np.asarray(x0, float), (B, 4)),
+        np.tile(t_ds, len(pairs)),
+        full(horizon),
+        xa,
+        full(tol),
+        full(1e-9),
+        full(1e-11),
+        np.full((B, 4), -np.inf),
+        np.full((B, 4), np.inf),
+        full(sat),
+        np.full(B, chk, bool),
+    )
+    _, m = run_chunked(switch_batch, args, B, n_samples=N_SAMPLES, solver="tsit5", max_steps=20_000)
+    return (np.asarray(m.verdict) == Verdict.TRUSTABLE).reshape(len(pairs), T)
+
+
+def _steady(pairs, horizon, tol, input_policy, x_as):
+    """Verdicts of each child flown from its parent's auxiliary equilibrium (SSTT)."""
+    from .engine._api import broadcast, run_chunked, stack
+    from .engine._status import Verdict
+    from .engine._verify import child_batch
+
+    sat, chk = _policy(input_policy)
+    B = len(pairs)
+    if B == 0:
+        return np.zeros(0, bool)
+    ac = pairs[0][0].aircraft
+    full = lambda v: np.full(B, float(v))  # noqa: E731
+    y = np.stack([np.r_[x_as[p.name], 0.0, 0.0] for p, _ in pairs])
+    args = (
+        broadcast(ac.params, B),
+        stack([c.gains for _, c in pairs]),
+        y,
+        full(0.0),
+        full(horizon),
+        np.stack([x_as[c.name] for _, c in pairs]),
+        full(tol),
+        full(1e-9),
+        full(1e-11),
+        np.full((B, 4), -np.inf),
+        np.full((B, 4), np.inf),
+        full(sat),
+        np.full(B, chk, bool),
+        np.ones(B, bool),
+    )
+    m = run_chunked(child_batch, args, B, n_samples=N_SAMPLES, solver="tsit5", max_steps=20_000)
+    return np.asarray(m.verdict) == Verdict.TRUSTABLE
+
+
+def switch_verdicts(
+    parent: Controller,
+    child: Controller,
+    x0,
+    t_d,
+    *,
+    horizon: float = HORIZON,
+    tol: float = 1e-4,
+    input_policy: str = "check",
+) -> np.ndarray:
+    """Whether the switch parent → child verifies at each decision time ``t_d`` (the parent
+    flown from ``x0``), as :func:`trustuav.trust.verify_switch` decides it, batched."""
+    t = np.atleast_1d(np.asarray(t_d, float))
+    if not np.all(t > 0):
+        raise TrustUAVError("decision times t_d must be positive")
+    x_as = {parent.name: _x_a(parent), child.name: _x_a(child)}
+    return _switches([(parent, child)], x0, t, horizon, tol, input_policy, x_as)[0]
+
+
+def steady_verdicts(parent: Controller, child: Controller, **kw) -> bool:
+    """Whether the child, switched in at the parent's auxiliary equilibrium, verifies (SSTT)."""
+    x_as = {parent.name: _x_a(parent), child.name: _x_a(child)}
+    return bool(
+        _steady([(parent, child)], kw.get("horizon", HORIZON), kw.get("tol", 1e-4),
+                kw.get("input_policy", "check"), x_as)[0]
+    )  # fmt: skip
+
+
+def trust_matrix(
+    controllers: Mapping[str, Controller] | Sequence[Controller],
+    aircraft: Aircraft | None = None,
+    x0=None,
+    t_d_grid=None,
+    *,
+    horizon: float = HORIZON,
+    tol: float = 1e-4,
+    input_policy: str = "check",
+) -> dict:
+    """The trust matrix of a set of controllers, row = parent, column = child.
+
+    ``sstt[i][j]``: the switch i → j verifies from i's auxiliary equilibrium.
+    ``ttt_fraction[i][j]``: the fraction of ``t_d_grid`` (default 1, 2, ..., 20 s) for which
+    the switch i → j verifies with i flown from ``x0`` (default the paper's) until t_d.
+    ``None`` on the diagonal. Verification as :func:`trustuav.trust.verify_switch`: the child
+    converges to its own x_a within ``horizon``, A_G(x) stays Hurwitz, and the inputs stay
+    within the limits under ``input_policy``.
+
+    Returns
+    -------
+    dict
+        ``{"names", "sstt", "ttt_fraction", "t_d", "x0", "input_policy", "sstt_verified",
+        "sstt_pairs", "ttt_mean", "fcm"}`` (``fcm``: γ, the input at x_a and whether it is
+        within the limits, per controller).
+    """
+    from .equilibria import auxiliary_equilibrium
+    from .paper import paper_x0
+
+    cs = dict(controllers) if isinstance(controllers, Mapping) else {c.name: c for c in controllers}
+    if len(cs) < 2:
+        raise TrustUAVError("a trust matrix needs at least two controllers")
+    names = list(cs)
+    if aircraft is not None:
+        check.aircraft_arg(aircraft)
+        from .linearize import linearize
+
+        cs = {
+            n: c
+            if c.aircraft is aircraft
+            else Controller(
+                n, c.gain, linearize(aircraft, c.x_ref, c.u_ref), c.method, c.requested_poles, c.info
+            )
+            for n, c in cs.items()
+        }
+    x0 = paper_x0() if x0 is None else check.state_arg(x0, "x0")
+    t_ds = np.asarray(DEFAULT_TD_GRID if t_d_grid is None else t_d_grid, float).reshape(-1)
+    if t_ds.size == 0 or not np.all(np.isfinite(t_ds)) or not np.all(t_ds > 0):
+        raise TrustUAVError("the decision times must be positive finite numbers")
+    fcms = {n: auxiliary_equilibrium(c) for n, c in cs.items()}
+    x_as = {n: f.state for n, f in fcms.items()}
+    pairs = [(cs[a], cs[b]) for a in names for b in names if a != b]
+    ss = _steady(pairs, horizon, tol, input_policy, x_as)
+    tt = _switches(pairs, x0, t_ds, horizon, tol, input_policy, x_as).mean(axis=1)
+    n = len(names)
+    sstt = [[None] * n for _ in range(n)]
+    ttt = [[None] * n for _ in range(n)]
+    k = 0
+    for i in range(n):
+        for j in range(n):
+            if i != j:
+                sstt[i][j], ttt[i][j] = bool(ss[k]), float(tt[k])
+                k += 1
+    return {
+        "names": names,
+        "sstt": sstt,
+        "ttt_fraction": ttt,
+        "t_d": t_ds.tolist(),
+        "x0": np.asarray(x0, float).tolist(),
+        "input_policy": input_policy,
+        "sstt_verified": int(ss.sum()),
+        "sstt_pairs": len(pairs),
+        "ttt_mean": float(tt.mean()),
+        "fcm": {
+            nm: {"gamma": f.gamma, "input": f.input.tolist(), "within_limits": _within(f)}
+            for nm, f in fcms.items()
+        },
+    }
+
+
+def _within(fcm) -> bool:
+    ac = fcm.controller.aircraft
+    return bool(np.all(ac.input_violation(fcm.input) == 0))
+
+
+def plot_trust_matrix(matrix: dict, path, *, title: str | None = None, overwrite: bool = False) -> Path:
+    """Draw :func:`trust_matrix`'s result as a heat map of the TTT fraction, with a mark for
+    each SSTT verdict, and write it to ``path`` (PNG, or any suffix matplotlib writes)."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    from ._io import atomic_path, check_output
+
+    p = check_output(path, overwrite=overwrite, arg="--plot")
+    names = matrix["names"]
+    n = len(names)
+    F = np.array([[np.nan if v is None else v for v in row] for row in matrix["ttt_fraction"]], float)
+    fig, ax = plt.subplots(figsize=(1.2 * n + 2.5, 1.0 * n + 1.8))
+    im = ax.imshow(F, vmin=0.0, vmax=1.0, cmap="viridis")
+    for i in range(n):
+        for j in range(n):
+            if i == j:
+                ax.text(j, i, "—", ha="center", va="center", color="grey")
+                continue
+            s = matrix["sstt"][i][j]
+            ax.text(
+                j, i, f"{F[i, j]:.2f}\n{'SSTT ✓' if s else 'SSTT ✗'}", ha="center", va="center",
+                color="white" if F[i, j] < 0.6 else "black", fontsize=8,
+            )  # fmt: skip
+    ax.set_xticks(range(n), names, rotation=30, ha="right")
+    ax.set_yticks(range(n), names)
+    ax.set_xlabel("child")
+    ax.set_ylabel("parent")
+    ax.set_title(
+        title
+        or f"TTT fraction ({len(matrix['t_d'])} decision times), "
+        f"SSTT {matrix['sstt_verified']}/{matrix['sstt_pairs']}"
+    )
+    fig.colorbar(im, ax=ax, label="fraction of t_d verified")
+    fig.tight_layout()
+    with atomic_path(p, overwrite=overwrite) as tmp:
+        fig.savefig(tmp, dpi=120, format=p.suffix.lstrip(".").lower() or "png")
+    plt.close(fig)
+    return p
+
+
+# --------------------------------------------------------------------------- the spec
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False)
+
+
+class _Point(_Strict):
+    x: list[float] = Field(min_length=4, max_length=4)
+    u: list[float] = Field(min_length=2, max_length=2)
+
+
+class _Member(_Strict):
+    name: str
+    gamma: float
+    poles: str | None = None
+    pole_region: str | None = None
+
+    @field_validator("name")
+    @classmethod
+    def _name(cls, n):
+        if not n.strip() or not n.isprintable() or len(n) > 64:
+            raise ValueError(f"names must be 1 to 64 printable characters, got {n!r}")
+        return n
+
+    @field_validator("gamma")
+    @classmethod
+    def _gamma(cls, g):
+        if not abs(g) < 0.5:
+            raise ValueError(
+                f"gamma = {g:g} rad is impossible: a flight-path angle this model can fly has |gamma| "
+                "well below 0.5 rad (with C_T >= 0 the steepest descent at 21 m/s is about -0.045 rad)"
+            )
+        return g
+
+
+class _Spec(_Strict):
+    reference: str | _Point = "paper"
+    poles: str | None = None
+    pole_region: str | None = None
+    objective: str = "kappa"
+    seed: int = Field(default=0, ge=0)
+    multistart: int = Field(default=3, ge=1, le=64)
+    passes: int = Field(default=3, ge=1, le=6)
+    x0: list[float] | None = Field(default=None, min_length=4, max_length=4)
+    fcm: list[_Member] = Field(min_length=1, max_length=MAX_MEMBERS - 1)
+
+    @field_validator("reference")
+    @classmethod
+    def _ref(cls, r):
+        if isinstance(r, str) and r != "paper":
+            raise ValueError(f"reference must be 'paper' or a table with x and u, got {r!r}")
+        return r
+
+    @field_validator("objective")
+    @classmethod
+    def _obj(cls, o):
+        if o not in ("kappa", "radius"):
+            raise ValueError(f"objective must be 'kappa' or 'radius', got {o!r}")
+        return o
+
+    @field_validator("fcm")
+    @classmethod
+    def _unique(cls, ms):
+        names = [m.name for m in ms]
+        dup = sorted({n for n in names if names.count(n) > 1})
+        if dup:
+            raise ValueError(f"FCM names must be unique; {', '.join(repr(d) for d in dup)} repeats")
+        return ms
+
+
+_SPEC_EXAMPLE = "see src/trustuav/data/fcm-library-spec.toml"
+
+
+def load_spec(path=None) -> dict:
+    """Read and check a library spec (the shipped one when ``path`` is None or ``"shipped"``).
+
+    Unknown keys, duplicate names and impossible γ* are errors (:class:`LibrarySpecError`),
+    naming the file and the key.
+    """
+    from ._io import read_data_file
+
+    p = spec_path() if path is None or str(path) == "shipped" else Path(path)
+    text = read_data_file(p, "library spec", LibrarySpecError, "pass a TOML file like " + _SPEC_EXAMPLE)
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise LibrarySpecError(f"library spec {p} is not valid TOML: {e}") from None
+    try:
+        s = _Spec.model_validate(raw)
+    except ValidationError as e:
+        raise LibrarySpecError(schema_message(f"library spec {p}", e, _SPEC_EXAMPLE)) from None
+    from .design import parse_poles
+    from .synthesis import parse_pole_region
+
+    for where, poles, region in [("", s.poles, s.pole_region)] + [
+        (f"fcm {m.name!r}: ", m.poles, m.pole_region) for m in s.fcm
+    ]:
+        try:
+            if poles is not None:
+                parse_poles(poles)
+            if region is not None:
+                parse_pole_region(region)
+        except TrustUAVError as e:
+            raise LibrarySpecError(f"library spec {p}: {where}{e}") from None
+    d = s.model_dump()
+    d["source"] = str(p)
+    return d
+
+
+# --------------------------------------------------------------------------- building
+@dataclass(frozen=True, eq=False)
+class Library:
+    """A built library: its members in spec order, each a :class:`~trustuav.synthesis.Synthesis`."""
+
+    members: list
+    spec: dict
+    passes: int
+    elapsed: float
+    consistent: bool
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def controllers(self) -> dict:
+        return {m.controller.name: m.controller for m in self.members}
+
+    def table(self) -> list[dict]:
+        return [_member_row(m) for m in self.members]
+
+
+def _member_row(m) -> dict:
+    f = m.fcm
+    return {
+        "name": m.controller.name,
+        "gamma_target": m.gamma_target,
+        "gamma": f.gamma,
+        "gamma_error": f.gamma - m.gamma_target,
+        "state": f.state.tolist(),
+        "input": f.input.tolist(),
+        "climb_rate": f.climb_rate,
+        "fcm": f.fcm,
+        "kappa": m.controller.kappa,
+        "bauer_fike_radius": m.controller.bauer_fike_radius,
+        "min_CT": m.min_CT,
+        "within_limits": _within(f),
+        "poles": [[float(p.real), float(p.imag)] for p in m.controller.poles],
+    }
+
+
+def build_library(spec=None, aircraft: Aircraft | None = None, *, progress=None) -> Library:
+    """Design every FCM of ``spec`` (a path, or :func:`load_spec`'s dict; default the shipped
+    spec) with :func:`~trustuav.synthesis.synthesize`.
+
+    Pass 1 covers each member's transients from x0; each later pass also from the other
+    members' steady states of the pass before, warm-started at the last free parameters, until
+    every member's steady state is covered by every other member (or ``passes`` run out).
+
+    Raises
+    ------
+    LibrarySpecError
+        When a member's γ* cannot be flown within the limits (naming it and the nearest γ).
+    """
+    from .paper import paper_x0
+    from .synthesis import SynthesisError, reference_model, synthesize, transients
+
+    t_start = time.perf_counter()
+    sp = spec if isinstance(spec, dict) else load_spec(spec)
+    ac = aircraft or Aircraft.default()
+    ref = sp["reference"]
+    model = reference_model(ac, "paper" if ref == "paper" else (ref["x"], ref["u"]))
+    x0 = paper_x0() if sp["x0"] is None else np.asarray(sp["x0"], float)
+    members = sp["fcm"]
+
+    def one(m, starts, initial, multistart, v_pin=None):
+        kw = dict(
+            model=model,
+            poles=m["poles"] or sp["poles"],
+            pole_region=m["pole_region"] or sp["pole_region"],
+            starts=starts,
+            objective=sp["objective"],
+            seed=sp["seed"],
+            multistart=multistart,
+            name=m["name"],
+            initial=initial,
+            airspeed_target=v_pin,
+        )
+        try:
+            return synthesize(ac, m["gamma"], **kw)
+        except SynthesisError as e:
+            if initial is not None and multistart == 0:
+                return one(m, starts, initial, sp["multistart"], v_pin)
+            raise LibrarySpecError(f"library spec {sp['source']}: fcm {m['name']!r}: {e}") from None
+
+    res = []
+    for m in members:
+        r = one(m, x0[None], None, sp["multistart"])
+        res.append(r)
+        if progress:
+            progress(1, r)
+    passes, consistent = 1, len(members) == 1
+    while not consistent and passes < sp["passes"]:
+        passes += 1
+        states = [r.fcm.state for r in res]
+        new = []
+        for i, m in enumerate(members):
+            starts = np.vstack([x0[None]] + [s[None] for j, s in enumerate(states) if j != i])
+            try:
+                # V_a pinned: x_a is then the trim at (V_a, γ*) and does not move between passes
+                r = one(m, starts, [res[i].search["z"]], 0, float(res[i].fcm.state[0]))
+            except LibrarySpecError:
+                r = res[i]  # keep the last pass's design; the trust matrix tells whether it suffices
+            new.append(r)
+            if progress:
+                progress(passes, r)
+        shift = max(float(np.max(np.abs(a.fcm.state - b.fcm.state))) for a, b in zip(res, new))
+        res = new
+        # covered: every member's transients from the others' final steady states within limits
+        states = [r.fcm.state for r in res]
+        consistent = True
+        for i, r in enumerate(res):
+            others = np.vstack([s[None] for j, s in enumerate(states) if j != i])
+            _, _, U, _ = transients(r.controller, others)
+            if np.nanmin(U[:, :, 0]) < ac.u_lower[0] or shift > 1e-3:
+                consistent = False
+    return Library(res, sp, passes, time.perf_counter() - t_start, consistent)
+
+
+# --------------------------------------------------------------------------- files
+def _num(v) -> str:
+    return repr(float(v))
+
+
+def _vec(v) -> str:
+    return "[" + ", ".join(_num(x) for x in np.ravel(v)) + "]"
+
+
+def library_text(lib: Library) -> str:
+    """The library as a controller file with ``[controllers.NAME.fcm]`` tables."""
+    ms = lib.members
+    c0 = ms[0].controller
+    lines = [
+        "# trustuav FCM library: u = u_ref - G (x - x_ref)",
+        "# states [V, alpha, theta, q], inputs [CT, delta_e]",
+        f"# built by `trustuav library build` from {Path(lib.spec.get('source', 'a spec')).name}",
+        "[reference]",
+        f"x = {_vec(c0.x_ref)}",
+        f"u = {_vec(c0.u_ref)}",
+    ]
+    for m in ms:
+        c = m.controller
+        if not (np.array_equal(c.x_ref, c0.x_ref) and np.array_equal(c.u_ref, c0.u_ref)):
+            raise ControllerFileError("all controllers in one library must share the reference point")
+        f = m.fcm
+        rows = ", ".join(_vec(r) for r in c.gain)
+        key = json.dumps(c.name)
+        lines += [
+            "",
+            f"[controllers.{key}]",
+            f"gain = [{rows}]",
+            "poles = [" + ", ".join(f'"{_fmt(complex(p), exact=True)}"' for p in c.requested_poles) + "]",
+            'method = "lfc"',
+            "",
+            f"[controllers.{key}.fcm]",
+            f"gamma_target = {_num(m.gamma_target)}",
+            f"gamma = {_num(f.gamma)}",
+            f'mode = "{f.fcm}"',
+            f"state = {_vec(f.state)}",
+            f"input = {_vec(f.input)}",
+            f"climb_rate = {_num(f.climb_rate)}",
+            f"kappa = {_num(c.kappa)}",
+            f"bauer_fike_radius = {_num(c.bauer_fike_radius)}",
+            f"min_CT = {_num(m.min_CT)}",
+            f"within_limits = {'true' if _within(f) else 'false'}",
+            "poles = [" + ", ".join(f"[{_num(p.real)}, {_num(p.imag)}]" for p in c.poles) + "]",
+            f"free_parameters = {_vec(m.search['z'])}",
+        ]
+    return "\n".join(lines) + "\n"
+
+
+def save_library(lib: Library, path, *, overwrite: bool = False) -> Path:
+    """Write :func:`library_text` atomically; refuses an existing file without ``overwrite``."""
+    from ._io import atomic_write_text, check_output
+
+    p = check_output(path, overwrite=overwrite, arg="--out")
+    return atomic_write_text(p, library_text(lib), overwrite=overwrite, arg="--out")
+
+
+_FCM_KEYS = {
+    "gamma_target": float,
+    "gamma": float,
+    "mode": str,
+    "state": list,
+    "input": list,
+    "climb_rate": float,
+    "kappa": float,
+    "bauer_fike_radius": float,
+    "min_CT": float,
+    "within_limits": bool,
+    "poles": list,
+    "free_parameters": list,
+}
+
+
+def load_library(path=None, aircraft: Aircraft | None = None) -> tuple[dict, dict]:
+    """``(controllers, fcm tables)`` of a library file (default the shipped one). The
+    controllers come from :func:`trustuav.design.load_controllers`; each ``fcm`` table is
+    checked for unknown keys and types."""
+    from .design import load_controllers
+
+    p = library_path() if path is None or str(path) == "library" else Path(path)
+    cs = load_controllers(p, aircraft)
+    raw = tomllib.loads(p.read_text(encoding="utf-8"))
+    fcms = {}
+    for name, entry in raw.get("controllers", {}).items():
+        f = entry.get("fcm")
+        if f is None:
+            continue
+        for k, v in f.items():
+            t = _FCM_KEYS.get(k)
+            if t is None:
+                raise ControllerFileError(
+                    f"library {p}: key 'controllers.{name}.fcm.{k}' is unknown; known: {', '.join(_FCM_KEYS)}"
+                )
+            ok = isinstance(v, t) and not (t is float and isinstance(v, bool))
+            ok = ok or (t is float and isinstance(v, int) and not isinstance(v, bool))
+            if not ok:
+                raise ControllerFileError(
+                    f"library {p}: key 'controllers.{name}.fcm.{k}' must be {t.__name__}, got {v!r}"
+                )
+        fcms[name] = f
+    return cs, fcms

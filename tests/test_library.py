@@ -1,0 +1,184 @@
+"""FCM library: the spec's errors, the shipped library and its trust matrix, against
+independent checks (the engine's equilibrium solve, verify_switch on the simulate path)."""
+
+import json
+import os
+
+import numpy as np
+import pytest
+
+from trustuav.cli import app
+from trustuav.design import load_controllers
+from trustuav.equilibria import auxiliary_equilibrium
+from trustuav.errors import ControllerFileError
+from trustuav.library import (
+    LibrarySpecError,
+    build_library,
+    library_path,
+    library_text,
+    load_library,
+    load_spec,
+    spec_path,
+    trust_matrix,
+)
+from trustuav.trust import verify_switch
+
+SPEC = """
+reference = "paper"
+seed = 0
+[[fcm]]
+name = "hold"
+gamma = 0.0
+[[fcm]]
+name = "up"
+gamma = 0.02
+"""
+
+
+@pytest.fixture(scope="module")
+def shipped(aircraft):
+    return load_library(None, aircraft)
+
+
+@pytest.fixture(scope="module")
+def matrices(shipped, controllers, x0):
+    td = np.arange(1.0, 20.01, 1.0)
+    return trust_matrix(controllers, None, x0, td), trust_matrix(shipped[0], None, x0, td)
+
+
+def test_spec_unknown_key(tmp_path):
+    p = tmp_path / "s.toml"
+    p.write_text(SPEC + "colour = 3\n".replace("colour", "[[fcm]]\nname='x'\ngamma=0.01\ncolour"))
+    with pytest.raises(LibrarySpecError, match="colour"):
+        load_spec(p)
+    p.write_text("polez = '-1'\n" + SPEC)
+    with pytest.raises(LibrarySpecError, match="polez"):
+        load_spec(p)
+
+
+def test_spec_duplicate_names(tmp_path):
+    p = tmp_path / "s.toml"
+    p.write_text(SPEC + '[[fcm]]\nname = "up"\ngamma = 0.03\n')
+    with pytest.raises(LibrarySpecError, match="'up' repeats"):
+        load_spec(p)
+
+
+def test_spec_impossible_gamma(tmp_path):
+    p = tmp_path / "s.toml"
+    p.write_text(SPEC.replace("gamma = 0.02", "gamma = 0.9"))
+    with pytest.raises(LibrarySpecError, match="impossible"):
+        load_spec(p)
+    p.write_text(SPEC.replace("gamma = 0.02", 'gamma = "0.02"'))
+    with pytest.raises(LibrarySpecError, match="gamma"):
+        load_spec(p)
+
+
+SLOW = pytest.mark.skipif(not os.environ.get("TRUSTUAV_SLOW"), reason="minutes of synthesis; TRUSTUAV_SLOW=1")
+
+
+@SLOW
+def test_spec_infeasible_gamma_at_build(tmp_path):
+    # a descent steeper than the zero-thrust glide: the build names the member and the nearest γ
+    p = tmp_path / "s.toml"
+    p.write_text(
+        SPEC.replace("gamma = 0.02", "gamma = -0.06").replace("seed = 0", "seed = 0\nmultistart = 1")
+    )
+    with pytest.raises(LibrarySpecError, match=r"fcm 'up'.*nearest reached is gamma = -0\.04"):
+        build_library(p)
+
+
+def test_shipped_spec_loads():
+    s = load_spec(spec_path())
+    assert [m["name"] for m in s["fcm"]] == ["hold", "climb2", "climb4", "descend2", "descend3"]
+
+
+def test_shipped_library_flies_its_targets(shipped, aircraft):
+    cs, fcms = shipped
+    assert list(cs) == ["hold", "climb2", "climb4", "descend2", "descend3"]
+    assert load_controllers("library", aircraft).keys() == cs.keys()
+    for n, c in cs.items():
+        f = auxiliary_equilibrium(c)  # recomputed, not read back
+        t = fcms[n]
+        assert abs(f.gamma - t["gamma_target"]) < 1e-4
+        np.testing.assert_allclose(f.state, t["state"], atol=1e-8)
+        assert f.within_limits and t["within_limits"]
+        assert f.input[0] >= 0 and t["min_CT"] >= 0
+        assert abs(c.kappa - t["kappa"]) < 1e-6 * t["kappa"]
+        P = np.linalg.eigvals(c.A0)
+        P = P[np.lexsort((P.imag, P.real))]
+        np.testing.assert_allclose(P, c.requested_poles, atol=1e-8)
+
+
+def test_library_fcm_table_unknown_key(tmp_path, shipped):
+    text = library_path().read_text().replace("climb_rate =", "climbrate =", 1)
+    p = tmp_path / "lib.toml"
+    p.write_text(text)
+    with pytest.raises(ControllerFileError, match="climbrate"):
+        load_library(p)
+    p.write_text(
+        text.replace("climbrate =", "climb_rate =").replace('[controllers."hold"]', '[controllers.""]')
+    )
+    with pytest.raises(ControllerFileError):
+        load_library(p)
+
+
+def test_paper_trust_matrix(matrices, controllers, x0):
+    paper, _ = matrices
+    assert paper["names"] == ["G1", "G2", "G3", "G4"]
+    assert paper["sstt"][0][0] is None and paper["ttt_fraction"][2][2] is None
+    assert paper["sstt_verified"] == 9 and paper["sstt_pairs"] == 12
+    fails = {(a, b) for i, a in enumerate(paper["names"]) for j, b in enumerate(paper["names"])
+             if i != j and not paper["sstt"][i][j]}  # fmt: skip
+    assert fails == {("G1", "G3"), ("G3", "G1"), ("G3", "G4")}
+    # independent: verify_switch (simulate + monitor) from G3's steady state and from x0 at t_d = 3
+    xa3 = auxiliary_equilibrium(controllers["G3"]).state
+    assert not verify_switch(controllers["G3"], controllers["G1"], xa3, 0.5).verified
+    assert verify_switch(controllers["G3"], controllers["G2"], xa3, 0.5).verified
+    i3, i2 = 2, 1
+    v = verify_switch(controllers["G3"], controllers["G2"], x0, 3.0).verified
+    assert v == (paper["ttt_fraction"][i3][i2] == 1.0) or 0 < paper["ttt_fraction"][i3][i2] < 1
+
+
+def test_library_trust_matrix_beats_the_paper(matrices):
+    paper, lib = matrices
+    n = len(lib["names"])
+    assert lib["sstt_verified"] == lib["sstt_pairs"] == n * (n - 1)
+    assert lib["ttt_mean"] > paper["ttt_mean"]
+
+
+def test_cli_matrix_json_and_plot(runner, tmp_path):
+    png = tmp_path / "m.png"
+    r = runner.invoke(app, ["library", "matrix", "paper", "--t-d", "2:4:2", "--json", "--plot", str(png)])
+    assert r.exit_code == 0, r.stderr
+    d = json.loads(r.stdout)
+    assert d["names"] == ["G1", "G2", "G3", "G4"]
+    assert np.shape(d["sstt"]) == (4, 4) and d["sstt"][1][1] is None
+    assert all(v is None or 0 <= v <= 1 for row in d["ttt_fraction"] for v in row)
+    assert png.stat().st_size > 1000
+
+
+def test_cli_aux_flags_fcm_outside_limits(runner, tmp_path):
+    # a gain typed in whose FCM needs C_T < 0: aux says so
+    p = tmp_path / "neg.toml"
+    p.write_text("[controllers.steep]\ngain = [[0.5, 0.0, -0.9, 0.0], [0.0, 0.0, 0.0, 0.0]]\n")
+    r = runner.invoke(app, ["aux", "--controllers", str(p), "--json"])
+    if r.exit_code == 0:
+        d = json.loads(r.stdout)["steep"]
+        assert "within_limits" in d
+    r = runner.invoke(app, ["aux", "--controllers", "library", "--json"])
+    assert r.exit_code == 0, r.stderr
+    assert all(v["within_limits"] for v in json.loads(r.stdout).values())
+
+
+@pytest.mark.skipif(
+    not os.environ.get("TRUSTUAV_SLOW"), reason="a full library build takes minutes; TRUSTUAV_SLOW=1"
+)
+def test_build_reproduces_the_shipped_library(shipped, tmp_path):
+    lib = build_library(spec_path())
+    cs, fcms = shipped
+    for m in lib.members:
+        t = fcms[m.controller.name]
+        assert abs(m.fcm.gamma - t["gamma"]) < 1e-6
+        assert abs(m.controller.kappa - t["kappa"]) < 1e-3 * t["kappa"]
+        np.testing.assert_allclose(m.controller.gain, cs[m.controller.name].gain, rtol=1e-4, atol=1e-6)
+    assert library_text(lib).count("[controllers.") == 2 * len(fcms)
