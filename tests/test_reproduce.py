@@ -76,7 +76,7 @@ def test_output_files(repro):
         assert (out / f).is_file(), f
         assert (out / f).stat().st_size > 1000, f
     # and the trust map's figures, in their own folder
-    assert sorted(p.name for p in out.iterdir()) == sorted([*rp.OUTPUT_FILES, rp.SWEEP_DIR])
+    assert sorted(p.name for p in out.iterdir()) == sorted([*rp.OUTPUT_FILES, *rp.EXTRA_DIRS])
     assert res["files"] == list(rp.OUTPUT_FILES)
     sweep_figs = res["sweep"]["figures"]
     assert len(sweep_figs) >= 3 and all(f.startswith(f"{rp.SWEEP_DIR}/") for f in sweep_figs)
@@ -288,7 +288,11 @@ def test_report_md(repro, results):
     out, _ = repro
     md = (out / "report.md").read_text(encoding="utf-8")
     refs = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", md)
-    assert refs == [*FIGURES, *results["sweep"]["figures"]]
+    assert refs == [
+        *FIGURES,
+        *results["sweep"]["figures"],
+        *(m["figure"] for m in results["trust_matrices"].values()),
+    ]
     for f in refs:
         assert (out / f).is_file()
     for title in SECTIONS:
@@ -307,7 +311,11 @@ def test_report_html_is_self_contained(repro, results):
     out, _ = repro
     html = (out / "report.html").read_text(encoding="utf-8")
     assert html.startswith("<!DOCTYPE html>")
-    pictures = [*FIGURES, *results["sweep"]["figures"]]
+    pictures = [
+        *FIGURES,
+        *results["sweep"]["figures"],
+        *(m["figure"] for m in results["trust_matrices"].values()),
+    ]
     srcs = re.findall(r"""\bsrc\s*=\s*["']([^"']*)["']""", html)
     assert len(srcs) == len(pictures)
     assert all(s.startswith("data:") for s in srcs)
@@ -360,3 +368,23 @@ def test_cli_reproduce_refuses_existing_results(runner, tmp_path):
     assert "--force" in msg
     assert (tmp_path / "results.json").read_text(encoding="utf-8") == "{}"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["results.json"]
+
+
+def test_trust_matrices(results):
+    """The issue's measurement, independently: from each paper gain's steady state, the switches
+    G1 → G3, G3 → G1 and G3 → G4 command C_T < 0 and the other 9 verify; the designed library
+    verifies all 20 of its steady-state switches."""
+    m = results["trust_matrices"]
+    names = m["paper"]["names"]
+    failed = {
+        (p, c)
+        for i, p in enumerate(names)
+        for j, c in enumerate(names)
+        if i != j and not m["paper"]["sstt"][i][j]
+    }
+    assert failed == {("G1", "G3"), ("G3", "G1"), ("G3", "G4")}
+    lib = m["library"]
+    n = len(lib["names"])
+    assert all(lib["sstt"][i][j] for i in range(n) for j in range(n) if i != j)
+    assert all(lib["sstt"][i][i] is None and lib["ttt_fraction"][i][i] is None for i in range(n))
+    assert lib["ttt_mean"] > m["paper"]["ttt_mean"]

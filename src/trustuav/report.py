@@ -431,9 +431,9 @@ def _trust_matrices(r: dict) -> list[str]:
     ``names[i]`` → child ``names[j]``; ``ttt_fraction[i][j]``: the share of decision times at
     which TTT (eq. 19) holds."""
     out = [
-        "For each pair, SSTT (eq. 20): whether the criterion holds once the parent is at its "
-        "auxiliary equilibrium; TTT (eq. 19): the share of decision times in the transient at "
-        "which it holds.",
+        "For each ordered pair, flown and verified with the input limits enforced: SSTT, whether "
+        "the switch verifies from the parent's auxiliary equilibrium (its steady state); TTT, the "
+        "share of the decision times (the parent flown from the paper's x0) at which it verifies.",
     ]
     for name, m in r["trust_matrices"].items():
         if isinstance(m, dict):

@@ -24,6 +24,7 @@ import numpy as np
 from ._numerics import json_safe
 from .aircraft import INPUT_NAMES, Aircraft
 from .design import paper_controllers
+from .engine._config import cache_dir
 from .equilibria import auxiliary_equilibrium, classify_fcm
 from .errors import TrustUAVError
 from .linearize import linearize
@@ -81,6 +82,9 @@ FIGURES = ("fig07.png", "fig08.png", "fig09.png", "fig10.png", "fig11.png", "fig
 OUTPUT_FILES = ("results.json", "table1.json", "table1.md", *FIGURES, "report.md", "report.html")
 SWEEP_DIR = "sweep"
 """The trust map's figures and summary.json go into this sub-folder of the output."""
+TRUST_DIR = "trust"
+"""The trust matrices' heat maps go into this sub-folder of the output."""
+EXTRA_DIRS = (SWEEP_DIR, TRUST_DIR)
 
 
 def _poles(ps) -> list[list[float]]:
@@ -425,7 +429,6 @@ def _step_sweep(run: _Run) -> None:
 
     from . import __version__
     from .engine._aot import _engine_hash
-    from .engine._config import cache_dir
     from .sweep import plan, run_sweep, summarize
     from .sweep.reporting import open_result
 
@@ -475,6 +478,56 @@ def _step_sweep(run: _Run) -> None:
     }
 
 
+def _cached_json(name: str, key: str, compute):
+    """``compute()`` (a JSON-able dict), kept in the cache directory under ``name``-``key``."""
+    d = cache_dir()
+    path = None if d is None else d / "results" / f"{name}-{key}.json"
+    if path is not None and path.is_file():
+        try:
+            return json.loads(path.read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            pass
+    value = json_safe(compute())
+    if path is not None:
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            tmp = path.with_suffix(f".{os.getpid()}.tmp")
+            tmp.write_text(json.dumps(value), encoding="utf-8")
+            os.replace(tmp, path)
+        except OSError:
+            pass
+    return value
+
+
+def _step_trust_matrices(run: _Run) -> None:
+    """The trust matrices (SSTT verdict and TTT fraction for every ordered pair, input limits
+    enforced) of the paper's gains and of the designed FCM library, on the shipped aircraft."""
+    import hashlib
+
+    from . import __version__
+    from .design import load_controllers
+    from .engine._aot import _engine_hash
+    from .library import trust_matrix
+
+    if run.ac != Aircraft.default():
+        run.results["trust_matrices"] = None  # the library is designed for the shipped aircraft
+        return
+    sets = {"paper": run.cs, "library": load_controllers("library", run.ac)}
+    out = {}
+    for name, cs in sets.items():
+        gains = json.dumps({n: c.gain.tolist() for n, c in cs.items()}) + json.dumps(
+            run.ac.params[0].tolist()
+        )
+        key = hashlib.sha256(f"{gains}|{__version__}|{_engine_hash()}|{run.ac}".encode()).hexdigest()[:16]
+        m = _cached_json(f"trust-{name}", key, lambda cs=cs: trust_matrix(cs, run.ac, run.x0))
+        out[name] = {
+            k: m[k] for k in ("names", "sstt", "ttt_fraction", "t_d", "input_policy", "ttt_mean") if k in m
+        }
+        out[name]["sstt_verified"] = m.get("sstt_verified")
+        out[name]["figure"] = f"{TRUST_DIR}/trust_{name}.png"
+    run.results["trust_matrices"] = out
+
+
 def _step_compare(run: _Run) -> None:
     r = run.results
     r["paper"] = _paper_section(run.pv)
@@ -494,6 +547,7 @@ STEPS = (
     ("Fig. 10 (one batch)", _step_fig10),
     ("Figs. 11-12", _step_fig11),
     ("trust map (sweeps/paper.toml)", _step_sweep),
+    ("trust matrices (paper's gains, FCM library)", _step_trust_matrices),
     ("comparison with the paper", _step_compare),
 )
 """The reproduction as a list of pure computing steps, in order."""
@@ -592,6 +646,14 @@ def render(results: dict, art: dict, out: Path) -> None:
         drawn = sweep_report(art["sweep"], out / SWEEP_DIR)
         figs = [f for f in drawn.get("figures", []) if f.endswith(".png")]
         results["sweep"]["figures"] = [f"{SWEEP_DIR}/{f}" for f in figs]
+    if results.get("trust_matrices"):
+        from .library import plot_trust_matrix
+
+        (out / TRUST_DIR).mkdir(exist_ok=True)
+        for name, m in results["trust_matrices"].items():
+            plot_trust_matrix(
+                m, out / m["figure"], title=f"Trust matrix: {name} (row = parent, column = child)"
+            )
     (out / "results.json").write_text(json.dumps(json_safe(results), indent=2), encoding="utf-8")
     (out / "table1.json").write_text(json.dumps(json_safe(results["table1"]), indent=2), encoding="utf-8")
     (out / "table1.md").write_text(
@@ -611,7 +673,7 @@ def _publish(staging: Path, out: Path) -> None:
     ``out`` holds nothing but an earlier reproduction, the folders are swapped by two
     renames, so an interrupt leaves the old set or the new one; otherwise each file is
     replaced atomically, results.json last."""
-    ours = {*OUTPUT_FILES, SWEEP_DIR}
+    ours = {*OUTPUT_FILES, *EXTRA_DIRS}
     if out.is_dir() and {p.name for p in out.iterdir()} <= ours:
         old = out.with_name(f".{out.name}.old-{os.getpid()}")
         out.rename(old)
@@ -619,9 +681,10 @@ def _publish(staging: Path, out: Path) -> None:
         shutil.rmtree(old, ignore_errors=True)
         return
     out.mkdir(parents=True, exist_ok=True)
-    if (staging / SWEEP_DIR).is_dir():
-        shutil.rmtree(out / SWEEP_DIR, ignore_errors=True)
-        os.replace(staging / SWEEP_DIR, out / SWEEP_DIR)
+    for sub in EXTRA_DIRS:
+        if (staging / sub).is_dir():
+            shutil.rmtree(out / sub, ignore_errors=True)
+            os.replace(staging / sub, out / sub)
     for name in sorted(OUTPUT_FILES, key=lambda n: n == "results.json"):
         os.replace(staging / name, out / name)
     shutil.rmtree(staging, ignore_errors=True)
