@@ -14,9 +14,6 @@ import re
 import textwrap
 from collections.abc import Iterable, Mapping, Sequence
 
-import matplotlib
-
-matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.lines import Line2D
@@ -412,4 +409,55 @@ def control_transcription(
     ax.set_title(_wrap(title, _WIDTH, FS), fontsize=FS)
     _legend_below(fig, handles, labels)
     _decision_label(_Placer(ax), t_d)
+    return fig
+
+
+def trajectory_figure(traj, fig=None):
+    """A :class:`~trustuav.simulate.Trajectory`'s states, inputs and flight path against time,
+    the active controller coloured. Returns the matplotlib ``Figure``.
+
+    Parameters
+    ----------
+    traj : Trajectory
+    fig : matplotlib Figure, optional
+        Drawn into when given.
+    """
+    if fig is None:
+        fig = plt.figure(figsize=(11, 8), layout="constrained")
+    axs = fig.subplots(4, 2, sharex=False).ravel()
+    labels = [
+        ("V (m/s)", traj.states[:, 0]),
+        ("α (deg)", np.degrees(traj.states[:, 1])),
+        ("θ (deg)", np.degrees(traj.states[:, 2])),
+        ("q (deg/s)", np.degrees(traj.states[:, 3])),
+        ("C_T", traj.inputs[:, 0]),
+        ("δe (deg)", np.degrees(traj.inputs[:, 1])),
+        ("γ (deg)", np.degrees(traj.gamma)),
+    ]
+    names = list(dict.fromkeys(traj.active))
+    colours = {n: f"C{i}" for i, n in enumerate(names)}
+    for ax, (lab, y) in zip(axs, labels):
+        for n in names:
+            sl = traj._runs(n)
+            for s in sl:
+                ax.plot(traj.time[s], y[s], color=colours[n], label=n)
+        for ts in traj.switch_times:
+            ax.axvline(ts, color="0.6", ls=":", lw=1)
+        ax.set_ylabel(lab)
+        ax.set_xlabel("t (s)")
+        ax.grid(alpha=0.3)
+    ax = axs[-1]
+    for n in names:
+        for s in traj._runs(n):
+            ax.plot(traj.X[s], traj.h[s], color=colours[n], label=n)
+    ax.set_xlabel("downrange X (m)")
+    ax.set_ylabel("altitude h (m)")
+    ax.grid(alpha=0.3)
+    handles, labs = axs[0].get_legend_handles_labels()
+    uniq = dict(zip(labs, handles))
+    axs[0].legend(uniq.values(), uniq.keys(), fontsize=8)
+    title = " → ".join(names)
+    if not traj.completed:
+        title += f"  (stopped at t = {traj.t_end:.3g} s: {traj.message})"
+    fig.suptitle(title)
     return fig

@@ -575,6 +575,9 @@ def compute(aircraft: Aircraft | None = None, on_step=None) -> tuple[dict, dict]
 # --------------------------------------------------------------------------- render
 def render(results: dict, art: dict, out: Path) -> None:
     """Draw the figures and write every output file of ``results`` into the folder ``out``."""
+    import matplotlib
+
+    matplotlib.use("Agg")  # files only, whatever the session's backend
     from . import figures, report
 
     def save(fig, name: str) -> None:

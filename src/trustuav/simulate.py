@@ -189,51 +189,11 @@ class Trajectory(ShortRepr):
         return p
 
     def plot(self, fig=None):
-        """States, inputs and flight path against time, the active controller coloured.
+        """States, inputs and flight path against time, the active controller coloured
+        (:func:`trustuav.figures.trajectory_figure`). Returns the matplotlib ``Figure``."""
+        from .figures import trajectory_figure
 
-        Returns the matplotlib ``Figure``.
-        """
-        import matplotlib.pyplot as plt
-
-        if fig is None:
-            fig = plt.figure(figsize=(11, 8), layout="constrained")
-        axs = fig.subplots(4, 2, sharex=False).ravel()
-        labels = [
-            ("V (m/s)", self.states[:, 0]),
-            ("α (deg)", np.degrees(self.states[:, 1])),
-            ("θ (deg)", np.degrees(self.states[:, 2])),
-            ("q (deg/s)", np.degrees(self.states[:, 3])),
-            ("C_T", self.inputs[:, 0]),
-            ("δe (deg)", np.degrees(self.inputs[:, 1])),
-            ("γ (deg)", np.degrees(self.gamma)),
-        ]
-        names = list(dict.fromkeys(self.active))
-        colours = {n: f"C{i}" for i, n in enumerate(names)}
-        for ax, (lab, y) in zip(axs, labels):
-            for n in names:
-                sl = self._runs(n)
-                for s in sl:
-                    ax.plot(self.time[s], y[s], color=colours[n], label=n)
-            for ts in self.switch_times:
-                ax.axvline(ts, color="0.6", ls=":", lw=1)
-            ax.set_ylabel(lab)
-            ax.set_xlabel("t (s)")
-            ax.grid(alpha=0.3)
-        ax = axs[-1]
-        for n in names:
-            for s in self._runs(n):
-                ax.plot(self.X[s], self.h[s], color=colours[n], label=n)
-        ax.set_xlabel("downrange X (m)")
-        ax.set_ylabel("altitude h (m)")
-        ax.grid(alpha=0.3)
-        handles, labs = axs[0].get_legend_handles_labels()
-        uniq = dict(zip(labs, handles))
-        axs[0].legend(uniq.values(), uniq.keys(), fontsize=8)
-        title = " → ".join(names)
-        if not self.completed:
-            title += f"  (stopped at t = {self.t_end:.3g} s: {self.message})"
-        fig.suptitle(title)
-        return fig
+        return trajectory_figure(self, fig)
 
     def _runs(self, name: str) -> list[slice]:
         return runs(np.array([a == name for a in self.active]))
@@ -283,6 +243,7 @@ def simulate(
     t0: float = 0.0,
     timepts=None,
     dt: float = 0.01,
+    extra_times=None,
     rtol: float = 1e-9,
     atol: float = 1e-11,
     saturate: bool = False,
@@ -310,6 +271,8 @@ def simulate(
         Output times; defaults to a grid of step ``dt``. Switch times are always added.
     dt : float
         Output spacing when ``timepts`` is not given, s.
+    extra_times : array_like, optional
+        Times that must be samples too (added to the grid), s.
     rtol, atol : float
         Tolerances of diffrax's PID step-size controller.
     saturate : bool
@@ -362,6 +325,8 @@ def simulate(
         if np.any(x0 < x_lo) or np.any(x0 > x_hi):
             raise SimulationError(f"x0 = {x0.tolist()} is outside the state bounds set for this run")
     grid = np.arange(t0, t_final + 0.5 * dt, dt) if timepts is None else np.asarray(timepts, dtype=float)
+    if extra_times is not None:
+        grid = np.union1d(grid, np.asarray(extra_times, dtype=float))
     grid = grid[(grid >= t0) & (grid <= t_final)]
 
     y = np.concatenate([x0, np.asarray(position0, dtype=float)])

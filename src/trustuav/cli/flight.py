@@ -174,16 +174,14 @@ def simulate(
     cs = _controllers(controllers, ac)
     parent = _pick(cs, controller)
     switches = [(_pick(cs, name), t_d) for name, t_d in switch_specs]
-    grid = np.arange(0.0, t_final + 0.5 * dt, dt)
-    if at_times is not None:
-        grid = np.union1d(grid, at_times)
     traj = sim(
         ac,
         parent,
         x_init,
         t_final,
         switches=switches,
-        timepts=grid,
+        dt=dt,
+        extra_times=at_times,
         saturate=saturate,
         rtol=rtol,
         atol=atol,
@@ -215,8 +213,9 @@ def simulate(
         err.print("[yellow]stopped early:[/] " + escape(why), highlight=False, soft_wrap=True)
     if not traj.input_report.within_limits:
         ir = traj.input_report
+        clipped = " (commanded; flown clipped to the limits, --saturate)" if ir.saturated else ""
         err.print(
-            f"[yellow]inputs outside limits:[/] worst {ir.worst_input} by {ir.worst_violation:.4g} "
+            f"[yellow]inputs outside limits{clipped}:[/] worst {ir.worst_input} by {ir.worst_violation:.4g} "
             f"at t = {ir.worst_time:.4g} s",
             highlight=False,
             soft_wrap=True,
