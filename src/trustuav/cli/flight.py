@@ -448,6 +448,9 @@ def reproduce(
             f"{out_dir}/ already holds {', '.join(existing)}; pass --force to replace them, "
             "or choose another --out"
         )
+    import time
+
+    t_start = time.perf_counter()
     with _progress() as prog:
         task = prog.add_task("reproduce", total=1)
 
@@ -458,7 +461,8 @@ def reproduce(
         prog.update(task, completed=prog.tasks[0].total, description="done")
     out.print(
         escape(
-            f"wrote {len(res['files'])} files to {out_dir}/ in {res['wall_time_s']:.1f} s; "
+            f"wrote {sum(1 for p in out_dir.rglob('*') if p.is_file())} files to {out_dir}/ in "
+            f"{time.perf_counter() - t_start:.1f} s (computing {res['wall_time_s']:.1f} s); "
             f"open {out_dir / 'report.html'}"
         )
     )
