@@ -432,7 +432,7 @@ def write_outputs(result, out_dir, *, overwrite: bool = False) -> dict:
     existing = [f for f in OUTPUT_FILES if (out / f).exists()]
     if existing and not overwrite:
         raise OutputError(
-            f"{out}/ already holds {', '.join(existing)}; pass --force (overwrite=True) to replace them"
+            f"{out}/ already holds {', '.join(existing)}; pass overwrite=True to replace them"
         )
     out.mkdir(parents=True, exist_ok=True)
     summ = summary(result)
