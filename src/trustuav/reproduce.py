@@ -447,6 +447,7 @@ def _step_sweep(run: _Run) -> None:
     ds = open_result(store)
     summ = summarize(ds)
     run.art["sweep"] = ds
+    run.art["sweep_store"] = store
     c = summ["confusion"]
     n_td = summ["n_t_d"]
     pairs = []
@@ -644,10 +645,7 @@ def render(results: dict, art: dict, out: Path) -> None:
         "fig12.png",
     )
     if art.get("sweep") is not None:
-        from .sweep import report as sweep_report
-
-        drawn = sweep_report(art["sweep"], out / SWEEP_DIR)
-        figs = [f for f in drawn.get("figures", []) if f.endswith(".png")]
+        figs = _sweep_figures(art["sweep"], art.get("sweep_store"), out / SWEEP_DIR)
         results["sweep"]["figures"] = [f"{SWEEP_DIR}/{f}" for f in figs]
     if results.get("trust_matrices"):
         from .library import plot_trust_matrix
@@ -668,6 +666,27 @@ def render(results: dict, art: dict, out: Path) -> None:
     md = report.markdown_report(results)
     (out / "report.md").write_text(md, encoding="utf-8")
     (out / "report.html").write_text(report.html_report(md, out), encoding="utf-8")
+
+
+def _sweep_figures(ds, store: Path | None, dest: Path) -> list[str]:
+    """Draw the trust map's figures and summary.json into ``dest``. They are a function of the
+    cached result alone, so they are drawn once beside it and copied on later runs."""
+    from .sweep import report as sweep_report
+
+    drawn = None if store is None else Path(f"{store}.report")
+    if drawn is not None and not (drawn / "summary.json").is_file():
+        try:
+            tmp = Path(tempfile.mkdtemp(prefix=drawn.name, dir=drawn.parent))
+            sweep_report(ds, tmp, force=True)
+            os.replace(tmp, drawn)
+        except OSError:
+            drawn = None
+    if drawn is None:
+        summ = sweep_report(ds, dest)
+    else:
+        shutil.copytree(drawn, dest)
+        summ = json.loads((dest / "summary.json").read_text(encoding="utf-8"))
+    return [f for f in summ.get("figures", []) if f.endswith(".png")]
 
 
 # --------------------------------------------------------------------------- write
