@@ -52,6 +52,12 @@ from ._dynamics import AircraftParams, Gains  # noqa: E402
 register_pytree(AircraftParams, Gains)
 
 
+def _signature(a) -> tuple:
+    """Shape and dtype of one argument leaf, cheaply (arrays carry both; scalars are typed)."""
+    dt = getattr(a, "dtype", None)
+    return (tuple(getattr(a, "shape", ())), dt.str if dt is not None else np.result_type(a).str)
+
+
 def _structs(args):
     return jax.tree.map(lambda a: jax.ShapeDtypeStruct(np.shape(a), np.result_type(a)), args)
 
@@ -64,11 +70,7 @@ def kernel(fn, name: str, static: tuple[str, ...] = ()):
 
     def call(*args, **options):
         leaves, tree = jax.tree.flatten(args)
-        key = (
-            tuple(sorted(options.items())),
-            str(tree),
-            tuple((np.shape(a), np.result_type(a).str) for a in leaves),
-        )
+        key = (tuple(sorted(options.items())), tree, tuple(map(_signature, leaves)))
         prog = programs.get(key)
         if prog is None:
             prog = programs[key] = _program(fn, jitted, name, key, args, options)
@@ -85,7 +87,8 @@ def _program(fn, jitted, name, key, args, options):
     plain = partial(jitted, **options)
     if d is None or not hasattr(jax, "export"):
         return plain
-    digest = hashlib.sha256(repr((key, _engine_hash())).encode()).hexdigest()[:32]
+    options_, tree, leaves = key
+    digest = hashlib.sha256(repr((options_, str(tree), leaves, _engine_hash())).encode()).hexdigest()[:32]
     path = d / "aot" / f"{name}-{digest}.exported"
     try:
         if path.is_file():

@@ -117,6 +117,8 @@ def run_chunked(fn, args: tuple, B: int, **static):
     arrays with leading axis ``B``."""
     size = next((c for c in CHUNK_SIZES if c >= B), CHUNK_SIZES[-1])
     starts = range(0, B, size)
+    if B == size:  # one chunk, exactly full: no gathering, no concatenation
+        return jax.tree.map(np.asarray, fn(*args, **static))
 
     def piece(i0: int):
         idx = np.minimum(np.arange(i0, i0 + size), B - 1)  # the last chunk repeats its last row
