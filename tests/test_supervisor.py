@@ -145,6 +145,23 @@ def test_impossible_request_deferred_then_rejected_and_the_uav_stays():
     assert np.all(res.commands[:, 0] <= 0.026) and np.all(res.commands[:, 0] >= 0.0)
 
 
+def test_profile_with_the_designed_library_holds_each_leg():
+    """missions/profile-library.toml: every switch verified before it happened, every leg
+    reached and held (the library has a true hold FCM), and C_T never below 0."""
+    from trustuav.supervisor import run_mission
+
+    res = run_mission(_mission("profile-library.toml"))
+    switches = [e for e in res.events if e["kind"] == "switch"]
+    assert len(switches) >= 6 and all(e["verified"] is True for e in switches)
+    assert not any(e["kind"] in ("defer", "reject") for e in res.events)
+    h, t = res.position[:, 1], res.time
+    for target, (a, b) in ((106.0, (15.0, 19.0)), (96.0, (60.0, 94.0)), (102.0, (120.0, 140.0))):
+        leg = (t >= a) & (t <= b)
+        assert np.all(np.abs(h[leg] - target) < 1.0), (target, h[leg].min(), h[leg].max())
+        assert np.ptp(h[leg]) < 0.1  # held: the hold FCM flies level
+    assert np.all(res.commands[:, 0] >= 0.0)
+
+
 # --------------------------------------------------------------------------- embedding
 def test_step_by_hand_matches_the_mission_runner():
     """Another simulator's loop: scipy's solve_ivp flies each control period under the active

@@ -215,6 +215,8 @@ def mission_from_dict(raw: dict, *, source: str = "<mission>", base=".") -> Miss
         ac = load_aircraft(None if spec.aircraft == "default" else _resolve(spec.aircraft, base, "aircraft"))
         if spec.controllers == "paper":
             cs = load_controllers(None, ac)
+        elif spec.controllers == "library":  # the shipped, designed FCM library
+            cs = load_controllers("library", ac)
         else:
             cs = load_controllers(_resolve(spec.controllers, base, "controller file"), ac)
     except MissionError:
