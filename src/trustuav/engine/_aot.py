@@ -11,6 +11,7 @@ re-traces. Without a cache directory, or where export fails, the kernel runs as 
 from __future__ import annotations
 
 import hashlib
+import inspect
 import os
 import tempfile
 from functools import cache, partial
@@ -62,18 +63,31 @@ def _structs(args):
     return jax.tree.map(lambda a: jax.ShapeDtypeStruct(np.shape(a), np.result_type(a)), args)
 
 
+@cache
+def _file_hash(path: str) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()[:16]
+
+
 def kernel(fn, name: str, static: tuple[str, ...] = ()):
     """Wrap ``fn`` (a pure function of arrays and pytrees; ``static`` names keyword options
-    that select a program) into a jitted kernel that is traced at most once per machine."""
+    that select a program) into a jitted kernel that is traced at most once per machine.
+
+    The cached program is keyed by the engine's source and by the source file that defines
+    ``fn``, so a kernel written outside the engine (synthesis, supervisor) is re-traced when
+    its own module changes too."""
     jitted = jax.jit(fn, static_argnames=static) if static else jax.jit(fn)
     programs: dict = {}
+    try:
+        origin = _file_hash(inspect.getfile(inspect.unwrap(fn)))
+    except (TypeError, OSError):
+        origin = "unknown"
 
     def call(*args, **options):
         leaves, tree = jax.tree.flatten(args)
         key = (tuple(sorted(options.items())), tree, tuple(map(_signature, leaves)))
         prog = programs.get(key)
         if prog is None:
-            prog = programs[key] = _program(fn, jitted, name, key, args, options)
+            prog = programs[key] = _program(fn, jitted, name, key, args, options, origin)
         return prog(*args)
 
     call.__name__ = call.__qualname__ = name
@@ -82,13 +96,14 @@ def kernel(fn, name: str, static: tuple[str, ...] = ()):
     return call
 
 
-def _program(fn, jitted, name, key, args, options):
+def _program(fn, jitted, name, key, args, options, origin):
     d = cache_dir()
     plain = partial(jitted, **options)
     if d is None or not hasattr(jax, "export"):
         return plain
     options_, tree, leaves = key
-    digest = hashlib.sha256(repr((options_, str(tree), leaves, _engine_hash())).encode()).hexdigest()[:32]
+    ident = repr((options_, str(tree), leaves, _engine_hash(), origin))
+    digest = hashlib.sha256(ident.encode()).hexdigest()[:32]
     path = d / "aot" / f"{name}-{digest}.exported"
     try:
         if path.is_file():

@@ -14,8 +14,7 @@ from ._config import jax_module
 
 jax = jax_module()
 
-from ._kernel import Evaluation, evaluate_batch, flight_batch  # noqa: E402
-from ._status import Status  # noqa: E402
+from ._kernel import Evaluation, evaluate_batch  # noqa: E402
 from ._verify import switch_states_batch  # noqa: E402
 
 __all__ = [
@@ -23,7 +22,6 @@ __all__ = [
     "broadcast",
     "capacity",
     "evaluate_blocks",
-    "fly_segment",
     "fly_switches",
     "run_chunked",
     "stack",
@@ -52,44 +50,6 @@ def broadcast(tree, n: int):
 def stack(trees):
     """Stack a sequence of equally shaped pytrees along a new leading batch axis."""
     return jax.tree.map(lambda *a: np.stack([np.asarray(v, float) for v in a]), *trees)
-
-
-def fly_segment(params, gains, y0, t0, t1, ts, *, rtol, atol, x_lo, x_hi, saturate, solver, max_steps):
-    """One segment, a batch of one, its output grid ``ts`` padded to :func:`capacity`.
-
-    Returns numpy ``(ts, ys, status, bound, t_stop, y_stop)`` with ``ts``/``ys`` cut back to
-    ``len(ts)`` and their samples past a stop removed.
-    """
-    n = len(ts)
-    pad = np.full(capacity(n), float(t1))
-    pad[:n] = ts
-    one = lambda a: np.asarray(a, float)[None]  # noqa: E731
-    fl = flight_batch(
-        broadcast(params, 1),
-        broadcast(gains, 1),
-        one(y0),
-        one(t0),
-        one(t1),
-        pad[None],
-        one(rtol),
-        one(atol),
-        one(x_lo),
-        one(x_hi),
-        one(float(saturate)),
-        solver=solver,
-        max_steps=int(max_steps),
-    )
-    fl = jax.tree.map(lambda a: np.asarray(a)[0], fl)  # to the host before any indexing
-    ts_out, ys = fl.ts[:n], fl.ys[:n]
-    keep = np.isfinite(ts_out) & np.all(np.isfinite(ys), axis=1)
-    return (
-        ts_out[keep],
-        ys[keep],
-        Status(int(fl.status)),
-        int(fl.bound),
-        float(fl.t_stop),
-        fl.y_stop,
-    )
 
 
 CHUNK_SIZES = (1, 4, 32, 512)

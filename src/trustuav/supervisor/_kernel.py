@@ -17,9 +17,7 @@ its name carries a hash of this file, so an edit here re-traces.
 
 from __future__ import annotations
 
-import hashlib
 from functools import partial
-from pathlib import Path
 from typing import NamedTuple
 
 from ..engine._config import jax_module
@@ -45,7 +43,6 @@ __all__ = [
     "verify_batch",
 ]
 
-_SRC = hashlib.sha256(Path(__file__).read_bytes()).hexdigest()[:10]
 
 INPUT_STOP = 20
 """Status of a verification flight stopped where a command crossed one of its limits
@@ -387,7 +384,7 @@ def _sigma_batch(p, g, x):
 
 
 register_pytree(Wind, Segment, Check)
-segment_batch = kernel(_segment_batch, f"supervisor_segment_{_SRC}", static=("n_out", "solver", "max_steps"))
-verify_batch = kernel(_verify_batch, f"supervisor_verify_{_SRC}", static=("n_samples", "solver", "max_steps"))
-equilibrium_w_batch = kernel(_equilibrium_w_batch, f"supervisor_equilibrium_{_SRC}")
-sigma_batch = kernel(_sigma_batch, f"supervisor_sigma_{_SRC}")
+segment_batch = kernel(_segment_batch, "supervisor_segment", static=("n_out", "solver", "max_steps"))
+verify_batch = kernel(_verify_batch, "supervisor_verify", static=("n_samples", "solver", "max_steps"))
+equilibrium_w_batch = kernel(_equilibrium_w_batch, "supervisor_equilibrium")
+sigma_batch = kernel(_sigma_batch, "supervisor_sigma")

@@ -431,9 +431,7 @@ def write_outputs(result, out_dir, *, overwrite: bool = False) -> dict:
     out = check_output_dir(out_dir, arg="out")
     existing = [f for f in OUTPUT_FILES if (out / f).exists()]
     if existing and not overwrite:
-        raise OutputError(
-            f"{out}/ already holds {', '.join(existing)}; pass overwrite=True to replace them"
-        )
+        raise OutputError(f"{out}/ already holds {', '.join(existing)}; pass overwrite=True to replace them")
     out.mkdir(parents=True, exist_ok=True)
     summ = summary(result)
     with atomic_path(out / "events.jsonl") as tmp:

@@ -16,8 +16,6 @@ diffrax (``ForwardMode``), the rest by ``jax.jacfwd``. Every kernel goes through
 
 from __future__ import annotations
 
-import hashlib
-from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
@@ -33,8 +31,6 @@ from ..engine._aot import kernel  # noqa: E402
 from ..engine._dynamics import AircraftParams, Gains, closed_loop, control_law  # noqa: E402
 
 __all__ = ["Layout", "Problem", "eq_batch", "eq_vj", "full_vj", "layout", "lfc_gain", "pack"]
-
-_SOURCE = hashlib.sha256(Path(__file__).read_bytes()).hexdigest()[:12]
 
 
 class Problem(NamedTuple):
@@ -250,6 +246,6 @@ def _eq_batch(pvec, data, Z, *, pshapes, dims, kinds, free_poles):
 
 
 _STATIC = ("kinds", "free_poles", "pshapes", "dims")
-eq_batch = kernel(_eq_batch, f"synthesis_eq_batch_{_SOURCE}", static=_STATIC)
-eq_vj = kernel(_with_jacobian(_eq_terms), f"synthesis_eq_vj_{_SOURCE}", static=_STATIC)
-full_vj = kernel(_with_jacobian(_full_terms), f"synthesis_full_vj_{_SOURCE}", static=_STATIC)
+eq_batch = kernel(_eq_batch, "synthesis_eq_batch", static=_STATIC)
+eq_vj = kernel(_with_jacobian(_eq_terms), "synthesis_eq_vj", static=_STATIC)
+full_vj = kernel(_with_jacobian(_full_terms), "synthesis_full_vj", static=_STATIC)
