@@ -162,3 +162,36 @@ def test_import_and_help_do_not_import_jax():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]", out.stdout
+
+
+@pytest.mark.parametrize("name", ["tsit5", "dopri5"])
+@pytest.mark.parametrize("fresh", [True, False])
+def test_unrolled_step_equals_diffrax_step(aircraft, controllers, name, fresh):
+    """The engine's unrolled Runge-Kutta step gives diffrax's step (same y1, error estimate,
+    dense stages and FSAL state) to round-off, on the first step and on a later one."""
+    import diffrax
+    import jax.numpy as jnp
+
+    from trustuav.engine._dynamics import closed_loop
+    from trustuav.engine._solvers import SOLVERS
+
+    p, g = aircraft.params, controllers["G3"].gains
+    terms = diffrax.ODETerm(lambda t, y, args: closed_loop(p, g, y))
+    y0 = jnp.asarray(np.asarray(tu.paper_x0()) + np.array([0.3, 0.01, -0.02, 0.05]))
+    t0, t1 = 0.7, 0.7 + 0.08
+    ours, theirs = SOLVERS[name](), {"tsit5": diffrax.Tsit5, "dopri5": diffrax.Dopri5}[name]()
+    state = theirs.init(terms, t0, t1, y0, None)
+    if not fresh:  # a later step: the stored last stage is the field at y0
+        state = (jnp.array(False), closed_loop(p, g, y0))
+    a = ours.step(terms, t0, t1, y0, None, state, False)
+    b = theirs.step(terms, t0, t1, y0, None, state, False)
+    assert type(ours) is not type(theirs) and isinstance(ours, type(theirs))
+    for x, y in [
+        (a[0], b[0]),
+        (a[1], b[1]),
+        (a[2]["k"], b[2]["k"]),
+        (a[2]["y1"], b[2]["y1"]),
+        (a[3][1], b[3][1]),
+    ]:
+        np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=1e-13, atol=1e-13)  # |y| ~ 21
+    assert not bool(a[3][0]) and bool(a[4] == b[4])

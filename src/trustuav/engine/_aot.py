@@ -14,6 +14,7 @@ import hashlib
 import inspect
 import os
 import tempfile
+import threading
 from functools import cache, partial
 from pathlib import Path
 
@@ -23,9 +24,18 @@ from ._config import cache_dir, jax_module
 
 jax = jax_module()
 
-__all__ = ["kernel", "register_pytree"]
+__all__ = ["batch_map", "kernel", "register_pytree"]
 
-_SOURCES = ("_aot.py", "_analysis.py", "_dynamics.py", "_kernel.py", "_limits.py", "_status.py", "_verify.py")
+_SOURCES = (
+    "_aot.py",
+    "_analysis.py",
+    "_dynamics.py",
+    "_kernel.py",
+    "_limits.py",
+    "_solvers.py",
+    "_status.py",
+    "_verify.py",
+)
 
 
 @cache
@@ -51,6 +61,17 @@ def register_pytree(*types) -> None:
 from ._dynamics import AircraftParams, Gains  # noqa: E402
 
 register_pytree(AircraftParams, Gains)
+
+
+def batch_map(one, *args):
+    """``jax.vmap(one)(*args)`` over the leading axis of every leaf; a batch of one runs
+    ``one`` unbatched instead. Under ``vmap`` a solver's ``while_loop`` and ``cond`` turn into
+    selects that evaluate both branches at every step, so a vmapped batch of one costs about
+    twice the unbatched flight. The choice is made at trace time, from the static shape."""
+    if jax.tree.leaves(args)[0].shape[0] == 1:
+        out = one(*jax.tree.map(lambda a: a[0], args))
+        return jax.tree.map(lambda a: a[None], out)
+    return jax.vmap(one)(*args)
 
 
 def _signature(a) -> tuple:
@@ -82,12 +103,17 @@ def kernel(fn, name: str, static: tuple[str, ...] = ()):
     except (TypeError, OSError):
         origin = "unknown"
 
+    lock = threading.Lock()
+
     def call(*args, **options):
         leaves, tree = jax.tree.flatten(args)
         key = (tuple(sorted(options.items())), tree, tuple(map(_signature, leaves)))
         prog = programs.get(key)
         if prog is None:
-            prog = programs[key] = _program(fn, jitted, name, key, args, options, origin)
+            with lock:  # one thread builds a program; the others wait for it
+                prog = programs.get(key)
+                if prog is None:
+                    prog = programs[key] = _program(fn, jitted, name, key, args, options, origin)
         return prog(*args)
 
     call.__name__ = call.__qualname__ = name
@@ -96,11 +122,37 @@ def kernel(fn, name: str, static: tuple[str, ...] = ()):
     return call
 
 
+_LAPACK = threading.Lock()
+
+
+def _serialised(prog):
+    """``prog`` run to completion under one process-wide lock.
+
+    JAX's batched LAPACK kernels (``eigvals``, ``svd``) split their batch over XLA's intra-op
+    thread pool and wait for the pieces. Two such programs running at once (chunks on a thread
+    pool) can leave every pool thread waiting inside one of them, with the pieces never run: a
+    deadlock, met on this 2-core machine with jax 0.10. So a program that calls LAPACK runs
+    alone; flights without LAPACK calls still run side by side."""
+
+    def run(*a):
+        with _LAPACK:
+            return jax.block_until_ready(prog(*a))
+
+    return run
+
+
 def _program(fn, jitted, name, key, args, options, origin):
+    """The program for one key, from the cache directory when it is there, serialised when
+    it calls LAPACK (:func:`_serialised`)."""
     d = cache_dir()
     plain = partial(jitted, **options)
+
+    def jit_only():
+        text = jitted.lower(*args, **options).as_text()
+        return _serialised(plain) if "lapack" in text else plain
+
     if d is None or not hasattr(jax, "export"):
-        return plain
+        return jit_only()
     options_, tree, leaves = key
     ident = repr((options_, str(tree), leaves, _engine_hash(), origin))
     digest = hashlib.sha256(ident.encode()).hexdigest()[:32]
@@ -116,5 +168,6 @@ def _program(fn, jitted, name, key, args, options, origin):
                 fh.write(exported.serialize())
             os.replace(tmp, path)
     except Exception:
-        return plain
-    return jax.jit(exported.call)
+        return jit_only()
+    prog = jax.jit(exported.call)
+    return _serialised(prog) if "lapack" in exported.mlir_module() else prog

@@ -21,6 +21,7 @@ __all__ = [
     "SwitchResult",
     "broadcast",
     "capacity",
+    "chunk_size",
     "evaluate_blocks",
     "fly_switches",
     "run_chunked",
@@ -56,6 +57,26 @@ CHUNK_SIZES = (1, 4, 32, 512)
 """Batches run in chunks of one of these sizes (the last chunk padded): four compiled
 shapes serve every batch size."""
 
+CHUNK_COST = {1: 1.6, 4: 5.9, 32: 14.2, 512: 141.3}
+"""Wall time of one chunk of each size, ms, measured warm on the paper's switch (G3 → G1 at
+3 s, 10 s horizon, rtol 1e-8) on one core, with 0.3 ms of host work per chunk: a chunk of
+one runs unbatched (see :func:`~trustuav.engine._aot.batch_map`); a vmapped chunk of 4 costs
+as much as 4 unbatched ones, and only from 32 up does batching pay (0.43 ms a member at 32,
+0.28 at 512)."""
+
+
+def chunk_size(B: int, n_threads: int | None = None) -> int:
+    """The chunk size that finishes a batch of ``B`` soonest on ``n_threads`` threads,
+    by :data:`CHUNK_COST`: on two threads, for example, 4 members run as four unbatched chunks,
+    128 as four chunks of 32, and 1000 as two chunks of 512."""
+    n = n_threads or threads()
+
+    def wall(c: int) -> float:
+        chunks = -(-B // c)
+        return -(-chunks // n) * CHUNK_COST[c]  # rounds of n chunks at a time
+
+    return min(CHUNK_SIZES, key=lambda c: (wall(c), -c))
+
 
 def threads() -> int:
     """Chunks run on this many threads (``$TRUSTUAV_THREADS``, default: the CPU count); XLA
@@ -71,11 +92,14 @@ def _pool(n: int) -> ThreadPoolExecutor:
     return ThreadPoolExecutor(max_workers=n, thread_name_prefix="trustuav-chunk")
 
 
-def run_chunked(fn, args: tuple, B: int, **static):
+def run_chunked(fn, args: tuple, B: int, *, flights: bool = True, **static):
     """``fn(*args, **static)`` over a batch of ``B`` members, in fixed-size chunks on a thread
     pool; every leaf of ``args`` has leading axis ``B``. Returns ``fn``'s output pytree as numpy
-    arrays with leading axis ``B``."""
-    size = next((c for c in CHUNK_SIZES if c >= B), CHUNK_SIZES[-1])
+    arrays with leading axis ``B``.
+
+    ``flights``: ``fn`` flies (chunks sized by :func:`chunk_size`); otherwise it is a cheap
+    loop-free kernel, run in the smallest chunk that holds the batch (at most 512)."""
+    size = chunk_size(B) if flights else next((c for c in CHUNK_SIZES if c >= B), CHUNK_SIZES[-1])
     starts = range(0, B, size)
     if B == size:  # one chunk, exactly full: no gathering, no concatenation
         return jax.tree.map(np.asarray, fn(*args, **static))

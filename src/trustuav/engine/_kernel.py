@@ -22,9 +22,10 @@ import diffrax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import optimistix as optx  # noqa: E402
 
-from ._aot import kernel, register_pytree  # noqa: E402
+from ._aot import batch_map, kernel, register_pytree  # noqa: E402
 from ._dynamics import AircraftParams, Gains, closed_loop, control_law, dynamics, kinematics, margins  # noqa: E402
 from ._limits import apply_limits, input_violation  # noqa: E402
+from ._solvers import SOLVERS  # noqa: E402
 from ._status import Status  # noqa: E402
 
 __all__ = [
@@ -38,8 +39,6 @@ __all__ = [
     "flight_batch",
     "input_violation",
 ]
-
-SOLVERS = {"tsit5": diffrax.Tsit5, "dopri5": diffrax.Dopri5, "dopri8": diffrax.Dopri8}
 
 
 def _rhs(t, y, args):
@@ -120,7 +119,7 @@ def _flight_batch(
     bounds (±inf for none); saturate : (B,) 0 or 1. Returns a :class:`Flight` batch.
     """
     one = partial(_flight, solver=solver, max_steps=max_steps)
-    return jax.vmap(one)(p, g, y0, t0, t1, ts, rtol, atol, x_lo, x_hi, saturate)
+    return batch_map(one, p, g, y0, t0, t1, ts, rtol, atol, x_lo, x_hi, saturate)
 
 
 class Evaluation(NamedTuple):

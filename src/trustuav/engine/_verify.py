@@ -22,7 +22,7 @@ from ._config import jax_module
 jax = jax_module()
 import jax.numpy as jnp  # noqa: E402
 
-from ._aot import kernel, register_pytree  # noqa: E402
+from ._aot import batch_map, kernel, register_pytree  # noqa: E402
 from ._kernel import _flight, evaluate, input_violation  # noqa: E402
 from ._status import Status, Verdict  # noqa: E402
 
@@ -194,8 +194,8 @@ def _child_batch(
     (B,), sampled at ``n_samples`` evenly spaced times, and reduce to :class:`SwitchMetrics`.
     Every argument has a leading batch axis."""
     one = partial(_child, n_samples=n_samples, solver=solver, max_steps=max_steps)
-    return jax.vmap(one)(
-        p, g, y_dp, t_d, horizon, x_a, tol, rtol, atol, x_lo, x_hi, saturate, check_inputs, parent_ok
+    return batch_map(
+        one, p, g, y_dp, t_d, horizon, x_a, tol, rtol, atol, x_lo, x_hi, saturate, check_inputs, parent_ok
     )
 
 
@@ -269,8 +269,8 @@ def _switch_batch(
     """Parent from ``x0`` (B, 4) at t = 0 to ``t_d``, then the child over ``horizon``:
     returns ``(x_dp (B, 4), SwitchMetrics)``. Every argument has a leading batch axis."""
     one = partial(_switch, n_samples=n_samples, solver=solver, max_steps=max_steps)
-    return jax.vmap(one)(
-        p, gp, gc, x0, t_d, horizon, x_a, tol, rtol, atol, x_lo, x_hi, saturate, check_inputs
+    return batch_map(
+        one, p, gp, gc, x0, t_d, horizon, x_a, tol, rtol, atol, x_lo, x_hi, saturate, check_inputs
     )
 
 
@@ -304,7 +304,7 @@ def _switch_states_batch(
     """Only the states: parent from ``x0`` to ``t_d``, child to ``t_end``; returns
     ``(y_dp (B, 6), y_end (B, 6), status (B,))``. The cheapest batched switch flight."""
     one = partial(_switch_states, solver=solver, max_steps=max_steps)
-    return jax.vmap(one)(p, gp, gc, x0, t_d, t_end, rtol, atol, x_lo, x_hi, saturate)
+    return batch_map(one, p, gp, gc, x0, t_d, t_end, rtol, atol, x_lo, x_hi, saturate)
 
 
 register_pytree(SwitchMetrics)

@@ -26,7 +26,7 @@ jax = jax_module()
 import diffrax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 
-from ..engine._aot import kernel, register_pytree  # noqa: E402
+from ..engine._aot import batch_map, kernel, register_pytree  # noqa: E402
 from ..engine._dynamics import closed_loop, control_law, dynamics, kinematics, margins  # noqa: E402
 from ..engine._kernel import SOLVERS, evaluate  # noqa: E402
 from ..engine._limits import apply_limits, input_violation  # noqa: E402
@@ -167,7 +167,7 @@ def _segment_batch(
             max_steps=max_steps,
         )
 
-    return jax.vmap(one)(p, g, y0, t0, t1, rtol, atol, x_lo, x_hi, saturate, wind)
+    return batch_map(one, p, g, y0, t0, t1, rtol, atol, x_lo, x_hi, saturate, wind)
 
 
 class Check(NamedTuple):
@@ -352,7 +352,7 @@ def _verify_batch(
     under its own aircraft ``p`` and wind, and reduce to :class:`Check`. Every argument has a
     leading batch axis; ``check`` (B,) 1 stops a flight where a command crosses its limits."""
     one = partial(_verify, n_samples=n_samples, solver=solver, max_steps=max_steps)
-    return jax.vmap(one)(p, g, y0, t0, horizon, x_a, tol, rtol, atol, x_lo, x_hi, saturate, check, wind)
+    return batch_map(one, p, g, y0, t0, horizon, x_a, tol, rtol, atol, x_lo, x_hi, saturate, check, wind)
 
 
 def _equilibrium_w(p, g, d, x_guess):

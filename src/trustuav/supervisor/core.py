@@ -780,6 +780,7 @@ class Supervisor:
                 np.stack(states),
             ),
             B,
+            flights=False,
         )
         return np.asarray(out, float)
 

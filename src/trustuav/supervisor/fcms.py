@@ -198,6 +198,7 @@ def fcm_set(
         equilibrium_batch,
         (broadcast(params, n), gains, np.stack(lin), np.full(n, 1e-13), np.full(n, 1e-14)),
         n,
+        flights=False,
     )
     # every controller × variant, from the nominal equilibrium, under the constant wind
     V = variants.count
@@ -213,6 +214,7 @@ def fcm_set(
             rep(x_a),
         ),
         n * V,
+        flights=False,
     )
     xv, resv, eigv = xv.reshape(n, V, 4), resv.reshape(n, V), eigv.reshape(n, V, 4)
 

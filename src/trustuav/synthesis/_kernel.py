@@ -29,6 +29,7 @@ import optimistix as optx  # noqa: E402
 
 from ..engine._aot import kernel  # noqa: E402
 from ..engine._dynamics import AircraftParams, Gains, closed_loop, control_law  # noqa: E402
+from ..engine._solvers import SOLVERS  # noqa: E402
 
 __all__ = ["Layout", "Problem", "eq_batch", "eq_vj", "full_vj", "layout", "lfc_gain", "pack"]
 
@@ -174,7 +175,7 @@ def _eq_terms(p, pr, z, *, kinds, free_poles):
 def _transient(p, g, x0, ts, rtol, atol):
     sol = diffrax.diffeqsolve(
         diffrax.ODETerm(lambda t, y, args: closed_loop(p, g, y)),
-        diffrax.Tsit5(),
+        SOLVERS["tsit5"](),
         ts[0],
         ts[-1],
         None,
