@@ -176,12 +176,12 @@ class Check(NamedTuple):
 
     verdict : engine :class:`~trustuav.engine.Verdict` code; status, bound : how the flight
     ended; t_stop, x_stop; final_distance : ‖x_stop − x_a‖; tail_distance : the largest
-    ‖x − x_a‖ over the last quarter of the horizon and the end; max_real_eig (of A_G at the
-    sample nearest instability), t_max_real_eig;
+    ‖x − x_a‖ over the last quarter of the horizon and the end; worst_jacobian (4, 4) : A_G at
+    the sample nearest instability (the caller takes its eigenvalues: this kernel makes no
+    LAPACK call, so its chunks run side by side), t_max_real_eig : that sample's time;
     worst_violation, worst_input (−1 none), worst_time, worst_below : the worst sampled input
-    violation (or, for a flight stopped at a limit, the crossing); sigma0 : σmax(E) of the
-    candidate at the decision state (the criterion's value); u_min, u_max : (2,) the range of
-    the commands over the samples.
+    violation (or, for a flight stopped at a limit, the crossing); u_min, u_max : (2,) the
+    range of the commands over the samples.
     """
 
     verdict: object
@@ -191,13 +191,12 @@ class Check(NamedTuple):
     x_stop: object
     final_distance: object
     tail_distance: object
-    max_real_eig: object
+    worst_jacobian: object
     t_max_real_eig: object
     worst_violation: object
     worst_input: object
     worst_time: object
     worst_below: object
-    sigma0: object
     u_min: object
     u_max: object
 
@@ -262,12 +261,11 @@ def _verify(
     valid = jnp.isfinite(fl.ts) & jnp.all(jnp.isfinite(fl.ys), axis=1)
     X = jnp.where(valid[:, None], fl.ys[:, :4], fl.y_stop[:4])
     # A_G(x) Hurwitz at every sample by the Routh-Hurwitz conditions on its characteristic
-    # polynomial (no eigenvalue solve per sample); the eigenvalues only at the worst sample.
+    # polynomial (necessary and sufficient; no eigenvalue solve in the kernel).
     J = jax.vmap(jax.jacfwd(lambda x: closed_loop(p, g, x)))(X)
     rh = jnp.where(valid, jax.vmap(_routh_hurwitz_margin)(J), jnp.inf)
     i_re = jnp.argmin(rh)
-    worst_re = jnp.max(jnp.linalg.eigvals(J[i_re]).real)
-    hurwitz_all = rh[i_re] > 0
+    hurwitz = rh[i_re] > 0
     cmd = control_law(g, X)
     viol = jnp.where(valid[:, None], input_violation(cmd, p.u_lo, p.u_hi), 0.0)
     flat = jnp.argmax(viol)
@@ -286,7 +284,6 @@ def _verify(
     final = jnp.linalg.norm(fl.y_stop[:4] - x_a)
     tail_d = jnp.maximum(jnp.max(jnp.where(tail, dist, 0.0)), final)
     converged = completed & (tail_d < tol)
-    hurwitz = hurwitz_all & (worst_re < 0)
     inputs_bad = check > 0
     inputs_bad = inputs_bad & (input_stop | (worst > 0))
     verdict = jnp.where(
@@ -316,13 +313,12 @@ def _verify(
         x_stop=fl.y_stop[:4],
         final_distance=final,
         tail_distance=tail_d,
-        max_real_eig=worst_re,
+        worst_jacobian=J[i_re],
         t_max_real_eig=ts[i_re],
         worst_violation=jnp.where(input_stop, 0.0, worst),
         worst_input=worst_input,
         worst_time=worst_time,
         worst_below=worst_below,
-        sigma0=evaluate(p, g, X[0]).sigma_max,
         u_min=big.min(axis=0),
         u_max=small.max(axis=0),
     )

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -840,6 +841,11 @@ class Supervisor:
         )
         out = run_chunked(verify_batch, args, B, n_samples=s.samples, solver="tsit5", max_steps=20_000)
         out = type(out)(*[np.asarray(a).reshape(K, V, *np.shape(a)[1:]) for a in out])
+        # the worst Re λ of A_G(x) over each flight, at the sample the kernel found nearest
+        # instability (Routh-Hurwitz), from numpy's eigenvalue solve
+        out = SimpleNamespace(
+            **out._asdict(), max_real_eig=np.linalg.eigvals(out.worst_jacobian).real.max(-1)
+        )
         results = []
         for i, n in enumerate(names):
             verdicts = out.verdict[i]
