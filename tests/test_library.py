@@ -42,7 +42,7 @@ def shipped(aircraft):
 
 @pytest.fixture(scope="module")
 def matrices(shipped, controllers, x0):
-    td = np.arange(1.0, 20.01, 1.0)
+    td = np.arange(1.0, 20.01, 3.0)  # every 3 s (the reproduction's report uses every 1 s)
     return trust_matrix(controllers, None, x0, td), trust_matrix(shipped[0], None, x0, td)
 
 

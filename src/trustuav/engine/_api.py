@@ -53,16 +53,16 @@ def stack(trees):
     return jax.tree.map(lambda *a: np.stack([np.asarray(v, float) for v in a]), *trees)
 
 
-CHUNK_SIZES = (1, 4, 32, 512)
-"""Batches run in chunks of one of these sizes (the last chunk padded): four compiled
-shapes serve every batch size."""
+CHUNK_SIZES = (1, 32, 512)
+"""Batches run in chunks of one of these sizes (the last chunk padded): three compiled
+shapes serve every batch size. (A vmapped chunk of 4 costs as much as four unbatched ones,
+so it is not among them.)"""
 
-CHUNK_COST = {1: 1.6, 4: 5.9, 32: 14.2, 512: 141.3}
+CHUNK_COST = {1: 1.3, 32: 10.5, 512: 99.4}
 """Wall time of one chunk of each size, ms, measured warm on the paper's switch (G3 → G1 at
 3 s, 10 s horizon, rtol 1e-8) on one core, with 0.3 ms of host work per chunk: a chunk of
-one runs unbatched (see :func:`~trustuav.engine._aot.batch_map`); a vmapped chunk of 4 costs
-as much as 4 unbatched ones, and only from 32 up does batching pay (0.43 ms a member at 32,
-0.28 at 512)."""
+one runs unbatched (see :func:`~trustuav.engine._aot.batch_map`, 1.0 ms); batching pays from
+32 members up (0.32 ms a member at 32, 0.19 at 512)."""
 
 
 def chunk_size(B: int, n_threads: int | None = None) -> int:
