@@ -17,6 +17,7 @@ Everything is evaluated in one batch over the samples (``jax.vmap``).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -39,7 +40,8 @@ class Monitor(ShortRepr):
     jacobian : ndarray, shape (N, 4, 4)
         A_G(x).
     eigenvalues : ndarray of complex, shape (N, 4)
-        Of A_G(x).
+        Of A_G(x), solved (numpy, LAPACK) on first use: the σmax(t) curves of the criterion
+        never need them.
     sigma_max : ndarray, shape (N,)
         σmax(E_G(x)), the 2-norm of the error matrix.
     kappa : ndarray, shape (N,)
@@ -56,13 +58,17 @@ class Monitor(ShortRepr):
     states: np.ndarray
     controller: tuple[str, ...]
     jacobian: np.ndarray
-    eigenvalues: np.ndarray
     sigma_max: np.ndarray
     kappa: np.ndarray
     bauer_fike_radius: np.ndarray
     V_K: np.ndarray
     V_K_dot: np.ndarray
     f_norm: np.ndarray
+
+    @cached_property
+    def eigenvalues(self) -> np.ndarray:
+        """Eigenvalues of A_G(x) per sample, shape (N, 4), complex."""
+        return np.linalg.eigvals(self.jacobian)
 
     @property
     def margin(self) -> np.ndarray:
@@ -132,7 +138,7 @@ def _one(controller: Controller, X: np.ndarray):
     from .engine._api import evaluate_blocks
 
     ev = evaluate_blocks(controller.aircraft.params, controller.gains, X)
-    return ev.jacobian, ev.sigma_max, ev.V_K, ev.V_K_dot, ev.f_norm, ev.eigenvalues
+    return ev.jacobian, ev.sigma_max, ev.V_K, ev.V_K_dot, ev.f_norm
 
 
 def monitor(controller: Controller, states, time=None) -> Monitor:
@@ -152,14 +158,13 @@ def monitor(controller: Controller, states, time=None) -> Monitor:
     if X.shape[1] != 4:
         raise ValueError(f"states must have 4 columns [V, alpha, theta, q], got shape {X.shape}")
     t = np.arange(X.shape[0], dtype=float) if time is None else np.asarray(time, dtype=float)
-    J, sigma, V, V_dot, fn, eig = _one(controller, X)
+    J, sigma, V, V_dot, fn = _one(controller, X)
     N = X.shape[0]
     return Monitor(
         time=t,
         states=X,
         controller=(controller.name,) * N,
         jacobian=J,
-        eigenvalues=eig,
         sigma_max=sigma,
         kappa=np.full(N, controller.kappa),
         bauer_fike_radius=np.full(N, controller.bauer_fike_radius),
@@ -190,7 +195,6 @@ def monitor_trajectory(trajectory) -> Monitor:
     fields = {}
     for key in (
         "jacobian",
-        "eigenvalues",
         "sigma_max",
         "kappa",
         "bauer_fike_radius",

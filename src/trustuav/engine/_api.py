@@ -116,7 +116,8 @@ def run_chunked(fn, args: tuple, B: int, *, flights: bool = True, **static):
 
 def evaluate_blocks(params, gains, X) -> Evaluation:
     """The monitoring terms (:class:`~trustuav.engine._kernel.Evaluation`) at each row of
-    ``X`` (N, 4), as numpy arrays with a leading axis N."""
+    ``X`` (N, 4), as numpy arrays with a leading axis N; ``eigenvalues`` is ``None`` (take them
+    from ``jacobian``)."""
     X = np.asarray(X, float)
     n = X.shape[0]
     nb = -(-n // BLOCK)
@@ -124,7 +125,12 @@ def evaluate_blocks(params, gains, X) -> Evaluation:
     pad[:n], pad[n:] = X, X[-1]
     p1, g1 = broadcast(params, 1), broadcast(gains, 1)
     blocks = [evaluate_batch(p1, g1, pad[None, i * BLOCK : (i + 1) * BLOCK]) for i in range(nb)]
-    return Evaluation(*(np.concatenate([np.asarray(a)[0] for a in parts])[:n] for parts in zip(*blocks)))
+    return Evaluation(
+        *(
+            None if parts[0] is None else np.concatenate([np.asarray(a)[0] for a in parts])[:n]
+            for parts in zip(*blocks)
+        )
+    )
 
 
 @dataclass(frozen=True, eq=False)

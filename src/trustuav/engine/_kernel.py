@@ -135,8 +135,9 @@ class Evaluation(NamedTuple):
     command: object
 
 
-def evaluate(p, g, x):
-    """The monitoring terms at one state ``x`` under controller ``g`` (paper eqs. 13-18).
+def evaluate(p, g, x, *, eigenvalues: bool = True):
+    """The monitoring terms at one state ``x`` under controller ``g`` (paper eqs. 13-18);
+    ``eigenvalues=False`` leaves them out (``None``).
 
     ``A_G(x) = ∂f_G/∂x`` comes from ``jax.jacfwd``: it holds the ∂b/∂x·u terms and −b(x)·G.
     ``E = A_G − A0``; ``V_K = ½ fᵀPf``; ``V̇_K = ½ fᵀ(A_GᵀP + P A_G) f``.
@@ -150,12 +151,16 @@ def evaluate(p, g, x):
     sigma = jnp.linalg.svd(J - g.A0, compute_uv=False)[0]
     V = 0.5 * fx @ g.P @ fx
     V_dot = 0.5 * fx @ (J.T @ g.P + g.P @ J) @ fx
-    return Evaluation(J, jnp.linalg.eigvals(J), sigma, V, V_dot, jnp.linalg.norm(fx), control_law(g, x))
+    eig = jnp.linalg.eigvals(J) if eigenvalues else None
+    return Evaluation(J, eig, sigma, V, V_dot, jnp.linalg.norm(fx), control_law(g, x))
 
 
 def _evaluate_batch(p, g, X):
-    """:func:`evaluate` over ``X`` (B, N, 4) with ``p``, ``g`` batched along B."""
-    return jax.vmap(lambda p, g, X: jax.vmap(lambda x: evaluate(p, g, x))(X))(p, g, X)
+    """:func:`evaluate` over ``X`` (B, N, 4) with ``p``, ``g`` batched along B, without the
+    eigenvalues (``None``): a caller that needs them takes them from the Jacobians, so that
+    the σmax(t) curves of the criterion cost no eigenvalue solve (see :class:`trustuav.Monitor`)."""
+    one = lambda p, g, X: jax.vmap(lambda x: evaluate(p, g, x, eigenvalues=False))(X)  # noqa: E731
+    return jax.vmap(one)(p, g, X)
 
 
 register_pytree(AircraftParams, Gains, Flight, Evaluation)
