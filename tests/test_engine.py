@@ -195,3 +195,27 @@ def test_unrolled_step_equals_diffrax_step(aircraft, controllers, name, fresh):
     ]:
         np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=1e-13, atol=1e-13)  # |y| ~ 21
     assert not bool(a[3][0]) and bool(a[4] == b[4])
+
+
+def test_sigma_max_equals_numpy_svd():
+    """The engine's LAPACK-free σmax (Jacobi on EᵀE) is numpy's largest singular value to a
+    relative 1e-13, over random matrices at several scales and degenerate ones (repeated,
+    clustered and zero singular values, nearly dependent columns)."""
+    from trustuav.engine._linalg import sigma_max
+
+    rng = np.random.default_rng(7)
+    Q = np.linalg.qr(rng.normal(size=(4, 4)))[0]
+    special = [
+        np.eye(4),
+        np.diag([1.0, 1.0, 0.5, 0.1]),
+        Q @ np.diag([2.0, 2.0, 2.0, 1.0]) @ Q.T,
+        Q @ np.diag([3.0, 3.0 - 1e-9, 1.0, 0.0]) @ Q.T,
+        np.zeros((4, 4)),
+        np.outer([1.0, 2.0, 3.0, 4.0], [1.0, -1.0, 0.5, 2.0]),
+    ]
+    A = np.concatenate([rng.normal(size=(3000, 4, 4)), np.stack(special)])
+    A = np.concatenate([A * s for s in (1e-6, 1.0, 1e6)])
+    A[::7] *= np.logspace(-8, 0, 4)  # ill-conditioned columns
+    ours = np.asarray(jax.jit(jax.vmap(sigma_max))(A))
+    ref = np.linalg.svd(A, compute_uv=False)[:, 0]
+    np.testing.assert_allclose(ours, ref, rtol=1e-13, atol=0)

@@ -32,6 +32,7 @@ _SOURCES = (
     "_dynamics.py",
     "_kernel.py",
     "_limits.py",
+    "_linalg.py",
     "_solvers.py",
     "_status.py",
     "_verify.py",

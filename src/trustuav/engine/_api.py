@@ -124,7 +124,12 @@ def evaluate_blocks(params, gains, X) -> Evaluation:
     pad = np.empty((nb * BLOCK, 4))
     pad[:n], pad[n:] = X, X[-1]
     p1, g1 = broadcast(params, 1), broadcast(gains, 1)
-    blocks = [evaluate_batch(p1, g1, pad[None, i * BLOCK : (i + 1) * BLOCK]) for i in range(nb)]
+
+    def block(i: int):
+        return jax.tree.map(np.asarray, evaluate_batch(p1, g1, pad[None, i * BLOCK : (i + 1) * BLOCK]))
+
+    n_threads = min(threads(), nb)  # the kernel makes no LAPACK call: blocks run side by side
+    blocks = list(_pool(n_threads).map(block, range(nb))) if n_threads > 1 else [block(i) for i in range(nb)]
     return Evaluation(
         *(
             None if parts[0] is None else np.concatenate([np.asarray(a)[0] for a in parts])[:n]

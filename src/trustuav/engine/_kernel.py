@@ -25,6 +25,7 @@ import optimistix as optx  # noqa: E402
 from ._aot import batch_map, kernel, register_pytree  # noqa: E402
 from ._dynamics import AircraftParams, Gains, closed_loop, control_law, dynamics, kinematics, margins  # noqa: E402
 from ._limits import apply_limits, input_violation  # noqa: E402
+from ._linalg import sigma_max  # noqa: E402
 from ._solvers import SOLVERS  # noqa: E402
 from ._status import Status  # noqa: E402
 
@@ -148,7 +149,7 @@ def evaluate(p, g, x, *, eigenvalues: bool = True):
 
     fx = f(x)
     J = jax.jacfwd(f)(x)
-    sigma = jnp.linalg.svd(J - g.A0, compute_uv=False)[0]
+    sigma = sigma_max(J - g.A0)
     V = 0.5 * fx @ g.P @ fx
     V_dot = 0.5 * fx @ (J.T @ g.P + g.P @ J) @ fx
     eig = jnp.linalg.eigvals(J) if eigenvalues else None
