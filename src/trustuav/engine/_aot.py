@@ -132,14 +132,22 @@ def _serialised(prog):
     JAX's batched LAPACK kernels (``eigvals``, ``svd``) split their batch over XLA's intra-op
     thread pool and wait for the pieces. Two such programs running at once (chunks on a thread
     pool) can leave every pool thread waiting inside one of them, with the pieces never run: a
-    deadlock, met on this 2-core machine with jax 0.10. So a program that calls LAPACK runs
-    alone; flights without LAPACK calls still run side by side."""
+    deadlock, met on this 2-core machine with jax 0.10. So a program with a batched LAPACK call
+    runs alone; the engine's own kernels make none (:mod:`trustuav.engine._linalg`) and run
+    side by side."""
 
     def run(*a):
         with _LAPACK:
             return jax.block_until_ready(prog(*a))
 
     return run
+
+
+def _batched_lapack(text: str) -> bool:
+    """Whether a program's text has a LAPACK call over a batch (more than one matrix per call;
+    :func:`trustuav.engine._linalg.eigvals` keeps its calls to one matrix)."""
+    calls = [line for line in text.splitlines() if "lapack_" in line]
+    return any('num_batch_dims = "0"' not in line for line in calls)
 
 
 def _program(fn, jitted, name, key, args, options, origin):
@@ -150,7 +158,7 @@ def _program(fn, jitted, name, key, args, options, origin):
 
     def jit_only():
         text = jitted.lower(*args, **options).as_text()
-        return _serialised(plain) if "lapack" in text else plain
+        return _serialised(plain) if _batched_lapack(text) else plain
 
     if d is None or not hasattr(jax, "export"):
         return jit_only()
@@ -171,4 +179,4 @@ def _program(fn, jitted, name, key, args, options, origin):
     except Exception:
         return jit_only()
     prog = jax.jit(exported.call)
-    return _serialised(prog) if "lapack" in exported.mlir_module() else prog
+    return _serialised(prog) if _batched_lapack(exported.mlir_module()) else prog

@@ -25,7 +25,7 @@ import optimistix as optx  # noqa: E402
 from ._aot import batch_map, kernel, register_pytree  # noqa: E402
 from ._dynamics import AircraftParams, Gains, closed_loop, control_law, dynamics, kinematics, margins  # noqa: E402
 from ._limits import apply_limits, input_violation  # noqa: E402
-from ._linalg import sigma_max  # noqa: E402
+from ._linalg import eigvals, sigma_max  # noqa: E402
 from ._solvers import SOLVERS  # noqa: E402
 from ._status import Status  # noqa: E402
 
@@ -152,7 +152,7 @@ def evaluate(p, g, x, *, eigenvalues: bool = True):
     sigma = sigma_max(J - g.A0)
     V = 0.5 * fx @ g.P @ fx
     V_dot = 0.5 * fx @ (J.T @ g.P + g.P @ J) @ fx
-    eig = jnp.linalg.eigvals(J) if eigenvalues else None
+    eig = eigvals(J) if eigenvalues else None
     return Evaluation(J, eig, sigma, V, V_dot, jnp.linalg.norm(fx), control_law(g, x))
 
 

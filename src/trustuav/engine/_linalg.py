@@ -1,4 +1,5 @@
-"""σmax of a small matrix without a LAPACK call.
+"""Small-matrix linear algebra that is safe to run on several threads: σmax without a LAPACK
+call, and eigenvalues by one unbatched LAPACK call per matrix.
 
 ``jnp.linalg.svd`` on the CPU is a LAPACK custom call. Batched, it splits its batch over XLA's
 intra-op thread pool and waits for the pieces, and two programs doing that at once can
@@ -16,7 +17,7 @@ from ._config import jax_module
 jax = jax_module()
 import jax.numpy as jnp  # noqa: E402
 
-__all__ = ["sigma_max"]
+__all__ = ["eigvals", "sigma_max"]
 
 SWEEPS = 6
 """Cyclic Jacobi sweeps. Convergence is quadratic; for 4×4 the off-diagonal part is at round-off
@@ -51,3 +52,22 @@ def _largest_symmetric_eigenvalue(M, sweeps: int = SWEEPS):
 def sigma_max(E):
     """The largest singular value (the 2-norm) of a small square matrix ``E``."""
     return jnp.sqrt(jnp.maximum(_largest_symmetric_eigenvalue(E.T @ E), 0.0))
+
+
+@jax.custom_batching.custom_vmap
+def eigvals(J):
+    """``jnp.linalg.eigvals`` of one square matrix, kept unbatched under any ``vmap``: a batch
+    becomes a loop (``lax.map``) of single-matrix LAPACK calls. JAX's batched eigenvalue call
+    splits its batch over the intra-op pool and waits for the pieces, which deadlocks two
+    programs running at once (:func:`trustuav.engine._aot._serialised`); one matrix at a time it
+    runs in the calling thread, at 5.8 µs a 4×4 matrix instead of 3.9 (measured here), and
+    programs that use it run side by side. Not differentiable (nothing differentiates it)."""
+    return jnp.linalg.eigvals(J)
+
+
+@eigvals.def_vmap
+def _eigvals_vmap(axis_size, in_batched, J):
+    (batched,) = in_batched
+    if not batched:
+        return eigvals(J), False
+    return jax.lax.map(eigvals, J), True

@@ -30,6 +30,7 @@ from ..engine._aot import batch_map, kernel, register_pytree  # noqa: E402
 from ..engine._dynamics import closed_loop, control_law, dynamics, kinematics, margins  # noqa: E402
 from ..engine._kernel import SOLVERS, evaluate  # noqa: E402
 from ..engine._limits import apply_limits, input_violation  # noqa: E402
+from ..engine._linalg import eigvals  # noqa: E402
 from ..engine._status import Status, Verdict  # noqa: E402
 
 __all__ = [
@@ -365,7 +366,7 @@ def _equilibrium_w(p, g, d, x_guess):
 
     x = jax.lax.fori_loop(0, 24, body, x_guess)
     J = jax.jacfwd(F)(x)
-    return x, jnp.linalg.norm(F(x)), jnp.linalg.eigvals(J)
+    return x, jnp.linalg.norm(F(x)), eigvals(J)
 
 
 def _equilibrium_w_batch(p, g, d, x_guess):
