@@ -105,9 +105,12 @@ def run_chunked(fn, args: tuple, B: int, *, flights: bool = True, **static):
         return jax.tree.map(np.asarray, fn(*args, **static))
 
     def piece(i0: int):
-        idx = np.minimum(np.arange(i0, i0 + size), B - 1)  # the last chunk repeats its last row
-        out = fn(*jax.tree.map(lambda a: np.asarray(a)[idx], args), **static)
-        return jax.tree.map(np.asarray, out)
+        if i0 + size <= B:  # a whole chunk: views, no copy
+            part = jax.tree.map(lambda a: a[i0 : i0 + size], args)
+        else:  # the last chunk repeats its last row
+            idx = np.minimum(np.arange(i0, i0 + size), B - 1)
+            part = jax.tree.map(lambda a: np.asarray(a)[idx], args)
+        return jax.tree.map(np.asarray, fn(*part, **static))
 
     n_threads = min(threads(), len(starts))
     parts = list(_pool(n_threads).map(piece, starts)) if n_threads > 1 else [piece(i) for i in starts]
