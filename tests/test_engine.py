@@ -219,3 +219,31 @@ def test_sigma_max_equals_numpy_svd():
     ours = np.asarray(jax.jit(jax.vmap(sigma_max))(A))
     ref = np.linalg.svd(A, compute_uv=False)[:, 0]
     np.testing.assert_allclose(ours, ref, rtol=1e-13, atol=0)
+
+
+def test_engine_kernels_make_no_batched_lapack_call(aircraft, controllers):
+    """Two programs with batched LAPACK calls running at once deadlock XLA's intra-op pool on
+    a 2-core machine, so the engine's monitoring and switch kernels keep every LAPACK call to
+    one matrix (and run side by side), and a batched call is recognised (and serialised)."""
+    import jax.numpy as jnp
+
+    from trustuav.engine._aot import _batched_lapack
+    from trustuav.engine._api import broadcast
+    from trustuav.engine._kernel import _evaluate_batch
+    from trustuav.engine._verify import _child_batch
+
+    B = 4
+    p, g = broadcast(aircraft.params, B), broadcast(controllers["G1"].gains, B)
+    x = np.broadcast_to(np.asarray(tu.paper_x0()), (B, 4))
+    y = np.concatenate([x, np.zeros((B, 2))], axis=1)
+    full = lambda v: np.full(B, float(v))  # noqa: E731
+    child = jax.jit(_child_batch, static_argnames=("n_samples", "solver", "max_steps")).lower(
+        p, g, y, full(0), full(5), x, full(1e-4), full(1e-9), full(1e-11),
+        np.full((B, 4), -np.inf), np.full((B, 4), np.inf), full(0), np.ones(B, bool), np.ones(B, bool),
+        n_samples=11, solver="tsit5", max_steps=2000,
+    ).as_text()  # fmt: skip
+    monitor = jax.jit(_evaluate_batch).lower(p, g, np.broadcast_to(x[:, None], (B, 8, 4))).as_text()
+    batched = jax.jit(jnp.linalg.eigvals).lower(np.zeros((B, 4, 4))).as_text()
+    assert "lapack_" in child and not _batched_lapack(child)
+    assert "lapack_" not in monitor  # σmax by Jacobi rotations, eigenvalues left to the caller
+    assert _batched_lapack(batched)
