@@ -40,8 +40,8 @@ class Monitor(ShortRepr):
     jacobian : ndarray, shape (N, 4, 4)
         A_G(x).
     eigenvalues : ndarray of complex, shape (N, 4)
-        Of A_G(x), solved (numpy, LAPACK) on first use: the σmax(t) curves of the criterion
-        never need them.
+        Of A_G(x), solved on first use (:func:`trustuav.engine.eigenvalues_blocks`): the
+        σmax(t) curves of the criterion never need them.
     sigma_max : ndarray, shape (N,)
         σmax(E_G(x)), the 2-norm of the error matrix.
     kappa : ndarray, shape (N,)
@@ -68,7 +68,9 @@ class Monitor(ShortRepr):
     @cached_property
     def eigenvalues(self) -> np.ndarray:
         """Eigenvalues of A_G(x) per sample, shape (N, 4), complex."""
-        return np.linalg.eigvals(self.jacobian)
+        from .engine._api import eigenvalues_blocks
+
+        return eigenvalues_blocks(self.jacobian)
 
     @property
     def margin(self) -> np.ndarray:

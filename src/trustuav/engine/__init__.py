@@ -36,6 +36,7 @@ _NAMES = {
     "switch_states_batch": "_verify",
     "reduce_batch": "_verify",
     "evaluate_blocks": "_api",
+    "eigenvalues_blocks": "_api",
     "SwitchMetrics": "_verify",
     "SwitchResult": "_api",
     "fly_switches": "_api",

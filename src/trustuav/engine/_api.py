@@ -14,7 +14,7 @@ from ._config import jax_module
 
 jax = jax_module()
 
-from ._kernel import Evaluation, evaluate_batch  # noqa: E402
+from ._kernel import Evaluation, eigenvalues_batch, evaluate_batch  # noqa: E402
 from ._verify import switch_states_batch  # noqa: E402
 
 __all__ = [
@@ -22,6 +22,7 @@ __all__ = [
     "broadcast",
     "capacity",
     "chunk_size",
+    "eigenvalues_blocks",
     "evaluate_blocks",
     "fly_switches",
     "run_chunked",
@@ -139,6 +140,25 @@ def evaluate_blocks(params, gains, X) -> Evaluation:
             for parts in zip(*blocks)
         )
     )
+
+
+def eigenvalues_blocks(J) -> np.ndarray:
+    """Eigenvalues of each matrix of ``J`` (N, 4, 4), shape (N, 4) complex: blocks of
+    :data:`BLOCK` matrices, one LAPACK call per matrix, the blocks on both cores."""
+    J = np.asarray(J, float)
+    n = J.shape[0]
+    if n == 0:
+        return np.empty((0, J.shape[-1]), complex)
+    nb = -(-n // BLOCK)
+    pad = np.empty((nb * BLOCK, *J.shape[1:]))
+    pad[:n], pad[n:] = J, J[-1]
+
+    def block(i: int):
+        return np.asarray(eigenvalues_batch(pad[i * BLOCK : (i + 1) * BLOCK]))
+
+    n_threads = min(threads(), nb)
+    blocks = list(_pool(n_threads).map(block, range(nb))) if n_threads > 1 else [block(i) for i in range(nb)]
+    return np.concatenate(blocks)[:n]
 
 
 @dataclass(frozen=True, eq=False)

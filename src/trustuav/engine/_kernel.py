@@ -164,6 +164,12 @@ def _evaluate_batch(p, g, X):
     return jax.vmap(one)(p, g, X)
 
 
+def _eigenvalues_batch(J):
+    """Eigenvalues of each of the square matrices ``J`` (B, n, n), one LAPACK call each."""
+    return jax.vmap(eigvals)(J)
+
+
 register_pytree(AircraftParams, Gains, Flight, Evaluation)
 flight_batch = kernel(_flight_batch, "flight_batch", static=("solver", "max_steps"))
 evaluate_batch = kernel(_evaluate_batch, "evaluate_batch")
+eigenvalues_batch = kernel(_eigenvalues_batch, "eigenvalues_batch")
