@@ -93,6 +93,13 @@ def _pool(n: int) -> ThreadPoolExecutor:
     return ThreadPoolExecutor(max_workers=n, thread_name_prefix="trustuav-chunk")
 
 
+def _map(fn, items) -> list:
+    """``[fn(i) for i in items]``, on the thread pool when there is more than one item."""
+    items = list(items)
+    n = min(threads(), len(items))
+    return list(_pool(n).map(fn, items)) if n > 1 else [fn(i) for i in items]
+
+
 def run_chunked(fn, args: tuple, B: int, *, flights: bool = True, **static):
     """``fn(*args, **static)`` over a batch of ``B`` members, in fixed-size chunks on a thread
     pool; every leaf of ``args`` has leading axis ``B``. Returns ``fn``'s output pytree as numpy
@@ -113,52 +120,37 @@ def run_chunked(fn, args: tuple, B: int, *, flights: bool = True, **static):
             part = jax.tree.map(lambda a: np.asarray(a)[idx], args)
         return jax.tree.map(np.asarray, fn(*part, **static))
 
-    n_threads = min(threads(), len(starts))
-    parts = list(_pool(n_threads).map(piece, starts)) if n_threads > 1 else [piece(i) for i in starts]
+    parts = _map(piece, starts)
     return jax.tree.map(lambda *a: np.concatenate(a)[:B], *parts)
+
+
+def _by_blocks(fn, rows: np.ndarray):
+    """``fn`` over ``rows`` (N, ...) in blocks of :data:`BLOCK` rows (the last padded with its
+    last row), the blocks on the thread pool; ``fn``'s output pytree concatenated, N rows."""
+    n = rows.shape[0]
+    nb = -(-n // BLOCK)
+    pad = np.empty((nb * BLOCK, *rows.shape[1:]))
+    pad[:n], pad[n:] = rows, rows[-1]
+    outs = _map(lambda i: jax.tree.map(np.asarray, fn(pad[i * BLOCK : (i + 1) * BLOCK])), range(nb))
+    return jax.tree.map(lambda *a: np.concatenate(a)[:n], *outs)
 
 
 def evaluate_blocks(params, gains, X) -> Evaluation:
     """The monitoring terms (:class:`~trustuav.engine._kernel.Evaluation`) at each row of
     ``X`` (N, 4), as numpy arrays with a leading axis N; ``eigenvalues`` is ``None`` (take them
-    from ``jacobian``)."""
-    X = np.asarray(X, float)
-    n = X.shape[0]
-    nb = -(-n // BLOCK)
-    pad = np.empty((nb * BLOCK, 4))
-    pad[:n], pad[n:] = X, X[-1]
+    from ``jacobian``). The kernel makes no LAPACK call, so its blocks run side by side."""
     p1, g1 = broadcast(params, 1), broadcast(gains, 1)
-
-    def block(i: int):
-        return jax.tree.map(np.asarray, evaluate_batch(p1, g1, pad[None, i * BLOCK : (i + 1) * BLOCK]))
-
-    n_threads = min(threads(), nb)  # the kernel makes no LAPACK call: blocks run side by side
-    blocks = list(_pool(n_threads).map(block, range(nb))) if n_threads > 1 else [block(i) for i in range(nb)]
-    return Evaluation(
-        *(
-            None if parts[0] is None else np.concatenate([np.asarray(a)[0] for a in parts])[:n]
-            for parts in zip(*blocks)
-        )
-    )
+    one = lambda blk: jax.tree.map(lambda a: np.asarray(a)[0], evaluate_batch(p1, g1, blk[None]))  # noqa: E731
+    return _by_blocks(one, np.asarray(X, float))
 
 
 def eigenvalues_blocks(J) -> np.ndarray:
     """Eigenvalues of each matrix of ``J`` (N, 4, 4), shape (N, 4) complex: blocks of
-    :data:`BLOCK` matrices, one LAPACK call per matrix, the blocks on both cores."""
+    :data:`BLOCK` matrices, one LAPACK call per matrix, the blocks on the thread pool."""
     J = np.asarray(J, float)
-    n = J.shape[0]
-    if n == 0:
+    if J.shape[0] == 0:
         return np.empty((0, J.shape[-1]), complex)
-    nb = -(-n // BLOCK)
-    pad = np.empty((nb * BLOCK, *J.shape[1:]))
-    pad[:n], pad[n:] = J, J[-1]
-
-    def block(i: int):
-        return np.asarray(eigenvalues_batch(pad[i * BLOCK : (i + 1) * BLOCK]))
-
-    n_threads = min(threads(), nb)
-    blocks = list(_pool(n_threads).map(block, range(nb))) if n_threads > 1 else [block(i) for i in range(nb)]
-    return np.concatenate(blocks)[:n]
+    return _by_blocks(eigenvalues_batch, J)
 
 
 @dataclass(frozen=True, eq=False)

@@ -89,6 +89,19 @@ def _flight(p, g, y0, t0, t1, ts, rtol, atol, x_lo, x_hi, saturate, *, solver, m
         adjoint=diffrax.ForwardMode(),
         throw=False,
     )
+    t_stop, y_stop, status, bound = stop(sol, lambda x: margins(p, x, x_lo, x_hi))
+    return Flight(sol.ts[:-1], sol.ys[:-1], status, bound, t_stop, y_stop)
+
+
+STATE_MARGINS = 12
+"""How many margins :func:`~trustuav.engine._dynamics.margins` gives (4 envelope, 8 bounds)."""
+
+
+def stop(sol, margins_at, beyond=None):
+    """Where a diffrax solve (``SaveAt(ts=…, t1=True)``, an event on ``min(margins_at(x))``)
+    ended and why: ``(t_stop, y_stop, status, bound)``, ``bound`` the index of the margin that
+    stopped it (−1 when none). A margin past the :data:`STATE_MARGINS` state margins stops
+    with status ``beyond`` (the supervisor's input limits)."""
     # After an event diffrax writes the stopping point into the next output slot and fills
     # the rest (and the t1 slot) with inf: the stop is the last finite row.
     fin = jnp.isfinite(sol.ts) & jnp.all(jnp.isfinite(sol.ys), axis=1)
@@ -97,17 +110,21 @@ def _flight(p, g, y0, t0, t1, ts, rtol, atol, x_lo, x_hi, saturate, *, solver, m
     ok = sol.result == diffrax.RESULTS.successful
     event = sol.result == diffrax.RESULTS.event_occurred
     steps = sol.result == diffrax.RESULTS.max_steps_reached
-    # At the stop a margin is (numerically) zero; a state that went non-finite has no row
-    # that is both finite and outside, so its smallest margin stays positive.
-    mg = margins(p, y_stop[:4], x_lo, x_hi)
+    # At the stop a margin is (numerically) zero (without a root finder, just past zero); a
+    # state that went non-finite has no row that is both finite and outside, so its smallest
+    # margin stays positive.
+    mg = margins_at(y_stop[:4])
     k = jnp.argmin(mg)
-    finite = mg[k] < 1e-6 * (1.0 + jnp.abs(y_stop[:4]).max())
-    on_event = jnp.where(finite, jnp.where(k < 4, k + 1, Status.USER_BOUND), Status.NONFINITE)
+    at_bound = mg[k] < 1e-6 * (1.0 + jnp.abs(y_stop[:4]).max())
+    kind = jnp.where(k < 4, k + 1, Status.USER_BOUND)
+    if beyond is not None:
+        kind = jnp.where(k < STATE_MARGINS, kind, beyond)
+    on_event = jnp.where(at_bound, kind, Status.NONFINITE)
     status = jnp.where(
         ok, Status.OK, jnp.where(event, on_event, jnp.where(steps, Status.STEP_LIMIT, Status.SOLVER_FAILED))
     )
-    bound = jnp.where(event & finite, k, -1)
-    return Flight(sol.ts[:-1], sol.ys[:-1], status, bound, t_stop, y_stop)
+    bound = jnp.where(event & at_bound, k, -1)
+    return t_stop, y_stop, status, bound
 
 
 def _flight_batch(

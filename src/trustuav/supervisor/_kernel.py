@@ -1,18 +1,19 @@
 """The supervisor's kernels, on the engine's pure functions (:mod:`trustuav.engine._dynamics`).
 
 The engine's flight kernel has no disturbance input and stops only at the envelope and the
-run's state bounds. The supervisor needs both a wind disturbance and, for verification, an
-exact stop where a command leaves its limits, so its flights are written here, in the style
-of :func:`trustuav.engine._kernel._flight` (diffrax, Tsit5, float64, an event root-found at
-the crossing), with the engine's ``dynamics``, ``control_law``, ``kinematics``, ``margins``
-and ``evaluate`` as the only model.
+run's state bounds. The supervisor needs both a wind disturbance and, for verification, a
+stop where a command leaves its limits, so its flights are written here, in the style of
+:func:`trustuav.engine._kernel._flight` (diffrax, the engine's Tsit5, float64, an event at the
+crossing, without a root finder: the flight ends at the step that crosses), with the engine's
+``dynamics``, ``control_law``, ``kinematics``, ``margins``, ``evaluate`` and ``stop`` (where and
+why a solve ended) as the only model.
 
 Wind is a disturbance on the rates of V and α (docs/supervisor.md#uncertainty)::
 
     ẋ = f(x, u) + [d_V(t), d_α(t), 0, 0],   d(t) = const + amp · sin(ω t + phase)
 
-Every kernel is wrapped with :func:`trustuav.engine._aot.kernel` (traced once per machine);
-its name carries a hash of this file, so an edit here re-traces.
+Every kernel is wrapped with :func:`trustuav.engine._aot.kernel` (traced once per machine,
+keyed by this file's source, so an edit here re-traces).
 """
 
 from __future__ import annotations
@@ -28,7 +29,7 @@ import jax.numpy as jnp  # noqa: E402
 
 from ..engine._aot import batch_map, kernel, register_pytree  # noqa: E402
 from ..engine._dynamics import closed_loop, control_law, dynamics, kinematics, margins  # noqa: E402
-from ..engine._kernel import SOLVERS, evaluate  # noqa: E402
+from ..engine._kernel import SOLVERS, STATE_MARGINS, evaluate, stop  # noqa: E402
 from ..engine._limits import apply_limits, input_violation  # noqa: E402
 from ..engine._linalg import eigvals  # noqa: E402
 from ..engine._status import Status, Verdict  # noqa: E402
@@ -47,9 +48,8 @@ __all__ = [
 
 INPUT_STOP = 20
 """Status of a verification flight stopped where a command crossed one of its limits
-(``bound`` then indexes ``[CT lo, δe lo, CT hi, δe hi]`` after the 12 state margins)."""
-
-N_STATE_MARGINS = 12
+(``bound`` then indexes ``[CT lo, δe lo, CT hi, δe hi]`` after the engine's
+:data:`~trustuav.engine._kernel.STATE_MARGINS` state margins)."""
 
 
 class Wind(NamedTuple):
@@ -120,25 +120,8 @@ def _fly(p, g, y0, t0, t1, ts, rtol, atol, x_lo, x_hi, saturate, check, wind, *,
         adjoint=diffrax.ForwardMode(),
         throw=False,
     )
-    fin = jnp.isfinite(sol.ts) & jnp.all(jnp.isfinite(sol.ys), axis=1)
-    last = jnp.where(fin.any(), sol.ts.shape[0] - 1 - jnp.argmax(fin[::-1]), sol.ts.shape[0] - 1)
-    t_stop, y_stop = sol.ts[last], sol.ys[last]
-    ok = sol.result == diffrax.RESULTS.successful
-    event = sol.result == diffrax.RESULTS.event_occurred
-    steps = sol.result == diffrax.RESULTS.max_steps_reached
-    mg = _all_margins(p, g, y_stop[:4], x_lo, x_hi, check)
-    k = jnp.argmin(mg)
-    scale = 1.0 + jnp.abs(y_stop[:4]).max()
-    at_bound = mg[k] < 1e-6 * scale  # without a root finder the stop lies just past the bound
-    on_event = jnp.where(
-        at_bound,
-        jnp.where(k < 4, k + 1, jnp.where(k < N_STATE_MARGINS, Status.USER_BOUND, INPUT_STOP)),
-        Status.NONFINITE,
-    )
-    status = jnp.where(
-        ok, Status.OK, jnp.where(event, on_event, jnp.where(steps, Status.STEP_LIMIT, Status.SOLVER_FAILED))
-    )
-    bound = jnp.where(event & at_bound, k, -1)
+    margins_at = lambda x: _all_margins(p, g, x, x_lo, x_hi, check)  # noqa: E731
+    t_stop, y_stop, status, bound = stop(sol, margins_at, beyond=INPUT_STOP)
     return Segment(sol.ts[:-1], sol.ys[:-1], status, bound, t_stop, y_stop)
 
 
@@ -276,7 +259,7 @@ def _verify(
     completed = fl.status == Status.OK
     input_stop = fl.status == INPUT_STOP
     # A flight stopped where a command crossed a limit: that crossing is the worst known.
-    j_stop = jnp.clip(fl.bound - N_STATE_MARGINS, 0, 3)
+    j_stop = jnp.clip(fl.bound - STATE_MARGINS, 0, 3)
     worst_input = jnp.where(input_stop, j_stop % 2, jnp.where(worst > 0, j_v, -1))
     worst_time = jnp.where(input_stop, fl.t_stop, jnp.where(worst > 0, ts[i_v], jnp.nan))
     worst_below = jnp.where(input_stop, j_stop < 2, below & (worst > 0))
