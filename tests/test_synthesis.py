@@ -143,16 +143,43 @@ def test_child_keeps_eq22_on_a_dense_grid(aircraft, controllers, x0):
     import trustuav as tu
     from trustuav.synthesis import synthesize_child
 
-    parent = controllers["G4"]
+    # G3, the paper's parent: with the poles fixed no child keeps eq. 22 and flies +0.015, so
+    # the poles move in the default region
+    parent = controllers["G3"]
     r = synthesize_child(parent, 0.015, x0=x0, window=(0.0, 8.0), t_d_step=2.0, multistart=1, refine=1)
     child = r.synthesis.controller
-    # independent: the parent flown by simulate at 0.005 s, both error matrices by the monitor
-    tr = tu.simulate(aircraft, parent, x0, 8.0, dt=0.005)
+    # independent: the parent flown by simulate at 0.0025 s, both error matrices by the monitor
+    tr = tu.simulate(aircraft, parent, x0, 8.0, dt=0.0025)
     s_p = tu.monitor(parent, tr.states).sigma_max
     s_c = tu.monitor(child, tr.states).sigma_max
     keep = s_p > 1e-9
-    assert keep.sum() > 1500
-    assert np.all(s_c[keep] <= s_p[keep] * (1 + 1e-9))
-    assert r.eq22_ratio <= 1.0
+    assert keep.sum() > 3000
+    assert np.all(s_c[keep] <= s_p[keep])
+    assert r.eq22_ratio < 1.0
     assert abs(r.synthesis.gamma - 0.015) < 1e-4
-    assert 0.0 <= r.fraction <= 1.0 and r.t_d.size == 4
+    # its poles are placed (numpy eig) and lie in the region
+    eig = np.linalg.eigvals(child.model.A - child.model.B @ child.gain)
+    assert np.max(np.abs(np.sort_complex(eig) - np.sort_complex(child.poles))) < 1e-8
+    assert np.all((eig.real >= -6 - 1e-9) & (eig.real <= -1 + 1e-9))
+    # the plain synthesis for +0.015 is not trusted from G3's path at t_d = 2, 4, 6, 8 s; the child is
+    assert r.t_d.size == 4
+    assert r.fraction_before == 0.0 and r.fraction == 1.0
+    assert r.verified.all()
+
+
+def test_transients_sample_the_flight_for_an_integer_horizon(aircraft, controllers, x0):
+    # an int horizon once gave an int output grid (every sample the state at a whole second)
+    from trustuav.synthesis import transients
+
+    c = controllers["G3"]
+    t, X, _, status = transients(c, x0, horizon=2, dt=0.01)
+    assert status[0] == 0 and t.dtype == float and t.size == 201
+    ref = scipy.integrate.solve_ivp(
+        _closed_loop_ivp(c), (0.0, 2.0), x0, method="DOP853", t_eval=t, rtol=1e-12, atol=1e-14
+    )
+    np.testing.assert_allclose(X[0], ref.y.T, atol=1e-8)
+
+
+def _closed_loop_ivp(c):
+    f = _closed_loop(c)
+    return lambda t, x: f(x)

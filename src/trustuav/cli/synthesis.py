@@ -201,7 +201,9 @@ def synthesize_child(
     aircraft: AircraftOpt = None,
     as_json: JsonOpt = False,
 ):
-    """Synthesise a child for a parent (eq. 22) trusted from the most decision times in a window."""
+    """Synthesise a child for a parent (eq. 22) trusted from the most decision times in a window.
+
+    Without --poles or --pole-region the child's poles move in re=-6:-1, im=0.5:8."""
     from .._io import check_output
     from ..design import save_controllers
     from ..synthesis import synthesize_child as synth_child
@@ -242,7 +244,7 @@ def synthesize_child(
     t.add_row("plain synthesis at γ* (before)", f"{r.fraction_before:.3f}")
     t.add_row(escape(f"best given gain ({r.best_given[0]})"), f"{r.best_given[1]:.3f}")
     out.print(t)
-    out.print(f"eq. 22: max σmax(E_child)/σmax(E_parent) along the parent's path = {r.eq22_ratio:.4f}")
+    out.print(f"eq. 22: max σmax(E_child)/σmax(E_parent) along the parent's path = {r.eq22_ratio:.6f}")
     if save is not None:
         out.print(escape(f"saved to {save}"))
 

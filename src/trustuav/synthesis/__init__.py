@@ -16,6 +16,7 @@ from __future__ import annotations
 import importlib
 
 _NAMES = {
+    "CHILD_POLE_REGION": "_design",
     "CT_MARGIN": "_design",
     "DEFAULT_POLES": "_design",
     "GAMMA_TOL": "_design",

@@ -17,6 +17,7 @@ from ..errors import TrustUAVError
 from ..linearize import LinearModel, linearize
 
 __all__ = [
+    "CHILD_POLE_REGION",
     "CT_MARGIN",
     "DEFAULT_POLES",
     "GAMMA_TOL",
@@ -38,7 +39,19 @@ GAMMA_TOL = 1e-4
 CT_MARGIN = 1e-4
 """The optimiser keeps every input this far inside its limits (the transients are sampled)."""
 EQ22_MARGIN = 0.02
-"""Eq. 22 is imposed as σmax(E_child) ≤ (1 − this)·σmax(E_parent) at the sampled parent states."""
+"""Eq. 22 is imposed at the sampled parent states as σmax(E_child) ≤ σmax(E_parent) − this ×
+max(0, σmax(E_parent) − σmax(E_open)), with E_open the error matrix at the same state without
+feedback (u = u_ref): the margin is a fraction of what the parent's gain adds to the error. Near
+the reference point the error is the aircraft's own nonlinearity, the same for every gain to
+first order (for G3 at the paper's x0, σmax(E_open)/σmax(E_parent) = 0.9998), so a margin on the
+whole error would ask a child for what no gain can give; there eq. 22 is imposed as ≤ only."""
+EQ22_FLOOR = 1e-5
+"""The least margin of eq. 22 at a sample (relative), so that the optimiser's feasibility
+tolerance cannot leave σmax(E_child) a hair above σmax(E_parent)."""
+CHILD_POLE_REGION = "re=-6:-1,im=0.5:8"
+"""Where a child's poles may move when neither poles nor a region are given. With the poles
+fixed (4 free w less the γ* equality) eq. 22 along G3's path and γ* = +0.015 leave no feasible
+member; with the poles free in this box one is found (docs/design-for-trust.md)."""
 STARTS_SHAPES = (1, 8)
 """The transients' starting states are padded to one of these counts (one compiled shape each)."""
 N_EQ22 = 256
@@ -327,6 +340,7 @@ def transients(controller: Controller, starts, *, horizon: float = 30.0, dt: flo
 
     X0 = np.atleast_2d(np.asarray(starts, float))
     S = X0.shape[0]
+    horizon, dt = check.positive(horizon, "horizon"), check.positive(dt, "dt")
     n = round(horizon / dt) + 1
     t = np.linspace(0.0, horizon, n)
     pad = np.full(capacity(n), horizon)
@@ -356,7 +370,9 @@ def transients(controller: Controller, starts, *, horizon: float = 30.0, dt: flo
 class _Search:
     """One synthesis problem: the kernels' data, the SLSQP runs and their bookkeeping."""
 
-    def __init__(self, model, P, free_poles, region, gamma_t, starts, Xp, sig_p, objective, margin):
+    def __init__(
+        self, model, P, free_poles, region, gamma_t, starts, Xp, sig_p, objective, margin, eq22_margin=None
+    ):
         from ..engine._api import broadcast  # noqa: F401  (JAX configured before the kernels)
         from . import _kernel as K
 
@@ -383,6 +399,7 @@ class _Search:
             Xp = np.repeat(model.x_ref[None], K_eq, axis=0)
             sig_p = np.zeros(K_eq)
         self.has_eq22 = bool(np.any(sig_p > 0))
+        self.eq22_margin = EQ22_MARGIN if eq22_margin is None else np.asarray(eq22_margin, float)
         self.lay = K.layout(S_pad, K_eq, N_TS)
         self.pr = K.Problem(
             np.asarray(model.A, float),
@@ -400,7 +417,15 @@ class _Search:
             np.asarray(1e-9),
         )
         self.pvec, self.data, pshapes, dims = K.pack(self.ac.params, self.pr)
-        self.static = {"kinds": self.kinds, "free_poles": self.free_poles, "pshapes": pshapes, "dims": dims}
+        self.static = {
+            "kinds": self.kinds,
+            "free_poles": self.free_poles,
+            "pshapes": pshapes,
+            "dims": dims,
+            "eq22": self.has_eq22,
+        }
+        # where the eq. 22 terms sit in the equilibrium kernels' values (after the head)
+        self.eq22_head = slice(self.lay.state.stop, self.lay.state.stop + K_eq)
         self.lo, self.hi = self.ac.u_lower, self.ac.u_upper
         self.calls = {"eq": 0, "full": 0}
         self.v_target = None  # pin V_a too (x_a is then the trim at (V_a, γ*): it cannot move)
@@ -413,11 +438,14 @@ class _Search:
             if k == "c":
                 cols.append(rng.uniform(-np.pi, np.pi, n))
         if self.free_poles:
+            # half the draws at the requested poles (the fixed-pole search is a special case),
+            # half anywhere in the region
             (a, b), (c, d) = self.region
-            for k in self.kinds:
-                cols.append(rng.uniform(a, b, n))
+            at = np.arange(n) < n // 2
+            for k, p0 in zip(self.kinds, self.reps):
+                cols.append(np.where(at, p0.real, rng.uniform(a, b, n)))
                 if k == "c":
-                    cols.append(rng.uniform(c, d, n))
+                    cols.append(np.where(at, p0.imag, rng.uniform(c, d, n)))
         return np.column_stack(cols)
 
     def initial(self) -> np.ndarray:
@@ -514,8 +542,9 @@ class _Search:
                 add(v[L.de_min] - lo[1] - m, J[L.de_min], 10.0)
             if np.isfinite(hi[1]):
                 add(hi[1] - m - v[L.de_max], -J[L.de_max], 10.0)
-            if self.has_eq22:
-                add(v[L.eq22] - EQ22_MARGIN, J[L.eq22], 1.0)
+        if self.has_eq22:  # no flight needed: imposed from the first stage on
+            idx = L.eq22 if flights else self.eq22_head
+            add(v[idx] - self.eq22_margin, J[idx], 1.0)
         return np.concatenate(vals), np.vstack(rows)
 
     def violation(self, v, flights: bool) -> float:
@@ -648,8 +677,16 @@ def _search(sr: _Search, *, seed: int, multistart: int, refine: int, keep_all: b
     ok = np.all(np.isfinite(V), axis=1) & (V[:, L.residual] < 1e-8) & (V[:, L.max_re] < 0)
     ok &= V[:, L.CT] >= sr.lo[0]
     score = np.abs(V[:, L.gamma] - sr.gamma_t) / 0.002 + V[:, L.log_kappa]
+    if sr.has_eq22:  # draws that already keep eq. 22, or nearly, first
+        short = np.maximum(0.0, sr.eq22_margin - V[:, sr.eq22_head]).max(axis=1)
+        score = score + short / 0.002
     score = np.where(ok, score, np.inf)
-    picks = [i for i in np.argsort(score)[:multistart] if np.isfinite(score[i])]
+    order = np.argsort(score)
+    if sr.free_poles:  # alternate: the best draws at the requested poles, then anywhere
+        half = Z.shape[0] // 2
+        at, free = order[order < half], order[order >= half]
+        order = np.ravel(np.column_stack([at[: free.size], free[: at.size]]))
+    picks = [i for i in order[:multistart] if np.isfinite(score[i])]
     if not picks:
         picks = list(range(min(multistart, Z.shape[0])))
     stage1 = []
@@ -864,8 +901,8 @@ def synthesize(
         pole_region,
     )
     S = _prepare_starts(starts, paper_x0())
-    Xp, sig_p = (None, None) if _eq22 is None else _eq22
-    sr = _Search(model, P, region is not None, region, g_t, S, Xp, sig_p, objective, margin)
+    Xp, sig_p, m22 = (None, None, None) if _eq22 is None else _eq22
+    sr = _Search(model, P, region is not None, region, g_t, S, Xp, sig_p, objective, margin, m22)
     if airspeed_target is not None:
         sr.v_target = check.positive(airspeed_target, "airspeed_target")
     found, nearest, stats = _search(
@@ -924,6 +961,43 @@ def _checked(sr, z, name, g_t, S, objective, t_start, stats):
         sr.margin = margin0
 
 
+def _eq22_states(t, sig_p, must=()) -> np.ndarray:
+    """:data:`N_EQ22` indices into the parent's path (sampled at the sorted times ``t``) where
+    eq. 22 is imposed: ``must`` first, then evenly in time, denser over the window's first tenth
+    (the fast modes), and the rest where σmax(E_parent) is least (where the ratio is most
+    sensitive)."""
+    pick = list(dict.fromkeys(int(i) for i in must))
+    near = lambda ts: np.clip(np.searchsorted(t, ts), 0, t.size - 1)  # noqa: E731
+    even = near(np.linspace(t[0], t[-1], 96))
+    fast = near(np.linspace(t[0], t[0] + (t[-1] - t[0]) / 10, 64))
+    low = np.argsort(np.where(sig_p > 1e-10, sig_p, np.inf))
+    for i in (*even, *fast, *low):
+        if len(pick) >= N_EQ22:
+            break
+        if int(i) not in pick:
+            pick.append(int(i))
+    return np.asarray(sorted(pick))
+
+
+def _eq22_ratio(controller: Controller, X, sig_p) -> np.ndarray:
+    """σmax(E_child)/σmax(E_parent) at each row of ``X`` (0 where σmax(E_parent) ≤ 1e-10)."""
+    from ..engine._api import evaluate_blocks
+
+    sig_c = evaluate_blocks(controller.aircraft.params, controller.gains, X).sigma_max
+    m = sig_p > 1e-10
+    return np.where(m, sig_c / np.where(m, sig_p, 1.0), 0.0)
+
+
+def _open_loop_sigma(controller: Controller, X) -> np.ndarray:
+    """σmax(E) at each row of ``X`` with the feedback taken out (u = u_ref, G = 0): the error
+    matrix that the aircraft's own nonlinearity gives, which no gain changes to first order."""
+    from ..engine._api import evaluate_blocks
+
+    g = controller.gains
+    open_loop = g._replace(G=np.zeros_like(g.G), A0=np.asarray(controller.model.A, float))
+    return evaluate_blocks(controller.aircraft.params, open_loop, X).sigma_max
+
+
 def _td_grid(window, step) -> np.ndarray:
     t0, t1 = (float(v) for v in window)
     if not (np.isfinite(t0) and np.isfinite(t1) and 0 <= t0 < t1):
@@ -962,6 +1036,8 @@ def synthesize_child(
     enforced) from the largest fraction of decision times in the window is kept.
 
     ``given`` (default: the paper's G1..G4) are the gains the fraction is compared with.
+    With neither ``poles`` nor ``pole_region`` the poles move in :data:`CHILD_POLE_REGION`,
+    starting from the paper's G1/G2 poles.
     """
     from ..design import paper_controllers
     from ..engine._api import evaluate_blocks
@@ -971,29 +1047,22 @@ def synthesize_child(
     check.controller_arg(parent, "parent")
     x0 = paper_x0() if x0 is None else check.state_arg(x0, "x0")
     t_ds = _td_grid(window, t_d_step)
+    if poles is None and pole_region is None:
+        pole_region = CHILD_POLE_REGION
     t0, t1 = float(window[0]), float(window[1])
-    # the parent's trajectory over the window
+    # the parent's trajectory over the window: every 0.01 s, and every 0.001 s over the first
+    # second, where the fast modes turn the ratio of eq. 22 within a few milliseconds
     t, X, _, status = transients(parent, x0[None], horizon=t1, dt=0.01)
     if int(status[0]) != 0:
         raise TrustUAVError(f"the parent {parent.name} flown from x0 leaves the envelope before t = {t1:g} s")
-    Xw = X[0][(t >= t0)]
-    tw = t[t >= t0]
+    t_f, X_f, _, _ = transients(parent, x0[None], horizon=min(1.0, t1), dt=0.001)
+    fine = (t_f >= t0) & (np.round(t_f / 0.01, 6) % 1 != 0)
+    tw = np.r_[t[t >= t0], t_f[fine]]
+    order = np.argsort(tw, kind="stable")
+    tw, Xw = tw[order], np.vstack([X[0][t >= t0], X_f[0][fine]])[order]
     sig_dense = evaluate_blocks(parent.aircraft.params, parent.gains, Xw).sigma_max
-    # eq. 22 states: evenly along the path, denser over its first tenth (the fast modes), and
-    # the rest where σmax(E_parent) is least (where the ratio is most sensitive)
-    low = np.argsort(np.where(sig_dense > 1e-10, sig_dense, np.inf))
-    n = Xw.shape[0]
-    pick = sorted(
-        set(np.linspace(0, n - 1, 96).round().astype(int).tolist())
-        | set(np.linspace(0, max(1, n // 10), 64).round().astype(int).tolist())  # the fast start
-    )
-    for i in low:
-        if len(pick) >= N_EQ22:
-            break
-        if i not in pick:
-            pick.append(int(i))
-    pick = np.asarray(sorted(pick))
-    Xp, sig_p = Xw[pick], np.where(sig_dense[pick] > 1e-10, sig_dense[pick], 0.0)
+    sig_open = _open_loop_sigma(parent, Xw)
+    pick = _eq22_states(tw, sig_dense)
     # transients from the parent's states at the decision times, spread along the path
     Xd = np.array([X[0][round(td / 0.01)] for td in t_ds])
     scale = np.maximum(np.ptp(Xd, axis=0), 1e-9)
@@ -1001,20 +1070,39 @@ def synthesize_child(
     idx = sorted({int(np.argmin(np.abs(arc - s))) for s in np.linspace(0, arc[-1], 7)})
     starts = np.vstack([x0[None], Xd[idx]])
     t_start = time.perf_counter()
-    results = synthesize(
-        parent.aircraft,
-        gamma,
-        model=parent.model,
-        poles=poles,
-        pole_region=pole_region,
-        starts=starts,
-        objective=objective,
-        multistart=multistart,
-        refine=refine,
-        seed=seed,
-        name=name,
-        _eq22=(Xp, sig_p),
-    )
+    m = sig_dense > 1e-10
+    for _ in range(3):
+        sig_p = np.where(m[pick], sig_dense[pick], 0.0)
+        gain_part = np.clip(1.0 - sig_open[pick] / np.where(sig_p > 0, sig_p, 1.0), 0.0, 1.0)
+        m22 = np.maximum(EQ22_FLOOR, EQ22_MARGIN * gain_part)
+        results = synthesize(
+            parent.aircraft,
+            gamma,
+            model=parent.model,
+            poles=poles,
+            pole_region=pole_region,
+            starts=starts,
+            objective=objective,
+            multistart=multistart,
+            refine=refine,
+            seed=seed,
+            name=name,
+            _eq22=(Xw[pick], sig_p, m22),
+        )
+        # eq. 22 between the samples, on the whole dense path
+        ratios = [_eq22_ratio(r.controller, Xw, sig_dense) for r in results]
+        kept = [r for r, q in zip(results, ratios) if q.max() <= 1.0]
+        if kept:
+            results = kept
+            break
+        # impose it where the best candidate broke it, in place of evenly spaced samples
+        worst = np.flatnonzero(ratios[0] > 1.0)
+        pick = _eq22_states(tw, sig_dense, must=worst[np.argsort(-ratios[0][worst])][: N_EQ22 // 4])
+    else:
+        raise SynthesisError(
+            f"a child flying gamma = {float(gamma):g} rad keeps eq. 22 at the sampled parent states but "
+            "not between them on a 0.01 s grid; try another --seed or a wider --pole-region"
+        )
     best = None
     for r in results:
         ver = switch_verdicts(parent, r.controller, x0, t_ds, horizon=horizon)
@@ -1025,9 +1113,7 @@ def synthesize_child(
     _, res, ver = best
     elapsed = time.perf_counter() - t_start
     res = Synthesis(**{**res.__dict__, "elapsed": elapsed})
-    sig_c = evaluate_blocks(res.controller.aircraft.params, res.controller.gains, Xw).sigma_max
-    m = sig_dense > 1e-10
-    ratio = float(np.max(sig_c[m] / sig_dense[m])) if m.any() else float("nan")
+    ratio = float(np.max(_eq22_ratio(res.controller, Xw, sig_dense))) if m.any() else float("nan")
     plain = synthesize(
         parent.aircraft, gamma, model=parent.model, poles=poles, pole_region=pole_region, seed=seed
     )
@@ -1040,7 +1126,6 @@ def synthesize_child(
         f = float(np.mean(switch_verdicts(parent, c, x0, t_ds, horizon=horizon)))
         if best_given[0] is None or f > best_given[1]:
             best_given = (n, f)
-    del tw
     return ChildSynthesis(
         synthesis=res,
         parent=parent.name,

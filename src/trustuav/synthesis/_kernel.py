@@ -168,8 +168,17 @@ def _base(p, pr: Problem, z, kinds, free_poles):
     return g, jnp.concatenate([head, x_a])
 
 
-def _eq_terms(p, pr, z, *, kinds, free_poles):
-    return _base(p, pr, z, kinds, free_poles)[1]
+def _eq22(p, g, pr):
+    """Eq. 22 at the parent's sampled states: 1 − σmax(E_child)/σmax(E_parent) (1 where unused)."""
+    sig = jax.vmap(lambda x: _sigma(p, g, x))(pr.Xp)
+    used = pr.sig_p > 0
+    return jnp.where(used, 1.0 - sig / jnp.where(used, pr.sig_p, 1.0), 1.0)
+
+
+def _eq_terms(p, pr, z, *, kinds, free_poles, eq22=False):
+    """The equilibrium terms, and with ``eq22`` the eq. 22 terms after them (no flights)."""
+    g, head = _base(p, pr, z, kinds, free_poles)
+    return jnp.concatenate([head, _eq22(p, g, pr)]) if eq22 else head
 
 
 def _transient(p, g, x0, ts, rtol, atol):
@@ -195,13 +204,11 @@ def _transient(p, g, x0, ts, rtol, atol):
     return ct, de
 
 
-def _full_terms(p, pr, z, *, kinds, free_poles):
+def _full_terms(p, pr, z, *, kinds, free_poles, eq22=True):
+    del eq22  # always there (1 where unused)
     g, head = _base(p, pr, z, kinds, free_poles)
     ct, de = jax.vmap(lambda x0: _transient(p, g, x0, pr.ts, pr.rtol, pr.atol))(pr.starts)
-    sig = jax.vmap(lambda x: _sigma(p, g, x))(pr.Xp)
-    used = pr.sig_p > 0
-    eq22 = jnp.where(used, 1.0 - sig / jnp.where(used, pr.sig_p, 1.0), 1.0)
-    return jnp.concatenate([head, ct.ravel(), de[:, 0], de[:, 1], eq22])
+    return jnp.concatenate([head, ct.ravel(), de[:, 0], de[:, 1], _eq22(p, g, pr)])
 
 
 def _unpack(pvec, data, pshapes, dims):
@@ -240,13 +247,13 @@ def _with_jacobian(fn):
     return vj
 
 
-def _eq_batch(pvec, data, Z, *, pshapes, dims, kinds, free_poles):
+def _eq_batch(pvec, data, Z, *, pshapes, dims, kinds, free_poles, eq22=False):
     """:func:`_eq_terms` for each row of ``Z`` (M, nz): the prescreen of a multistart."""
     p, pr = _unpack(pvec, data, pshapes, dims)
-    return jax.vmap(lambda z: _eq_terms(p, pr, z, kinds=kinds, free_poles=free_poles))(Z)
+    return jax.vmap(lambda z: _eq_terms(p, pr, z, kinds=kinds, free_poles=free_poles, eq22=eq22))(Z)
 
 
-_STATIC = ("kinds", "free_poles", "pshapes", "dims")
+_STATIC = ("kinds", "free_poles", "pshapes", "dims", "eq22")
 eq_batch = kernel(_eq_batch, "synthesis_eq_batch", static=_STATIC)
 eq_vj = kernel(_with_jacobian(_eq_terms), "synthesis_eq_vj", static=_STATIC)
 full_vj = kernel(_with_jacobian(_full_terms), "synthesis_full_vj", static=_STATIC)
