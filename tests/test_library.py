@@ -158,13 +158,20 @@ def test_cli_matrix_json_and_plot(runner, tmp_path):
 
 
 def test_cli_aux_flags_fcm_outside_limits(runner, tmp_path):
-    # a gain typed in whose FCM needs C_T < 0: aux says so
+    # an LFC with the paper's poles (lfc_family, seed 3) whose FCM, a stable descent at
+    # γ = -0.0706, needs C_T = -0.0093: aux says so, and the library's members are all within
     p = tmp_path / "neg.toml"
-    p.write_text("[controllers.steep]\ngain = [[0.5, 0.0, -0.9, 0.0], [0.0, 0.0, 0.0, 0.0]]\n")
+    p.write_text(
+        "[controllers.steep]\n"
+        "gain = [[-4.9065, 4.1349, -0.7769, -1.0056], [13.2993, -10.616, 1.116, 2.5971]]\n"
+    )
     r = runner.invoke(app, ["aux", "--controllers", str(p), "--json"])
-    if r.exit_code == 0:
-        d = json.loads(r.stdout)["steep"]
-        assert "within_limits" in d
+    assert r.exit_code == 0, r.stderr
+    d = json.loads(r.stdout)["steep"]
+    assert d["stable"] is True and d["within_limits"] is False
+    assert d["input"][0] < -0.009 and d["input_violation"][0] == pytest.approx(-d["input"][0])
+    r = runner.invoke(app, ["aux", "--controllers", str(p)])
+    assert "outside the aircraft's input limits" in r.stderr
     r = runner.invoke(app, ["aux", "--controllers", "library", "--json"])
     assert r.exit_code == 0, r.stderr
     assert all(v["within_limits"] for v in json.loads(r.stdout).values())
