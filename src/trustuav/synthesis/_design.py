@@ -1101,7 +1101,8 @@ def synthesize_child(
     else:
         raise SynthesisError(
             f"a child flying gamma = {float(gamma):g} rad keeps eq. 22 at the sampled parent states but "
-            "not between them on a 0.01 s grid; try another --seed or a wider --pole-region"
+            "not between them (every 0.001 s over the first second, 0.01 s after); try another --seed "
+            "or a wider --pole-region"
         )
     best = None
     for r in results:
