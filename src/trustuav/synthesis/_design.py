@@ -44,7 +44,7 @@ max(0, σmax(E_parent) − σmax(E_open)), with E_open the error matrix at the s
 feedback (u = u_ref): the margin is a fraction of what the parent's gain adds to the error. Near
 the reference point the error is the aircraft's own nonlinearity, the same for every gain to
 first order (for G3 at the paper's x0, σmax(E_open)/σmax(E_parent) = 0.9998), so a margin on the
-whole error would ask a child for what no gain can give; there eq. 22 is imposed as ≤ only."""
+whole error would ask a child for what no gain can give; there only :data:`EQ22_FLOOR` is asked."""
 EQ22_FLOOR = 1e-5
 """The least margin of eq. 22 at a sample (relative), so that the optimiser's feasibility
 tolerance cannot leave σmax(E_child) a hair above σmax(E_parent)."""
