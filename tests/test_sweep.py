@@ -162,6 +162,19 @@ def test_criterion_arrays():
     assert sstt(0.2, [0.1, 0.3]).tolist() == [False, True]
 
 
+def test_chunk_program_is_kept_for_the_next_process(base):
+    """The chunk program is an engine kernel: after a sweep it is in the cache directory, so a
+    new process (a Dask worker, the next ``trustuav sweep``) loads it rather than tracing it."""
+    from trustuav.engine import cache_dir
+    from trustuav.sweep._kernel import _chunk
+
+    assert _chunk.__name__ == "sweep_chunk"
+    d = cache_dir()
+    if d is None:
+        pytest.skip("the compilation cache is switched off")
+    assert list((d / "aot").glob("sweep_chunk-*.exported"))
+
+
 # --------------------------------------------------------------------------- Dask, resuming
 def test_dask_cluster_with_a_dying_worker_equals_in_process(tiny, folder, base):
     """Two local worker processes; the first try of chunk 0 kills its worker, the first try of

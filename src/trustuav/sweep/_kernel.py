@@ -3,11 +3,12 @@ alone from each, then every (parent, child) pair switched at every decision time
 
 Built from the engine's single-member pieces (:func:`~trustuav.engine._kernel._flight`,
 :func:`~trustuav.engine._kernel.evaluate`, :func:`~trustuav.engine._verify.switch_metrics`)
-inside one ``jax.jit``. Everything that describes the problem is data: the aircraft, the
-stacked gains, the auxiliary equilibria, the initial states, the decision times, the child's
-sample grid, the horizon, the tolerances, the input policy and the pairs (as indices). Only
-the solver, the step budget and the shapes (chunk size, number of controllers, decision
-times, pairs and samples) are compile-time constants, so a sweep compiles once.
+inside one program (the engine's :func:`~trustuav.engine._aot.kernel`, kept in the cache
+directory). Everything that describes the problem is data: the aircraft, the stacked gains,
+the auxiliary equilibria, the initial states, the decision times, the child's sample grid, the
+horizon, the tolerances, the input policy and the pairs (as indices). Only the solver, the step
+budget and the shapes (chunk size, number of controllers, decision times, pairs and samples)
+are compile-time constants, so a sweep compiles once.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ from ..engine._config import jax_module
 jax = jax_module()
 import jax.numpy as jnp  # noqa: E402
 
+from ..engine._aot import kernel  # noqa: E402
 from ..engine._kernel import _flight, evaluate  # noqa: E402
 from ..engine._verify import switch_metrics  # noqa: E402
 
@@ -75,8 +77,7 @@ def _switch(p, g, x_a, y_dp, ok, t_d, s, horizon, tol, rtol, atol, saturate, che
     return switch_metrics(p, g, fl.ts, fl.ys, s.shape[0], fl.status, fl.y_stop, x_a, tol, check, ok)
 
 
-@partial(jax.jit, static_argnames=("solver", "max_steps"))
-def _chunk(
+def _chunk_program(
     p, gains, x_a, x0, t_d, s, horizon, tol, rtol, atol, saturate, check, parent, child, *, solver, max_steps
 ):
     S, K, T, P = x0.shape[0], x_a.shape[0], t_d.shape[0], parent.shape[0]
@@ -126,6 +127,11 @@ def _chunk(
         "worst_time": per_pair(m.worst_time),
         "max_V_K_dot": per_pair(m.max_V_K_dot),
     }
+
+
+_chunk = kernel(_chunk_program, "sweep_chunk", static=("solver", "max_steps"))
+"""The chunk program, traced once per machine and kept in the cache directory (a new process,
+a Dask worker included, loads it instead of tracing it again)."""
 
 
 def run_chunk(problem: dict, x0: np.ndarray) -> dict:
