@@ -165,6 +165,8 @@ def test_criterion_arrays():
 def test_chunk_program_is_kept_for_the_next_process(base):
     """The chunk program is an engine kernel: after a sweep it is in the cache directory, so a
     new process (a Dask worker, the next ``trustuav sweep``) loads it rather than tracing it."""
+    import trustuav.engine as engine
+    import trustuav.sweep._kernel as sweep_kernel
     from trustuav.engine import cache_dir
     from trustuav.sweep._kernel import _chunk
 
@@ -172,7 +174,11 @@ def test_chunk_program_is_kept_for_the_next_process(base):
     d = cache_dir()
     if d is None:
         pytest.skip("the compilation cache is switched off")
-    assert list((d / "aot").glob("sweep_chunk-*.exported"))
+    # written from the current sources: no older than any source the program is keyed by
+    sources = [*Path(engine.__file__).parent.glob("*.py"), Path(sweep_kernel.__file__)]
+    newest = max(f.stat().st_mtime for f in sources)
+    stored = [f.stat().st_mtime for f in (d / "aot").glob("sweep_chunk-*.exported")]
+    assert any(m >= newest for m in stored)
 
 
 # --------------------------------------------------------------------------- Dask, resuming

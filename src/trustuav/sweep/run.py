@@ -224,26 +224,24 @@ def _chunk_x0(p: SweepPlan, i: int) -> np.ndarray:
 
 
 def _in_process(p, problem, todo, hook, retries):
-    """Chunks in this process: the first alone (it compiles the program), the rest on a pool of
-    ``$TRUSTUAV_THREADS`` threads (default: the CPU count), yielded as they finish. The chunk
-    program makes no batched LAPACK call (``trustuav.engine._linalg``), so two run at once."""
+    """Chunks in this process on a pool of ``$TRUSTUAV_THREADS`` threads (default: the CPU
+    count), yielded as they finish. The chunk program makes no batched LAPACK call
+    (``trustuav.engine._linalg``), so two run at once; it is built once (the engine kernel's
+    build lock), the other threads waiting for it."""
     from concurrent.futures import ThreadPoolExecutor, as_completed
 
     from ..engine._api import threads
 
     todo = list(todo)
     size = p.config.chunk_size
-    for i in todo[:1]:
-        yield i, chunk_task(problem, _chunk_x0(p, i), size, i, hook)
-    rest = todo[1:]
-    n = min(threads(), len(rest))
+    n = min(threads(), len(todo))
     if n <= 1:
-        for i in rest:
+        for i in todo:
             yield i, chunk_task(problem, _chunk_x0(p, i), size, i, hook)
         return
     pool = ThreadPoolExecutor(n, thread_name_prefix="trustuav-sweep")
     try:
-        futures = {pool.submit(chunk_task, problem, _chunk_x0(p, i), size, i, hook): i for i in rest}
+        futures = {pool.submit(chunk_task, problem, _chunk_x0(p, i), size, i, hook): i for i in todo}
         for f in as_completed(futures):
             yield futures[f], f.result()
     finally:  # an error or an interrupted consumer: drop the chunks not started

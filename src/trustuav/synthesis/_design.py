@@ -54,6 +54,9 @@ fixed (4 free w less the γ* equality) eq. 22 along G3's path and γ* = +0.015 l
 member; with the poles free in this box one is found (docs/design-for-trust.md)."""
 STARTS_SHAPES = (1, 8)
 """The transients' starting states are padded to one of these counts (one compiled shape each)."""
+SIGMA_FLOOR = 1e-10
+"""Parent states with σmax(E_parent) at or below this (the reference point itself) take no part
+in eq. 22: the ratio there is 0/0."""
 N_EQ22 = 256
 """Parent states at which eq. 22 is imposed."""
 T_TRANSIENT = 12.0
@@ -399,7 +402,7 @@ class _Search:
             Xp = np.repeat(model.x_ref[None], K_eq, axis=0)
             sig_p = np.zeros(K_eq)
         self.has_eq22 = bool(np.any(sig_p > 0))
-        self.eq22_margin = EQ22_MARGIN if eq22_margin is None else np.asarray(eq22_margin, float)
+        self.eq22_margin = np.asarray(0.0 if eq22_margin is None else eq22_margin, float)
         self.lay = K.layout(S_pad, K_eq, N_TS)
         self.pr = K.Problem(
             np.asarray(model.A, float),
@@ -970,7 +973,7 @@ def _eq22_states(t, sig_p, must=()) -> np.ndarray:
     near = lambda ts: np.clip(np.searchsorted(t, ts), 0, t.size - 1)  # noqa: E731
     even = near(np.linspace(t[0], t[-1], 96))
     fast = near(np.linspace(t[0], t[0] + (t[-1] - t[0]) / 10, 64))
-    low = np.argsort(np.where(sig_p > 1e-10, sig_p, np.inf))
+    low = np.argsort(np.where(sig_p > SIGMA_FLOOR, sig_p, np.inf))
     for i in (*even, *fast, *low):
         if len(pick) >= N_EQ22:
             break
@@ -980,11 +983,12 @@ def _eq22_states(t, sig_p, must=()) -> np.ndarray:
 
 
 def _eq22_ratio(controller: Controller, X, sig_p) -> np.ndarray:
-    """σmax(E_child)/σmax(E_parent) at each row of ``X`` (0 where σmax(E_parent) ≤ 1e-10)."""
+    """σmax(E_child)/σmax(E_parent) at each row of ``X`` (0 where σmax(E_parent) ≤
+    :data:`SIGMA_FLOOR`)."""
     from ..engine._api import evaluate_blocks
 
     sig_c = evaluate_blocks(controller.aircraft.params, controller.gains, X).sigma_max
-    m = sig_p > 1e-10
+    m = sig_p > SIGMA_FLOOR
     return np.where(m, sig_c / np.where(m, sig_p, 1.0), 0.0)
 
 
@@ -1070,7 +1074,7 @@ def synthesize_child(
     idx = sorted({int(np.argmin(np.abs(arc - s))) for s in np.linspace(0, arc[-1], 7)})
     starts = np.vstack([x0[None], Xd[idx]])
     t_start = time.perf_counter()
-    m = sig_dense > 1e-10
+    m = sig_dense > SIGMA_FLOOR
     for _ in range(3):
         sig_p = np.where(m[pick], sig_dense[pick], 0.0)
         gain_part = np.clip(1.0 - sig_open[pick] / np.where(sig_p > 0, sig_p, 1.0), 0.0, 1.0)
@@ -1091,9 +1095,8 @@ def synthesize_child(
         )
         # eq. 22 between the samples, on the whole dense path
         ratios = [_eq22_ratio(r.controller, Xw, sig_dense) for r in results]
-        kept = [r for r, q in zip(results, ratios) if q.max() <= 1.0]
+        kept = [(r, float(q.max())) for r, q in zip(results, ratios) if q.max() <= 1.0]
         if kept:
-            results = kept
             break
         # impose it where the best candidate broke it, in place of evenly spaced samples
         worst = np.flatnonzero(ratios[0] > 1.0)
@@ -1105,16 +1108,15 @@ def synthesize_child(
             "or a wider --pole-region"
         )
     best = None
-    for r in results:
+    for r, q in kept:
         ver = switch_verdicts(parent, r.controller, x0, t_ds, horizon=horizon)
-        frac = float(np.mean(ver))
-        key = (frac, -r.kappa)
+        key = (float(np.mean(ver)), -r.kappa)
         if best is None or key > best[0]:
-            best = (key, r, ver)
-    _, res, ver = best
+            best = (key, r, ver, q)
+    _, res, ver, ratio = best
     elapsed = time.perf_counter() - t_start
     res = Synthesis(**{**res.__dict__, "elapsed": elapsed})
-    ratio = float(np.max(_eq22_ratio(res.controller, Xw, sig_dense))) if m.any() else float("nan")
+    ratio = ratio if m.any() else float("nan")
     plain = synthesize(
         parent.aircraft, gamma, model=parent.model, poles=poles, pole_region=pole_region, seed=seed
     )
