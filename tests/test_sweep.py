@@ -163,22 +163,17 @@ def test_criterion_arrays():
 
 
 def test_chunk_program_is_kept_for_the_next_process(base):
-    """The chunk program is an engine kernel: after a sweep it is in the cache directory, so a
-    new process (a Dask worker, the next ``trustuav sweep``) loads it rather than tracing it."""
-    import trustuav.engine as engine
-    import trustuav.sweep._kernel as sweep_kernel
+    """The chunk program is an engine kernel: after a sweep its traced program is in the cache
+    directory under its key, so a new process (a Dask worker, the next ``trustuav sweep``)
+    loads it rather than tracing it."""
     from trustuav.engine import cache_dir
     from trustuav.sweep._kernel import _chunk
 
     assert _chunk.__name__ == "sweep_chunk"
-    d = cache_dir()
-    if d is None:
+    if cache_dir() is None:
         pytest.skip("the compilation cache is switched off")
-    # written from the current sources: no older than any source the program is keyed by
-    sources = [*Path(engine.__file__).parent.glob("*.py"), Path(sweep_kernel.__file__)]
-    newest = max(f.stat().st_mtime for f in sources)
-    stored = [f.stat().st_mtime for f in (d / "aot").glob("sweep_chunk-*.exported")]
-    assert any(m >= newest for m in stored)
+    stored = _chunk.stored()  # the files of the programs this process used, by their keys
+    assert stored and all(f.stat().st_size > 10_000 for f in stored)
 
 
 # --------------------------------------------------------------------------- Dask, resuming

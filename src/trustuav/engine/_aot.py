@@ -117,6 +117,13 @@ def kernel(fn, name: str, static: tuple[str, ...] = ()):
                     prog = programs[key] = _program(fn, jitted, name, key, args, options, origin)
         return prog(*args)
 
+    def stored() -> list:
+        """The cache files of the programs this process has built or loaded (the next process
+        loads these instead of tracing)."""
+        paths = (_stored_path(name, k, origin) for k in list(programs))
+        return [p for p in paths if p is not None and p.is_file()]
+
+    call.stored = stored
     call.__name__ = call.__qualname__ = name
     call.__doc__ = fn.__doc__
     call.__wrapped__ = fn
@@ -150,22 +157,29 @@ def _batched_lapack(text: str) -> bool:
     return any('num_batch_dims = "0"' not in line for line in calls)
 
 
+def _stored_path(name: str, key, origin: str) -> Path | None:
+    """Where the traced program for ``key`` is kept (None when the cache is off)."""
+    d = cache_dir()
+    if d is None or not hasattr(jax, "export"):
+        return None
+    options_, tree, leaves = key
+    ident = repr((options_, str(tree), leaves, _engine_hash(), origin))
+    digest = hashlib.sha256(ident.encode()).hexdigest()[:32]
+    return d / "aot" / f"{name}-{digest}.exported"
+
+
 def _program(fn, jitted, name, key, args, options, origin):
     """The program for one key, from the cache directory when it is there, serialised when
     it calls LAPACK (:func:`_serialised`)."""
-    d = cache_dir()
     plain = partial(jitted, **options)
 
     def jit_only():
         text = jitted.lower(*args, **options).as_text()
         return _serialised(plain) if _batched_lapack(text) else plain
 
-    if d is None or not hasattr(jax, "export"):
+    path = _stored_path(name, key, origin)
+    if path is None:
         return jit_only()
-    options_, tree, leaves = key
-    ident = repr((options_, str(tree), leaves, _engine_hash(), origin))
-    digest = hashlib.sha256(ident.encode()).hexdigest()[:32]
-    path = d / "aot" / f"{name}-{digest}.exported"
     try:
         if path.is_file():
             exported = jax.export.deserialize(bytearray(path.read_bytes()))
