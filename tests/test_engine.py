@@ -108,6 +108,23 @@ def test_batched_switches_equal_single_flights(aircraft, controllers, x0):
         np.testing.assert_allclose(res.x_dp[i], tr.states[tr.active.index("G1")], rtol=0, atol=1e-9)
 
 
+def test_single_flights_reuse_device_copies_of_read_only_data(aircraft, controllers, x0):
+    """An aircraft's params and a controller's gains are read-only, so a batch of one keeps
+    them on the device; a writeable tree is copied each call, so an edit to it is seen."""
+    from trustuav.engine._api import broadcast
+
+    g = controllers["G1"].gains
+    assert not any(a.flags.writeable for a in g) and not aircraft.params.mass.flags.writeable
+    assert broadcast(g, 1) is broadcast(g, 1)
+    one = fly_switches(aircraft, controllers["G3"], controllers["G1"], x0, 3.0, 10.0)
+    again = fly_switches(aircraft, controllers["G3"], controllers["G1"], x0, 3.0, 10.0)
+    np.testing.assert_array_equal(one.x_final, again.x_final)
+    mutable = type(g)(*[np.array(a) for a in g])
+    first = np.asarray(broadcast(mutable, 1).x_ref)[0, 0]
+    mutable.x_ref[0] += 1.0
+    assert np.asarray(broadcast(mutable, 1).x_ref)[0, 0] == first + 1.0
+
+
 def test_batched_switches_against_solve_ivp(aircraft, controllers, x0):
     """Independent: scipy's DOP853 at rtol 1e-12 on the same vector field, two segments."""
     from scipy.integrate import solve_ivp

@@ -77,12 +77,14 @@ def batch_map(one, *args):
 
 def _signature(a) -> tuple:
     """Shape and dtype of one argument leaf, cheaply (arrays carry both; scalars are typed)."""
-    dt = getattr(a, "dtype", None)
-    return (tuple(getattr(a, "shape", ())), dt.str if dt is not None else np.result_type(a).str)
+    try:
+        return (a.shape, a.dtype)
+    except AttributeError:
+        return ((), np.result_type(a))
 
 
 def _structs(args):
-    return jax.tree.map(lambda a: jax.ShapeDtypeStruct(np.shape(a), np.result_type(a)), args)
+    return jax.tree.map(lambda a: jax.ShapeDtypeStruct(*_signature(a)), args)
 
 
 @cache
@@ -163,6 +165,7 @@ def _stored_path(name: str, key, origin: str) -> Path | None:
     if d is None or not hasattr(jax, "export"):
         return None
     options_, tree, leaves = key
+    leaves = tuple((tuple(shape), np.dtype(dt).str) for shape, dt in leaves)
     ident = repr((options_, str(tree), leaves, _engine_hash(), origin))
     digest = hashlib.sha256(ident.encode()).hexdigest()[:32]
     return d / "aot" / f"{name}-{digest}.exported"

@@ -74,6 +74,8 @@ class Flight(NamedTuple):
 
 
 def _flight(p, g, y0, t0, t1, ts, rtol, atol, x_lo, x_hi, saturate, *, solver, max_steps):
+    # ``ts=None``: only the end (or the stop) is kept, which spares the solver its search
+    # for output times in every step.
     sol = diffrax.diffeqsolve(
         diffrax.ODETerm(_rhs),
         SOLVERS[solver](),
@@ -82,7 +84,7 @@ def _flight(p, g, y0, t0, t1, ts, rtol, atol, x_lo, x_hi, saturate, *, solver, m
         None,
         y0,
         args=(p, g, saturate, x_lo, x_hi),
-        saveat=diffrax.SaveAt(ts=ts, t1=True),
+        saveat=diffrax.SaveAt(t1=True) if ts is None else diffrax.SaveAt(ts=ts, t1=True),
         stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol),
         event=diffrax.Event(_leave, root_finder=optx.Newton(rtol=1e-10, atol=1e-12)),
         max_steps=max_steps,

@@ -221,7 +221,7 @@ def _switch(
 ):
     y0 = jnp.concatenate([x0, jnp.zeros(2)])
     fp = _flight(
-        p, gp, y0, 0.0, t_d, t_d[None], rtol, atol, x_lo, x_hi, saturate, solver=solver, max_steps=max_steps
+        p, gp, y0, 0.0, t_d, None, rtol, atol, x_lo, x_hi, saturate, solver=solver, max_steps=max_steps
     )
     ok = fp.status == Status.OK
     m = _child(
@@ -277,7 +277,7 @@ def _switch_batch(
 def _switch_states(p, gp, gc, x0, t_d, t_end, rtol, atol, x_lo, x_hi, saturate, *, solver, max_steps):
     y0 = jnp.concatenate([x0, jnp.zeros(2)])
     fp = _flight(
-        p, gp, y0, 0.0, t_d, t_d[None], rtol, atol, x_lo, x_hi, saturate, solver=solver, max_steps=max_steps
+        p, gp, y0, 0.0, t_d, None, rtol, atol, x_lo, x_hi, saturate, solver=solver, max_steps=max_steps
     )
     fc = _flight(
         p,
@@ -285,7 +285,7 @@ def _switch_states(p, gp, gc, x0, t_d, t_end, rtol, atol, x_lo, x_hi, saturate, 
         fp.y_stop,
         t_d,
         t_end,
-        t_end[None],
+        None,
         rtol,
         atol,
         x_lo,
