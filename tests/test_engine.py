@@ -108,23 +108,6 @@ def test_batched_switches_equal_single_flights(aircraft, controllers, x0):
         np.testing.assert_allclose(res.x_dp[i], tr.states[tr.active.index("G1")], rtol=0, atol=1e-9)
 
 
-def test_single_flights_reuse_device_copies_of_read_only_data(aircraft, controllers, x0):
-    """An aircraft's params and a controller's gains are read-only, so a batch of one keeps
-    them on the device; a writeable tree is copied each call, so an edit to it is seen."""
-    from trustuav.engine._api import broadcast
-
-    g = controllers["G1"].gains
-    assert not any(a.flags.writeable for a in g) and not aircraft.params.mass.flags.writeable
-    assert broadcast(g, 1) is broadcast(g, 1)
-    one = fly_switches(aircraft, controllers["G3"], controllers["G1"], x0, 3.0, 10.0)
-    again = fly_switches(aircraft, controllers["G3"], controllers["G1"], x0, 3.0, 10.0)
-    np.testing.assert_array_equal(one.x_final, again.x_final)
-    mutable = type(g)(*[np.array(a) for a in g])
-    first = np.asarray(broadcast(mutable, 1).x_ref)[0, 0]
-    mutable.x_ref[0] += 1.0
-    assert np.asarray(broadcast(mutable, 1).x_ref)[0, 0] == first + 1.0
-
-
 def test_batched_switches_against_solve_ivp(aircraft, controllers, x0):
     """Independent: scipy's DOP853 at rtol 1e-12 on the same vector field, two segments."""
     from scipy.integrate import solve_ivp
@@ -212,6 +195,44 @@ def test_unrolled_step_equals_diffrax_step(aircraft, controllers, name, fresh):
     ]:
         np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=1e-13, atol=1e-13)  # |y| ~ 21
     assert not bool(a[3][0]) and bool(a[4] == b[4])
+
+
+def test_charpoly_and_routh_hurwitz_against_numpy():
+    """The characteristic polynomial is numpy's ``poly``; the shifted Routh-Hurwitz terms are
+    all positive exactly when every eigenvalue lies left of the shift."""
+    from trustuav.engine._linalg import charpoly4, routh_hurwitz
+
+    rng = np.random.default_rng(3)
+    J = rng.normal(size=(2000, 4, 4)) * rng.choice([0.1, 1.0, 10.0], size=(2000, 1, 1))
+    ref = np.stack([np.poly(m)[1:] for m in J])
+    np.testing.assert_allclose(
+        np.stack(charpoly4(J), axis=1), ref, rtol=1e-10, atol=1e-10 * np.abs(ref).max()
+    )
+    alpha = np.linalg.eigvals(J).real.max(axis=1)
+    shift = alpha + rng.choice([-1.0, 1.0], size=alpha.size) * 1e-3 * (1 + np.abs(alpha))
+    below = np.logical_and.reduce([t > 0 for t in routh_hurwitz(charpoly4(J), shift)])
+    np.testing.assert_array_equal(below, alpha < shift)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_max_real_eig_candidates_gives_numpys_maximum_and_where(seed):
+    """Along smooth paths of 4×4 matrices (as along a flight), the pruned search gives exactly
+    the largest Re λ of numpy's full solve and the sample where it is reached, with far fewer
+    solves (entries it does not solve are -inf, never above the maximum)."""
+    from trustuav.engine._linalg import max_real_eig_candidates
+
+    rng = np.random.default_rng(seed)
+    t = np.linspace(0.0, 1.0, 3001)[:, None, None]
+    for _ in range(25):
+        scale = rng.choice([1.0, 10.0, 100.0])
+        J = scale * rng.normal(size=(4, 4)) - 2 * np.eye(4) + np.sin(6 * t) * rng.normal(size=(4, 4))
+        J = J + t * rng.normal(size=(4, 4))
+        full = np.linalg.eigvals(J).real.max(axis=1)
+        ours = max_real_eig_candidates(J)
+        assert ours.max() == full.max() and np.argmax(ours) == np.argmax(full)
+        solved = np.isfinite(ours)
+        np.testing.assert_array_equal(ours[solved], full[solved])
+        assert solved.sum() < 200
 
 
 def test_sigma_max_equals_numpy_svd():

@@ -154,9 +154,9 @@ class Controller:
     @cached_property
     def gains(self):
         """The controller as a :class:`~trustuav.engine.Gains` pytree: data for the kernel."""
-        from .engine._dynamics import Gains, frozen
+        from .engine._dynamics import Gains
 
-        return Gains(*map(frozen, (self.gain, self.x_ref, self.u_ref, self.A0, self.P)))
+        return Gains(self.gain, self.x_ref, self.u_ref, self.A0, self.P)
 
     def control(self, x) -> np.ndarray:
         """``u = u_ref − G (x − x_ref)``, unsaturated (rows of ``x`` give rows of ``u``)."""

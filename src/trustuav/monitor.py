@@ -185,8 +185,9 @@ def monitor_trajectory(trajectory) -> Monitor:
     trajectory : Trajectory
     """
     parts = []
+    active = np.array(trajectory.active, dtype=object)
     for name in dict.fromkeys(trajectory.active):
-        idx = np.array([i for i, a in enumerate(trajectory.active) if a == name])
+        idx = np.flatnonzero(active == name)
         parts.append(
             (
                 idx,

@@ -482,7 +482,7 @@ def assemble(aircraft: Aircraft, pieces, saturate: bool, completed: bool, messag
     time = np.concatenate([t for _, t, _ in pieces])
     Y = np.vstack([y for _, _, y in pieces])
     states = Y[:, :4]
-    active = tuple(c.name for c, t, _ in pieces for _ in range(t.size))
+    active = sum(((c.name,) * t.size for c, t, _ in pieces), ())
     gains = {c.name: c for c, _, _ in pieces}
     commands = np.vstack([c.control(y[:, :4]).reshape(-1, 2) for c, _, y in pieces])
     applied = apply_limits(commands, aircraft.u_lower, aircraft.u_upper, bool(saturate))

@@ -318,6 +318,7 @@ def _child_metrics(
     """The engine's metric reduction (:func:`~trustuav.engine._verify.reduce_metrics`) on the
     child's samples ``m`` of ``traj`` and its monitor, as plain Python numbers."""
     from .engine._api import capacity
+    from .engine._linalg import max_real_eig_candidates
     from .engine._verify import reduce_batch
 
     parent_ok = m.size > 0
@@ -331,12 +332,15 @@ def _child_metrics(
         return out[None]
 
     one = lambda v: np.asarray(v)[None]  # noqa: E731
+    # the largest Re λ(A_G) over the samples and where: exact, from a few dozen eigenvalue solves
+    re_max = np.full(traj.time.size, -np.inf)
+    re_max[idx] = max_real_eig_candidates(mon.jacobian[idx])
     valid = np.zeros(cap, bool)
     valid[:n] = True
     out = reduce_batch(
         padded(traj.time),
         valid[None],
-        padded(mon.max_real_eig),
+        padded(re_max),
         padded(mon.V_K_dot),
         padded(mon.f_norm),
         padded(traj.commands),

@@ -15,7 +15,7 @@ import inspect
 import os
 import tempfile
 import threading
-from functools import cache, partial
+from functools import cache
 from pathlib import Path
 
 import numpy as np
@@ -64,14 +64,18 @@ from ._dynamics import AircraftParams, Gains  # noqa: E402
 register_pytree(AircraftParams, Gains)
 
 
-def batch_map(one, *args):
+def batch_map(one, *args, sequential: bool = False):
     """``jax.vmap(one)(*args)`` over the leading axis of every leaf; a batch of one runs
-    ``one`` unbatched instead. Under ``vmap`` a solver's ``while_loop`` and ``cond`` turn into
-    selects that evaluate both branches at every step, so a vmapped batch of one costs about
-    twice the unbatched flight. The choice is made at trace time, from the static shape."""
+    ``one`` unbatched instead, and so does each member with ``sequential`` (``lax.map``, one
+    after the other in one program). Under ``vmap`` a solver's ``while_loop`` and ``cond`` turn
+    into selects that evaluate both branches at every step, so a vmapped batch of one costs
+    about twice the unbatched flight, and a vmapped batch of a few flights of unequal length
+    runs every member as long as the longest. The choice is made at trace time."""
     if jax.tree.leaves(args)[0].shape[0] == 1:
         out = one(*jax.tree.map(lambda a: a[0], args))
         return jax.tree.map(lambda a: a[None], out)
+    if sequential:
+        return jax.lax.map(lambda a: one(*a), args)
     return jax.vmap(one)(*args)
 
 
@@ -83,13 +87,58 @@ def _signature(a) -> tuple:
         return ((), np.result_type(a))
 
 
-def _structs(args):
-    return jax.tree.map(lambda a: jax.ShapeDtypeStruct(*_signature(a)), args)
-
-
 @cache
 def _file_hash(path: str) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()[:16]
+
+
+PACK_MAX = 4096
+"""Numpy argument leaves of up to this many elements travel packed (:class:`_Packing`)."""
+
+
+class _Packing:
+    """How a kernel's argument leaves travel: the small numpy ones raveled into one array per
+    dtype, the rest (large arrays, arrays already on the device) as they are.
+
+    A call moves each argument to the device separately, at several µs a leaf; an aircraft,
+    two controllers and a flight's settings are about 40 leaves, so a single flight spent more
+    time moving its arguments than flying. Packed, they are one or two transfers, and the
+    program unpacks them (static slices, which XLA folds away)."""
+
+    def __init__(self, signatures, packed):
+        self.signatures = signatures
+        groups: dict = {}
+        for i, ((_, dt), p) in enumerate(zip(signatures, packed)):
+            if p:
+                groups.setdefault(np.dtype(dt).str, []).append(i)
+        self.groups = sorted(groups.items())
+        self.loose = [i for i, p in enumerate(packed) if not p]
+
+    def pack(self, leaves) -> tuple:
+        packs = tuple(
+            np.concatenate([leaves[i] for i in idx], axis=None, dtype=dt) for dt, idx in self.groups
+        )
+        return packs, tuple(leaves[i] for i in self.loose)
+
+    def unpack(self, packs, loose) -> list:
+        out = [None] * len(self.signatures)
+        for (_, idx), flat in zip(self.groups, packs):
+            at = 0
+            for i in idx:
+                shape = self.signatures[i][0]
+                size = int(np.prod(shape, dtype=int))
+                out[i] = flat[at : at + size].reshape(shape)
+                at += size
+        for i, a in zip(self.loose, loose):
+            out[i] = a
+        return out
+
+    def structs(self):
+        packs = tuple(
+            jax.ShapeDtypeStruct((sum(int(np.prod(self.signatures[i][0], dtype=int)) for i in idx),), dt)
+            for dt, idx in self.groups
+        )
+        return packs, tuple(jax.ShapeDtypeStruct(*self.signatures[i]) for i in self.loose)
 
 
 def kernel(fn, name: str, static: tuple[str, ...] = ()):
@@ -98,8 +147,7 @@ def kernel(fn, name: str, static: tuple[str, ...] = ()):
 
     The cached program is keyed by the engine's source and by the source file that defines
     ``fn``, so a kernel written outside the engine (synthesis, supervisor) is re-traced when
-    its own module changes too."""
-    jitted = jax.jit(fn, static_argnames=static) if static else jax.jit(fn)
+    its own module changes too. Small numpy arguments travel packed (:class:`_Packing`)."""
     programs: dict = {}
     try:
         origin = _file_hash(inspect.getfile(inspect.unwrap(fn)))
@@ -110,14 +158,16 @@ def kernel(fn, name: str, static: tuple[str, ...] = ()):
 
     def call(*args, **options):
         leaves, tree = jax.tree.flatten(args)
-        key = (tuple(sorted(options.items())), tree, tuple(map(_signature, leaves)))
+        sig = tuple(map(_signature, leaves))
+        packed = tuple(not isinstance(a, jax.Array) and _size(s[0]) <= PACK_MAX for a, s in zip(leaves, sig))
+        key = (tuple(sorted(options.items())), tree, sig, packed)
         prog = programs.get(key)
         if prog is None:
             with lock:  # one thread builds a program; the others wait for it
                 prog = programs.get(key)
                 if prog is None:
-                    prog = programs[key] = _program(fn, jitted, name, key, args, options, origin)
-        return prog(*args)
+                    prog = programs[key] = _program(fn, name, key, options, origin)
+        return prog(leaves)
 
     def stored() -> list:
         """The cache files of the programs this process has built or loaded (the next process
@@ -130,6 +180,13 @@ def kernel(fn, name: str, static: tuple[str, ...] = ()):
     call.__doc__ = fn.__doc__
     call.__wrapped__ = fn
     return call
+
+
+def _size(shape) -> int:
+    n = 1
+    for d in shape:
+        n *= d
+    return n
 
 
 _LAPACK = threading.Lock()
@@ -164,36 +221,43 @@ def _stored_path(name: str, key, origin: str) -> Path | None:
     d = cache_dir()
     if d is None or not hasattr(jax, "export"):
         return None
-    options_, tree, leaves = key
-    leaves = tuple((tuple(shape), np.dtype(dt).str) for shape, dt in leaves)
-    ident = repr((options_, str(tree), leaves, _engine_hash(), origin))
+    options_, tree, sig, packed = key
+    leaves = tuple((tuple(shape), np.dtype(dt).str) for shape, dt in sig)
+    ident = repr((options_, str(tree), leaves, packed, _engine_hash(), origin))
     digest = hashlib.sha256(ident.encode()).hexdigest()[:32]
     return d / "aot" / f"{name}-{digest}.exported"
 
 
-def _program(fn, jitted, name, key, args, options, origin):
+def _program(fn, name, key, options, origin):
     """The program for one key, from the cache directory when it is there, serialised when
-    it calls LAPACK (:func:`_serialised`)."""
-    plain = partial(jitted, **options)
+    it calls LAPACK (:func:`_serialised`); it takes the argument leaves, packs them
+    (:class:`_Packing`) and returns ``fn``'s output pytree."""
+    _, tree, sig, packed = key
+    layout = _Packing(sig, packed)
 
-    def jit_only():
-        text = jitted.lower(*args, **options).as_text()
-        return _serialised(plain) if _batched_lapack(text) else plain
+    def flat(packs, loose):
+        return fn(*jax.tree.unflatten(tree, layout.unpack(packs, loose)), **options)
+
+    structs = layout.structs()
+
+    def wrap(prog, text=None):
+        text = prog.lower(*structs).as_text() if text is None else text
+        run = _serialised(prog) if _batched_lapack(text) else prog
+        return lambda leaves: run(*layout.pack(leaves))
 
     path = _stored_path(name, key, origin)
     if path is None:
-        return jit_only()
+        return wrap(jax.jit(flat))
     try:
         if path.is_file():
             exported = jax.export.deserialize(bytearray(path.read_bytes()))
         else:
-            exported = jax.export.export(jax.jit(partial(fn, **options)))(*_structs(args))
+            exported = jax.export.export(jax.jit(flat))(*structs)
             path.parent.mkdir(parents=True, exist_ok=True)
             fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
             with os.fdopen(fd, "wb") as fh:
                 fh.write(exported.serialize())
             os.replace(tmp, path)
     except Exception:
-        return jit_only()
-    prog = jax.jit(exported.call)
-    return _serialised(prog) if _batched_lapack(exported.mlir_module()) else prog
+        return wrap(jax.jit(flat))
+    return wrap(jax.jit(exported.call), exported.mlir_module())

@@ -4,8 +4,6 @@ switch flight :func:`fly_switches`."""
 from __future__ import annotations
 
 import os
-import threading
-from collections import OrderedDict
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from functools import lru_cache
@@ -46,33 +44,20 @@ def capacity(n: int) -> int:
     return max(MIN_CAPACITY, 1 << (int(n) - 1).bit_length())
 
 
-_ON_DEVICE: OrderedDict = OrderedDict()
-"""Batch-of-one copies on the device of read-only pytrees, by ``id`` (each entry keeps its
-tree alive, so an ``id`` is never reused while its entry is here); least recently used first."""
-_ON_DEVICE_LOCK = threading.Lock()
+def _repeated(a, n: int) -> np.ndarray:
+    """A read-only view of ``a`` repeated ``n`` times along a new leading axis: what
+    ``np.broadcast_to`` gives, at a fifth of its cost (it matters on a batch of one)."""
+    a = np.asarray(a, dtype=float)
+    if not a.flags.c_contiguous:
+        a = a.copy()
+    view = np.ndarray((n, *a.shape), a.dtype, a, 0, (0, *a.strides))
+    view.flags.writeable = False
+    return view
 
 
 def broadcast(tree, n: int):
-    """Give every leaf of ``tree`` a leading batch axis of length ``n`` (no copy).
-
-    A batch of one of a tree whose leaves are all read-only numpy arrays (an aircraft's
-    ``params``, a controller's ``gains``) is put on the device once and reused: a single
-    flight then moves no aircraft or controller data, and the kernel call is shorter."""
-    if n == 1:
-        with _ON_DEVICE_LOCK:
-            hit = _ON_DEVICE.get(id(tree))
-            if hit is not None and hit[0] is tree:
-                _ON_DEVICE.move_to_end(id(tree))
-                return hit[1]
-        leaves = jax.tree.leaves(tree)
-        if leaves and all(isinstance(a, np.ndarray) and not a.flags.writeable for a in leaves):
-            one = jax.device_put(jax.tree.map(lambda a: a[None], tree))
-            with _ON_DEVICE_LOCK:
-                _ON_DEVICE[id(tree)] = (tree, one)
-                if len(_ON_DEVICE) > 256:
-                    _ON_DEVICE.popitem(last=False)
-            return one
-    return jax.tree.map(lambda a: np.broadcast_to(np.asarray(a, float), (n, *np.shape(a))), tree)
+    """Give every leaf of ``tree`` a leading batch axis of length ``n`` (no copy)."""
+    return jax.tree.map(lambda a: _repeated(a, n), tree)
 
 
 def stack(trees):

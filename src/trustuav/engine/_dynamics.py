@@ -130,25 +130,17 @@ def margins(p: AircraftParams, x, x_lo, x_hi):
     return jnp.concatenate([env, x - x_lo, x_hi - x])
 
 
-def frozen(a) -> np.ndarray:
-    """A read-only float64 copy of ``a``: the leaves of the pytrees that an aircraft or a
-    controller hands the kernels, which may then keep them on the device
-    (:func:`trustuav.engine.broadcast`)."""
-    out = np.array(a, dtype=float)
-    out.setflags(write=False)
-    return out
-
-
 def params_from_numbers(numbers: dict, drag_polar, u_lo, u_hi, V_range, alpha_range) -> AircraftParams:
-    """Build :class:`AircraftParams` (read-only numpy float64 leaves) from plain numbers."""
+    """Build :class:`AircraftParams` (numpy float64 leaves) from plain numbers."""
     poly = np.zeros(POLAR_LEN)
     dp = np.asarray(drag_polar, float)
     poly[POLAR_LEN - dp.size :] = dp
+    f = lambda v: np.asarray(v, dtype=float)  # noqa: E731
     return AircraftParams(
-        **{k: frozen(numbers[k]) for k in AircraftParams._fields[:16]},
-        drag_polar=frozen(poly),
-        u_lo=frozen(u_lo),
-        u_hi=frozen(u_hi),
-        V_range=frozen(V_range),
-        alpha_range=frozen(alpha_range),
+        **{k: f(numbers[k]) for k in AircraftParams._fields[:16]},
+        drag_polar=poly,
+        u_lo=f(u_lo),
+        u_hi=f(u_hi),
+        V_range=f(V_range),
+        alpha_range=f(alpha_range),
     )

@@ -17,7 +17,7 @@ from ._config import jax_module
 jax = jax_module()
 import jax.numpy as jnp  # noqa: E402
 
-__all__ = ["eigvals", "sigma_max"]
+__all__ = ["charpoly4", "eigvals", "max_real_eig_candidates", "routh_hurwitz", "sigma_max"]
 
 SWEEPS = 6
 """Cyclic Jacobi sweeps. Convergence is quadratic; for 4×4 the off-diagonal part is at round-off
@@ -71,3 +71,77 @@ def _eigvals_vmap(axis_size, in_batched, J):
     if not batched:
         return eigvals(J), False
     return jax.lax.map(eigvals, J), True
+
+
+def charpoly4(J):
+    """Coefficients ``(a1, a2, a3, a4)`` of ``det(sI − J) = s⁴ + a1 s³ + a2 s² + a3 s + a4`` for
+    4×4 matrices ``J`` (..., 4, 4), from the principal minors in straight-line arithmetic; for
+    numpy or jax arrays."""
+    j = [[J[..., r, c] for c in range(4)] for r in range(4)]
+
+    def m2(a, b):  # the 2×2 minor of rows (a, b), columns (c, d)
+        return lambda c, d: j[a][c] * j[b][d] - j[a][d] * j[b][c]
+
+    def det3(a, b, c):
+        return (
+            j[a][a] * (j[b][b] * j[c][c] - j[b][c] * j[c][b])
+            - j[a][b] * (j[b][a] * j[c][c] - j[b][c] * j[c][a])
+            + j[a][c] * (j[b][a] * j[c][b] - j[b][b] * j[c][a])
+        )
+
+    a1 = -(j[0][0] + j[1][1] + j[2][2] + j[3][3])
+    a2 = sum(m2(a, b)(a, b) for a in range(4) for b in range(a + 1, 4))
+    a3 = -(det3(1, 2, 3) + det3(0, 2, 3) + det3(0, 1, 3) + det3(0, 1, 2))
+    top, bottom = m2(0, 1), m2(2, 3)  # Laplace expansion along the first two rows
+    a4 = (
+        top(0, 1) * bottom(2, 3) - top(0, 2) * bottom(1, 3) + top(0, 3) * bottom(1, 2)
+        + top(1, 2) * bottom(0, 3) - top(1, 3) * bottom(0, 2) + top(2, 3) * bottom(0, 1)
+    )  # fmt: skip
+    return a1, a2, a3, a4
+
+
+def routh_hurwitz(a, shift=0.0):
+    """The Routh-Hurwitz terms of the quartic with coefficients ``a = (a1, a2, a3, a4)``
+    (:func:`charpoly4`) shifted by ``shift``, i.e. of ``det((s + shift) I − J)``:
+    ``(b1, b3, b4, Δ2, Δ3)``. All are positive exactly when every root has real part below
+    ``shift`` (with ``shift = 0``: ``J`` is Hurwitz). For numpy or jax arrays."""
+    a1, a2, a3, a4 = a
+    c = shift
+    b1 = a1 + 4 * c
+    b2 = a2 + 3 * a1 * c + 6 * c * c
+    b3 = a3 + 2 * a2 * c + 3 * a1 * c * c + 4 * c**3
+    b4 = a4 + c * (a3 + c * (a2 + c * (a1 + c)))
+    d2 = b1 * b2 - b3
+    return b1, b3, b4, d2, b3 * d2 - b1 * b1 * b4
+
+
+def max_real_eig_candidates(J, seeds: int = 8):
+    """The largest real part of the eigenvalues of each 4×4 ``J`` (N, 4, 4) where it may be the
+    largest over all N, ``-inf`` where it is certainly not: the maximum and where it is reached
+    are those of the full eigenvalue solve, at a few dozen solves instead of N.
+
+    Eigenvalues are solved (numpy) at ``seeds`` evenly spaced matrices; ``c`` is the largest real
+    part so far. A matrix with every eigenvalue below ``c`` (:func:`routh_hurwitz` on its
+    characteristic polynomial shifted by ``c``) cannot hold the maximum; of the others, ``seeds``
+    evenly spaced ones are solved next, until none is left."""
+    import numpy as np
+
+    J = np.asarray(J, float)
+    N = J.shape[0]
+    re = np.full(N, -np.inf)
+    if N == 0:
+        return re
+    a = charpoly4(J)
+    done = np.zeros(N, bool)
+    todo = np.unique(np.linspace(0, N - 1, max(seeds, 2)).astype(int))
+    while todo.size:
+        re[todo] = np.linalg.eigvals(J[todo]).real.max(axis=1)
+        done[todo] = True
+        c = re[done].max()
+        if not np.isfinite(c):  # a non-finite matrix: leave the rest to the full solve
+            return np.linalg.eigvals(J).real.max(axis=1)
+        rest = np.flatnonzero(~done)
+        below = np.logical_and.reduce([t > 0 for t in routh_hurwitz(tuple(x[rest] for x in a), c)])
+        maybe = rest[~below]
+        todo = maybe if maybe.size <= seeds else maybe[np.linspace(0, maybe.size - 1, seeds).astype(int)]
+    return re

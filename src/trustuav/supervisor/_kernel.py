@@ -31,7 +31,7 @@ from ..engine._aot import batch_map, kernel, register_pytree  # noqa: E402
 from ..engine._dynamics import closed_loop, control_law, dynamics, kinematics, margins  # noqa: E402
 from ..engine._kernel import SOLVERS, STATE_MARGINS, evaluate, stop  # noqa: E402
 from ..engine._limits import apply_limits, input_violation  # noqa: E402
-from ..engine._linalg import eigvals  # noqa: E402
+from ..engine._linalg import charpoly4, eigvals, routh_hurwitz  # noqa: E402
 from ..engine._status import Status, Verdict  # noqa: E402
 
 __all__ = [
@@ -187,21 +187,12 @@ class Check(NamedTuple):
 
 def _routh_hurwitz_margin(J):
     """Positive exactly when the 4×4 ``J`` is Hurwitz: the smallest of the Routh-Hurwitz
-    conditions of ``s⁴ + a1 s³ + a2 s² + a3 s + a4`` (coefficients by Faddeev-LeVerrier), each
-    scaled to be dimensionless."""
-    eye = jnp.eye(4)
-    M = eye
-    a1 = -jnp.trace(J)
-    M = J @ M + a1 * eye
-    a2 = -jnp.trace(J @ M) / 2
-    M = J @ M + a2 * eye
-    a3 = -jnp.trace(J @ M) / 3
-    M = J @ M + a3 * eye
-    a4 = -jnp.trace(J @ M) / 4
-    r = jnp.maximum(jnp.abs(a1), 1e-12)  # a scale, s⁻¹
-    d2 = a1 * a2 - a3
-    d3 = a3 * d2 - a1**2 * a4
-    return jnp.min(jnp.stack([a1 / r, a3 / r**3, a4 / r**4, d2 / r**3, d3 / r**6]))
+    terms of its characteristic polynomial (the engine's :func:`routh_hurwitz`), each scaled
+    to be dimensionless."""
+    a = charpoly4(J)
+    b1, b3, b4, d2, d3 = routh_hurwitz(a)
+    r = jnp.maximum(jnp.abs(a[0]), 1e-12)  # a scale, s⁻¹
+    return jnp.min(jnp.stack([b1 / r, b3 / r**3, b4 / r**4, d2 / r**3, d3 / r**6]))
 
 
 def _verify(
@@ -327,12 +318,31 @@ def _verify_batch(
     n_samples=26,
     solver="tsit5",
     max_steps=20_000,
+    sequential=False,
 ):
     """Fly each member's candidate from ``y0`` (B, 6) at ``t0`` (B,) over ``horizon`` (B,),
     under its own aircraft ``p`` and wind, and reduce to :class:`Check`. Every argument has a
-    leading batch axis; ``check`` (B,) 1 stops a flight where a command crosses its limits."""
+    leading batch axis; ``check`` (B,) 1 stops a flight where a command crosses its limits.
+    ``sequential``: the members one after the other, unbatched (:func:`batch_map`)."""
     one = partial(_verify, n_samples=n_samples, solver=solver, max_steps=max_steps)
-    return batch_map(one, p, g, y0, t0, horizon, x_a, tol, rtol, atol, x_lo, x_hi, saturate, check, wind)
+    return batch_map(
+        one,
+        p,
+        g,
+        y0,
+        t0,
+        horizon,
+        x_a,
+        tol,
+        rtol,
+        atol,
+        x_lo,
+        x_hi,
+        saturate,
+        check,
+        wind,
+        sequential=sequential,
+    )
 
 
 def _equilibrium_w(p, g, d, x_guess):
@@ -365,6 +375,8 @@ def _sigma_batch(p, g, x):
 
 register_pytree(Wind, Segment, Check)
 segment_batch = kernel(_segment_batch, "supervisor_segment", static=("n_out", "solver", "max_steps"))
-verify_batch = kernel(_verify_batch, "supervisor_verify", static=("n_samples", "solver", "max_steps"))
+verify_batch = kernel(
+    _verify_batch, "supervisor_verify", static=("n_samples", "solver", "max_steps", "sequential")
+)
 equilibrium_w_batch = kernel(_equilibrium_w_batch, "supervisor_equilibrium")
 sigma_batch = kernel(_sigma_batch, "supervisor_sigma")
