@@ -4,6 +4,8 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 OUT    ?= out
+# Test processes (pytest-xdist); the suite is CPU-bound and one process runs one flight at a time.
+TEST_WORKERS ?= 2
 
 .PHONY: reproduce test lint format bench clean
 
@@ -19,7 +21,7 @@ reproduce: $(STAMP)
 
 ## Run the test suite.
 test: $(STAMP)
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n $(TEST_WORKERS)
 
 lint: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks

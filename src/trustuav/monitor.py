@@ -42,8 +42,12 @@ class Monitor(ShortRepr):
     eigenvalues : ndarray of complex, shape (N, 4)
         Of A_G(x), solved on first use (:func:`trustuav.engine.eigenvalues_blocks`): the
         σmax(t) curves of the criterion never need them.
+    A0 : ndarray, shape (N, 4, 4)
+        The nominal closed loop A − B G of the controller examined at each sample.
     sigma_max : ndarray, shape (N,)
-        σmax(E_G(x)), the 2-norm of the error matrix.
+        σmax(E_G(x)), the 2-norm of the error matrix E_G(x) = A_G(x) − A0, computed on first
+        use (:func:`trustuav.engine.sigma_blocks`): it is most of the monitoring cost, and a
+        verification never reads it.
     kappa : ndarray, shape (N,)
         κ(V) of the active controller's A0.
     bauer_fike_radius : ndarray, shape (N,)
@@ -58,12 +62,19 @@ class Monitor(ShortRepr):
     states: np.ndarray
     controller: tuple[str, ...]
     jacobian: np.ndarray
-    sigma_max: np.ndarray
+    A0: np.ndarray
     kappa: np.ndarray
     bauer_fike_radius: np.ndarray
     V_K: np.ndarray
     V_K_dot: np.ndarray
     f_norm: np.ndarray
+
+    @cached_property
+    def sigma_max(self) -> np.ndarray:
+        """σmax(E_G(x)) per sample, shape (N,)."""
+        from .engine._api import sigma_blocks
+
+        return sigma_blocks(self.jacobian - self.A0)
 
     @cached_property
     def eigenvalues(self) -> np.ndarray:
@@ -139,8 +150,8 @@ def error_matrix(controller: Controller, x) -> np.ndarray:
 def _one(controller: Controller, X: np.ndarray):
     from .engine._api import evaluate_blocks
 
-    ev = evaluate_blocks(controller.aircraft.params, controller.gains, X)
-    return ev.jacobian, ev.sigma_max, ev.V_K, ev.V_K_dot, ev.f_norm
+    ev = evaluate_blocks(controller.aircraft.params, controller.gains, X, sigma=False)
+    return ev.jacobian, ev.V_K, ev.V_K_dot, ev.f_norm
 
 
 def monitor(controller: Controller, states, time=None) -> Monitor:
@@ -160,14 +171,14 @@ def monitor(controller: Controller, states, time=None) -> Monitor:
     if X.shape[1] != 4:
         raise ValueError(f"states must have 4 columns [V, alpha, theta, q], got shape {X.shape}")
     t = np.arange(X.shape[0], dtype=float) if time is None else np.asarray(time, dtype=float)
-    J, sigma, V, V_dot, fn = _one(controller, X)
+    J, V, V_dot, fn = _one(controller, X)
     N = X.shape[0]
     return Monitor(
         time=t,
         states=X,
         controller=(controller.name,) * N,
         jacobian=J,
-        sigma_max=sigma,
+        A0=np.broadcast_to(controller.A0, (N, 4, 4)),
         kappa=np.full(N, controller.kappa),
         bauer_fike_radius=np.full(N, controller.bauer_fike_radius),
         V_K=V,
@@ -198,7 +209,7 @@ def monitor_trajectory(trajectory) -> Monitor:
     fields = {}
     for key in (
         "jacobian",
-        "sigma_max",
+        "A0",
         "kappa",
         "bauer_fike_radius",
         "V_K",

@@ -14,7 +14,7 @@ from ._config import jax_module
 
 jax = jax_module()
 
-from ._kernel import Evaluation, eigenvalues_batch, evaluate_batch  # noqa: E402
+from ._kernel import Evaluation, eigenvalues_batch, evaluate_batch, sigma_batch  # noqa: E402
 from ._verify import switch_states_batch  # noqa: E402
 
 __all__ = [
@@ -26,13 +26,18 @@ __all__ = [
     "evaluate_blocks",
     "fly_switches",
     "run_chunked",
+    "sigma_blocks",
     "stack",
     "threads",
 ]
 
 MIN_CAPACITY = 4096
 """Output grids are padded to this many samples (or the next power of two above), so that
-every everyday flight (up to 40 s at 0.01 s) runs one compiled program."""
+every everyday flight (up to 40 s at 0.01 s) runs one compiled program: a new horizon is new
+data, not a new program. (The padding is not free: the solver saves every padded sample at
+the end time, about 1 µs each; a smaller minimum made a 3 s segment cheaper but compiled
+again for a longer horizon.)"""
+
 
 BLOCK = 512
 """Monitoring terms are evaluated in blocks of this many states: one compiled program for any
@@ -146,13 +151,27 @@ def _by_blocks(fn, rows: np.ndarray):
     return jax.tree.map(lambda *a: np.concatenate(a)[:n], *outs)
 
 
-def evaluate_blocks(params, gains, X) -> Evaluation:
+def evaluate_blocks(params, gains, X, *, sigma: bool = True) -> Evaluation:
     """The monitoring terms (:class:`~trustuav.engine._kernel.Evaluation`) at each row of
     ``X`` (N, 4), as numpy arrays with a leading axis N; ``eigenvalues`` is ``None`` (take them
-    from ``jacobian``). The kernel makes no LAPACK call, so its blocks run side by side."""
+    from ``jacobian``), and so is ``sigma_max`` with ``sigma=False`` (take it from the
+    Jacobians with :func:`sigma_blocks`). The kernel makes no LAPACK call, so its blocks run
+    side by side."""
     p1, g1 = broadcast(params, 1), broadcast(gains, 1)
-    one = lambda blk: jax.tree.map(lambda a: np.asarray(a)[0], evaluate_batch(p1, g1, blk[None]))  # noqa: E731
+
+    def one(blk):
+        ev = evaluate_batch(p1, g1, blk[None], sigma=sigma)
+        return jax.tree.map(lambda a: np.asarray(a)[0], ev)
+
     return _by_blocks(one, np.asarray(X, float))
+
+
+def sigma_blocks(E) -> np.ndarray:
+    """σmax of each matrix of ``E`` (N, 4, 4), in blocks of :data:`BLOCK` on the thread pool."""
+    E = np.asarray(E, float)
+    if E.shape[0] == 0:
+        return np.empty(0)
+    return _by_blocks(sigma_batch, E)
 
 
 def eigenvalues_blocks(J) -> np.ndarray:

@@ -155,9 +155,9 @@ class Evaluation(NamedTuple):
     command: object
 
 
-def evaluate(p, g, x, *, eigenvalues: bool = True):
+def evaluate(p, g, x, *, eigenvalues: bool = True, sigma: bool = True):
     """The monitoring terms at one state ``x`` under controller ``g`` (paper eqs. 13-18);
-    ``eigenvalues=False`` leaves them out (``None``).
+    ``eigenvalues=False`` or ``sigma=False`` leaves those out (``None``).
 
     ``A_G(x) = ∂f_G/∂x`` comes from ``jax.jacfwd``: it holds the ∂b/∂x·u terms and −b(x)·G.
     ``E = A_G − A0``; ``V_K = ½ fᵀPf``; ``V̇_K = ½ fᵀ(A_GᵀP + P A_G) f``.
@@ -168,18 +168,20 @@ def evaluate(p, g, x, *, eigenvalues: bool = True):
 
     fx = f(x)
     J = jax.jacfwd(f)(x)
-    sigma = sigma_max(J - g.A0)
+    sig = sigma_max(J - g.A0) if sigma else None
     V = 0.5 * fx @ g.P @ fx
     V_dot = 0.5 * fx @ (J.T @ g.P + g.P @ J) @ fx
     eig = eigvals(J) if eigenvalues else None
-    return Evaluation(J, eig, sigma, V, V_dot, jnp.linalg.norm(fx), control_law(g, x))
+    return Evaluation(J, eig, sig, V, V_dot, jnp.linalg.norm(fx), control_law(g, x))
 
 
-def _evaluate_batch(p, g, X):
+def _evaluate_batch(p, g, X, *, sigma=True):
     """:func:`evaluate` over ``X`` (B, N, 4) with ``p``, ``g`` batched along B, without the
     eigenvalues (``None``): a caller that needs them takes them from the Jacobians, so that
-    the σmax(t) curves of the criterion cost no eigenvalue solve (see :class:`trustuav.Monitor`)."""
-    one = lambda p, g, X: jax.vmap(lambda x: evaluate(p, g, x, eigenvalues=False))(X)  # noqa: E731
+    the σmax(t) curves of the criterion cost no eigenvalue solve (see :class:`trustuav.Monitor`).
+    ``sigma=False`` leaves σmax out too (``None``; :func:`_sigma_batch` gives it from the
+    Jacobians): it is most of the cost."""
+    one = lambda p, g, X: jax.vmap(lambda x: evaluate(p, g, x, eigenvalues=False, sigma=sigma))(X)  # noqa: E731
     return jax.vmap(one)(p, g, X)
 
 
@@ -188,7 +190,13 @@ def _eigenvalues_batch(J):
     return jax.vmap(eigvals)(J)
 
 
+def _sigma_batch(E):
+    """σmax of each of the matrices ``E`` (B, n, n), the error matrices A_G(x) − A0."""
+    return jax.vmap(sigma_max)(E)
+
+
 register_pytree(AircraftParams, Gains, Flight, Evaluation)
 flight_batch = kernel(_flight_batch, "flight_batch", static=("solver", "max_steps"))
-evaluate_batch = kernel(_evaluate_batch, "evaluate_batch")
+evaluate_batch = kernel(_evaluate_batch, "evaluate_batch", static=("sigma",))
 eigenvalues_batch = kernel(_eigenvalues_batch, "eigenvalues_batch")
+sigma_batch = kernel(_sigma_batch, "sigma_batch")

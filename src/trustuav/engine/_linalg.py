@@ -19,9 +19,12 @@ import jax.numpy as jnp  # noqa: E402
 
 __all__ = ["charpoly4", "eigvals", "max_real_eig_candidates", "routh_hurwitz", "sigma_max"]
 
-SWEEPS = 6
-"""Cyclic Jacobi sweeps. Convergence is quadratic; for 4×4 the off-diagonal part is at round-off
-after four, and six leave a margin."""
+SWEEPS = 5
+"""Cyclic Jacobi sweeps. Convergence is quadratic: over 90,000 random and degenerate 4×4
+matrices (``tests/test_engine.py``'s set, ×10) the largest relative error against numpy's SVD
+is 1e-4 after three sweeps, 8e-10 after four, and 1e-15 after five and after six; along the
+paper's flights three already give 1e-15. σmax is most of the monitoring kernel's cost, and
+each sweep about 15 % of that kernel's time."""
 
 
 def _largest_symmetric_eigenvalue(M, sweeps: int = SWEEPS):
