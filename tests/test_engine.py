@@ -164,7 +164,7 @@ def test_import_and_help_do_not_import_jax():
     assert out.stdout.strip() == "[]", out.stdout
 
 
-@pytest.mark.parametrize("name", ["tsit5", "dopri5"])
+@pytest.mark.parametrize("name", ["tsit5", "dopri5", "dopri8"])
 @pytest.mark.parametrize("fresh", [True, False])
 def test_unrolled_step_equals_diffrax_step(aircraft, controllers, name, fresh):
     """The engine's unrolled Runge-Kutta step gives diffrax's step (same y1, error estimate,
@@ -179,7 +179,10 @@ def test_unrolled_step_equals_diffrax_step(aircraft, controllers, name, fresh):
     terms = diffrax.ODETerm(lambda t, y, args: closed_loop(p, g, y))
     y0 = jnp.asarray(np.asarray(tu.paper_x0()) + np.array([0.3, 0.01, -0.02, 0.05]))
     t0, t1 = 0.7, 0.7 + 0.08
-    ours, theirs = SOLVERS[name](), {"tsit5": diffrax.Tsit5, "dopri5": diffrax.Dopri5}[name]()
+    ours, theirs = (
+        SOLVERS[name](),
+        {"tsit5": diffrax.Tsit5, "dopri5": diffrax.Dopri5, "dopri8": diffrax.Dopri8}[name](),
+    )
     state = theirs.init(terms, t0, t1, y0, None)
     if not fresh:  # a later step: the stored last stage is the field at y0
         state = (jnp.array(False), closed_loop(p, g, y0))

@@ -62,6 +62,8 @@ def _repeated(a, n: int) -> np.ndarray:
 
 def broadcast(tree, n: int):
     """Give every leaf of ``tree`` a leading batch axis of length ``n`` (no copy)."""
+    if n == 1:
+        return jax.tree.map(lambda a: np.asarray(a, float)[None], tree)
     return jax.tree.map(lambda a: _repeated(a, n), tree)
 
 
@@ -101,7 +103,12 @@ def threads() -> int:
     try:
         return max(1, int(os.environ.get("TRUSTUAV_THREADS", "")))
     except ValueError:
-        return os.cpu_count() or 1
+        return _cpus()
+
+
+@lru_cache(maxsize=1)
+def _cpus() -> int:
+    return os.cpu_count() or 1
 
 
 @lru_cache(maxsize=4)

@@ -22,7 +22,7 @@ import diffrax  # noqa: E402
 import equinox.internal as eqxi  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 
-__all__ = ["SOLVERS", "Dopri5", "Tsit5"]
+__all__ = ["SOLVERS", "Dopri5", "Dopri8", "Tsit5"]
 
 
 class _UnrolledFSAL:
@@ -57,5 +57,9 @@ class Dopri5(_UnrolledFSAL, diffrax.Dopri5):
     """diffrax's Dopri5 with an unrolled step."""
 
 
-SOLVERS = {"tsit5": Tsit5, "dopri5": Dopri5, "dopri8": diffrax.Dopri8}
-"""The solvers a flight may name (Dopri8 is not first-same-as-last, and is diffrax's own)."""
+class Dopri8(_UnrolledFSAL, diffrax.Dopri8):
+    """diffrax's Dopri8 (14 stages, first same as last) with an unrolled step."""
+
+
+SOLVERS = {"tsit5": Tsit5, "dopri5": Dopri5, "dopri8": Dopri8}
+"""The solvers a flight may name."""
