@@ -6,8 +6,12 @@ intra-op thread pool and waits for the pieces, and two programs doing that at on
 deadlock the pool (see :func:`trustuav.engine._aot._serialised`); each call also costs a few
 microseconds of dispatch per 4×4 matrix. The largest singular value is the square root of the
 largest eigenvalue of the symmetric EᵀE, and cyclic Jacobi rotations find that eigenvalue in
-straight-line arithmetic that XLA fuses across a batch: 1.8 µs a sample instead of 3.1 for
-``svd`` on this machine, to a relative 1e-15 of numpy's SVD (``tests/test_engine.py``).
+straight-line arithmetic that XLA fuses across a batch: 1.3 µs a sample (five sweeps) instead
+of 3.1 for ``svd`` on this machine, to a relative 1e-15 of numpy's SVD (``tests/test_engine.py``).
+
+The largest real part of a 4×4's eigenvalues along a flight comes from a few eigenvalue solves
+(:func:`max_real_eig_candidates`): the Routh-Hurwitz terms of each characteristic polynomial,
+shifted by the largest real part found so far, rule out the matrices that cannot exceed it.
 """
 
 from __future__ import annotations

@@ -325,24 +325,8 @@ def _verify_batch(
     leading batch axis; ``check`` (B,) 1 stops a flight where a command crosses its limits.
     ``sequential``: the members one after the other, unbatched (:func:`batch_map`)."""
     one = partial(_verify, n_samples=n_samples, solver=solver, max_steps=max_steps)
-    return batch_map(
-        one,
-        p,
-        g,
-        y0,
-        t0,
-        horizon,
-        x_a,
-        tol,
-        rtol,
-        atol,
-        x_lo,
-        x_hi,
-        saturate,
-        check,
-        wind,
-        sequential=sequential,
-    )
+    args = (p, g, y0, t0, horizon, x_a, tol, rtol, atol, x_lo, x_hi, saturate, check, wind)
+    return batch_map(one, *args, sequential=sequential)
 
 
 def _equilibrium_w(p, g, d, x_guess):

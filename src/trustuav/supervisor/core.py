@@ -792,6 +792,7 @@ class Supervisor:
         None) or from the intermediate FCM's equilibrium (``starts[i]`` a name, the second hop
         of a route, at t + horizon); one batched call. Returns one result dict per name."""
         from ..engine._api import run_chunked, stack
+        from ..engine._linalg import max_real_eig_candidates
         from ._kernel import verify_batch
 
         fc = self.fcms
@@ -851,15 +852,21 @@ class Supervisor:
             out = run_chunked(verify_batch, args, B, **opts)
         out = type(out)(*[np.asarray(a).reshape(K, V, *np.shape(a)[1:]) for a in out])
         # the worst Re λ of A_G(x) over each flight, at the sample the kernel found nearest
-        # instability (Routh-Hurwitz), from numpy's eigenvalue solve
-        out = SimpleNamespace(
-            **out._asdict(), max_real_eig=np.linalg.eigvals(out.worst_jacobian).real.max(-1)
-        )
+        # instability (Routh-Hurwitz), from numpy's eigenvalue solve; over many variants only
+        # where it may be a candidate's largest (and, below, for the flight a reason names)
+        J = out.worst_jacobian
+        if V > 8:
+            re = np.stack([max_real_eig_candidates(J[i]) for i in range(K)])
+        else:
+            re = np.linalg.eigvals(J).real.max(-1)
+        out = SimpleNamespace(**out._asdict(), max_real_eig=re)
         results = []
         for i, n in enumerate(names):
             verdicts = out.verdict[i]
             bad = np.flatnonzero(verdicts != Verdict.TRUSTABLE)
             j = int(bad[0]) if bad.size else 0
+            if not np.isfinite(re[i, j]):
+                re[i, j] = np.linalg.eigvals(J[i, j]).real.max()
             r = {
                 "verified": bool(bad.size == 0),
                 "verdict": Verdict(int(verdicts[j])).name.lower(),
