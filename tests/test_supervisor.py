@@ -215,6 +215,27 @@ def test_step_rejects_a_nan_state_without_raising():
     assert sup.active == "G2" and np.all(np.isfinite(u))
 
 
+def test_verification_does_not_depend_on_the_order_flights_are_scheduled():
+    """The supervisor sends the costliest candidates' flights to the thread pool first (by the
+    steps they took last time); the results, in the caller's order, are the same as the first
+    time, when nothing was known, and as each candidate verified alone."""
+    from trustuav.design import paper_controllers
+    from trustuav.supervisor import Supervisor, fcm_set, sample_variants
+
+    cs = paper_controllers()
+    nominal = fcm_set(cs)
+    variants = sample_variants(nominal.params, 4, seed=3, relative={"mass": 0.02, "Cm_alpha": 0.1})
+    sup = Supervisor(fcm_set(cs, variants=variants), "G3")
+    names, x = ["G1", "G2", "G4"], sup.fcms["G3"].state + np.array([0.05, 0.001, 0.0, 0.01])
+    first = sup._verify(names, 1.0, x, np.zeros(2), [None] * 3)
+    steps = dict(sup._steps)
+    assert sorted(steps) == names
+    assert sorted(names, key=lambda n: -steps[n]) != names  # the second call reorders them
+    again = sup._verify(names, 1.0, x, np.zeros(2), [None] * 3)
+    alone = [sup._verify([n], 1.0, x, np.zeros(2), [None])[0] for n in names]
+    assert again == first and alone == first
+
+
 # --------------------------------------------------------------------------- uncertainty
 def test_uncertain_schedule_holds_for_every_variant():
     """Fly every aircraft variant (and its gust) through the switch schedule the mission

@@ -94,7 +94,7 @@ def _leave(t, y, args, **kwargs):
 class Segment(NamedTuple):
     """One flight: ``ts`` (N,), ``ys`` (N, 6) (``inf`` past a stop), ``status`` (an engine
     :class:`~trustuav.engine.Status`, or :data:`INPUT_STOP`), ``bound`` (index into the 16
-    margins, −1 when none), ``t_stop``, ``y_stop``."""
+    margins, −1 when none), ``t_stop``, ``y_stop``, ``steps`` (the solver's steps)."""
 
     ts: object
     ys: object
@@ -102,6 +102,7 @@ class Segment(NamedTuple):
     bound: object
     t_stop: object
     y_stop: object
+    steps: object
 
 
 def _fly(p, g, y0, t0, t1, ts, rtol, atol, x_lo, x_hi, saturate, check, wind, *, solver, max_steps):
@@ -122,7 +123,7 @@ def _fly(p, g, y0, t0, t1, ts, rtol, atol, x_lo, x_hi, saturate, check, wind, *,
     )
     margins_at = lambda x: _all_margins(p, g, x, x_lo, x_hi, check)  # noqa: E731
     t_stop, y_stop, status, bound = stop(sol, margins_at, beyond=INPUT_STOP)
-    return Segment(sol.ts[:-1], sol.ys[:-1], status, bound, t_stop, y_stop)
+    return Segment(sol.ts[:-1], sol.ys[:-1], status, bound, t_stop, y_stop, sol.stats["num_steps"])
 
 
 def _segment_batch(
@@ -165,7 +166,7 @@ class Check(NamedTuple):
     LAPACK call, so its chunks run side by side), t_max_real_eig : that sample's time;
     worst_violation, worst_input (−1 none), worst_time, worst_below : the worst sampled input
     violation (or, for a flight stopped at a limit, the crossing); u_min, u_max : (2,) the
-    range of the commands over the samples.
+    range of the commands over the samples; steps : the solver's steps (its cost).
     """
 
     verdict: object
@@ -183,6 +184,7 @@ class Check(NamedTuple):
     worst_below: object
     u_min: object
     u_max: object
+    steps: object
 
 
 def _routh_hurwitz_margin(J):
@@ -296,6 +298,7 @@ def _verify(
         worst_below=worst_below,
         u_min=big.min(axis=0),
         u_max=small.max(axis=0),
+        steps=fl.steps,
     )
 
 

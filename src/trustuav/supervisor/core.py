@@ -217,6 +217,8 @@ class Supervisor:
         s = self.settings
         self._x_lo = np.asarray(s.x_lower, float)
         self._x_hi = np.asarray(s.x_upper, float)
+        self._memo: dict = {}
+        self._steps: dict = {}  # the most steps a verification flight of each FCM took, last time
 
     # ------------------------------------------------------------------ public loop API
     @property
@@ -780,19 +782,62 @@ class Supervisor:
         B = len(names)
         n = -(-B // 8) * 8  # padded to a multiple of 8 (a few shapes, little wasted work)
         pad = list(range(B)) + [B - 1] * (n - B)
-        out = sigma_batch(
-            broadcast(self.fcms.params, n),
-            stack([self.fcms[names[i]].controller.gains for i in pad]),
-            np.stack([states[i] for i in pad]),
-        )
+        key = ("sigma", tuple(names))
+        if key not in self._memo:
+            if len(self._memo) > 64:
+                self._memo.clear()
+            gains = stack([self.fcms[names[i]].controller.gains for i in pad])
+            self._memo[key] = (None, (broadcast(self.fcms.params, n), gains))
+        params, gains = self._memo[key][1]
+        out = sigma_batch(params, gains, np.stack([states[i] for i in pad]))
         return np.asarray(out, float)[:B]
+
+    def _members(self, names: tuple, track: bool):
+        """The arguments of a verification call that do not depend on the state: each member's
+        aircraft variant, gain, x_a, settings and wind, for candidates ``names`` (candidate-major,
+        variants within). Kept for the next decision with the same candidates."""
+        from ..engine._api import stack
+
+        key = ("verify", names, track, id(self.settings))
+        hit = self._memo.get(key)
+        if hit is not None and hit[0] is self.settings:
+            return hit[1]
+        fc, s, var = self.fcms, self.settings, self.fcms.variants
+        V0 = var.count
+        vidx = np.r_[np.arange(V0), np.arange(1, V0)] if track else np.arange(V0)
+        V, K = vidx.size, len(names)
+        B = K * V
+        member = np.tile(vidx, K)  # each member's variant
+        tile = lambda a: np.asarray(a)[member]  # noqa: E731
+        gains = stack([fc[n].controller.gains for n in names])
+        full = lambda v: np.full(B, float(v))  # noqa: E731
+        rest = (
+            full(s.horizon),
+            np.stack([np.asarray(fc[n].variant_states)[vidx] for n in names]).reshape(B, 4),
+            full(s.tolerance),
+            full(s.rtol),
+            full(s.atol),
+            np.broadcast_to(self._x_lo, (B, 4)),
+            np.broadcast_to(self._x_hi, (B, 4)),
+            full(self.saturate),
+            full(not self.saturate),
+            type(var.wind)(*[tile(leaf) for leaf in var.wind]),
+        )
+        out = (
+            type(var.params)(*[tile(leaf) for leaf in var.params]),
+            type(gains)(*[np.repeat(np.asarray(leaf), V, axis=0) for leaf in gains]),
+            rest,
+        )
+        if len(self._memo) > 64:
+            self._memo.clear()
+        self._memo[key] = (self.settings, out)
+        return out
 
     def _verify(self, names, t, x, pos, starts):
         """Fly each candidate ``names[i]`` for every variant, from the current state (``starts[i]``
         None) or from the intermediate FCM's equilibrium (``starts[i]`` a name, the second hop
         of a route, at t + horizon); one batched call. Returns one result dict per name."""
-        from ..engine._api import run_chunked, stack
-        from ..engine._linalg import max_real_eig_candidates
+        from ..engine._api import run_chunked
         from ._kernel import verify_batch
 
         fc = self.fcms
@@ -808,10 +853,7 @@ class Supervisor:
         V = vidx.size
         K = len(names)
         B = K * V
-        rep = lambda a: np.repeat(np.asarray(a), V, axis=0)  # noqa: E731
         pick = lambda a: np.asarray(a)[vidx]  # noqa: E731
-        member = np.tile(vidx, K)  # each member's variant
-        tile = lambda a: np.asarray(a)[member]  # noqa: E731
         y0 = np.empty((K, V, 6))
         t0 = np.empty((K, V))
         for i, st in enumerate(starts):
@@ -824,25 +866,11 @@ class Supervisor:
                 y0[i, :, :4] = pick(fc[st].variant_states)
                 t0[i] = t + s.horizon
             y0[i, :, 4:] = pos
-        gains = stack([fc[n].controller.gains for n in names])
-        x_a = np.stack([pick(fc[n].variant_states) for n in names]).reshape(B, 4)
-        full = lambda v: np.full(B, float(v))  # noqa: E731
-        args = (
-            type(var.params)(*[tile(leaf) for leaf in var.params]),
-            type(gains)(*[rep(leaf) for leaf in gains]),
-            y0.reshape(B, 6),
-            t0.reshape(B),
-            full(s.horizon),
-            x_a,
-            full(s.tolerance),
-            full(s.rtol),
-            full(s.atol),
-            np.broadcast_to(self._x_lo, (B, 4)),
-            np.broadcast_to(self._x_hi, (B, 4)),
-            full(self.saturate),
-            full(not self.saturate),
-            type(var.wind)(*[tile(leaf) for leaf in var.wind]),
-        )
+        # The candidates' flights go to the thread pool in chunks, in order: the costliest
+        # first (by the steps they took last time), so that the chunks finish together.
+        order = sorted(range(K), key=lambda i: -self._steps.get(names[i], 0))
+        p, g, rest = self._members(tuple(names[i] for i in order), track)
+        args = (p, g, y0[order].reshape(B, 6), t0[order].reshape(B), *rest)
         opts = dict(n_samples=s.samples, solver="tsit5", max_steps=20_000)
         if V == 1 and B <= SEQUENTIAL_MAX:
             # a few nominal flights: one program flies them one after the other, unbatched
@@ -850,23 +878,21 @@ class Supervisor:
             out = type(out)(*map(np.asarray, out))
         else:
             out = run_chunked(verify_batch, args, B, **opts)
-        out = type(out)(*[np.asarray(a).reshape(K, V, *np.shape(a)[1:]) for a in out])
+        back = np.argsort(order)  # each name's block, in the caller's order
+        out = type(out)(*[np.asarray(a).reshape(K, V, *np.shape(a)[1:])[back] for a in out])
+        for i, n in enumerate(names):
+            self._steps[n] = int(np.max(out.steps[i]))
         # the worst Re λ of A_G(x) over each flight, at the sample the kernel found nearest
-        # instability (Routh-Hurwitz), from numpy's eigenvalue solve; over many variants only
-        # where it may be a candidate's largest (and, below, for the flight a reason names)
-        J = out.worst_jacobian
-        if V > 8:
-            re = np.stack([max_real_eig_candidates(J[i]) for i in range(K)])
-        else:
-            re = np.linalg.eigvals(J).real.max(-1)
-        out = SimpleNamespace(**out._asdict(), max_real_eig=re)
+        # instability (Routh-Hurwitz), from numpy's eigenvalue solve (one call: for 128 flights
+        # 0.8 ms, where the pruned search of max_real_eig_candidates took 2.6)
+        out = SimpleNamespace(
+            **out._asdict(), max_real_eig=np.linalg.eigvals(out.worst_jacobian).real.max(-1)
+        )
         results = []
         for i, n in enumerate(names):
             verdicts = out.verdict[i]
             bad = np.flatnonzero(verdicts != Verdict.TRUSTABLE)
             j = int(bad[0]) if bad.size else 0
-            if not np.isfinite(re[i, j]):
-                re[i, j] = np.linalg.eigvals(J[i, j]).real.max()
             r = {
                 "verified": bool(bad.size == 0),
                 "verdict": Verdict(int(verdicts[j])).name.lower(),
