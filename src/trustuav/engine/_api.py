@@ -34,12 +34,9 @@ __all__ = [
 MIN_CAPACITY = 4096
 """Output grids are padded to this many samples (or the next power of two above), so that
 every everyday flight (up to 40 s at 0.01 s) runs one compiled program: a new horizon is new
-data, not a new program. The padding is not free: the solver saves every padded sample at the
-end time, about 1 µs each, so a grid of up to :data:`SHORT_CAPACITY` samples (a parent's leg
-to its decision time, up to 5 s at 0.01 s) has a program of its own."""
-
-SHORT_CAPACITY = 512
-"""The padded length of a short output grid (one more compiled shape, 3.9 ms less a leg)."""
+data, not a new program. (The padding is not free: the solver saves every padded sample at
+the end time, about 1 µs each; a smaller minimum made a 3 s segment cheaper but compiled
+again for a longer horizon.)"""
 
 
 BLOCK = 512
@@ -48,10 +45,7 @@ number of samples, and a cost proportional to the samples actually asked for."""
 
 
 def capacity(n: int) -> int:
-    """The padded length of an output grid of ``n`` samples: :data:`SHORT_CAPACITY` up to that
-    many, else :data:`MIN_CAPACITY` or the next power of two above."""
-    if n <= SHORT_CAPACITY:
-        return SHORT_CAPACITY
+    """The padded length of an output grid of ``n`` samples."""
     return max(MIN_CAPACITY, 1 << (int(n) - 1).bit_length())
 
 
