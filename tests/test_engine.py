@@ -236,6 +236,13 @@ def test_max_real_eig_candidates_gives_numpys_maximum_and_where(seed):
         solved = np.isfinite(ours)
         np.testing.assert_array_equal(ours[solved], full[solved])
         assert solved.sum() < 200
+    # a matrix with a non-finite entry is NaN (as LAPACK gives), and the others are unaffected
+    J[5, 1, 2] = np.nan
+    ours = max_real_eig_candidates(J)
+    assert np.isnan(ours[5])
+    keep = np.arange(J.shape[0]) != 5
+    full = np.linalg.eigvals(J[keep]).real.max(axis=1)
+    assert np.nanmax(ours) == full.max() and np.nanargmax(ours) == np.flatnonzero(keep)[np.argmax(full)]
 
 
 def test_sigma_max_equals_numpy_svd():

@@ -326,24 +326,22 @@ def _child_metrics(
     n = idx.size
     cap = capacity(n)
 
-    def padded(a, fill=0.0):
-        out = np.full((cap, *a.shape[1:]), fill, dtype=float)
-        out[:n] = a[idx]
+    def padded(rows):  # the child's samples, padded to the capacity
+        out = np.zeros((cap, *rows.shape[1:]))
+        out[:n] = rows
         return out[None]
 
     one = lambda v: np.asarray(v)[None]  # noqa: E731
-    # the largest Re λ(A_G) over the samples and where: exact, from a few dozen eigenvalue solves
-    re_max = np.full(traj.time.size, -np.inf)
-    re_max[idx] = max_real_eig_candidates(mon.jacobian[idx])
     valid = np.zeros(cap, bool)
     valid[:n] = True
     out = reduce_batch(
-        padded(traj.time),
+        padded(traj.time[idx]),
         valid[None],
-        padded(re_max),
-        padded(mon.V_K_dot),
-        padded(mon.f_norm),
-        padded(traj.commands),
+        # the largest Re λ(A_G) over the samples and where: exact, from a few dozen eigenvalue solves
+        padded(max_real_eig_candidates(mon.jacobian[idx])),
+        padded(mon.V_K_dot[idx]),
+        padded(mon.f_norm[idx]),
+        padded(traj.commands[idx]),
         one(child.aircraft.u_lower),
         one(child.aircraft.u_upper),
         one(traj.status),

@@ -127,7 +127,7 @@ class _Packing:
             at = 0
             for i in idx:
                 shape = self.signatures[i][0]
-                size = _size(shape)
+                size = math.prod(shape)
                 out[i] = flat[at : at + size].reshape(shape)
                 at += size
         for i, a in zip(self.loose, loose):
@@ -136,7 +136,7 @@ class _Packing:
 
     def structs(self):
         packs = tuple(
-            jax.ShapeDtypeStruct((sum(_size(self.signatures[i][0]) for i in idx),), dt)
+            jax.ShapeDtypeStruct((sum(math.prod(self.signatures[i][0]) for i in idx),), dt)
             for dt, idx in self.groups
         )
         return packs, tuple(jax.ShapeDtypeStruct(*self.signatures[i]) for i in self.loose)
@@ -160,7 +160,7 @@ def kernel(fn, name: str, static: tuple[str, ...] = ()):
     def call(*args, **options):
         leaves, tree = jax.tree.flatten(args)
         sig = tuple(map(_signature, leaves))
-        packed = tuple(type(a) in _HOST and _size(s[0]) <= PACK_MAX for a, s in zip(leaves, sig))
+        packed = tuple(type(a) in _HOST and math.prod(s[0]) <= PACK_MAX for a, s in zip(leaves, sig))
         key = (tuple(sorted(options.items())), tree, sig, packed)
         prog = programs.get(key)
         if prog is None:
@@ -185,10 +185,6 @@ def kernel(fn, name: str, static: tuple[str, ...] = ()):
 
 _HOST = (np.ndarray, float, int, bool, np.float64, np.int64, np.bool_)
 """Argument types that live on the host (anything else, a jax array for one, is not packed)."""
-
-
-def _size(shape) -> int:
-    return math.prod(shape)
 
 
 _LAPACK = threading.Lock()

@@ -130,23 +130,25 @@ def max_real_eig_candidates(J, seeds: int = 8):
     Eigenvalues are solved (numpy) at ``seeds`` evenly spaced matrices; ``c`` is the largest real
     part so far. A matrix with every eigenvalue below ``c`` (:func:`routh_hurwitz` on its
     characteristic polynomial shifted by ``c``) cannot hold the maximum; of the others, ``seeds``
-    evenly spaced ones are solved next, until none is left."""
+    evenly spaced ones are solved next, until none is left. A matrix with a non-finite entry
+    gets NaN (numpy's solve refuses it), as a full solve through LAPACK gives."""
     import numpy as np
 
     J = np.asarray(J, float)
     N = J.shape[0]
     re = np.full(N, -np.inf)
-    if N == 0:
+    finite = np.all(np.isfinite(J), axis=(1, 2))
+    re[~finite] = np.nan
+    if not finite.any():
         return re
     a = charpoly4(J)
-    done = np.zeros(N, bool)
-    todo = np.unique(np.linspace(0, N - 1, max(seeds, 2)).astype(int))
+    done = ~finite
+    rows = np.flatnonzero(finite)
+    todo = rows[np.unique(np.linspace(0, rows.size - 1, max(seeds, 2)).astype(int))]
     while todo.size:
         re[todo] = np.linalg.eigvals(J[todo]).real.max(axis=1)
         done[todo] = True
-        c = re[done].max()
-        if not np.isfinite(c):  # a non-finite matrix: leave the rest to the full solve
-            return np.linalg.eigvals(J).real.max(axis=1)
+        c = np.max(re[done & finite])
         rest = np.flatnonzero(~done)
         below = np.logical_and.reduce([t > 0 for t in routh_hurwitz(tuple(x[rest] for x in a), c)])
         maybe = rest[~below]

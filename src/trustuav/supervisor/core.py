@@ -782,26 +782,34 @@ class Supervisor:
         B = len(names)
         n = -(-B // 8) * 8  # padded to a multiple of 8 (a few shapes, little wasted work)
         pad = list(range(B)) + [B - 1] * (n - B)
-        key = ("sigma", tuple(names))
-        if key not in self._memo:
-            if len(self._memo) > 64:
-                self._memo.clear()
-            gains = stack([self.fcms[names[i]].controller.gains for i in pad])
-            self._memo[key] = (None, (broadcast(self.fcms.params, n), gains))
-        params, gains = self._memo[key][1]
+        params, gains = self._memoised(
+            ("sigma", tuple(names)),
+            lambda: (
+                broadcast(self.fcms.params, n),
+                stack([self.fcms[names[i]].controller.gains for i in pad]),
+            ),
+        )
         out = sigma_batch(params, gains, np.stack([states[i] for i in pad]))
         return np.asarray(out, float)[:B]
+
+    def _memoised(self, key, build):
+        """``build()``, kept under ``key`` for the next decision (until the settings change)."""
+        hit = self._memo.get(key)
+        if hit is None or hit[0] is not self.settings:
+            if len(self._memo) > 64:
+                self._memo.clear()
+            hit = self._memo[key] = (self.settings, build())
+        return hit[1]
 
     def _members(self, names: tuple, track: bool):
         """The arguments of a verification call that do not depend on the state: each member's
         aircraft variant, gain, x_a, settings and wind, for candidates ``names`` (candidate-major,
         variants within). Kept for the next decision with the same candidates."""
+        return self._memoised(("verify", names, track), lambda: self._build_members(names, track))
+
+    def _build_members(self, names: tuple, track: bool):
         from ..engine._api import stack
 
-        key = ("verify", names, track, id(self.settings))
-        hit = self._memo.get(key)
-        if hit is not None and hit[0] is self.settings:
-            return hit[1]
         fc, s, var = self.fcms, self.settings, self.fcms.variants
         V0 = var.count
         vidx = np.r_[np.arange(V0), np.arange(1, V0)] if track else np.arange(V0)
@@ -823,15 +831,11 @@ class Supervisor:
             full(not self.saturate),
             type(var.wind)(*[tile(leaf) for leaf in var.wind]),
         )
-        out = (
+        return (
             type(var.params)(*[tile(leaf) for leaf in var.params]),
             type(gains)(*[np.repeat(np.asarray(leaf), V, axis=0) for leaf in gains]),
             rest,
         )
-        if len(self._memo) > 64:
-            self._memo.clear()
-        self._memo[key] = (self.settings, out)
-        return out
 
     def _verify(self, names, t, x, pos, starts):
         """Fly each candidate ``names[i]`` for every variant, from the current state (``starts[i]``
