@@ -63,8 +63,29 @@ def _repeated(a, n: int) -> np.ndarray:
 def broadcast(tree, n: int):
     """Give every leaf of ``tree`` a leading batch axis of length ``n`` (no copy)."""
     if n == 1:
-        return jax.tree.map(lambda a: np.asarray(a, float)[None], tree)
+        return _batch_of_one(tree)
     return jax.tree.map(lambda a: _repeated(a, n), tree)
+
+
+_ONE: dict = {}
+"""``id(tree) -> (tree, batch of one)`` for the pytrees of float64 arrays that an aircraft and
+a controller keep (``Aircraft.params``, ``Controller.gains``): a single flight gave a fifth of
+its host time to adding their batch axes. The batch is views of the tree's own arrays, so it
+cannot go stale, and the tree is held, so its id is not reused."""
+
+
+def _batch_of_one(tree):
+    hit = _ONE.get(id(tree))
+    if hit is not None and hit[0] is tree:
+        return hit[1]
+    leaves, treedef = jax.tree.flatten(tree)
+    arrays = [np.asarray(a, float) for a in leaves]
+    out = jax.tree.unflatten(treedef, [a[None] for a in arrays])
+    if treedef.num_leaves > 1 and all(a is b for a, b in zip(arrays, leaves)):  # views only
+        if len(_ONE) >= 256:
+            _ONE.clear()
+        _ONE[id(tree)] = (tree, out)
+    return out
 
 
 def stack(trees):
@@ -246,9 +267,11 @@ def fly_switches(
     """
     X0 = np.atleast_2d(np.asarray(x0, float))
     B = X0.shape[0]
-    t_d = np.broadcast_to(np.asarray(t_d, float), (B,))
-    t_end = t_d + np.broadcast_to(np.asarray(horizon, float), (B,))
     full = lambda v: np.full(B, float(v))  # noqa: E731
+    t_d = np.asarray(t_d, float)
+    t_d = full(t_d) if t_d.ndim == 0 else np.broadcast_to(t_d, (B,))
+    horizon = np.asarray(horizon, float)
+    t_end = t_d + (horizon if horizon.ndim == 0 else np.broadcast_to(horizon, (B,)))
     args = (
         broadcast(aircraft.params, B),
         broadcast(parent.gains, B),

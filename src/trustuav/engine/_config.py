@@ -10,6 +10,15 @@ threshold, which dropped every diffrax solve; trustuav keeps them all. The cache
 user's cache directory (``$XDG_CACHE_HOME/trustuav/jax``, ``~/.cache/trustuav/jax``).
 Programs that contain host callbacks are never cached by JAX, so equinox's runtime checks are
 set to report through NaNs (``EQX_ON_ERROR=nan``) unless the user chose otherwise.
+
+XLA's CPU runtime runs a program as a sequence of small compiled kernels, a few tens of ns of
+dispatch each, and a solver's ``while_loop`` body is a few dozen of them per step. XLA compiles
+a *small* loop (by default under 1 KiB of buffer traffic) into one function instead; trustuav
+raises that threshold (:data:`SMALL_LOOP_BYTES`, through ``XLA_FLAGS``) so that every solver
+loop is compiled whole. Measured on the paper's switch on this 2-core machine: one flight
+1.0 -> 0.6 ms, a chunk of 512 0.133 -> 0.093 ms a flight. A threshold the user sets in
+``XLA_FLAGS`` is left as it is; the flag takes effect only if trustuav sets it before JAX
+starts its CPU backend.
 """
 
 from __future__ import annotations
@@ -17,9 +26,26 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-__all__ = ["cache_dir", "jax_module"]
+__all__ = ["SMALL_LOOP_BYTES", "cache_dir", "jax_module", "xla_flags"]
 
 _READY = False
+
+SMALL_LOOP_BYTES = 1 << 40
+"""``xla_cpu_small_while_loop_byte_threshold``: every loop counts as small."""
+
+_SMALL_LOOP = "xla_cpu_small_while_loop_byte_threshold"
+_EXTRA = "--xla_backend_extra_options="
+
+
+def xla_flags(flags: str) -> str:
+    """``flags`` (an ``XLA_FLAGS`` value) with trustuav's small-loop threshold added to XLA's
+    backend options, unless ``flags`` sets that threshold already."""
+    if _SMALL_LOOP in flags:
+        return flags
+    option = f"{_SMALL_LOOP}={SMALL_LOOP_BYTES}"
+    if _EXTRA in flags:  # one list of backend options: add ours to it
+        return flags.replace(_EXTRA, f"{_EXTRA}{option},", 1)
+    return f"{flags} {_EXTRA}{option}".strip()
 
 
 def cache_dir() -> Path | None:
@@ -38,6 +64,8 @@ def jax_module():
     # callbacks are never written to the persistent cache; with "nan" a failed check gives
     # NaNs, which every kernel here already reports as a non-finite state.
     os.environ.setdefault("EQX_ON_ERROR", "nan")
+    if not _READY:
+        os.environ["XLA_FLAGS"] = xla_flags(os.environ.get("XLA_FLAGS", ""))
     import jax
 
     if not _READY:
