@@ -164,6 +164,27 @@ def test_import_and_help_do_not_import_jax():
     assert out.stdout.strip() == "[]", out.stdout
 
 
+def test_xla_flags_compile_solver_loops_whole_and_keep_the_users_settings():
+    import os
+
+    from trustuav.engine._config import SMALL_LOOP_BYTES, xla_flags
+
+    ours = f"--xla_backend_extra_options=xla_cpu_small_while_loop_byte_threshold={SMALL_LOOP_BYTES}"
+    assert xla_flags("") == ours
+    assert xla_flags("--xla_dump_to=/tmp/d") == f"--xla_dump_to=/tmp/d {ours}"
+    # one list of backend options: ours joins the user's
+    merged = xla_flags("--xla_backend_extra_options=xla_cpu_disable_loop_unrolling --xla_dump_to=/d")
+    assert merged == (
+        f"--xla_backend_extra_options=xla_cpu_small_while_loop_byte_threshold={SMALL_LOOP_BYTES},"
+        "xla_cpu_disable_loop_unrolling --xla_dump_to=/d"
+    )
+    mine = "--xla_backend_extra_options=xla_cpu_small_while_loop_byte_threshold=64"
+    assert xla_flags(mine) == mine
+    assert xla_flags(xla_flags("")) == ours  # idempotent
+    jax_module()
+    assert "xla_cpu_small_while_loop_byte_threshold" in os.environ["XLA_FLAGS"]
+
+
 @pytest.mark.parametrize("name", ["tsit5", "dopri5", "dopri8"])
 @pytest.mark.parametrize("fresh", [True, False])
 def test_unrolled_step_equals_diffrax_step(aircraft, controllers, name, fresh):
