@@ -275,12 +275,10 @@ def verify_switches(
 def _verification(parent, child, t_d, horizon, tol, input_policy, traj, fcm) -> Verification:
     """Metrics (the engine's reduction), verdict code and reason text for one flown switch."""
     mon = monitor_trajectory(traj)
-    after = (
-        np.array([a == child.name for a in traj.active])
-        if traj.switch_times
-        else np.zeros(traj.time.size, bool)
-    )
-    m = np.flatnonzero(after)
+    # the child's samples: from its first to the end (the parent never follows it)
+    n = traj.time.size
+    first = traj.active.index(child.name) if traj.switch_times and child.name in traj.active else n
+    m = np.arange(first, n)
     x_dp = traj.states[m[0]] if m.size else traj.states[-1]
     met = _child_metrics(child, traj, mon, m, fcm.state, tol, input_policy)
     verdict = Verdict(met["verdict"])

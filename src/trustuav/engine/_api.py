@@ -98,11 +98,11 @@ CHUNK_SIZES = (1, 32, 512)
 shapes serve every batch size. (A vmapped chunk of 4 costs as much as four unbatched ones,
 so it is not among them.)"""
 
-CHUNK_COST = {1: 1.3, 32: 10.5, 512: 99.4}
+CHUNK_COST = {1: 0.51, 32: 5.35, 512: 72.6}
 """Wall time of one chunk of each size, ms, measured warm on the paper's switch (G3 → G1 at
-3 s, 10 s horizon, rtol 1e-8) on one core, with 0.3 ms of host work per chunk: a chunk of
-one runs unbatched (see :func:`~trustuav.engine._aot.batch_map`, 1.0 ms); batching pays from
-32 members up (0.32 ms a member at 32, 0.19 at 512)."""
+3 s, 10 s horizon, rtol 1e-8) on one core (``TRUSTUAV_THREADS=1``), host work included: a chunk
+of one runs unbatched (see :func:`~trustuav.engine._aot.batch_map`); batching pays from 32
+members up (0.17 ms a member at 32, 0.14 at 512)."""
 
 
 def chunk_size(B: int, n_threads: int | None = None) -> int:
