@@ -266,6 +266,50 @@ def test_max_real_eig_candidates_gives_numpys_maximum_and_where(seed):
     assert np.nanmax(ours) == full.max() and np.nanargmax(ours) == np.flatnonzero(keep)[np.argmax(full)]
 
 
+def test_max_real_part_by_bisection_against_numpy():
+    """The bisection on the shifted Routh-Hurwitz test gives numpy's largest Re λ: to a
+    relative 1e-12 for random matrices; a k-fold root at the maximum costs accuracy as a
+    k-th root of the round-off does (about 1e-8 for a double root, 1e-4 for a fourfold one)."""
+    from trustuav.engine._linalg import charpoly4, max_real_part
+
+    jnp = jax_module().numpy
+    rng = np.random.default_rng(5)
+    J = rng.normal(size=(4000, 4, 4)) * rng.choice([0.01, 1.0, 100.0], size=(4000, 1, 1))
+    exact = np.linalg.eigvals(J).real.max(axis=1)
+    ours = np.asarray(max_real_part(charpoly4(jnp.asarray(J))))
+    scale = np.abs(np.linalg.eigvals(J)).max(axis=1)
+    assert np.max(np.abs(ours - exact) / scale) < 1e-12
+    # repeated roots: a double real maximum, a fourfold one, the zero matrix, a double pair
+    D = np.stack([np.diag([-1.0, -1.0, -3.0, -4.0]), np.diag([2.0, 2.0, 2.0, 2.0]), np.zeros((4, 4))])
+    R = np.array([[0.0, 1.0], [-1.0, 0.0]])
+    pair = np.block([[-0.5 * np.eye(2) + R, np.zeros((2, 2))], [np.zeros((2, 2)), -0.5 * np.eye(2) + R]])
+    D = np.concatenate([D, pair[None]])
+    ours = np.asarray(max_real_part(charpoly4(jnp.asarray(D))))
+    assert np.all(np.abs(ours - [-1.0, 2.0, 0.0, -0.5]) < [1e-7, 1e-4, 1e-12, 1e-7]), ours
+
+
+def test_max_real_eig_at_max_is_the_full_solves_maximum_and_where():
+    """In a compiled program, one eigenvalue solve at the sample the bisection picks gives the
+    full solve's maximum and its sample; masked rows are never picked."""
+    from trustuav.engine._linalg import max_real_eig_at_max
+
+    jax = jax_module()
+    f = jax.jit(max_real_eig_at_max)
+    rng = np.random.default_rng(7)
+    t = np.linspace(0.0, 1.0, 501)[:, None, None]
+    for _ in range(20):
+        scale = rng.choice([1.0, 10.0, 100.0])
+        J = scale * rng.normal(size=(4, 4)) - 2 * np.eye(4) + np.sin(6 * t) * rng.normal(size=(4, 4))
+        J = J + t * rng.normal(size=(4, 4))
+        valid = rng.random(J.shape[0]) < 0.9
+        full = np.where(valid, np.linalg.eigvals(J).real.max(axis=1), -np.inf)
+        ours = np.asarray(f(J, valid))
+        i = int(np.argmax(full))
+        assert int(np.argmax(ours)) == i
+        np.testing.assert_allclose(ours[i], full[i], rtol=1e-13, atol=1e-13)
+        assert np.all(np.delete(ours, i) == -np.inf)
+
+
 def test_sigma_max_equals_numpy_svd():
     """The engine's LAPACK-free σmax (Jacobi on EᵀE) is numpy's largest singular value to a
     relative 1e-13, over random matrices at several scales and degenerate ones (repeated,

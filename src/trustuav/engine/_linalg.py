@@ -12,6 +12,9 @@ of 3.1 for ``svd`` on this machine, to a relative 1e-15 of numpy's SVD (``tests/
 The largest real part of a 4×4's eigenvalues along a flight comes from a few eigenvalue solves
 (:func:`max_real_eig_candidates`): the Routh-Hurwitz terms of each characteristic polynomial,
 shifted by the largest real part found so far, rule out the matrices that cannot exceed it.
+Inside a compiled program, :func:`max_real_eig_at_max` finds the matrix that holds the
+maximum by bisection on the same shifted test (:func:`max_real_part`, straight-line arithmetic
+across the batch) and solves only that one.
 """
 
 from __future__ import annotations
@@ -21,7 +24,15 @@ from ._config import jax_module
 jax = jax_module()
 import jax.numpy as jnp  # noqa: E402
 
-__all__ = ["charpoly4", "eigvals", "max_real_eig_candidates", "routh_hurwitz", "sigma_max"]
+__all__ = [
+    "charpoly4",
+    "eigvals",
+    "max_real_eig_at_max",
+    "max_real_eig_candidates",
+    "max_real_part",
+    "routh_hurwitz",
+    "sigma_max",
+]
 
 SWEEPS = 5
 """Cyclic Jacobi sweeps. Convergence is quadratic: over 90,000 random and degenerate 4×4
@@ -154,3 +165,45 @@ def max_real_eig_candidates(J, seeds: int = 8):
         maybe = rest[~below]
         todo = maybe if maybe.size <= seeds else maybe[np.linspace(0, maybe.size - 1, seeds).astype(int)]
     return re
+
+
+BISECTIONS = 60
+"""Bisection steps of :func:`max_real_part`: the bracket starts at twice Fujiwara's bound on
+the roots' moduli and halves each step, so 60 steps leave 2⁻⁵⁸ of that bound, below the
+round-off of the Routh-Hurwitz terms themselves."""
+
+
+def max_real_part(a, steps: int = BISECTIONS):
+    """The largest real part of the roots of ``s⁴ + a1 s³ + a2 s² + a3 s + a4`` (``a`` from
+    :func:`charpoly4`, any batch shape; jax), by bisection on :func:`routh_hurwitz`: the
+    smallest shift left of which no root lies. Over random 4×4 matrices it agrees with numpy's
+    eigenvalues to a relative 1e-13 (``tests/test_engine.py``); a k-fold root at the maximum
+    costs accuracy as the k-th root of the round-off does (1e-8 for a double root)."""
+    a1, a2, a3, a4 = a
+    # Fujiwara: every root has modulus below 2 max(|a1|, |a2|^½, |a3|^⅓, |a4/2|^¼)
+    bound = 2.0 * jnp.maximum(
+        jnp.maximum(jnp.abs(a1), jnp.sqrt(jnp.abs(a2))),
+        jnp.maximum(jnp.cbrt(jnp.abs(a3)), jnp.sqrt(jnp.sqrt(jnp.abs(0.5 * a4)))),
+    )
+    hi = 2.0 * bound + 1e-300  # every root lies left of hi, none left of lo
+    lo = -hi
+
+    def step(_, bracket):
+        lo, hi = bracket
+        mid = 0.5 * (lo + hi)
+        left = jnp.all(jnp.stack([t > 0 for t in routh_hurwitz(a, mid)]), axis=0)
+        return jnp.where(left, lo, mid), jnp.where(left, mid, hi)
+
+    return jax.lax.fori_loop(0, steps, step, (lo, hi))[1]
+
+
+def max_real_eig_at_max(J, valid):
+    """For matrices ``J`` (N, 4, 4) and a mask ``valid`` (N,): the largest real part of the
+    eigenvalues of the valid matrix that holds the maximum over them, in its row, and ``-inf``
+    in every other row; so the maximum and where it is reached are those of a full eigenvalue
+    solve, at one solve (:func:`eigvals`) instead of N. The row comes from :func:`max_real_part`
+    (a near tie, within its error, may pick the other row; the value then differs by less)."""
+    estimate = jnp.where(valid, max_real_part(charpoly4(J)), -jnp.inf)
+    i = jnp.argmax(estimate)
+    exact = eigvals(J[i]).real.max()
+    return jnp.where(jnp.arange(J.shape[0]) == i, exact, -jnp.inf)

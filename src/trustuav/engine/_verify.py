@@ -24,6 +24,7 @@ import jax.numpy as jnp  # noqa: E402
 
 from ._aot import batch_map, kernel, register_pytree  # noqa: E402
 from ._kernel import _flight, evaluate, input_violation  # noqa: E402
+from ._linalg import max_real_eig_at_max  # noqa: E402
 from ._status import Status, Verdict  # noqa: E402
 
 __all__ = ["SwitchMetrics", "child_batch", "switch_batch", "switch_metrics"]
@@ -63,9 +64,11 @@ def switch_metrics(p, g, ts, ys, n_valid, status, y_stop, x_a, tol, check_inputs
     N = ts.shape[0]
     valid = (jnp.arange(N) < n_valid) & jnp.isfinite(ts) & jnp.all(jnp.isfinite(ys), axis=1)
     X = jnp.where(valid[:, None], ys[:, :4], y_stop[:4])  # masked rows: a harmless copy
-    ev = jax.vmap(lambda x: evaluate(p, g, x))(X)
+    ev = jax.vmap(lambda x: evaluate(p, g, x, eigenvalues=False, sigma=False))(X)
+    # the largest Re λ(A_G) and where: one eigenvalue solve, at the sample that holds it
+    re = max_real_eig_at_max(ev.jacobian, valid)
     return reduce_metrics(
-        ts, valid, ev.eigenvalues.real.max(axis=1), ev.V_K_dot, ev.f_norm, ev.command,
+        ts, valid, re, ev.V_K_dot, ev.f_norm, ev.command,
         p.u_lo, p.u_hi, status, y_stop, x_a, tol, check_inputs, parent_ok,
     )  # fmt: skip
 
