@@ -35,8 +35,8 @@ MIN_CAPACITY = 4096
 """Output grids are padded to this many samples (or the next power of two above), so that
 every everyday flight (up to 40 s at 0.01 s) runs one compiled program: a new horizon is new
 data, not a new program. (The padding is not free: the solver saves every padded sample at
-the end time, about 1 µs each; a smaller minimum made a 3 s segment cheaper but compiled
-again for a longer horizon.)"""
+the end time, about 0.26 µs each with the loop compiled whole, 1 µs before; a smaller
+minimum made a 3 s segment cheaper but compiled again for a longer horizon.)"""
 
 
 BLOCK = 512
