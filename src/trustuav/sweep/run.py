@@ -12,6 +12,7 @@ it; a changed configuration is refused rather than mixed in.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import os
@@ -363,7 +364,9 @@ def run_sweep(
     else:
         results = _dask(p, problem, todo, hook, retries, workers=workers, scheduler=scheduler)
     ran = 0
-    with _progress(p, done, enabled=progress) as advance:
+    # closing: an interrupt here (Ctrl-C while a part is written) still stops the chunks in
+    # flight before the process exits; a pool thread left inside XLA at exit aborts it
+    with contextlib.closing(results), _progress(p, done, enabled=progress) as advance:
         for i, arrays in results:
             store.write(i, arrays)
             ran += 1
