@@ -205,6 +205,50 @@ def test_interrupted_sweep_resumes_and_equals(tiny, folder, base):
         run_sweep(tiny, out, progress=False)
 
 
+def test_ctrl_c_stops_a_cli_sweep_with_status_130_and_it_resumes_equal(folder):
+    """Ctrl-C in ``trustuav sweep`` (a real SIGINT to a real process): exit status 130, the
+    finished chunks kept and named, and the same command finishes the sweep, equal to one
+    run straight through. (On the 10⁵ sweep, a Ctrl-C that reached the wait for the chunks in
+    flight used to abort the process, status 134, about one time in three; that needs a chunk
+    inside XLA at the time, which this tiny sweep's chunks, a few ms of XLA, seldom are.)"""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    text = TINY.replace("theta = [0.0001]", "theta = [0.0001, 0.0002, 0.0003, 0.0004]")  # 6 chunks
+    config = _write(folder, text, "ctrl-c.toml")
+    out = folder / "ctrl-c.nc"
+    code = (
+        "import sys, time\n"
+        "import trustuav.sweep.run as R\n"
+        "run = R.chunk_task\n"
+        "def slow(*a, **k):\n"
+        "    r = run(*a, **k)\n"
+        "    time.sleep(0.4)\n"
+        "    return r\n"
+        "R.chunk_task = slow\n"
+        "from trustuav.cli import app\n"
+        f"sys.argv = ['trustuav', 'sweep', {str(config)!r}, '--out', {str(out)!r}]\n"
+        "app()\n"
+    )
+    proc = subprocess.Popen([sys.executable, "-c", code], stderr=subprocess.PIPE, text=True)
+    parts = folder / "ctrl-c.nc.parts"
+    deadline = time.monotonic() + 120
+    while not any(parts.glob("chunk-*.npz")) and time.monotonic() < deadline and proc.poll() is None:
+        time.sleep(0.05)
+    os.kill(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert f"interrupted; the finished chunks are in {parts}/: run the same command to resume" in err
+    kept = len(list(parts.glob("chunk-*.npz")))
+    assert 1 <= kept < 6 and not out.exists()
+    again = run_sweep(config, out, progress=False)
+    assert again.complete and again.ran == 6 - kept
+    _assert_same(again.dataset(), run_sweep(config, folder / "ctrl-c-straight.nc", progress=False).dataset())
+
+
 # --------------------------------------------------------------------------- validation
 @pytest.mark.parametrize(
     ("text", "message"),

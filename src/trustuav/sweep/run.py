@@ -246,7 +246,23 @@ def _in_process(p, problem, todo, hook, retries):
         for f in as_completed(futures):
             yield futures[f], f.result()
     finally:  # an error or an interrupted consumer: drop the chunks not started
-        pool.shutdown(wait=True, cancel_futures=True)
+        _through_interrupts(lambda: pool.shutdown(wait=True, cancel_futures=True))
+
+
+def _through_interrupts(fn) -> None:
+    """``fn()`` run to completion even when Ctrl-C lands in it, then the interrupt raised
+    again. The pool's shutdown waits for the chunks in flight (a second or so); a Ctrl-C
+    arriving in that wait left a pool thread inside XLA as the process exited, which aborted
+    it (exit status 134 instead of 130) about one interrupted sweep in three."""
+    interrupt = None
+    while True:
+        try:
+            fn()
+            break
+        except KeyboardInterrupt as e:
+            interrupt = e
+    if interrupt is not None:
+        raise interrupt
 
 
 def _dask(p, problem, todo, hook, retries, *, workers, scheduler):
