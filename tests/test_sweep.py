@@ -221,7 +221,9 @@ def test_ctrl_c_stops_a_cli_sweep_with_status_130_and_it_resumes_equal(folder):
     config = _write(folder, text, "ctrl-c.toml")
     out = folder / "ctrl-c.nc"
     code = (
-        "import sys, time\n"
+        "import signal, sys, time\n"
+        # as at a terminal: a test run started in the background inherits SIGINT ignored
+        "signal.signal(signal.SIGINT, signal.default_int_handler)\n"
         "import trustuav.sweep.run as R\n"
         "run = R.chunk_task\n"
         "def slow(*a, **k):\n"
