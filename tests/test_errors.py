@@ -627,3 +627,14 @@ def test_nul_in_a_path(runner):
         _io.check_output("a\x00b.csv")
     with pytest.raises(OutputError, match="NUL character"):
         _io.check_output_dir("a\x00b")
+
+
+def test_unencodable_character_in_a_path(runner):
+    """A lone surrogate (no UTF-8 bytes, so no file can have it; found by the fuzz test) is one
+    clear error, not an internal one."""
+    msg = "has a character ('\\ud800') the file system cannot encode in its name"
+    assert msg in one_line(runner, ["aux", "--controllers=x\ud800y"])
+    with pytest.raises(OutputError, match="cannot encode"):
+        _io.check_output("a\ud800b.csv")
+    with pytest.raises(OutputError, match="cannot encode"):
+        _io.check_output_dir("a\ud800b")

@@ -57,6 +57,19 @@ def _what(mode: int) -> str:
     return "not a regular file"
 
 
+def _unnameable(path) -> str | None:
+    """Why ``path`` cannot name a file at all (a NUL, or a character the file system's
+    encoding has no bytes for, such as a lone surrogate), or ``None``."""
+    text = str(path)
+    if "\x00" in text:
+        return "has a NUL character in its name"
+    try:
+        os.fsencode(text)
+    except UnicodeEncodeError as e:
+        return f"has a character ({text[e.start]!r}) the file system cannot encode in its name"
+    return None
+
+
 def _strerror(e: OSError) -> str:
     return e.strerror or str(e)
 
@@ -86,8 +99,9 @@ def read_data_file(path, kind: str, error: type[TrustUAVError], hint: str) -> st
     hint : str
         What the caller should pass instead, appended to a "not a file" message.
     """
-    if "\x00" in str(path):
-        raise error(f"{kind} {str(path)!r} has a NUL character in its name; {hint}")
+    bad = _unnameable(path)
+    if bad:
+        raise error(f"{kind} {str(path)!r} {bad}; {hint}")
     p = Path(path)
     try:
         st = p.stat()
@@ -152,8 +166,9 @@ def check_output(
     """
     if isinstance(path, str) and not path.strip():
         raise OutputError(f"{name(arg)} is empty; give a file path")
-    if "\x00" in str(path):
-        raise OutputError(f"{name(arg)} {str(path)!r} has a NUL character in its name; give a file path")
+    bad = _unnameable(path)
+    if bad:
+        raise OutputError(f"{name(arg)} {str(path)!r} {bad}; give a file path")
     p = Path(path)
     if suffixes is not None and p.suffix.lower() not in suffixes:
         got = f"'{p.suffix}'" if p.suffix else "no suffix"
@@ -185,8 +200,9 @@ def check_output_dir(path, *, arg: str = "out") -> Path:
     file or a device, under a file, or in a folder that cannot be written."""
     if isinstance(path, str) and not path.strip():
         raise OutputError(f"{name(arg)} is empty; give a directory")
-    if "\x00" in str(path):
-        raise OutputError(f"{name(arg)} {str(path)!r} has a NUL character in its name; give a directory")
+    bad = _unnameable(path)
+    if bad:
+        raise OutputError(f"{name(arg)} {str(path)!r} {bad}; give a directory")
     p = Path(path)
     try:
         st = p.stat()
