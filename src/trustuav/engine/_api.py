@@ -81,7 +81,7 @@ def _batch_of_one(tree):
     leaves, treedef = jax.tree.flatten(tree)
     arrays = [np.asarray(a, float) for a in leaves]
     out = jax.tree.unflatten(treedef, [a[None] for a in arrays])
-    if treedef.num_leaves > 1 and all(a is b for a, b in zip(arrays, leaves)):  # views only
+    if all(a is b for a, b in zip(arrays, leaves)):  # views only
         if len(_ONE) >= 256:
             _ONE.clear()
         _ONE[id(tree)] = (tree, out)
@@ -181,10 +181,9 @@ def _by_blocks(fn, rows: np.ndarray):
 
 def evaluate_blocks(params, gains, X, *, sigma: bool = True) -> Evaluation:
     """The monitoring terms (:class:`~trustuav.engine._kernel.Evaluation`) at each row of
-    ``X`` (N, 4), as numpy arrays with a leading axis N; ``eigenvalues`` is ``None`` (take them
-    from ``jacobian``), and so is ``sigma_max`` with ``sigma=False`` (take it from the
-    Jacobians with :func:`sigma_blocks`). The kernel makes no LAPACK call, so its blocks run
-    side by side."""
+    ``X`` (N, 4), as numpy arrays with a leading axis N; ``sigma_max`` is ``None`` with
+    ``sigma=False`` (take it from the Jacobians with :func:`sigma_blocks`). The kernel makes no
+    LAPACK call, so its blocks run side by side."""
     p1, g1 = broadcast(params, 1), broadcast(gains, 1)
 
     def one(blk):

@@ -143,11 +143,11 @@ def _flight_batch(
 
 
 class Evaluation(NamedTuple):
-    """Paper eqs. 13-18 at one state: A_G(x), its eigenvalues, σmax(E), V_K, V̇_K, ‖f‖ and
-    the command."""
+    """Paper eqs. 13-18 at one state: A_G(x), σmax(E), V_K, V̇_K, ‖f‖ and the command. The
+    eigenvalues of A_G(x) are the caller's, from ``jacobian``: along a flight only the largest
+    real part matters, and that needs few solves (:mod:`trustuav.engine._linalg`)."""
 
     jacobian: object
-    eigenvalues: object
     sigma_max: object
     V_K: object
     V_K_dot: object
@@ -155,9 +155,9 @@ class Evaluation(NamedTuple):
     command: object
 
 
-def evaluate(p, g, x, *, eigenvalues: bool = True, sigma: bool = True):
+def evaluate(p, g, x, *, sigma: bool = True):
     """The monitoring terms at one state ``x`` under controller ``g`` (paper eqs. 13-18);
-    ``eigenvalues=False`` or ``sigma=False`` leaves those out (``None``).
+    ``sigma=False`` leaves σmax out (``None``).
 
     ``A_G(x) = ∂f_G/∂x`` comes from ``jax.jacfwd``: it holds the ∂b/∂x·u terms and −b(x)·G.
     ``E = A_G − A0``; ``V_K = ½ fᵀPf``; ``V̇_K = ½ fᵀ(A_GᵀP + P A_G) f``.
@@ -171,17 +171,14 @@ def evaluate(p, g, x, *, eigenvalues: bool = True, sigma: bool = True):
     sig = sigma_max(J - g.A0) if sigma else None
     V = 0.5 * fx @ g.P @ fx
     V_dot = 0.5 * fx @ (J.T @ g.P + g.P @ J) @ fx
-    eig = eigvals(J) if eigenvalues else None
-    return Evaluation(J, eig, sig, V, V_dot, jnp.linalg.norm(fx), control_law(g, x))
+    return Evaluation(J, sig, V, V_dot, jnp.linalg.norm(fx), control_law(g, x))
 
 
 def _evaluate_batch(p, g, X, *, sigma=True):
-    """:func:`evaluate` over ``X`` (B, N, 4) with ``p``, ``g`` batched along B, without the
-    eigenvalues (``None``): a caller that needs them takes them from the Jacobians, so that
-    the σmax(t) curves of the criterion cost no eigenvalue solve (see :class:`trustuav.Monitor`).
-    ``sigma=False`` leaves σmax out too (``None``; :func:`_sigma_batch` gives it from the
-    Jacobians): it is most of the cost."""
-    one = lambda p, g, X: jax.vmap(lambda x: evaluate(p, g, x, eigenvalues=False, sigma=sigma))(X)  # noqa: E731
+    """:func:`evaluate` over ``X`` (B, N, 4) with ``p``, ``g`` batched along B. ``sigma=False``
+    leaves σmax out (``None``; :func:`_sigma_batch` gives it from the Jacobians): it is most of
+    the cost."""
+    one = lambda p, g, X: jax.vmap(lambda x: evaluate(p, g, x, sigma=sigma))(X)  # noqa: E731
     return jax.vmap(one)(p, g, X)
 
 

@@ -64,7 +64,7 @@ def switch_metrics(p, g, ts, ys, n_valid, status, y_stop, x_a, tol, check_inputs
     N = ts.shape[0]
     valid = (jnp.arange(N) < n_valid) & jnp.isfinite(ts) & jnp.all(jnp.isfinite(ys), axis=1)
     X = jnp.where(valid[:, None], ys[:, :4], y_stop[:4])  # masked rows: a harmless copy
-    ev = jax.vmap(lambda x: evaluate(p, g, x, eigenvalues=False, sigma=False))(X)
+    ev = jax.vmap(lambda x: evaluate(p, g, x, sigma=False))(X)
     # the largest Re λ(A_G) and where: one eigenvalue solve, at the sample that holds it
     re = max_real_eig_at_max(ev.jacobian, valid)
     return reduce_metrics(

@@ -357,7 +357,7 @@ def _equilibrium_w_batch(p, g, d, x_guess):
 
 def _sigma_batch(p, g, x):
     """σmax(E_G(x)) (paper eq. 16) of each member's controller at its state ``x`` (B, 4)."""
-    return jax.vmap(lambda p, g, x: evaluate(p, g, x, eigenvalues=False).sigma_max)(p, g, x)
+    return jax.vmap(lambda p, g, x: evaluate(p, g, x).sigma_max)(p, g, x)
 
 
 register_pytree(Wind, Segment, Check)

@@ -58,9 +58,7 @@ def _solo(p, g, x_a, x0, t_d, horizon, rtol, atol, saturate, *, solver, max_step
     # A slot at or after a stop holds the stopping point (or inf), not the state at its time.
     ok = (fl.ts == ts) & jnp.all(jnp.isfinite(fl.ys), axis=1)
     y_td = jnp.where(ok[:-1, None], fl.ys[:-1], jnp.inf)
-    sigma = jax.vmap(
-        lambda y: evaluate(p, g, jnp.where(jnp.isfinite(y[:4]), y[:4], x_a), eigenvalues=False).sigma_max
-    )(y_td)
+    sigma = jax.vmap(lambda y: evaluate(p, g, jnp.where(jnp.isfinite(y[:4]), y[:4], x_a)).sigma_max)(y_td)
     sigma = jnp.where(ok[:-1], sigma, jnp.nan)
     dist = jnp.linalg.norm(fl.y_stop[:4] - x_a)
     return y_td, ok[:-1], fl.status, dist, sigma
