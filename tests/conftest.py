@@ -8,10 +8,10 @@ matplotlib.use("Agg")
 import numpy as np
 import pytest
 
-from trustuav.aircraft import Aircraft
-from trustuav.design import paper_controllers
+from trustuav.controllers.design import paper_controllers
 from trustuav.engine._config import jax_module
-from trustuav.paper import paper_values, paper_x0
+from trustuav.model.aircraft import Aircraft
+from trustuav.model.paper_data import paper_values, paper_x0
 
 jax_module()  # float64 on, as the engine sets it on first use
 

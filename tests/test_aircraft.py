@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from trustuav.aircraft import Aircraft, load_aircraft
 from trustuav.errors import AircraftFileError
-from trustuav.paper import paper_reference
+from trustuav.model.aircraft import Aircraft, load_aircraft
+from trustuav.model.paper_data import paper_reference
 
 DEFAULT_TEXT = (resources.files("trustuav") / "data" / "langelaan-mav.toml").read_text("utf-8")
 

@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 from numpy.testing import assert_allclose
 from scipy.optimize import linear_sum_assignment
 
-from trustuav.design import (
+from trustuav.controllers.design import (
     Controller,
     lfc,
     lfc_family,
@@ -24,8 +24,8 @@ from trustuav.design import (
     save_controllers,
 )
 from trustuav.errors import ControllerFileError, DesignError, OutputError, UnstableDesignWarning
-from trustuav.linearize import LinearModel, linearize
-from trustuav.paper import paper_reference
+from trustuav.model.linearize import LinearModel, linearize
+from trustuav.model.paper_data import paper_reference
 
 PAPER_POLES = "-5+5.5j,-5-5.5j,-2+2.5j,-2-2.5j"
 

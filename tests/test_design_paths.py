@@ -10,9 +10,9 @@ from numpy.testing import assert_allclose
 from scipy.integrate import solve_ivp
 
 import trustuav as tu
-from trustuav.design import lfc, robust
+from trustuav.analysis.simulate import closed_loop_vector_field
+from trustuav.controllers.design import lfc, robust
 from trustuav.errors import TrimError
-from trustuav.simulate import closed_loop_vector_field
 
 REF = dict(method="DOP853", rtol=1e-12, atol=1e-14)
 

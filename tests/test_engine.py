@@ -112,7 +112,7 @@ def test_batched_switches_against_solve_ivp(aircraft, controllers, x0):
     """Independent: scipy's DOP853 at rtol 1e-12 on the same vector field, two segments."""
     from scipy.integrate import solve_ivp
 
-    from trustuav.simulate import closed_loop_vector_field
+    from trustuav.analysis.simulate import closed_loop_vector_field
 
     X0 = np.stack([x0, x0 + np.array([0.02, 0.0, 0.0, 0.05])])
     res = fly_switches(aircraft, controllers["G3"], controllers["G4"], X0, 3.0, 7.0, rtol=1e-10, atol=1e-12)

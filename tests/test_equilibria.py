@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from trustuav.equilibria import HOLD_TOLERANCE, LABEL_NOTE, auxiliary_equilibrium, classify_fcm
-from trustuav.simulate import simulate
+from trustuav.analysis.equilibria import HOLD_TOLERANCE, LABEL_NOTE, auxiliary_equilibrium, classify_fcm
+from trustuav.analysis.simulate import simulate
 
 NAMES = ["G1", "G2", "G3", "G4"]
 # model.md#reproduction-tolerances: V_a within 0.002 m/s, alpha_a within 0.0003 rad, theta_a within 0.0015 rad
@@ -111,7 +111,7 @@ def test_equilibrium_errors(aircraft, controllers):
     """Every EquilibriumError: a singular A − BG, no convergence, and x_a outside the envelope."""
     import dataclasses
 
-    from trustuav.design import Controller, paper_controllers
+    from trustuav.controllers.design import Controller, paper_controllers
     from trustuav.errors import EquilibriumError
 
     c3 = controllers["G3"]

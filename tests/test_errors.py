@@ -15,11 +15,11 @@ import numpy as np
 import pytest
 
 import trustuav as tu
-import trustuav.simulate
-import trustuav.trim
-import trustuav.trust
+import trustuav.analysis.simulate
+import trustuav.analysis.trust
+import trustuav.model.trim
 from cli_helpers import fails, ok_json
-from trustuav import _io, _validate
+from trustuav import _io
 from trustuav.cli import app
 from trustuav.errors import (
     AircraftFileError,
@@ -65,9 +65,9 @@ def no_flight(monkeypatch):
     def boom(*a, **k):
         raise AssertionError("the flight ran before the bad argument was reported")
 
-    # trustuav.simulate is the function there; the module is in sys.modules
-    monkeypatch.setattr(sys.modules["trustuav.simulate"], "simulate", boom)
-    monkeypatch.setattr(sys.modules["trustuav.trust"], "transcription", boom)
+    # trustuav.analysis.simulate is the function there; the module is in sys.modules
+    monkeypatch.setattr(sys.modules["trustuav.analysis.simulate"], "simulate", boom)
+    monkeypatch.setattr(sys.modules["trustuav.analysis.trust"], "transcription", boom)
 
 
 # --------------------------------------------------------------------------- data files
@@ -454,7 +454,7 @@ def test_unexpected_errors_are_one_line_with_status_1(runner, monkeypatch):
     def bug(*a, **k):
         raise ZeroDivisionError("oops")
 
-    monkeypatch.setattr(sys.modules["trustuav.trim"], "trim", bug)
+    monkeypatch.setattr(sys.modules["trustuav.model.trim"], "trim", bug)
     res = runner.invoke(app, ["trim"])
     assert res.exit_code == 1
     assert res.stderr.strip().count("\n") == 0
@@ -572,33 +572,29 @@ def test_python_api_names_the_argument(api, i):
     assert isinstance(e.value, TrustUAVError)
 
 
-def test_api_case_count(api):
-    assert len(api) == 38
-
-
 @pytest.mark.parametrize(
-    ("check", "args", "pattern"),
+    ("call", "pattern"),
     [
-        (_validate.check_trim, ("ac", 21.0), "aircraft must be an Aircraft"),
-        (_validate.check_linearize, (None, [21, 0, 0, 0], [0, 0]), "aircraft must be"),
-        (_validate.check_monitor, (None, np.zeros((2, 4))), "controller must be"),
-        (_validate.check_auxiliary_equilibrium, (None,), "controller must be"),
+        (lambda: tu.trim("ac", 21.0), "aircraft must be an Aircraft"),
+        (lambda: tu.linearize(None, [21, 0, 0, 0], [0, 0]), "aircraft must be"),
+        (lambda: tu.monitor(None, np.zeros((2, 4))), "controller must be"),
+        (lambda: tu.auxiliary_equilibrium(None), "controller must be"),
     ],
 )
-def test_validators_of_unwired_functions(check, args, pattern):
+def test_checks_at_the_top_of_each_function_refuse_a_wrong_type(call, pattern):
     with pytest.raises(ArgumentError, match=pattern):
-        check(*args)
+        call()
 
 
-def test_validators_of_unwired_functions_on_values(aircraft, controllers):
+def test_checks_at_the_top_of_each_function_refuse_a_bad_value(aircraft, controllers):
     with pytest.raises(ArgumentError, match="airspeed must be a finite number"):
-        _validate.check_trim(aircraft, np.nan)
+        tu.trim(aircraft, np.nan)
     with pytest.raises(ArgumentError, match=r"x: the airspeed V = 0 m/s must be positive"):
-        _validate.check_linearize(aircraft, [0, 0, 0, 0], [0, 0])
+        tu.linearize(aircraft, [0, 0, 0, 0], [0, 0])
     with pytest.raises(ArgumentError, match="states must hold finite numbers"):
-        _validate.check_monitor(controllers["G3"], [[np.nan, 0, 0, 0]])
+        tu.monitor(controllers["G3"], [[np.nan, 0, 0, 0]])
     with pytest.raises(ArgumentError, match="hold_tolerance must be zero or positive"):
-        _validate.check_auxiliary_equilibrium(controllers["G3"], hold_tolerance=-1.0)
+        tu.auxiliary_equilibrium(controllers["G3"], hold_tolerance=-1.0)
 
 
 @pytest.mark.parametrize(

@@ -4,7 +4,7 @@ asked for) or exit 2 with one line ``error: ...`` on stderr (warnings aside): ne
 traceback, never an internal error, never a hang.
 
 Kept cheap: short flights, output samples capped at 1000 and design draws at 20 while the
-fuzz runs (the caps are module globals of trustuav._validate, read at each call), and a
+fuzz runs (the caps are module globals of trustuav._checks, read at each call), and a
 bounded number of examples per command.
 """
 
@@ -24,9 +24,9 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from trustuav import _validate
-from trustuav.aircraft import tomllib
+from trustuav import _checks as _validate
 from trustuav.cli import app
+from trustuav.model.aircraft import tomllib
 
 FUZZ = settings(
     max_examples=40,

@@ -7,11 +7,12 @@ import os
 import numpy as np
 import pytest
 
+from trustuav.analysis.equilibria import auxiliary_equilibrium
+from trustuav.analysis.trust import verify_switch
 from trustuav.cli import app
-from trustuav.design import load_controllers
-from trustuav.equilibria import auxiliary_equilibrium
+from trustuav.controllers.design import load_controllers
 from trustuav.errors import ControllerFileError
-from trustuav.library import (
+from trustuav.synthesis.library import (
     LibrarySpecError,
     build_library,
     library_path,
@@ -21,7 +22,6 @@ from trustuav.library import (
     spec_path,
     trust_matrix,
 )
-from trustuav.trust import verify_switch
 
 SPEC = """
 reference = "paper"

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from trustuav.linearize import LinearModel, linearize
-from trustuav.paper import paper_reference
-from trustuav.trim import trim
+from trustuav.model.linearize import LinearModel, linearize
+from trustuav.model.paper_data import paper_reference
+from trustuav.model.trim import trim
 
 
 def _central_difference(aircraft, x, u, h=1e-6):

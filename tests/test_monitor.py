@@ -13,9 +13,9 @@ import pytest
 from numpy.testing import assert_allclose, assert_array_equal
 from scipy.optimize import linear_sum_assignment
 
-from trustuav.equilibria import auxiliary_equilibrium
-from trustuav.monitor import error_matrix, lyapunov_matrix, monitor, monitor_trajectory
-from trustuav.simulate import simulate
+from trustuav.analysis.equilibria import auxiliary_equilibrium
+from trustuav.analysis.monitor import error_matrix, lyapunov_matrix, monitor, monitor_trajectory
+from trustuav.analysis.simulate import simulate
 
 NAMES = ("G1", "G2", "G3", "G4")
 TIGHT = {"rtol": 1e-11, "atol": 1e-13}

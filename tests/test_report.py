@@ -18,9 +18,9 @@ from importlib import resources
 
 import pytest
 
-from trustuav import report
-from trustuav import reproduce as rp
-from trustuav.aircraft import load_aircraft
+from trustuav.model.aircraft import load_aircraft
+from trustuav.paper import report
+from trustuav.paper import reproduce as rp
 
 WORD = r"(G\d+)"
 

@@ -16,9 +16,9 @@ import pytest
 from numpy.testing import assert_allclose
 from PIL import Image
 
-from trustuav import reproduce as rp
 from trustuav.cli import app
 from trustuav.errors import TrustUAVError
+from trustuav.paper import reproduce as rp
 
 FIGURES = tuple(f"fig{i:02d}.png" for i in range(7, 13))
 SECTIONS = (

@@ -11,8 +11,8 @@ import pytest
 from numpy.testing import assert_allclose, assert_array_equal
 from scipy.integrate import solve_ivp
 
+from trustuav.analysis.simulate import closed_loop_vector_field, simulate
 from trustuav.errors import SimulationError, TrustUAVError
-from trustuav.simulate import closed_loop_vector_field, simulate
 
 TIGHT = {"rtol": 1e-11, "atol": 1e-13}
 REF = {"method": "DOP853", "rtol": 1e-11, "atol": 1e-13}
@@ -217,7 +217,7 @@ def test_bad_initial_condition(aircraft, controllers, x_init, pattern):
 def test_other_bad_arguments(aircraft, controllers, x0):
     with pytest.raises(SimulationError, match="must be after t0"):
         simulate(aircraft, controllers["G3"], x0, 0.0)
-    with pytest.raises(SimulationError, match="unknown solver"):
+    with pytest.raises(SimulationError, match="solver must be one of"):
         simulate(aircraft, controllers["G3"], x0, 1.0, solver="euler")
     with pytest.raises(SimulationError, match="outside the state bounds"):
         simulate(aircraft, controllers["G3"], x0, 1.0, state_bounds=([22, -1, -1, -1], [30, 1, 1, 1]))

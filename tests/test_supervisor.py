@@ -93,8 +93,8 @@ def test_paper_every_switch_verified_before_it_happened(paper_run):
 
 
 def test_paper_trajectory_converges_after_each_switch_with_nonnegative_thrust(paper_run, aircraft):
-    from trustuav.design import paper_controllers
-    from trustuav.equilibria import auxiliary_equilibrium
+    from trustuav.analysis.equilibria import auxiliary_equilibrium
+    from trustuav.controllers.design import paper_controllers
 
     out, events, _ = paper_run
     t, x, u, active = _trajectory(out)
@@ -168,7 +168,7 @@ def test_step_by_hand_matches_the_mission_runner():
     FCM's law, ``Supervisor.step`` decides at every period; same trajectory as run_mission."""
     from scipy.integrate import solve_ivp
 
-    from trustuav.simulate import closed_loop_vector_field
+    from trustuav.analysis.simulate import closed_loop_vector_field
     from trustuav.supervisor import run_mission
 
     m = _mission("paper.toml", duration=20.0)
@@ -201,7 +201,7 @@ def test_step_by_hand_matches_the_mission_runner():
 
 
 def test_step_rejects_a_nan_state_without_raising():
-    from trustuav.design import paper_controllers
+    from trustuav.controllers.design import paper_controllers
     from trustuav.supervisor import Supervisor, fcm_set
 
     sup = Supervisor(fcm_set(paper_controllers()), "G3")
@@ -219,7 +219,7 @@ def test_verification_does_not_depend_on_the_order_flights_are_scheduled():
     """The supervisor sends the costliest candidates' flights to the thread pool first (by the
     steps they took last time); the results, in the caller's order, are the same as the first
     time, when nothing was known, and as each candidate verified alone."""
-    from trustuav.design import paper_controllers
+    from trustuav.controllers.design import paper_controllers
     from trustuav.supervisor import Supervisor, fcm_set, sample_variants
 
     cs = paper_controllers()

@@ -15,13 +15,13 @@ import pytest
 from numpy.testing import assert_allclose
 
 from cli_helpers import fails, ok_json
+from trustuav.analysis.trust import choose_parent as trust_choose_parent
+from trustuav.analysis.trust import transcription, verify_switch
 from trustuav.engine._status import Verdict
 from trustuav.sweep import choose_parent, parse_config, plan, run_sweep, sstt, summarize, ttt
 from trustuav.sweep.config import SweepConfigError
 from trustuav.sweep.criterion import qualifies, steady
 from trustuav.sweep.run import FailOnce, SweepError
-from trustuav.trust import choose_parent as trust_choose_parent
-from trustuav.trust import transcription, verify_switch
 
 HORIZON = 10.0
 TINY = f"""
@@ -288,7 +288,7 @@ def test_bad_config_is_one_clear_error(text, message):
 
 
 def _toml(text: str) -> dict:
-    from trustuav.aircraft import tomllib
+    from trustuav.model.aircraft import tomllib
 
     return tomllib.loads(text)
 

@@ -8,9 +8,9 @@ import pytest
 import scipy.integrate
 import scipy.optimize
 
+from trustuav.analysis.equilibria import auxiliary_equilibrium
+from trustuav.analysis.simulate import closed_loop_vector_field
 from trustuav.cli import app
-from trustuav.equilibria import auxiliary_equilibrium
-from trustuav.simulate import closed_loop_vector_field
 from trustuav.synthesis import SynthesisError, reference_model, reference_point, synthesize
 
 GAMMA = 0.02
@@ -133,7 +133,7 @@ def test_cli_synthesize_json_contract(runner, tmp_path):
     assert np.shape(d["gain"]) == (2, 4) and np.shape(d["poles"]) == (4, 2)
     assert set(d["reference"]) >= {"x", "u"} and len(d["state"]) == 4
     assert abs(d["gamma"] - 0.01) < 1e-4 and d["min_CT"] >= 0
-    from trustuav.design import load_controllers
+    from trustuav.controllers.design import load_controllers
 
     (c,) = load_controllers(path).values()
     np.testing.assert_allclose(c.gain, d["gain"], rtol=1e-12)

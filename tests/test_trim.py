@@ -7,7 +7,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 from trustuav.errors import TrimError
-from trustuav.trim import trim
+from trustuav.model.trim import trim
 
 
 def _residual(aircraft, op) -> float:

@@ -10,12 +10,12 @@ from numpy.testing import assert_allclose
 
 from cli_helpers import fails, ok_json
 from trustuav._numerics import json_safe
+from trustuav.analysis.equilibria import auxiliary_equilibrium
+from trustuav.analysis.monitor import monitor
+from trustuav.analysis.simulate import simulate
+from trustuav.analysis.trust import INPUT_POLICIES, criterion_windows, transcription, verify_switch
 from trustuav.cli import app
-from trustuav.equilibria import auxiliary_equilibrium
 from trustuav.errors import TrustUAVError
-from trustuav.monitor import monitor
-from trustuav.simulate import simulate
-from trustuav.trust import INPUT_POLICIES, criterion_windows, transcription, verify_switch
 
 T_D = 3.0
 # The paper's setup, measured: σmax(E) at t_d = 3 s from x0.
@@ -436,7 +436,7 @@ def test_switch_to_itself_is_refused(controllers, x0):
 
 
 def test_bad_input_policy_is_refused_before_flying(controllers, x0, monkeypatch):
-    import trustuav.trust as trust_mod
+    import trustuav.analysis.trust as trust_mod
 
     def no_flight(*args, **kwargs):
         raise AssertionError("flew before checking input_policy")

@@ -1,137 +1,70 @@
 """trustuav: trustable controller switching between UAV flight control modes.
 
-The pipeline of Ashokkumar, York & Gruber (2017), one module per step:
+The pipeline of Ashokkumar, York & Gruber (2017), one folder per layer, each importing only
+the layers below it:
 
-aircraft → trim → linearize → design → simulate → equilibria → monitor → trust → reproduce
+- :mod:`trustuav.engine`: compiled, batched kernels (dynamics, flights, verification);
+- :mod:`trustuav.model`: the aircraft, trim and linearisation;
+- :mod:`trustuav.controllers`: the Controller and its design methods (LFC, robust, LQR, given);
+- :mod:`trustuav.analysis`: simulation, auxiliary equilibria, monitoring and trust;
+- :mod:`trustuav.synthesis`: design for trust and the FCM library;
+- :mod:`trustuav.sweep`: trust maps over many initial conditions and decision times;
+- :mod:`trustuav.supervisor`: the higher-level architecture and its missions;
+- :mod:`trustuav.paper`: the reproduction of the paper's case study;
+- :mod:`trustuav.cli`: the ``trustuav`` command.
+
+Names are imported on first use (``lazy_loader``), so that ``import trustuav`` and the CLI's
+``--help`` do not pay for JAX; JAX is configured (float64, compilation cache) by
+:mod:`trustuav.engine` when it is first needed.
 """
 
-import importlib as _importlib
+import lazy_loader as _lazy
 
-__version__ = "0.1.0"
+from ._version import __version__ as __version__
 
-# Names are imported on first use (PEP 562), so that ``import trustuav`` and the CLI's
-# ``--help`` do not pay for JAX; JAX is configured (float64, compilation cache) by
-# ``trustuav.engine`` when it is first needed.
-_LAZY = {
-    "INPUT_NAMES": "aircraft",
-    "STATE_NAMES": "aircraft",
-    "Aircraft": "aircraft",
-    "load_aircraft": "aircraft",
-    "Controller": "design",
-    "given": "design",
-    "lfc": "design",
-    "lfc_family": "design",
-    "load_controllers": "design",
-    "lqr": "design",
-    "paper_controllers": "design",
-    "parse_poles": "design",
-    "robust": "design",
-    "save_controllers": "design",
-    "FCM": "equilibria",
-    "auxiliary_equilibrium": "equilibria",
-    "classify_fcm": "equilibria",
-    "AircraftFileError": "errors",
-    "ArgumentError": "errors",
-    "OutputError": "errors",
-    "ControllerFileError": "errors",
-    "DesignError": "errors",
-    "EquilibriumError": "errors",
-    "SimulationError": "errors",
-    "TrimError": "errors",
-    "TrustUAVError": "errors",
-    "UnstableDesignWarning": "errors",
-    "LinearModel": "linearize",
-    "linearize": "linearize",
-    "Monitor": "monitor",
-    "error_matrix": "monitor",
-    "monitor": "monitor",
-    "monitor_trajectory": "monitor",
-    "paper_reference": "paper",
-    "paper_values": "paper",
-    "paper_x0": "paper",
-    "Trajectory": "simulate",
-    "simulate": "simulate",
-    "simulate_many": "simulate",
-    "OperatingPoint": "trim",
-    "trim": "trim",
-    "Candidate": "trust",
-    "Transcription": "trust",
-    "Verification": "trust",
-    "transcription": "trust",
-    "verify_switch": "trust",
-    "verify_switches": "trust",
-    "choose_parent": "trust",
-}
-
-
-# Four functions share their module's name. Importing the module binds the module to the
-# package attribute, so these are bound eagerly (none of the four imports JAX at load).
-from .linearize import linearize  # noqa: E402
-from .monitor import monitor  # noqa: E402
-from .simulate import simulate  # noqa: E402
-from .trim import trim  # noqa: E402
-
-
-def __getattr__(name: str):
-    if name in _LAZY:
-        value = getattr(_importlib.import_module(f"{__name__}.{_LAZY[name]}"), name)
-        globals()[name] = value
-        return value
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-def __dir__():
-    return sorted(__all__)
-
-
-__all__ = [
-    "FCM",
-    "INPUT_NAMES",
-    "STATE_NAMES",
-    "Aircraft",
-    "AircraftFileError",
-    "ArgumentError",
-    "Candidate",
-    "Controller",
-    "ControllerFileError",
-    "DesignError",
-    "EquilibriumError",
-    "LinearModel",
-    "Monitor",
-    "OperatingPoint",
-    "OutputError",
-    "SimulationError",
-    "Trajectory",
-    "Transcription",
-    "TrimError",
-    "TrustUAVError",
-    "UnstableDesignWarning",
-    "Verification",
-    "__version__",
-    "auxiliary_equilibrium",
-    "choose_parent",
-    "classify_fcm",
-    "error_matrix",
-    "given",
-    "lfc",
-    "lfc_family",
-    "linearize",
-    "load_aircraft",
-    "load_controllers",
-    "lqr",
-    "monitor",
-    "monitor_trajectory",
-    "paper_controllers",
-    "paper_reference",
-    "paper_values",
-    "paper_x0",
-    "parse_poles",
-    "robust",
-    "save_controllers",
-    "simulate",
-    "simulate_many",
-    "transcription",
-    "trim",
-    "verify_switch",
-    "verify_switches",
-]
+__getattr__, __dir__, __all__ = _lazy.attach(
+    __name__,
+    submod_attrs={
+        "analysis.equilibria": ["FCM", "auxiliary_equilibrium", "classify_fcm"],
+        "analysis.monitor": ["Monitor", "error_matrix", "monitor", "monitor_trajectory"],
+        "analysis.simulate": ["Trajectory", "simulate", "simulate_many"],
+        "analysis.trust": [
+            "Candidate",
+            "Transcription",
+            "Verification",
+            "choose_parent",
+            "transcription",
+            "verify_switch",
+            "verify_switches",
+        ],
+        "controllers.design": [
+            "Controller",
+            "given",
+            "lfc",
+            "lfc_family",
+            "load_controllers",
+            "lqr",
+            "paper_controllers",
+            "parse_poles",
+            "robust",
+            "save_controllers",
+        ],
+        "errors": [
+            "AircraftFileError",
+            "ArgumentError",
+            "ControllerFileError",
+            "DesignError",
+            "EquilibriumError",
+            "OutputError",
+            "SimulationError",
+            "TrimError",
+            "TrustUAVError",
+            "UnstableDesignWarning",
+        ],
+        "model.aircraft": ["Aircraft", "INPUT_NAMES", "STATE_NAMES", "load_aircraft"],
+        "model.linearize": ["LinearModel", "linearize"],
+        "model.paper_data": ["paper_reference", "paper_values", "paper_x0"],
+        "model.trim": ["OperatingPoint", "trim"],
+    },
+)
+__all__ = sorted([*__all__, "__version__"])

@@ -23,7 +23,7 @@ import tempfile
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 
-from ._validate import fix, name
+from ._spelling import fix, name
 from .errors import OutputError, TrustUAVError
 
 __all__ = [

@@ -24,7 +24,7 @@ from rich.console import Console
 from rich.markup import escape
 from typer.core import TyperGroup
 
-from .. import _validate as check
+from .. import _checks as check
 from .._numerics import json_safe
 from ..errors import TrustUAVError
 
@@ -63,7 +63,7 @@ FLAGS = {
     "timepts": "--at",
     "x0": "--x0",
 }
-"""Library argument → command-line flag, for messages (see :func:`trustuav._validate.cli_flags`)."""
+"""Library argument → command-line flag, for messages (see :func:`trustuav._spelling.cli_flags`)."""
 
 
 def _one_line(text: str) -> str:
@@ -136,7 +136,7 @@ err = Console(stderr=True, width=None if sys.stderr.isatty() else 150, emoji=Fal
 
 def _version(value: bool) -> None:
     if value:
-        from .. import __version__
+        from .._version import __version__
 
         typer.echo(f"trustuav {__version__}")
         raise typer.Exit(0)
@@ -262,13 +262,13 @@ def _command(fn):
 
 # --------------------------------------------------------------------------- inputs
 def _aircraft(path: Path | None):
-    from ..aircraft import load_aircraft
+    from ..model.aircraft import load_aircraft
 
     return load_aircraft(path)
 
 
 def _controllers(spec: str, aircraft):
-    from ..design import load_controllers
+    from ..controllers.design import load_controllers
 
     return load_controllers(None if spec == "paper" else Path(spec), aircraft)
 

@@ -37,7 +37,7 @@ def trim(
     as_json: JsonOpt = False,
 ):
     """Trim for steady flight at an airspeed and flight-path angle."""
-    from ..trim import trim as trim_fn
+    from ..model.trim import trim as trim_fn
 
     _finite(airspeed, "--airspeed")
     _finite(gamma, "--gamma")
@@ -81,9 +81,9 @@ def linearize(
     as_json: JsonOpt = False,
 ):
     """Linearise the aircraft (A, B) at the paper's reference point or at a trim."""
-    from ..linearize import linearize as lin
-    from ..paper import paper_reference
-    from ..trim import trim as trim_fn
+    from ..model.linearize import linearize as lin
+    from ..model.paper_data import paper_reference
+    from ..model.trim import trim as trim_fn
 
     if at not in ("paper", "trim"):
         raise TrustUAVError(f"--at must be 'paper' or 'trim', got {at!r}")
@@ -184,8 +184,8 @@ def design(
     At the paper's point (default) each gain flies its own FCM; at an exact trim (--at trim)
     every gain's auxiliary equilibrium is that trim (the gain-scheduled design)."""
     from .._io import check_output
-    from ..design import METHODS, save_controllers
-    from ..design import design as design_fn
+    from ..controllers.design import METHODS, save_controllers
+    from ..controllers.design import design as design_fn
 
     if method not in METHODS:
         raise TrustUAVError(f"--method must be one of {', '.join(METHODS)}, got {method!r}")
@@ -237,7 +237,7 @@ def aux(
     as_json: JsonOpt = False,
 ):
     """Auxiliary equilibria and flight control modes of each controller (paper Table 1)."""
-    from ..equilibria import LABEL_NOTE, auxiliary_equilibrium
+    from ..analysis.equilibria import LABEL_NOTE, auxiliary_equilibrium
 
     _finite(hold_tolerance, "--hold-tol")
     if not hold_tolerance >= 0:

@@ -127,12 +127,12 @@ def simulate(
     as_json: JsonOpt = False,
 ):
     """Fly the nonlinear closed loop, optionally switching controllers at decision times."""
-    from .. import _validate as check
+    from .. import _checks as check
     from .._io import PLOT_SUFFIXES, atomic_path, check_output
-    from ..aircraft import STATE_NAMES
+    from ..analysis.simulate import simulate as sim
     from ..engine._status import Status
-    from ..paper import paper_x0
-    from ..simulate import simulate as sim
+    from ..model.aircraft import STATE_NAMES
+    from ..model.paper_data import paper_x0
 
     # Every argument and every output path is checked before anything flies.
     _positive(t_final, "--t-final", " s")
@@ -295,8 +295,8 @@ def trust(
     as_json: JsonOpt = False,
 ):
     """Is the switch parent → child at t_d trustable? Criterion (eqs. 19-20) and verification."""
-    from ..paper import paper_x0
-    from ..trust import transcription
+    from ..analysis.trust import transcription
+    from ..model.paper_data import paper_x0
 
     if parent is None and not auto:
         raise TrustUAVError(
@@ -304,8 +304,8 @@ def trust(
         )
     if parent is not None and auto:
         raise TrustUAVError("--parent and --auto exclude each other")
-    from .. import _validate as check
-    from ..trust import INPUT_POLICIES
+    from .. import _checks as check
+    from ..options import INPUT_POLICIES
 
     _positive(t_d, "--t-d", " s")
     _positive(horizon, "--horizon", " s")
@@ -437,10 +437,10 @@ def reproduce(
 ):
     """Reproduce the paper's case study: Table 1, eq. 23, Figures 7-12 and a report."""
     from .._io import check_output_dir
-    from ..reproduce import reproduce as run
+    from ..paper.reproduce import reproduce as run
 
     check_output_dir(out_dir, arg="--out")
-    from ..reproduce import OUTPUT_FILES
+    from ..paper.reproduce import OUTPUT_FILES
 
     existing = [f for f in OUTPUT_FILES if (out_dir / f).exists()]
     if existing and not force:

@@ -59,14 +59,14 @@ X0Opt = Annotated[
 
 
 def _x0(text: str | None) -> np.ndarray:
-    from ..paper import paper_x0
+    from ..model.paper_data import paper_x0
 
     return paper_x0() if text is None else _floats(text, 4, "--x0")
 
 
 def _cover_states(cover: str, aircraft, exclude_gamma: float | None = None) -> np.ndarray:
     """Steady states of the controllers named by ``--cover``."""
-    from ..equilibria import auxiliary_equilibrium
+    from ..analysis.equilibria import auxiliary_equilibrium
 
     if cover == "none":
         return np.zeros((0, 4))
@@ -135,7 +135,7 @@ def synthesize(
 ):
     """Synthesise the LFC that flies γ* with C_T and δe within limits, at x_a and in its transients."""
     from .._io import check_output
-    from ..design import save_controllers
+    from ..controllers.design import save_controllers
     from ..synthesis import synthesize as synth
 
     _finite(gamma, "--gamma")
@@ -205,7 +205,7 @@ def synthesize_child(
 
     Without --poles or --pole-region the child's poles move in re=-6:-1, im=0.5:8."""
     from .._io import check_output
-    from ..design import save_controllers
+    from ..controllers.design import save_controllers
     from ..synthesis import synthesize_child as synth_child
 
     _finite(gamma, "--gamma")
@@ -263,7 +263,7 @@ def library_build(
 ):
     """Design every FCM of a spec and write the library with each controller's FCM."""
     from .._io import check_output
-    from ..library import build_library, load_spec, save_library
+    from ..synthesis.library import build_library, load_spec, save_library
 
     check_output(out_path, overwrite=force, arg="--out")
     sp = load_spec(spec)
@@ -307,7 +307,7 @@ def library_build(
 
 
 def _grid(text: str | None):
-    from ..library import DEFAULT_TD_GRID
+    from ..synthesis.library import DEFAULT_TD_GRID
 
     if text is None:
         return np.asarray(DEFAULT_TD_GRID)
@@ -341,7 +341,7 @@ def library_matrix(
 ):
     """Trust matrix: SSTT verdict and TTT fraction for every ordered pair (row parent, column child)."""
     from .._io import check_output
-    from ..library import plot_trust_matrix, trust_matrix
+    from ..synthesis.library import plot_trust_matrix, trust_matrix
 
     if plot is not None:
         check_output(plot, overwrite=force, arg="--plot")

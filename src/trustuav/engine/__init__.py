@@ -15,41 +15,25 @@ a batch of one, and one process compiles each kernel once per problem shape.
 JAX is imported when a name here is first used, not at ``import trustuav``.
 """
 
-from __future__ import annotations
+import lazy_loader as _lazy
 
-import importlib
-
-_NAMES = {
-    "AircraftParams": "_dynamics",
-    "Gains": "_dynamics",
-    "control_law": "_dynamics",
-    "dynamics": "_dynamics",
-    "closed_loop": "_dynamics",
-    "apply_limits": "_limits",
-    "input_violation": "_limits",
-    "Status": "_status",
-    "Verdict": "_status",
-    "flight_batch": "_kernel",
-    "evaluate_batch": "_kernel",
-    "child_batch": "_verify",
-    "switch_batch": "_verify",
-    "switch_states_batch": "_verify",
-    "reduce_batch": "_verify",
-    "evaluate_blocks": "_api",
-    "eigenvalues_blocks": "_api",
-    "SwitchMetrics": "_verify",
-    "SwitchResult": "_api",
-    "fly_switches": "_api",
-    "broadcast": "_api",
-    "stack": "_api",
-    "run_chunked": "_api",
-    "cache_dir": "_config",
-}
-
-__all__ = sorted(_NAMES)
-
-
-def __getattr__(name: str):
-    if name in _NAMES:
-        return getattr(importlib.import_module(f"{__name__}.{_NAMES[name]}"), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+__getattr__, __dir__, __all__ = _lazy.attach(
+    __name__,
+    submod_attrs={
+        "_api": [
+            "SwitchResult",
+            "broadcast",
+            "eigenvalues_blocks",
+            "evaluate_blocks",
+            "fly_switches",
+            "run_chunked",
+            "stack",
+        ],
+        "_config": ["cache_dir"],
+        "_dynamics": ["AircraftParams", "Gains", "closed_loop", "control_law", "dynamics"],
+        "_kernel": ["evaluate_batch", "flight_batch"],
+        "_limits": ["apply_limits", "input_violation"],
+        "_status": ["Status", "Verdict"],
+        "_verify": ["SwitchMetrics", "child_batch", "reduce_batch", "switch_batch", "switch_states_batch"],
+    },
+)

@@ -8,40 +8,25 @@ planner's instructions by switching controllers only where the switch verifies.
 See docs/supervisor.md. JAX is imported on first use.
 """
 
-from __future__ import annotations
+import lazy_loader as _lazy
 
-import importlib
-
-_NAMES = {
-    "FCMSet": "fcms",
-    "Mode": "fcms",
-    "fcm_set": "fcms",
-    "Settings": "core",
-    "Supervisor": "core",
-    "Decision": "core",
-    "parse_instruction": "instructions",
-    "Climb": "instructions",
-    "Descend": "instructions",
-    "Hold": "instructions",
-    "Gamma": "instructions",
-    "Altitude": "instructions",
-    "Switch": "instructions",
-    "When": "instructions",
-    "Variants": "uncertainty",
-    "sample_variants": "uncertainty",
-    "Mission": "mission",
-    "MissionError": "mission",
-    "MissionResult": "mission",
-    "load_mission": "mission",
-    "run_mission": "mission",
-    "write_outputs": "report",
-    "read_events": "report",
-}
-
-__all__ = sorted(_NAMES)
-
-
-def __getattr__(name: str):
-    if name in _NAMES:
-        return getattr(importlib.import_module(f"{__name__}.{_NAMES[name]}"), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+__getattr__, __dir__, __all__ = _lazy.attach(
+    __name__,
+    submod_attrs={
+        "core": ["Decision", "Settings", "Supervisor"],
+        "fcms": ["FCMSet", "Mode", "fcm_set"],
+        "instructions": [
+            "Altitude",
+            "Climb",
+            "Descend",
+            "Gamma",
+            "Hold",
+            "Switch",
+            "When",
+            "parse_instruction",
+        ],
+        "mission": ["Mission", "MissionError", "MissionResult", "load_mission", "run_mission"],
+        "report": ["read_events", "write_outputs"],
+        "uncertainty": ["Variants", "sample_variants"],
+    },
+)

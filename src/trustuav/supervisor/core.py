@@ -17,9 +17,9 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from ..aircraft import INPUT_NAMES
 from ..engine._status import Verdict
 from ..errors import TrustUAVError
+from ..model.aircraft import INPUT_NAMES
 from .instructions import Altitude, Hold, Switch, describe, parse_instruction
 
 __all__ = ["Decision", "Settings", "Supervisor"]

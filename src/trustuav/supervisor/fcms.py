@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..equilibria import HOLD_TOLERANCE, classify_fcm
+from ..analysis.equilibria import HOLD_TOLERANCE, classify_fcm
 from ..errors import TrustUAVError
 from .uncertainty import Variants
 

@@ -189,7 +189,7 @@ def parse_instruction(obj) -> Climb | Descend | Hold | Gamma | Altitude | Switch
     try:
         return _ADAPTER.validate_python(obj)
     except ValidationError as e:
-        from ..aircraft import schema_message
+        from ..model.aircraft import schema_message
 
         raise TrustUAVError(schema_message("instruction", e, "docs/supervisor.md")) from None
 

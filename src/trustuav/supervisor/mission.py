@@ -201,8 +201,8 @@ def load_mission(path) -> Mission:
 def mission_from_dict(raw: dict, *, source: str = "<mission>", base=".") -> Mission:
     """A mission from the parsed content of a mission file (relative paths start at ``base``);
     the same checks as :func:`load_mission`."""
-    from ..aircraft import load_aircraft, schema_message
-    from ..design import load_controllers
+    from ..controllers.design import load_controllers
+    from ..model.aircraft import load_aircraft, schema_message
     from .fcms import fcm_set
     from .uncertainty import sample_variants
 

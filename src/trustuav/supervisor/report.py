@@ -425,8 +425,8 @@ def write_outputs(result, out_dir, *, overwrite: bool = False) -> dict:
     """Write :data:`OUTPUT_FILES` into ``out_dir`` (atomically, each); refuses to replace existing
     ones without ``overwrite``. Returns the summary."""
     from .._io import atomic_path, check_output_dir
+    from ..analysis.simulate import write_csv
     from ..errors import OutputError
-    from ..simulate import write_csv
 
     out = check_output_dir(out_dir, arg="out")
     existing = [f for f in OUTPUT_FILES if (out / f).exists()]

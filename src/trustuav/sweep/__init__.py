@@ -14,33 +14,14 @@ xarray Dataset written as NetCDF.
 - :mod:`.reporting`: :func:`report`, figures and ``summary.json``.
 """
 
-from __future__ import annotations
+import lazy_loader as _lazy
 
-import importlib
-
-_NAMES = {
-    "SweepConfig": "config",
-    "SweepConfigError": "config",
-    "SweepPlan": "config",
-    "load_config": "config",
-    "parse_config": "config",
-    "plan": "config",
-    "choose_parent": "criterion",
-    "ttt": "criterion",
-    "sstt": "criterion",
-    "SweepError": "run",
-    "SweepResult": "run",
-    "run_sweep": "run",
-    "build_dataset": "run",
-    "report": "reporting",
-    "open_result": "reporting",
-    "summarize": "reporting",
-}
-
-__all__ = sorted(_NAMES)
-
-
-def __getattr__(name: str):
-    if name in _NAMES:
-        return getattr(importlib.import_module(f"{__name__}.{_NAMES[name]}"), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+__getattr__, __dir__, __all__ = _lazy.attach(
+    __name__,
+    submod_attrs={
+        "config": ["SweepConfig", "SweepConfigError", "SweepPlan", "load_config", "parse_config", "plan"],
+        "criterion": ["choose_parent", "sstt", "ttt"],
+        "reporting": ["open_result", "report", "summarize"],
+        "run": ["SweepError", "SweepResult", "build_dataset", "run_sweep"],
+    },
+)

@@ -16,7 +16,7 @@ errors, and numbers must be numbers)::
     max_steps = 20000             # solver steps per flight
 
     [tolerances]
-    rtol = 1e-9                   # the solver's, as trustuav.simulate's defaults
+    rtol = 1e-9                   # the solver's, as trustuav.analysis.simulate's defaults
     atol = 1e-11
     convergence = 1e-4            # ‖x − x_a(child)‖₂ at the end of the horizon
 
@@ -47,12 +47,10 @@ from typing import Annotated, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from ..aircraft import STATE_NAMES, tomllib
 from ..errors import TrustUAVError
+from ..model.aircraft import STATE_NAMES, tomllib
 
 __all__ = ["SweepConfig", "SweepConfigError", "SweepPlan", "load_config", "plan"]
-
-INPUT_POLICIES = ("check", "saturate", "ignore")
 
 
 class SweepConfigError(TrustUAVError):
@@ -333,9 +331,9 @@ def plan(config: SweepConfig | str | Path, *, base: str | Path | None = None) ->
         raise SweepConfigError(f"{pre} 'initial_conditions.std' must not be negative")
     x0 = ic.samples()
     # Aircraft and controllers (their own loaders give file errors).
-    from ..aircraft import load_aircraft
-    from ..design import load_controllers
-    from ..equilibria import auxiliary_equilibrium
+    from ..analysis.equilibria import auxiliary_equilibrium
+    from ..controllers.design import load_controllers
+    from ..model.aircraft import load_aircraft
 
     ac = load_aircraft(None if cfg.aircraft == "default" else _resolve(cfg.aircraft, base))
     V_lo, V_hi = ac.V_range
@@ -352,10 +350,10 @@ def plan(config: SweepConfig | str | Path, *, base: str | Path | None = None) ->
     names = list(cs)
     pairs = _pairs(cfg, names, source)
     x_a = np.stack([auxiliary_equilibrium(cs[n]).state for n in names])
-    from ..monitor import monitor
+    from ..analysis.monitor import monitor
 
     sigma_aux = np.array([float(monitor(cs[n], x_a[k][None]).sigma_max[0]) for k, n in enumerate(names)])
-    from .. import __version__
+    from .._version import __version__
 
     normalised = cfg.model_dump(mode="json")
     numbers = {

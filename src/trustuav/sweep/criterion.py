@@ -1,10 +1,10 @@
 """The paper's transcription criterion over whole arrays of decision points (eqs. 19-20,
 docs/model.md#transcription-and-trust).
 
-The rule itself lives once, in :mod:`trustuav.trust`: :func:`~trustuav.trust.eq19` (TTT) and
-:func:`~trustuav.trust.eq20` (SSTT) already work on arrays, and
-:data:`~trustuav.trust.STEADY_TOL` says when SSTT applies. This module adds only the array
-form of :func:`trustuav.trust.choose_parent` and of the choice between the two criteria, with
+The rule itself lives once, in :mod:`trustuav.analysis.trust`: :func:`~trustuav.analysis.trust.eq19` (TTT) and
+:func:`~trustuav.analysis.trust.eq20` (SSTT) already work on arrays, and
+:data:`~trustuav.analysis.trust.STEADY_TOL` says when SSTT applies. This module adds only the array
+form of :func:`trustuav.analysis.trust.choose_parent` and of the choice between the two criteria, with
 the same conventions:
 
 - σ is NaN for a controller that did not reach t_d (it left the envelope before), and every
@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..trust import STEADY_TOL, eq19, eq20
+from ..analysis.trust import STEADY_TOL, eq19, eq20
 
 __all__ = ["STEADY_TOL", "choose_parent", "qualifies", "sstt", "steady", "ttt"]
 
@@ -31,7 +31,7 @@ sstt = eq20
 
 def choose_parent(sigma, axis: int = -1) -> np.ndarray:
     """Index of the smallest σmax(E) along ``axis`` (the paper's parent, as
-    :func:`trustuav.trust.choose_parent`), ignoring NaN; −1 where every entry is NaN."""
+    :func:`trustuav.analysis.trust.choose_parent`), ignoring NaN; −1 where every entry is NaN."""
     s = np.asarray(sigma, float)
     none = np.all(np.isnan(s), axis=axis)
     idx = np.argmin(np.where(np.isnan(s), np.inf, s), axis=axis)

@@ -12,7 +12,7 @@
   many controllers' regions hold each x0, and how many pairs are trustable at each t_d;
 - ``summary.json``: the confusion counts, precision and recall, the per-pair fractions.
 
-**The criterion is the one that applies at t_d** (trustuav.trust's rule): TTT (eq. 19), or
+**The criterion is the one that applies at t_d** (trustuav.analysis.trust's rule): TTT (eq. 19), or
 SSTT (eq. 20) once the parent is at steady state (‖x_p(t_d) − x_a(G_p)‖₂ < STEADY_TOL). The
 verification flies the child from x_p(t_d), and eq. 19 compares σmax(E_p) at exactly that
 state; eq. 20 compares σmax(E_p) at the parent's auxiliary equilibrium, which is that state

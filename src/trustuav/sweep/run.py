@@ -24,9 +24,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..aircraft import INPUT_NAMES, STATE_NAMES, STATE_UNITS
 from ..engine._status import Status, Verdict
 from ..errors import TrustUAVError
+from ..model.aircraft import INPUT_NAMES, STATE_NAMES, STATE_UNITS
 from . import criterion
 from .config import SweepConfig, SweepPlan, plan
 
@@ -486,7 +486,7 @@ def build_dataset(p: SweepPlan, a: dict):
     state), coordinates and units as attributes, codes explained in the attributes."""
     import xarray as xr
 
-    from .. import __version__
+    from .._version import __version__
 
     cfg = p.config
     K, T = len(p.names), p.t_d.size
@@ -715,7 +715,8 @@ def build_dataset(p: SweepPlan, a: dict):
         "solver": cfg.solver,
         "criterion": "TTT (eq. 19): sigma_max(E_p(x_p(t_d))) < sigma_max(E_d(x_d(t_d))); SSTT (eq. 20) with "
         "x_a(p) in place of x_p(t_d); both False where a sigma is NaN. 'qualifies': the one that applies "
-        f"at t_d, SSTT once ||x_p(t_d) - x_a(p)||_2 < {criterion.STEADY_TOL:g}, else TTT (trustuav.trust).",
+        f"at t_d, SSTT once ||x_p(t_d) - x_a(p)||_2 < {criterion.STEADY_TOL:g}, else TTT "
+        "(trustuav.analysis.trust).",
         "verification": "the child flown from x_p(t_d) over the horizon, reduced by the engine's "
         "switch_metrics at samples_per_flight samples",
     }

@@ -11,30 +11,25 @@
 JAX is imported when a name here is first used, not at ``import trustuav``.
 """
 
-from __future__ import annotations
+import lazy_loader as _lazy
 
-import importlib
-
-_NAMES = {
-    "CHILD_POLE_REGION": "_design",
-    "CT_MARGIN": "_design",
-    "DEFAULT_POLES": "_design",
-    "GAMMA_TOL": "_design",
-    "ChildSynthesis": "_design",
-    "Synthesis": "_design",
-    "SynthesisError": "_design",
-    "parse_pole_region": "_design",
-    "reference_model": "_design",
-    "reference_point": "_design",
-    "synthesize": "_design",
-    "synthesize_child": "_design",
-    "transients": "_design",
-}
-
-__all__ = sorted(_NAMES)
-
-
-def __getattr__(name: str):
-    if name in _NAMES:
-        return getattr(importlib.import_module(f"{__name__}._design"), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+__getattr__, __dir__, __all__ = _lazy.attach(
+    __name__,
+    submod_attrs={
+        "_design": [
+            "CHILD_POLE_REGION",
+            "CT_MARGIN",
+            "ChildSynthesis",
+            "DEFAULT_POLES",
+            "GAMMA_TOL",
+            "Synthesis",
+            "SynthesisError",
+            "parse_pole_region",
+            "reference_model",
+            "reference_point",
+            "synthesize",
+            "synthesize_child",
+            "transients",
+        ],
+    },
+)

@@ -9,12 +9,12 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import _validate as check
+from .. import _checks as check
 from .._numerics import sort_poles
-from ..aircraft import Aircraft, tomllib
-from ..design import Controller, _representatives, lfc, parse_poles
+from ..controllers.design import Controller, _representatives, controller_arg, lfc, parse_poles
 from ..errors import TrustUAVError
-from ..linearize import LinearModel, linearize
+from ..model.aircraft import Aircraft, tomllib
+from ..model.linearize import LinearModel, linearize
 
 __all__ = [
     "CHILD_POLE_REGION",
@@ -141,12 +141,12 @@ def reference_point(
         JSON file holding ``x`` and ``u`` (top level or under ``[reference]``), or
         ``state`` and ``input`` (what ``trustuav trim --json`` prints).
     """
-    from ..trim import trim
+    from ..model.trim import trim
 
     if (airspeed is not None or gamma is not None) and not (isinstance(at, str) and at == "trim"):
         raise TrustUAVError("--airspeed and --gamma choose a trim: they apply to --at trim only")
     if isinstance(at, str) and at == "paper":
-        from ..paper import paper_reference
+        from ..model.paper_data import paper_reference
 
         x, u = paper_reference()
         label = "paper"
@@ -769,7 +769,7 @@ def _controller(sr: _Search, z, name: str, method_info: dict) -> Controller:
 
 
 def _finish(sr, z, name, gamma_t, starts, objective, t_start, stats, *, horizon=30.0) -> Synthesis:
-    from ..equilibria import auxiliary_equilibrium
+    from ..analysis.equilibria import auxiliary_equilibrium
 
     c = _controller(sr, z, name, {"synthesis": {"gamma_target": gamma_t, "objective": objective}})
     stats = {**stats, "z": np.asarray(z, float).tolist()}
@@ -803,7 +803,7 @@ def _setup(aircraft, model, at, airspeed, gamma, poles, pole_region):
                 raise TrustUAVError("--airspeed applies to --at trim only")
             model = reference_model(ac, at_)
     P = parse_poles(DEFAULT_POLES if poles is None else poles)
-    from ..design import _check_poles
+    from ..controllers.design import _check_poles
 
     P = _check_poles(P, model.A, model.B, False)
     region = None if pole_region is None else parse_pole_region(pole_region)
@@ -883,7 +883,7 @@ def synthesize(
     SynthesisError
         When no member flies γ* within the limits; ``err.nearest`` is the nearest γ reached.
     """
-    from ..paper import paper_x0
+    from ..model.paper_data import paper_x0
 
     t_start = time.perf_counter()
     g_t = check.real(gamma, "gamma")
@@ -1043,12 +1043,12 @@ def synthesize_child(
     With neither ``poles`` nor ``pole_region`` the poles move in :data:`CHILD_POLE_REGION`,
     starting from the paper's G1/G2 poles.
     """
-    from ..design import paper_controllers
+    from ..controllers.design import paper_controllers
     from ..engine._api import evaluate_blocks
-    from ..library import switch_verdicts
-    from ..paper import paper_x0
+    from ..model.paper_data import paper_x0
+    from .library import switch_verdicts
 
-    check.controller_arg(parent, "parent")
+    controller_arg(parent, "parent")
     x0 = paper_x0() if x0 is None else check.state_arg(x0, "x0")
     t_ds = _td_grid(window, t_d_step)
     if poles is None and pole_region is None:

@@ -21,7 +21,8 @@ from pathlib import Path
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from .errors import AircraftFileError
+from .. import _checks as check
+from ..errors import AircraftFileError
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -292,7 +293,7 @@ class Aircraft:
     @cached_property
     def params(self):
         """The numbers as an :class:`~trustuav.engine.AircraftParams` pytree of arrays."""
-        from .engine._dynamics import AircraftParams, params_from_numbers
+        from ..engine._dynamics import AircraftParams, params_from_numbers
 
         nums = {k: getattr(self, k) for k in AircraftParams._fields[:16]}
         return params_from_numbers(
@@ -313,7 +314,7 @@ class Aircraft:
         -------
         jax.Array, shape (4,)
         """
-        from .engine._dynamics import dynamics
+        from ..engine._dynamics import dynamics
 
         return dynamics(self.params, x, u)
 
@@ -323,7 +324,7 @@ class Aircraft:
 
         The paper's ``Z_i`` is the NED down coordinate, ``Z_i = −h`` (paper eqs. 2-3).
         """
-        from .engine._dynamics import kinematics
+        from ..engine._dynamics import kinematics
 
         return kinematics(x)
 
@@ -338,7 +339,7 @@ class Aircraft:
 
     def input_violation(self, u) -> np.ndarray:
         """How far each input is outside its limits (0 inside), same shape as ``u``."""
-        from .engine._limits import input_violation
+        from ..engine._limits import input_violation
 
         return input_violation(np.asarray(u, dtype=float), self.u_lower, self.u_upper)
 
@@ -361,7 +362,7 @@ class Aircraft:
     def stop_reason(self, status: int, bound: int, x, x_lo=None, x_hi=None) -> str:
         """Words for a flight that stopped with kernel status ``status`` at state ``x``;
         ``bound`` indexes the margins ``[V lo, V hi, α lo, α hi, x ≥ x_lo (4), x ≤ x_hi (4)]``."""
-        from .engine._status import Status
+        from ..engine._status import Status
 
         status = Status(int(status))
         if status == Status.NONFINITE or not np.all(np.isfinite(np.asarray(x, float))):
@@ -395,16 +396,14 @@ def load_aircraft(path: str | Path | None = None) -> Aircraft:
         than 1 MiB, not TOML, or a key is missing, unknown or of the wrong type or value. The
         message (one line) names the file and the key.
     """
-    from ._io import read_data_file
+    from .._io import read_data_file
 
     if path is None:
         ref = resources.files("trustuav") / "data" / DEFAULT_AIRCRAFT
         text, source = ref.read_text(encoding="utf-8"), f"trustuav/data/{DEFAULT_AIRCRAFT}"
     else:
         if not isinstance(path, (str, os.PathLike)):
-            from ._validate import _fail
-
-            raise _fail("path", "the path of an aircraft file, or None", path)
+            raise check.wrong("path", "the path of an aircraft file, or None", path)
         p = Path(path)
         hint = f"pass the path of a TOML file like {SCHEMA_EXAMPLE}"
         text, source = read_data_file(p, "aircraft file", AircraftFileError, hint), str(p)
@@ -417,3 +416,8 @@ def load_aircraft(path: str | Path | None = None) -> Aircraft:
     except ValidationError as e:
         raise AircraftFileError(_format_validation_error(source, e)) from None
     return Aircraft.from_file_model(model, source=source)
+
+
+def aircraft_arg(value, arg: str = "aircraft") -> Aircraft:
+    """``value`` if it is an :class:`Aircraft`, else an ArgumentError naming ``arg``."""
+    return check.instance(value, arg, Aircraft, "an Aircraft (trustuav.load_aircraft())")

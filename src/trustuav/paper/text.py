@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Mapping
 
-from .paper import paper_values
+from ..model.paper_data import paper_values
 
 DEFAULT_AIRCRAFT_SOURCE = "trustuav/data/langelaan-mav.toml"
 MODEL_DOC = "docs/model.md"
@@ -83,11 +83,11 @@ def setup(r: dict) -> dict:
     if "converge_tol" not in s:
         import inspect
 
-        from .trust import verify_switch
+        from ..analysis.trust import verify_switch
 
         s["converge_tol"] = inspect.signature(verify_switch).parameters["tol"].default
     if "input_limits" not in s or "envelope" not in s:
-        from .aircraft import INPUT_NAMES, load_aircraft
+        from ..model.aircraft import INPUT_NAMES, load_aircraft
 
         src = r.get("aircraft", {}).get("source", DEFAULT_AIRCRAFT_SOURCE)
         try:
@@ -213,7 +213,7 @@ def criterion_sentence(r: dict) -> str:
 
 # --------------------------------------------------------------------------- captions
 def _colour(name: str) -> str:
-    from .figures import colour_name
+    from ..analysis.figures import colour_name
 
     return colour_name(name)
 

@@ -28,12 +28,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ._numerics import ShortRepr, runs
-from .aircraft import INPUT_NAMES
-from .design import Controller
-from .engine._status import Verdict
+from .. import _checks as check
+from .._numerics import ShortRepr, runs
+from ..controllers.design import Controller, controller_arg
+from ..engine._status import Verdict
+from ..errors import ArgumentError, TrustUAVError
+from ..model.aircraft import INPUT_NAMES
+from ..options import INPUT_POLICIES
 from .equilibria import FCM, auxiliary_equilibrium
-from .errors import TrustUAVError
 from .monitor import Monitor, monitor, monitor_trajectory
 from .simulate import Trajectory, simulate_many
 
@@ -54,14 +56,6 @@ __all__ = [
 STEADY_TOL = 1e-4
 """The parent is at steady state at t_d when ‖x_p(t_d) − x_a‖₂ is below this (the same
 tolerance as a verified child's convergence): then SSTT (eq. 20) applies, else TTT (eq. 19)."""
-
-INPUT_POLICIES = ("check", "saturate", "ignore")
-"""How verification treats the input limits.
-
-``check``: commands outside the limits make the switch untrustable (docs/model.md#input-policies).
-``saturate``: the child flies with its commands clipped to the limits, and must converge so.
-``ignore``: the paper's Definition 5 alone: convergence and a Hurwitz Jacobian.
-"""
 
 
 @dataclass(frozen=True, eq=False, repr=False)
@@ -174,9 +168,8 @@ def verify_switch(
     child_fcm : FCM, optional
         The child's auxiliary equilibrium, if already computed.
     """
-    from ._validate import check_verify_switch
-
-    check_verify_switch(**locals())  # every argument, named in any error, before any work
+    controller_arg(child, "child")  # named as the caller named them; the rest in verify_switches
+    check.positive(t_d, "t_d", " s")
     return verify_switches(
         parent, [child], x0, [t_d], horizon=horizon, tol=tol, input_policy=input_policy, dt=dt,
         child_fcms=None if child_fcm is None else [child_fcm],
@@ -216,17 +209,38 @@ def verify_switches(
     """
     from .simulate import assemble, fly_schedule, fly_segments
 
-    children = list(children)
+    # every argument, named in any error, before any work
+    controller_arg(parent, "parent")
+    if isinstance(children, (str, bytes, Mapping)) or not isinstance(children, Sequence):
+        raise check.wrong("children", "a sequence of Controllers", children)
+    children = [controller_arg(c, f"children[{i}]") for i, c in enumerate(children)]
     B = len(children)
-    t_ds = np.broadcast_to(np.asarray(t_d, float), (B,))
-    horizons = np.broadcast_to(np.asarray(horizon, float), (B,))
-    if input_policy not in INPUT_POLICIES:
-        raise TrustUAVError(f"input_policy must be one of {INPUT_POLICIES}, got {input_policy!r}")
-    if not np.all(t_ds > 0):
-        raise TrustUAVError(f"the decision time t_d must be positive, got {t_ds.min()}")
+    check.state_arg(x0, "x0")
+    t_ds = _per_switch(t_d, "t_d", B)
+    horizons = _per_switch(horizon, "horizon", B)
+    check.positive(tol, "tol")
+    check.choice(input_policy, "input_policy", INPUT_POLICIES)
+    dt = check.positive(dt, "dt", " s")
+    if B:
+        check.samples(
+            float((t_ds + horizons).max()) / dt + 1,
+            f"{check.name('t_d')} + {check.name('horizon')} = {float((t_ds + horizons).max()):g} s at "
+            f"{check.name('dt')} = {dt:g} s",
+            f"raise {check.name('dt')}, or shorten {check.name('t_d')} or {check.name('horizon')}",
+        )
+    if child_fcms is not None:
+        if len(child_fcms) != B:
+            raise ArgumentError(
+                f"{check.name('child_fcms')} has {len(child_fcms)} entries for {B} children",
+                check.name("child_fcms"),
+            )
+        for i, f in enumerate(child_fcms):
+            check.instance(f, f"child_fcms[{i}]", FCM, "an FCM (trustuav.auxiliary_equilibrium(child))")
     for child in children:
         if child.name == parent.name:
-            raise TrustUAVError(f"the child must differ from the parent; both are {parent.name}")
+            raise ArgumentError(f"the child must differ from the parent; both are {parent.name}", "children")
+    if B == 0:
+        return []
     fcms = list(child_fcms) if child_fcms is not None else [auxiliary_equilibrium(c) for c in children]
     ac = parent.aircraft
     ends = t_ds + horizons
@@ -315,9 +329,9 @@ def _child_metrics(
 ) -> dict:
     """The engine's metric reduction (:func:`~trustuav.engine._verify.reduce_metrics`) on the
     child's samples ``m`` of ``traj`` and its monitor, as plain Python numbers."""
-    from .engine._api import capacity
-    from .engine._linalg import max_real_eig_candidates
-    from .engine._verify import reduce_batch
+    from ..engine._api import capacity
+    from ..engine._linalg import max_real_eig_candidates
+    from ..engine._verify import reduce_batch
 
     parent_ok = m.size > 0
     idx = m if parent_ok else np.array([traj.time.size - 1])
@@ -532,6 +546,73 @@ class Transcription(ShortRepr):
         }
 
 
+def _per_switch(value, arg: str, n: int) -> np.ndarray:
+    """One positive time per switch: a number for all, or a sequence of ``n``."""
+    if isinstance(value, (str, bytes)):
+        raise check.wrong(arg, f"a positive number or a sequence of {n}", value)
+    if np.ndim(value) == 0:
+        return np.full(n, check.positive(value, arg, " s"))
+    a = check.array(value, arg, (n,), what=f"one time per child ({n})")
+    for i, v in enumerate(a):
+        check.positive(v, f"{arg}[{i}]", " s")
+    return a
+
+
+def _check_transcription(controllers, x0, t_d, parent, children, t_final, horizon, input_policy, dt) -> None:
+    """:func:`transcription`'s arguments; ``t_final`` must pass ``t_d``."""
+    name, setting = check.name, check.setting
+    if isinstance(controllers, Mapping):
+        for k, c in controllers.items():
+            check.text(k, "controllers (a key)")
+            controller_arg(c, f"controllers[{k!r}]")
+    elif isinstance(controllers, Sequence) and not isinstance(controllers, (str, bytes)):
+        for i, c in enumerate(controllers):
+            controller_arg(c, f"controllers[{i}]")
+    else:
+        raise check.wrong(
+            "controllers", "a mapping of names to Controllers, or a sequence of Controllers", controllers
+        )
+    if len(controllers) == 0:
+        raise ArgumentError(f"no controllers given ({name('controllers')} is empty)", name("controllers"))
+    check.state_arg(x0, "x0")
+    t_d = check.positive(t_d, "t_d", " s")
+    if parent is not None:
+        check.text(parent, "parent")
+    if children is not None:
+        if isinstance(children, (str, bytes)) or not isinstance(children, Sequence):
+            raise check.wrong("children", "a sequence of controller names (not one string)", children)
+        for k in children:
+            check.text(k, "children (an entry)")
+        if len(children) == 0:
+            raise ArgumentError(
+                f"{name('children')} names no controller; give at least one, or leave it out for all",
+                name("children"),
+            )
+        dup = sorted({k for k in children if list(children).count(k) > 1})
+        if dup:
+            raise ArgumentError(f"{name('children')} names {', '.join(dup)} twice", name("children"))
+        if parent is not None and parent in children:
+            raise ArgumentError(
+                f"{name('children')} includes the parent {parent}; a controller cannot switch to itself",
+                name("children"),
+            )
+    t_final = check.positive(t_final, "t_final", " s")
+    if not t_final > t_d:
+        raise ArgumentError(
+            f"{name('t_final')} ({t_final:g} s) must be after {name('t_d')} ({t_d:g} s): the flights "
+            f"from x0 must pass the decision time; pass {setting('t_final', f'{t_d + 10:g}')} for instance",
+            name("t_final"),
+        )
+    horizon = check.positive(horizon, "horizon", " s")
+    check.choice(input_policy, "input_policy", INPUT_POLICIES)
+    dt = check.positive(dt, "dt", " s")
+    check.samples(
+        max(t_final, t_d + horizon) / dt + 1,
+        f"a flight of {max(t_final, t_d + horizon):g} s at {name('dt')} = {dt:g} s",
+        f"raise {name('dt')}, or shorten {name('t_final')}, {name('t_d')} or {name('horizon')}",
+    )
+
+
 def transcription(
     controllers: Mapping[str, Controller] | Sequence[Controller],
     x0,
@@ -562,16 +643,8 @@ def transcription(
     horizon, input_policy, dt
         As :func:`verify_switch`.
     """
-    from ._validate import check_transcription
-
-    check_transcription(**locals())  # every argument, and t_final after t_d, before any work
+    _check_transcription(controllers, x0, t_d, parent, children, t_final, horizon, input_policy, dt)
     cs = dict(controllers) if isinstance(controllers, Mapping) else {c.name: c for c in controllers}
-    if not cs:
-        raise TrustUAVError("no controllers given")
-    if input_policy not in INPUT_POLICIES:
-        raise TrustUAVError(f"input_policy must be one of {INPUT_POLICIES}, got {input_policy!r}")
-    if t_final <= t_d:
-        t_final = t_d + 10.0
     grid = np.union1d(np.arange(0.0, t_final + 0.5 * dt, dt), [t_d])
     names = list(cs)
     if parent is not None and parent not in cs:

@@ -1,5 +1,9 @@
 """The paper's Figures 7-12 (docs/model.md#figures-7-to-12), drawn from computed results.
 
+Pictures take results (a :class:`~trustuav.analysis.simulate.Trajectory`, a
+:class:`~trustuav.analysis.monitor.Monitor`) and never compute them, so this module imports
+neither (python-control's ``timeplot`` beside ``timeresp``).
+
 Colours follow the paper: in Figs. 7-10 G1 (or G2, which replaces it in Figs. 9-10) is
 black, G3 blue and G4 red; in Figs. 11-12 the parent is blue and the child black. Legends
 list the controllers in name order (the order of :func:`colour_key`, which titles use) and sit
@@ -17,9 +21,6 @@ from collections.abc import Iterable, Mapping, Sequence
 import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.lines import Line2D
-
-from .monitor import Monitor
-from .simulate import Trajectory
 
 __all__ = [
     "COLOURS",
@@ -252,7 +253,7 @@ def _decision_label(placer: _Placer, t_d: float) -> None:
 
 
 # --------------------------------------------------------------------------- Figs. 7, 9, 10
-def _sigma_lines(ax, monitors: Mapping[str, Monitor], t_d: float | None) -> list:
+def _sigma_lines(ax, monitors: Mapping, t_d: float | None) -> list:
     """Draw each controller's σmax(E) in name order; returns the value labels to place."""
     todo = []
     for name in _order(monitors):
@@ -280,7 +281,7 @@ def _place_sigma_labels(ax, todo, t_d) -> None:
 
 
 def sigma_plot(
-    monitors: Mapping[str, Monitor],
+    monitors: Mapping,
     *,
     t_d: float | None = None,
     title: str,
@@ -305,7 +306,7 @@ def sigma_plot(
 
 
 def sigma_panels(
-    panels: Mapping[str, Mapping[str, Monitor]],
+    panels: Mapping[str, Mapping],
     *,
     t_d: float | None,
     title: str,
@@ -332,8 +333,8 @@ def sigma_panels(
 
 # --------------------------------------------------------------------------- Fig. 8
 def flight_paths(
-    parent: Trajectory,
-    children: Mapping[str, Sequence[Trajectory]],
+    parent,
+    children: Mapping[str, Sequence],
     *,
     title: str,
 ):
@@ -370,7 +371,7 @@ def flight_paths(
 
 # --------------------------------------------------------------------------- Figs. 11, 12
 def control_transcription(
-    trajectory: Trajectory,
+    trajectory,
     *,
     input_index: int,
     t_d: float,
@@ -413,7 +414,7 @@ def control_transcription(
 
 
 def trajectory_figure(traj, fig=None):
-    """A :class:`~trustuav.simulate.Trajectory`'s states, inputs and flight path against time,
+    """A :class:`~trustuav.analysis.simulate.Trajectory`'s states, inputs and flight path against time,
     the active controller coloured. Returns the matplotlib ``Figure``.
 
     Parameters

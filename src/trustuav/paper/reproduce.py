@@ -21,17 +21,11 @@ from pathlib import Path
 
 import numpy as np
 
-from ._numerics import json_safe
-from .aircraft import INPUT_NAMES, Aircraft
-from .design import paper_controllers
-from .engine._config import cache_dir
-from .equilibria import auxiliary_equilibrium, classify_fcm
-from .errors import TrustUAVError
-from .linearize import linearize
-from .monitor import monitor_trajectory
-from .paper import paper_reference, paper_values, paper_x0
-from .simulate import simulate, simulate_many
-from .trust import (
+from .._numerics import json_safe
+from ..analysis.equilibria import auxiliary_equilibrium, classify_fcm
+from ..analysis.monitor import monitor_trajectory
+from ..analysis.simulate import simulate, simulate_many
+from ..analysis.trust import (
     INPUT_POLICIES,
     choose_parent,
     criterion_windows,
@@ -40,6 +34,12 @@ from .trust import (
     verify_switch,
     verify_switches,
 )
+from ..controllers.design import paper_controllers
+from ..engine._config import cache_dir
+from ..errors import TrustUAVError
+from ..model.aircraft import INPUT_NAMES, Aircraft
+from ..model.linearize import linearize
+from ..model.paper_data import paper_reference, paper_values, paper_x0
 
 __all__ = [
     "FIG10_INITIAL_CONDITIONS",
@@ -427,10 +427,10 @@ def _step_sweep(run: _Run) -> None:
     import hashlib
     from importlib import resources
 
-    from . import __version__
-    from .engine._aot import _engine_hash
-    from .sweep import plan, run_sweep, summarize
-    from .sweep.reporting import open_result
+    from .._version import __version__
+    from ..engine._aot import _engine_hash
+    from ..sweep import plan, run_sweep, summarize
+    from ..sweep.reporting import open_result
 
     if run.ac != Aircraft.default():
         run.results["sweep"] = None  # the shipped map is for the shipped aircraft
@@ -505,10 +505,10 @@ def _step_trust_matrices(run: _Run) -> None:
     enforced) of the paper's gains and of the designed FCM library, on the shipped aircraft."""
     import hashlib
 
-    from . import __version__
-    from .design import load_controllers
-    from .engine._aot import _engine_hash
-    from .library import trust_matrix
+    from .._version import __version__
+    from ..controllers.design import load_controllers
+    from ..engine._aot import _engine_hash
+    from ..synthesis.library import trust_matrix
 
     if run.ac != Aircraft.default():
         run.results["trust_matrices"] = None  # the library is designed for the shipped aircraft
@@ -579,7 +579,8 @@ def render(results: dict, art: dict, out: Path) -> None:
     import matplotlib
 
     matplotlib.use("Agg")  # files only, whatever the session's backend
-    from . import figures, report
+    from ..analysis import figures
+    from . import report
 
     def save(fig, name: str) -> None:
         fig.savefig(out / name, dpi=130)
@@ -648,7 +649,7 @@ def render(results: dict, art: dict, out: Path) -> None:
         figs = _sweep_figures(art["sweep"], art.get("sweep_store"), out / SWEEP_DIR)
         results["sweep"]["figures"] = [f"{SWEEP_DIR}/{f}" for f in figs]
     if results.get("trust_matrices"):
-        from .library import plot_trust_matrix
+        from ..synthesis.library import plot_trust_matrix
 
         (out / TRUST_DIR).mkdir(exist_ok=True)
         for name, m in results["trust_matrices"].items():
@@ -671,7 +672,7 @@ def render(results: dict, art: dict, out: Path) -> None:
 def _sweep_figures(ds, store: Path | None, dest: Path) -> list[str]:
     """Draw the trust map's figures and summary.json into ``dest``. They are a function of the
     cached result alone, so they are drawn once beside it and copied on later runs."""
-    from .sweep import report as sweep_report
+    from ..sweep import report as sweep_report
 
     drawn = None if store is None else Path(f"{store}.report")
     if drawn is not None and not (drawn / "summary.json").is_file():

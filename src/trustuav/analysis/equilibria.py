@@ -12,9 +12,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._numerics import ShortRepr
-from .design import Controller
-from .errors import EquilibriumError
+from .. import _checks as check
+from .._numerics import ShortRepr
+from ..controllers.design import Controller, controller_arg
+from ..errors import EquilibriumError
 
 __all__ = ["FCM", "LABEL_NOTE", "auxiliary_equilibrium", "classify_fcm"]
 
@@ -143,9 +144,9 @@ def auxiliary_equilibrium(
     EquilibriumError
         When the solve does not converge, or lands outside the aircraft's envelope.
     """
-    from ._validate import check_auxiliary_equilibrium
-
-    check_auxiliary_equilibrium(**locals())  # every argument, named in any error, before any work
+    controller_arg(controller)  # every argument, named in any error, before any work
+    check.nonnegative(hold_tolerance, "hold_tolerance", " rad")
+    check.positive(tol, "tol")
     c = controller
     ac = c.aircraft
     try:
@@ -154,8 +155,8 @@ def auxiliary_equilibrium(
         raise EquilibriumError(
             f"A - B G of {c.name} is singular: the closed loop has no isolated equilibrium"
         ) from None
-    from .engine._analysis import equilibrium_batch
-    from .engine._api import broadcast
+    from ..engine._analysis import equilibrium_batch
+    from ..engine._api import broadcast
 
     x_a, res, J = equilibrium_batch(
         broadcast(ac.params, 1), broadcast(c.gains, 1), lin[None], np.full(1, 1e-13), np.full(1, 1e-14)

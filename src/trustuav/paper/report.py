@@ -15,10 +15,10 @@ from pathlib import Path
 
 import markdown
 
-from . import __version__
-from . import reproduce_text as tx
-from .equilibria import LABEL_NOTE
-from .reproduce_text import CAPTIONS, DIFFERENCES
+from .._version import __version__
+from ..analysis.equilibria import LABEL_NOTE
+from . import text as tx
+from .text import CAPTIONS, DIFFERENCES
 
 __all__ = ["SECTIONS", "html_report", "markdown_report", "table1_markdown"]
 

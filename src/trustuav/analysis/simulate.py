@@ -16,17 +16,19 @@ from __future__ import annotations
 
 import csv
 import itertools
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from ._numerics import ShortRepr, runs
-from .aircraft import INPUT_NAMES, Aircraft
-from .design import Controller
-from .engine._limits import apply_limits
-from .errors import SimulationError
+from .. import _checks as check
+from .._numerics import ShortRepr, runs
+from ..controllers.design import Controller, controller_arg
+from ..engine._limits import apply_limits
+from ..errors import ArgumentError, SimulationError
+from ..model.aircraft import INPUT_NAMES, Aircraft, aircraft_arg
+from ..options import SOLVERS
 
 __all__ = ["InputReport", "Trajectory", "simulate"]
 
@@ -181,7 +183,7 @@ class Trajectory(ShortRepr):
         Refuses to overwrite an existing file unless ``overwrite=True``; the file appears
         whole or not at all (written to a temporary file, then renamed).
         """
-        from ._io import atomic_path, check_output
+        from .._io import atomic_path, check_output
 
         p = check_output(path, overwrite=overwrite, arg="path")
         with atomic_path(p, overwrite=overwrite) as tmp:
@@ -190,7 +192,7 @@ class Trajectory(ShortRepr):
 
     def plot(self, fig=None):
         """States, inputs and flight path against time, the active controller coloured
-        (:func:`trustuav.figures.trajectory_figure`). Returns the matplotlib ``Figure``."""
+        (:func:`trustuav.analysis.figures.trajectory_figure`). Returns the matplotlib ``Figure``."""
         from .figures import trajectory_figure
 
         return trajectory_figure(self, fig)
@@ -230,7 +232,6 @@ def write_csv(path: Path, time, states, inputs, position, active) -> None:
 
 
 # --------------------------------------------------------------------------- solver
-SOLVERS = ("tsit5", "dopri5", "dopri8")
 
 
 def simulate(
@@ -291,22 +292,17 @@ def simulate(
     -------
     Trajectory
     """
-    from ._validate import check_simulate
-
-    check_simulate(**locals())  # every argument, named in any error, before any work
-    if solver not in SOLVERS:
-        raise SimulationError(f"unknown solver {solver!r}; expected one of {sorted(SOLVERS)}")
-    x0 = np.asarray(x0, dtype=float).reshape(-1)
-    if x0.shape != (4,):
-        raise SimulationError(f"x0 must be [V, alpha, theta, q] (4 numbers), got {x0.size}")
+    try:  # every argument, named in any error, before any work
+        x0, t0, t_final, dt, grid, x_lo, x_hi = _check_flight(
+            aircraft, controller, x0, t_final, switches, t0, timepts, dt, extra_times, rtol, atol,
+            saturate, state_bounds, position0, solver, max_steps,
+        )  # fmt: skip
+    except ArgumentError as e:
+        raise check.as_error(SimulationError, e) from None
     why = aircraft.envelope_violation(x0)
     if why is not None:
         raise SimulationError(f"initial condition x0 = {x0.tolist()} is outside the envelope: {why}")
-    if not t_final > t0:
-        raise SimulationError(f"t_final ({t_final}) must be after t0 ({t0})")
-    if not (rtol > 0 and atol > 0):
-        raise SimulationError("rtol and atol must be positive")
-    schedule = [(controller, float(t0))] + [(c, float(t)) for c, t in switches]
+    schedule = [(controller, t0)] + [(c, float(t)) for c, t in switches]
     for (_, ta), (c, tb) in itertools.pairwise(schedule):
         if not ta < tb:
             raise SimulationError(f"switch to {c.name} at t = {tb} s is not after the previous one ({ta} s)")
@@ -317,16 +313,8 @@ def simulate(
             raise SimulationError(
                 f"controller {c.name} was designed on aircraft {c.aircraft.name!r}, not {aircraft.name!r}"
             )
-    x_lo = np.full(4, -np.inf)
-    x_hi = np.full(4, np.inf)
-    if state_bounds is not None:
-        x_lo = np.asarray(state_bounds[0], dtype=float).reshape(4)
-        x_hi = np.asarray(state_bounds[1], dtype=float).reshape(4)
-        if np.any(x0 < x_lo) or np.any(x0 > x_hi):
-            raise SimulationError(f"x0 = {x0.tolist()} is outside the state bounds set for this run")
-    grid = np.arange(t0, t_final + 0.5 * dt, dt) if timepts is None else np.asarray(timepts, dtype=float)
-    if extra_times is not None:
-        grid = np.union1d(grid, np.asarray(extra_times, dtype=float))
+    if np.any(x0 < x_lo) or np.any(x0 > x_hi):
+        raise SimulationError(f"x0 = {x0.tolist()} is outside the state bounds set for this run")
     grid = grid[(grid >= t0) & (grid <= t_final)]
 
     y = np.concatenate([x0, np.asarray(position0, dtype=float)])
@@ -335,6 +323,80 @@ def simulate(
     )
     pieces, completed, message, status = fly_schedule(aircraft, schedule, y, float(t_final), grid, **opts)
     return assemble(aircraft, pieces, saturate, completed, message, status, [t for _, t in schedule[1:]])
+
+
+def _check_flight(
+    aircraft, controller, x0, t_final, switches, t0, timepts, dt, extra_times, rtol, atol, saturate,
+    state_bounds, position0, solver, max_steps,
+):  # fmt: skip
+    """:func:`simulate`'s arguments, checked and converted: ``x0, t0, t_final, dt``, the output
+    grid (before clipping to ``[t0, t_final]``) and the state bounds."""
+    aircraft_arg(aircraft)
+    controller_arg(controller)
+    x0 = check.state_arg(x0, "x0")
+    t0 = check.real(t0, "t0")
+    t_final = check.real(t_final, "t_final")
+    if not t_final > t0:
+        raise ArgumentError(
+            f"{check.name('t_final')} ({t_final:g} s) must be after {check.name('t0')} ({t0:g} s)",
+            check.name("t_final"),
+        )
+    if isinstance(switches, (str, bytes, Mapping)) or not isinstance(switches, Sequence):
+        raise check.wrong("switches", "a sequence of (Controller, t_d) pairs", switches)
+    for i, sw in enumerate(switches):
+        if not (isinstance(sw, Sequence) and not isinstance(sw, str) and len(sw) == 2):
+            raise check.wrong(f"switches[{i}]", "a (Controller, t_d) pair", sw)
+        controller_arg(sw[0], f"switches[{i}][0]")
+        check.real(sw[1], f"switches[{i}][1] (the switch time)")
+    dt, grid = _output_grid(t0, t_final, timepts, dt, extra_times)
+    _check_solver(rtol, atol, saturate, solver, max_steps)
+    x_lo, x_hi = np.full(4, -np.inf), np.full(4, np.inf)
+    if state_bounds is not None:
+        if (
+            isinstance(state_bounds, (str, bytes))
+            or not isinstance(state_bounds, Sequence)
+            or len(state_bounds) != 2
+        ):
+            raise check.wrong("state_bounds", "a pair (lower, upper) of 4-vectors", state_bounds)
+        x_lo = check.array(state_bounds[0], "state_bounds[0]", (4,), what="4 lower bounds", allow_inf=True)
+        x_hi = check.array(state_bounds[1], "state_bounds[1]", (4,), what="4 upper bounds", allow_inf=True)
+        if not np.all(x_lo < x_hi):
+            raise ArgumentError(
+                f"{check.name('state_bounds')} must have each lower bound below its upper bound, "
+                f"got {x_lo.tolist()} and {x_hi.tolist()}",
+                check.name("state_bounds"),
+            )
+    check.array(position0, "position0", (2,), what="[X, h], 2 numbers,")
+    return x0, t0, t_final, dt, grid, x_lo, x_hi
+
+
+def _output_grid(t0: float, t_final: float, timepts, dt, extra_times=None) -> tuple[float, np.ndarray]:
+    """``dt`` and the output times: ``timepts``, or a grid of step ``dt`` over ``[t0, t_final]``,
+    with ``extra_times`` added; at most MAX_SAMPLES of each."""
+    if timepts is None:
+        dt = check.positive(dt, "dt", " s")
+        check.samples(
+            (t_final - t0) / dt + 1,
+            f"a flight of {t_final - t0:g} s at {check.name('dt')} = {dt:g} s",
+            f"raise {check.name('dt')} or shorten the flight",
+        )
+        grid = np.arange(t0, t_final + 0.5 * dt, dt)
+    else:
+        grid = check.array(timepts, "timepts", (None,), what="a 1-D array of times")
+        check.bounded(grid.size, "timepts", check.MAX_SAMPLES, "times")
+    if extra_times is not None:
+        extra = check.array(extra_times, "extra_times", (None,), what="a 1-D array of times")
+        check.bounded(extra.size, "extra_times", check.MAX_SAMPLES, "times")
+        grid = np.union1d(grid, extra)
+    return dt, grid
+
+
+def _check_solver(rtol, atol, saturate, solver, max_steps) -> None:
+    check.positive(rtol, "rtol")
+    check.positive(atol, "atol")
+    check.flag(saturate, "saturate")
+    check.choice(solver, "solver", SOLVERS)
+    check.integer(max_steps, "max_steps", lo=1, hi=check.MAX_STEPS)
 
 
 def simulate_many(
@@ -372,11 +434,23 @@ def simulate_many(
     solver : {"tsit5", "dopri5", "dopri8"}
     max_steps : int
     """
-    X0 = np.atleast_2d(np.asarray(x0s, float))
-    if X0.shape != (len(controllers), 4):
-        raise SimulationError(
-            f"x0s must have one row [V, alpha, theta, q] per controller, got shape {X0.shape}"
-        )
+    try:  # every argument, named in any error, before any work
+        aircraft_arg(aircraft)
+        if isinstance(controllers, (str, bytes, Mapping)) or not isinstance(controllers, Sequence):
+            raise check.wrong("controllers", "a sequence of Controllers", controllers)
+        controllers = [controller_arg(c, f"controllers[{i}]") for i, c in enumerate(controllers)]
+        check.bounded(len(controllers), "controllers", check.MAX_COUNT, "controllers")
+        X0 = check.array(
+            np.atleast_2d(x0s) if np.ndim(x0s) == 1 else x0s, "x0s", (len(controllers), 4),
+            what="one row [V, alpha, theta, q] per controller",
+        )  # fmt: skip
+        for i, x in enumerate(X0):
+            check.state_arg(x, f"x0s[{i}]")
+        t_final = check.positive(t_final, "t_final", " s")
+        dt, grid = _output_grid(0.0, t_final, timepts, dt)
+        _check_solver(rtol, atol, saturate, solver, max_steps)
+    except ArgumentError as e:
+        raise check.as_error(SimulationError, e) from None
     for c, x in zip(controllers, X0):
         if c.aircraft != aircraft:
             raise SimulationError(
@@ -385,7 +459,6 @@ def simulate_many(
         why = aircraft.envelope_violation(x)
         if why is not None:
             raise SimulationError(f"initial condition {x.tolist()} is outside the envelope: {why}")
-    grid = np.arange(0.0, t_final + 0.5 * dt, dt) if timepts is None else np.asarray(timepts, dtype=float)
     g = _segment_grid(grid, 0.0, float(t_final))
     opts = dict(rtol=rtol, atol=atol, x_lo=np.full(4, -np.inf), x_hi=np.full(4, np.inf))
     opts.update(saturate=saturate, solver=solver, max_steps=max_steps)
@@ -403,7 +476,7 @@ def fly_schedule(aircraft: Aircraft, schedule, y0, t_final: float, grid, **opts)
     ``t_final``, one engine segment per controller, sampled on ``grid``. Returns
     ``(pieces, completed, message, status)`` with ``pieces`` a list of
     ``(controller, times, [x, X, h] rows)``; the run stops at the first segment that stops."""
-    from .engine._status import Status
+    from ..engine._status import Status
 
     bounds = [t for _, t in schedule[1:]] + [float(t_final)]
     pieces, y = [], np.asarray(y0, float)
@@ -426,9 +499,9 @@ def fly_segments(aircraft: Aircraft, items, *, rtol, atol, x_lo, x_hi, saturate,
     """Fly single-controller segments as one batch: ``items`` is a list of ``(controller, y0,
     t_start, t_end, output_times)``. Returns, per item, ``(times, rows, status, message)``
     with the samples past a stop removed and the message naming why it stopped."""
-    from .engine._api import broadcast, capacity, run_chunked, stack
-    from .engine._kernel import flight_batch
-    from .engine._status import Status
+    from ..engine._api import broadcast, capacity, run_chunked, stack
+    from ..engine._kernel import flight_batch
+    from ..engine._status import Status
 
     B = len(items)
     cap = capacity(max(len(it[4]) for it in items))
@@ -513,8 +586,8 @@ def assemble(aircraft: Aircraft, pieces, saturate: bool, completed: bool, messag
 def closed_loop_vector_field(aircraft: Aircraft, controller: Controller, *, saturate: bool = False):
     """``(t, y) -> ẏ`` of the closed loop on ``[V, alpha, theta, q, X, h]``, the kernel's own
     right-hand side jitted, for use with other integrators (scipy's ``solve_ivp`` in the tests)."""
-    from .engine._config import jax_module
-    from .engine._kernel import _rhs
+    from ..engine._config import jax_module
+    from ..engine._kernel import _rhs
 
     jax = jax_module()
     f = jax.jit(_rhs)

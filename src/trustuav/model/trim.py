@@ -10,9 +10,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._numerics import ShortRepr, solve_root
-from .aircraft import Aircraft
-from .errors import TrimError
+from .. import _checks as check
+from .._numerics import ShortRepr, solve_root
+from ..errors import TrimError
+from .aircraft import Aircraft, aircraft_arg
 
 __all__ = ["OperatingPoint", "trim"]
 
@@ -43,7 +44,7 @@ class OperatingPoint(ShortRepr):
 
 
 def _solve(aircraft: Aircraft, z0, V: float, gamma: float, CT: float, mode: int, tol: float):
-    from .engine._analysis import steady_jacobian, steady_residual
+    from ..engine._analysis import steady_jacobian, steady_residual
 
     args = (aircraft.params, float(V), float(gamma), float(CT), mode)
     return solve_root(steady_residual, steady_jacobian, z0, args, tol=tol)
@@ -80,9 +81,10 @@ def trim(
         the message names the steepest γ reachable at the thrust limit, and
         ``err.nearest`` holds it.
     """
-    from ._validate import check_trim
-
-    check_trim(**locals())  # every argument, named in any error, before any work
+    aircraft_arg(aircraft)  # every argument, named in any error, before any work
+    check.real(airspeed, "airspeed")
+    check.real(gamma, "gamma")
+    check.positive(tol, "tol")
     V = float(airspeed)
     gamma = float(gamma)
     lo, hi = aircraft.V_range

@@ -26,17 +26,18 @@ import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
+from importlib import resources
 from pathlib import Path
 
 import numpy as np
 import scipy.linalg
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from . import _validate as check
-from ._numerics import sort_poles, unit_eigvecs
-from .aircraft import Aircraft, schema_message, tomllib
-from .errors import ArgumentError, ControllerFileError, DesignError, UnstableDesignWarning
-from .linearize import LinearModel, linearize
+from .. import _checks as check
+from .._numerics import sort_poles, unit_eigvecs
+from ..errors import ArgumentError, ControllerFileError, DesignError, UnstableDesignWarning
+from ..model.aircraft import Aircraft, aircraft_arg, schema_message, tomllib
+from ..model.linearize import LinearModel, linear_model_arg, linearize
 
 __all__ = [
     "Controller",
@@ -154,13 +155,13 @@ class Controller:
     @cached_property
     def gains(self):
         """The controller as a :class:`~trustuav.engine.Gains` pytree: data for the kernel."""
-        from .engine._dynamics import Gains
+        from ..engine._dynamics import Gains
 
         return Gains(self.gain, self.x_ref, self.u_ref, self.A0, self.P)
 
     def control(self, x) -> np.ndarray:
         """``u = u_ref − G (x − x_ref)``, unsaturated (rows of ``x`` give rows of ``u``)."""
-        from .engine._dynamics import control_law
+        from ..engine._dynamics import control_law
 
         return control_law(self.gains, np.asarray(x, float))
 
@@ -171,7 +172,7 @@ class Controller:
         """
         import control
 
-        from .aircraft import INPUT_NAMES, STATE_NAMES
+        from ..model.aircraft import INPUT_NAMES, STATE_NAMES
 
         n, m = self.model.B.shape
         return control.ss(
@@ -200,6 +201,13 @@ class Controller:
 
 
 # --------------------------------------------------------------------------- pole input
+def controller_arg(value, arg: str = "controller") -> Controller:
+    """``value`` if it is a :class:`Controller`, else an ArgumentError naming ``arg``."""
+    return check.instance(
+        value, arg, Controller, "a Controller (trustuav.paper_controllers(), lfc, lqr, ...)"
+    )
+
+
 _POLE_HELP = "expected a number like -5, -5+5.5j or -5±5.5j"
 
 
@@ -349,10 +357,10 @@ def _warn_if_unstable(c: Controller, allow_unstable: bool) -> Controller:
 
 
 def _model(model: LinearModel | None, aircraft: Aircraft | None) -> LinearModel:
-    check.linear_model_arg(model, "model")
+    linear_model_arg(model, "model")
     if model is not None:
         return model
-    from .paper import paper_reference
+    from ..model.paper_data import paper_reference
 
     return linearize(aircraft or Aircraft.default(), *paper_reference())
 
@@ -786,7 +794,7 @@ class _GainEntry(_Strict):
     poles: list[str | float] | None = Field(default=None, max_length=64)
     method: str = "given"
     # The FCM a library member flies (x_a, gamma, kappa, ...), as `trustuav library build`
-    # writes it; informational here, checked by trustuav.library.load_library.
+    # writes it; informational here, checked by trustuav.synthesis.library.load_library.
     fcm: dict | None = None
 
     @field_validator("gain")
@@ -865,23 +873,21 @@ def load_controllers(
     ControllerFileError
         One line naming the file, the key and the problem.
     """
-    from ._io import read_data_file
+    from .._io import read_data_file
 
     if aircraft is not None:
-        check.aircraft_arg(aircraft)
+        aircraft_arg(aircraft)
     check.flag(allow_unstable, "allow_unstable")
     if path is None or str(path) == "paper":
-        from .paper import paper_values
+        from ..model.paper_data import paper_values
 
         pv = paper_values()
         raw, source = {k: pv[k] for k in ("reference", "controllers")}, "trustuav/data/paper-values.toml"
     else:
         if not isinstance(path, (str, os.PathLike)):
-            raise check._fail("path", "the path of a controller file, 'paper' or None", path)
+            raise check.wrong("path", "the path of a controller file, 'paper' or None", path)
         p = Path(path)
         if str(path) == "library" and not p.exists():  # the shipped FCM library
-            from .library import library_path
-
             p = library_path()
         hint = "pass 'paper' or the path of a TOML file written by `trustuav design --save`"
         text = read_data_file(p, "controller file", ControllerFileError, hint)
@@ -898,7 +904,7 @@ def load_controllers(
         ) from None
     ac = aircraft or Aircraft.default()
     if f.reference is None:
-        from .paper import paper_reference
+        from ..model.paper_data import paper_reference
 
         x_ref, u_ref = paper_reference()
     else:
@@ -924,6 +930,12 @@ def load_controllers(
             c = Controller(name, c.gain, model, entry.method, c.requested_poles, {"from": source})
         out[name] = c
     return out
+
+
+def library_path() -> Path:
+    """The shipped FCM library (``data/fcm-library.toml``): a controller file with the
+    library's own tables, named ``library`` wherever a controller file is asked for."""
+    return Path(str(resources.files("trustuav") / "data" / "fcm-library.toml"))
 
 
 def paper_controllers(aircraft: Aircraft | None = None) -> dict[str, Controller]:
@@ -957,17 +969,17 @@ def save_controllers(controllers: Sequence[Controller], path: str | Path, *, ove
         When ``path`` exists (without ``overwrite``), is a directory or a device, lies under
         a file or in a folder that cannot be written, or the disk is full.
     """
-    from ._io import atomic_write_text, check_output
+    from .._io import atomic_write_text, check_output
 
     if isinstance(controllers, Controller):
         controllers = [controllers]
     if isinstance(controllers, (str, bytes, Mapping)) or not isinstance(controllers, Sequence):
-        raise check._fail("controllers", "a sequence of Controllers", controllers)
+        raise check.wrong("controllers", "a sequence of Controllers", controllers)
     for i, c in enumerate(controllers):
-        check.controller_arg(c, f"controllers[{i}]")
+        controller_arg(c, f"controllers[{i}]")
     check.flag(overwrite, "overwrite")
     if not isinstance(path, (str, os.PathLike)):
-        raise check._fail("path", "a file path", path)
+        raise check.wrong("path", "a file path", path)
     if not controllers:
         raise ControllerFileError("no controllers to save")
     names = [c.name for c in controllers]

@@ -21,8 +21,10 @@ from functools import cached_property
 
 import numpy as np
 
-from ._numerics import ShortRepr
-from .design import Controller
+from .. import _checks as check
+from .._numerics import ShortRepr
+from ..controllers.design import Controller, controller_arg
+from ..errors import ArgumentError
 
 __all__ = ["Monitor", "error_matrix", "monitor", "monitor_trajectory"]
 
@@ -72,14 +74,14 @@ class Monitor(ShortRepr):
     @cached_property
     def sigma_max(self) -> np.ndarray:
         """σmax(E_G(x)) per sample, shape (N,)."""
-        from .engine._api import sigma_blocks
+        from ..engine._api import sigma_blocks
 
         return sigma_blocks(self.jacobian - self.A0)
 
     @cached_property
     def eigenvalues(self) -> np.ndarray:
         """Eigenvalues of A_G(x) per sample, shape (N, 4), complex."""
-        from .engine._api import eigenvalues_blocks
+        from ..engine._api import eigenvalues_blocks
 
         return eigenvalues_blocks(self.jacobian)
 
@@ -148,7 +150,7 @@ def error_matrix(controller: Controller, x) -> np.ndarray:
 
 
 def _one(controller: Controller, X: np.ndarray):
-    from .engine._api import evaluate_blocks
+    from ..engine._api import evaluate_blocks
 
     ev = evaluate_blocks(controller.aircraft.params, controller.gains, X, sigma=False)
     return ev.jacobian, ev.V_K, ev.V_K_dot, ev.f_norm
@@ -164,9 +166,8 @@ def monitor(controller: Controller, states, time=None) -> Monitor:
     time : array_like, shape (N,), optional
         Sample times, s (default 0, 1, 2, ...).
     """
-    from ._validate import check_monitor
-
-    check_monitor(**locals())  # every argument, named in any error, before any work
+    controller_arg(controller)  # every argument, named in any error, before any work
+    _check_states(states, time)
     X = np.atleast_2d(np.asarray(states, dtype=float))
     if X.shape[1] != 4:
         raise ValueError(f"states must have 4 columns [V, alpha, theta, q], got shape {X.shape}")
@@ -188,7 +189,7 @@ def monitor(controller: Controller, states, time=None) -> Monitor:
 
 
 def monitor_trajectory(trajectory) -> Monitor:
-    """:func:`monitor` along a :class:`~trustuav.simulate.Trajectory`, each sample examined
+    """:func:`monitor` along a :class:`~trustuav.analysis.simulate.Trajectory`, each sample examined
     under the controller active there.
 
     Parameters
@@ -222,3 +223,21 @@ def monitor_trajectory(trajectory) -> Monitor:
             arr[idx] = getattr(m, key)
         fields[key] = arr
     return Monitor(time=trajectory.time, states=trajectory.states, controller=trajectory.active, **fields)
+
+
+def _check_states(states, time) -> None:
+    """``states`` rows of [V, alpha, theta, q] with V > 0 (at most MAX_SAMPLES), and ``time``
+    one time per row."""
+    X = np.asarray(states) if not isinstance(states, (str, bytes)) else states
+    shape = (4,) if getattr(X, "ndim", 2) == 1 else (None, 4)
+    X = np.atleast_2d(check.array(states, "states", shape, what="rows of [V, alpha, theta, q]"))
+    if X.shape[0] == 0:
+        raise ArgumentError(f"{check.name('states')} has no rows", check.name("states"))
+    check.bounded(X.shape[0], "states", check.MAX_SAMPLES, "rows")
+    if np.any(X[:, 0] <= 0):
+        raise ArgumentError(
+            f"{check.name('states')}: every airspeed V must be positive (the model divides by V)",
+            check.name("states"),
+        )
+    if time is not None:
+        check.array(time, "time", (X.shape[0],), what="one time per row of states")

@@ -26,10 +26,10 @@ from pathlib import Path
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
-from . import _validate as check
-from .aircraft import Aircraft, schema_message, tomllib
-from .design import Controller, _fmt
-from .errors import ControllerFileError, TrustUAVError
+from .. import _checks as check
+from ..controllers.design import Controller, _fmt, library_path
+from ..errors import ControllerFileError, TrustUAVError
+from ..model.aircraft import Aircraft, aircraft_arg, schema_message, tomllib
 
 __all__ = [
     "DEFAULT_TD_GRID",
@@ -62,11 +62,6 @@ class LibrarySpecError(TrustUAVError):
     """A library spec is missing, not TOML, or does not follow the schema."""
 
 
-def library_path() -> Path:
-    """The shipped library, ``data/fcm-library.toml``."""
-    return Path(str(resources.files("trustuav") / "data" / "fcm-library.toml"))
-
-
 def spec_path() -> Path:
     """The shipped spec it is built from, ``data/fcm-library-spec.toml``."""
     return Path(str(resources.files("trustuav") / "data" / "fcm-library-spec.toml"))
@@ -74,14 +69,14 @@ def spec_path() -> Path:
 
 # --------------------------------------------------------------------------- verdicts
 def _policy(input_policy: str) -> tuple[float, bool]:
-    from .trust import INPUT_POLICIES
+    from ..options import INPUT_POLICIES
 
     check.choice(input_policy, "input_policy", INPUT_POLICIES)
     return float(input_policy == "saturate"), input_policy == "check"
 
 
 def _x_a(c: Controller) -> np.ndarray:
-    from .equilibria import auxiliary_equilibrium
+    from ..analysis.equilibria import auxiliary_equilibrium
 
     return auxiliary_equilibrium(c).state
 
@@ -89,9 +84,9 @@ def _x_a(c: Controller) -> np.ndarray:
 def _switches(pairs, x0, t_ds, horizon, tol, input_policy, x_as):
     """Verdicts of parent → child switched at each ``t_d`` after flying the parent from ``x0``:
     ``pairs`` [(parent, child)], one batch for all of them. Returns (P, T) booleans."""
-    from .engine._api import broadcast, run_chunked, stack
-    from .engine._status import Verdict
-    from .engine._verify import switch_batch
+    from ..engine._api import broadcast, run_chunked, stack
+    from ..engine._status import Verdict
+    from ..engine._verify import switch_batch
 
     sat, chk = _policy(input_policy)
     t_ds = np.asarray(t_ds, float)
@@ -126,9 +121,9 @@ def _switches(pairs, x0, t_ds, horizon, tol, input_policy, x_as):
 
 def _steady(pairs, horizon, tol, input_policy, x_as):
     """Verdicts of each child flown from its parent's auxiliary equilibrium (SSTT)."""
-    from .engine._api import broadcast, run_chunked, stack
-    from .engine._status import Verdict
-    from .engine._verify import child_batch
+    from ..engine._api import broadcast, run_chunked, stack
+    from ..engine._status import Verdict
+    from ..engine._verify import child_batch
 
     sat, chk = _policy(input_policy)
     B = len(pairs)
@@ -168,7 +163,7 @@ def switch_verdicts(
     input_policy: str = "check",
 ) -> np.ndarray:
     """Whether the switch parent → child verifies at each decision time ``t_d`` (the parent
-    flown from ``x0``), as :func:`trustuav.trust.verify_switch` decides it, batched."""
+    flown from ``x0``), as :func:`trustuav.analysis.trust.verify_switch` decides it, batched."""
     t = np.atleast_1d(np.asarray(t_d, float))
     if not np.all(t > 0):
         raise TrustUAVError("decision times t_d must be positive")
@@ -200,7 +195,7 @@ def trust_matrix(
     ``sstt[i][j]``: the switch i → j verifies from i's auxiliary equilibrium.
     ``ttt_fraction[i][j]``: the fraction of ``t_d_grid`` (default 1, 2, ..., 20 s) for which
     the switch i → j verifies with i flown from ``x0`` (default the paper's) until t_d.
-    ``None`` on the diagonal. Verification as :func:`trustuav.trust.verify_switch`: the child
+    ``None`` on the diagonal. Verification as :func:`trustuav.analysis.trust.verify_switch`: the child
     converges to its own x_a within ``horizon``, A_G(x) stays Hurwitz, and the inputs stay
     within the limits under ``input_policy``.
 
@@ -211,16 +206,16 @@ def trust_matrix(
         "sstt_pairs", "ttt_mean", "fcm"}`` (``fcm``: γ, the input at x_a and whether it is
         within the limits, per controller).
     """
-    from .equilibria import auxiliary_equilibrium
-    from .paper import paper_x0
+    from ..analysis.equilibria import auxiliary_equilibrium
+    from ..model.paper_data import paper_x0
 
     cs = dict(controllers) if isinstance(controllers, Mapping) else {c.name: c for c in controllers}
     if len(cs) < 2:
         raise TrustUAVError("a trust matrix needs at least two controllers")
     names = list(cs)
     if aircraft is not None:
-        check.aircraft_arg(aircraft)
-        from .linearize import linearize
+        aircraft_arg(aircraft)
+        from ..model.linearize import linearize
 
         cs = {
             n: c
@@ -278,7 +273,7 @@ def plot_trust_matrix(matrix: dict, path, *, title: str | None = None, overwrite
     matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
 
-    from ._io import atomic_path, check_output
+    from .._io import atomic_path, check_output
 
     p = check_output(path, overwrite=overwrite, arg="--plot")
     names = matrix["names"]
@@ -391,7 +386,7 @@ def load_spec(path=None) -> dict:
     Unknown keys, duplicate names and impossible γ* are errors (:class:`LibrarySpecError`),
     naming the file and the key.
     """
-    from ._io import read_data_file
+    from .._io import read_data_file
 
     p = spec_path() if path is None or str(path) == "shipped" else Path(path)
     text = read_data_file(p, "library spec", LibrarySpecError, "pass a TOML file like " + _SPEC_EXAMPLE)
@@ -403,8 +398,8 @@ def load_spec(path=None) -> dict:
         s = _Spec.model_validate(raw)
     except ValidationError as e:
         raise LibrarySpecError(schema_message(f"library spec {p}", e, _SPEC_EXAMPLE)) from None
-    from .design import parse_poles
-    from .synthesis import parse_pole_region
+    from ..controllers.design import parse_poles
+    from . import parse_pole_region
 
     for where, poles, region in [("", s.poles, s.pole_region)] + [
         (f"fcm {m.name!r}: ", m.poles, m.pole_region) for m in s.fcm
@@ -473,8 +468,8 @@ def build_library(spec=None, aircraft: Aircraft | None = None, *, progress=None)
     LibrarySpecError
         When a member's γ* cannot be flown within the limits (naming it and the nearest γ).
     """
-    from .paper import paper_x0
-    from .synthesis import SynthesisError, reference_model, synthesize, transients
+    from ..model.paper_data import paper_x0
+    from . import SynthesisError, reference_model, synthesize, transients
 
     t_start = time.perf_counter()
     sp = spec if isinstance(spec, dict) else load_spec(spec)
@@ -592,7 +587,7 @@ def library_text(lib: Library) -> str:
 
 def save_library(lib: Library, path, *, overwrite: bool = False) -> Path:
     """Write :func:`library_text` atomically; refuses an existing file without ``overwrite``."""
-    from ._io import atomic_write_text, check_output
+    from .._io import atomic_write_text, check_output
 
     p = check_output(path, overwrite=overwrite, arg="--out")
     return atomic_write_text(p, library_text(lib), overwrite=overwrite, arg="--out")
@@ -616,9 +611,9 @@ _FCM_KEYS = {
 
 def load_library(path=None, aircraft: Aircraft | None = None) -> tuple[dict, dict]:
     """``(controllers, fcm tables)`` of a library file (default the shipped one). The
-    controllers come from :func:`trustuav.design.load_controllers`; each ``fcm`` table is
+    controllers come from :func:`trustuav.controllers.design.load_controllers`; each ``fcm`` table is
     checked for unknown keys and types."""
-    from .design import load_controllers
+    from ..controllers.design import load_controllers
 
     p = library_path() if path is None or str(path) == "library" else Path(path)
     cs = load_controllers(p, aircraft)

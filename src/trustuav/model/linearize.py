@@ -6,8 +6,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._numerics import ShortRepr
-from .aircraft import INPUT_NAMES, STATE_NAMES, Aircraft
+from .. import _checks as check
+from .._numerics import ShortRepr
+from .aircraft import INPUT_NAMES, STATE_NAMES, Aircraft, aircraft_arg
 
 __all__ = ["LinearModel", "linearize"]
 
@@ -63,12 +64,19 @@ def linearize(aircraft: Aircraft, x, u) -> LinearModel:
     u : array_like, shape (2,)
         ``[CT, delta_e]``.
     """
-    from ._validate import check_linearize
-
-    check_linearize(**locals())  # every argument, named in any error, before any work
+    aircraft_arg(aircraft)  # every argument, named in any error, before any work
+    check.state_arg(x, "x")
+    check.array(u, "u", (2,), what="[CT, delta_e], 2 numbers,")
     x = np.asarray(x, dtype=float).reshape(4)
     u = np.asarray(u, dtype=float).reshape(2)
-    from .engine._analysis import linearization
+    from ..engine._analysis import linearization
 
     A, B, f = linearization(aircraft.params, x, u)
     return LinearModel(np.asarray(A), np.asarray(B), x, u, np.asarray(f), aircraft)
+
+
+def linear_model_arg(value, arg: str = "model", *, optional: bool = True) -> LinearModel | None:
+    """``value`` if it is a :class:`LinearModel` (or ``None`` where ``optional``)."""
+    if value is None and optional:
+        return None
+    return check.instance(value, arg, LinearModel, "a LinearModel (trustuav.linearize()) or None")

@@ -1,0 +1,46 @@
+"""Options shared by every layer: one definition of each default.
+
+- :data:`INPUT_POLICIES`: how a verification treats the input limits;
+- :data:`SOLVERS`: the ODE solvers a flight may use;
+- :class:`SolverOptions`: a solver with its tolerances and step budget, passed as one object
+  (as diffrax passes ``PIDController(rtol, atol)``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+__all__ = ["DEFAULT_SOLVER", "INPUT_POLICIES", "SOLVERS", "SolverOptions"]
+
+INPUT_POLICIES = ("check", "saturate", "ignore")
+"""How a verification treats the input limits: ``check`` fails a switch whose commands leave
+them, ``saturate`` clips the commands and flies on, ``ignore`` flies the commands as they are."""
+
+SOLVERS = ("tsit5", "dopri5", "dopri8")
+"""diffrax's explicit Runge-Kutta solvers a flight may use (5th, 5th and 8th order)."""
+
+
+@dataclass(frozen=True)
+class SolverOptions:
+    """An adaptive solver and its PID step-size control.
+
+    Attributes
+    ----------
+    solver : {"tsit5", "dopri5", "dopri8"}
+    rtol, atol : float
+        Relative and absolute tolerances of the step-size controller.
+    max_steps : int
+        Step budget of one flight segment.
+    """
+
+    solver: str = "tsit5"
+    rtol: float = 1e-9
+    atol: float = 1e-11
+    max_steps: int = 200_000
+
+    def to_dict(self) -> dict:
+        return {"solver": self.solver, "rtol": self.rtol, "atol": self.atol, "max_steps": self.max_steps}
+
+
+DEFAULT_SOLVER = SolverOptions()
+"""The defaults of every flight that does not choose its own."""
