@@ -4,32 +4,35 @@ JAX's persistent cache skips XLA compilation in a second process, but not tracin
 tracing a diffrax solve takes seconds. :func:`kernel` wraps a kernel so that, per argument
 shapes and static options, its traced program is exported (``jax.export``) to the cache
 directory and deserialised by later processes, which then only load the compiled program.
-The key holds the JAX version and a hash of the engine's source, so an edit or an upgrade
-re-traces. Without a cache directory, or where export fails, the kernel runs as plain ``jit``.
+The key (:func:`trustuav.engine._cache.cache_key`) holds the versions of the numerical stack
+and the source of the engine and of the kernel's own module, so an edit or an upgrade
+re-traces. Without a cache directory the kernel runs as plain ``jit``; where export fails too,
+after one warning per kernel name (:class:`CacheWarning`).
 """
 
 from __future__ import annotations
 
-import hashlib
 import inspect
 import math
 import os
 import tempfile
 import threading
-from functools import cache
+import warnings
 from pathlib import Path
 
 import numpy as np
 
+from ._cache import cache_key
 from ._config import cache_dir, jax_module
 
 jax = jax_module()
 
-__all__ = ["batch_map", "kernel", "register_pytree"]
+__all__ = ["CacheWarning", "batch_map", "kernel", "register_pytree"]
 
 _SOURCES = (
     "_aot.py",
     "_analysis.py",
+    "_config.py",
     "_dynamics.py",
     "_kernel.py",
     "_limits.py",
@@ -40,13 +43,31 @@ _SOURCES = (
 )
 
 
-@cache
-def _engine_hash() -> str:
-    h = hashlib.sha256(jax.__version__.encode())
-    here = Path(__file__).parent
-    for name in _SOURCES:
-        h.update((here / name).read_bytes())
-    return h.hexdigest()[:16]
+_SOURCE_PATHS = tuple(Path(__file__).parent / name for name in _SOURCES)
+
+
+class CacheWarning(UserWarning):
+    """A kernel could not be exported to (or loaded from) the cache directory: it runs, as plain
+    ``jit``, but every process traces it again."""
+
+
+_WARNED: set[str] = set()
+
+
+def _warn_export(name: str, e: BaseException) -> None:
+    """One warning per kernel name and process."""
+    if name in _WARNED:
+        return
+    _WARNED.add(name)
+    msg = " ".join(f"{type(e).__name__}: {e}".split())
+    if len(msg) > 300:
+        msg = msg[:297] + "..."
+    warnings.warn(
+        f"kernel {name!r} could not be exported to the cache ({msg}); it runs as plain jit, "
+        "traced again in every process",
+        CacheWarning,
+        stacklevel=2,
+    )
 
 
 _REGISTERED: set = set()
@@ -86,11 +107,6 @@ def _signature(a) -> tuple:
         return (a.shape, a.dtype)
     except AttributeError:
         return ((), np.result_type(a))
-
-
-@cache
-def _file_hash(path: str) -> str:
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()[:16]
 
 
 PACK_MAX = 4096
@@ -146,14 +162,15 @@ def kernel(fn, name: str, static: tuple[str, ...] = ()):
     """Wrap ``fn`` (a pure function of arrays and pytrees; ``static`` names keyword options
     that select a program) into a jitted kernel that is traced at most once per machine.
 
-    The cached program is keyed by the engine's source and by the source file that defines
-    ``fn``, so a kernel written outside the engine (synthesis, supervisor) is re-traced when
-    its own module changes too. Small numpy arguments travel packed (:class:`_Packing`)."""
+    The cached program is keyed (:func:`~trustuav.engine._cache.cache_key`) by the versions of
+    the numerical stack, the engine's source and the source file that defines ``fn``, so a
+    kernel written outside the engine (synthesis, supervisor) is re-traced when its own module
+    changes too. Small numpy arguments travel packed (:class:`_Packing`)."""
     programs: dict = {}
     try:
-        origin = _file_hash(inspect.getfile(inspect.unwrap(fn)))
+        origin = inspect.getfile(inspect.unwrap(fn))
     except (TypeError, OSError):
-        origin = "unknown"
+        origin = None
 
     lock = threading.Lock()
 
@@ -221,9 +238,9 @@ def _stored_path(name: str, key, origin: str) -> Path | None:
         return None
     options_, tree, sig, packed = key
     leaves = tuple((tuple(shape), np.dtype(dt).str) for shape, dt in sig)
-    ident = repr((options_, str(tree), leaves, packed, _engine_hash(), origin))
-    digest = hashlib.sha256(ident.encode()).hexdigest()[:32]
-    return d / "aot" / f"{name}-{digest}.exported"
+    ident = repr((name, options_, str(tree), leaves, packed))
+    sources = (*_SOURCE_PATHS, origin) if origin is not None else _SOURCE_PATHS
+    return d / "aot" / f"{name}-{cache_key(*sources, extra=ident)}.exported"
 
 
 def _program(fn, name, key, options, origin):
@@ -246,16 +263,27 @@ def _program(fn, name, key, options, origin):
     path = _stored_path(name, key, origin)
     if path is None:
         return wrap(jax.jit(flat))
-    try:
-        if path.is_file():
+    exported = None
+    if path.is_file():
+        try:
             exported = jax.export.deserialize(bytearray(path.read_bytes()))
-        else:
+        except Exception:  # a truncated or foreign file: export again, over it
+            exported = None
+    if exported is None:
+        # jax.export raises whatever tracing or lowering raises (ValueError, TypeError,
+        # NotImplementedError, JAX's own errors): no narrower class covers them.
+        try:
             exported = jax.export.export(jax.jit(flat))(*structs)
+            blob = exported.serialize()
+        except Exception as e:
+            _warn_export(name, e)
+            return wrap(jax.jit(flat))
+        try:
             path.parent.mkdir(parents=True, exist_ok=True)
             fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
             with os.fdopen(fd, "wb") as fh:
-                fh.write(exported.serialize())
+                fh.write(blob)
             os.replace(tmp, path)
-    except Exception:
-        return wrap(jax.jit(flat))
+        except OSError:
+            pass  # an unwritable cache directory only costs tracing in the next process
     return wrap(jax.jit(exported.call), exported.mlir_module())

@@ -7,7 +7,9 @@ The persistent cache keeps compiled XLA programs on disk, so a second process st
 JAX's defaults keep only programs that took over a second to compile and are larger than a
 threshold, which dropped every diffrax solve; trustuav keeps them all. The cache lives in
 ``$TRUSTUAV_CACHE_DIR`` when set (``off`` or an empty value disables it), otherwise in the
-user's cache directory (``$XDG_CACHE_HOME/trustuav/jax``, ``~/.cache/trustuav/jax``).
+user's cache directory (``platformdirs.user_cache_dir("trustuav")/jax``: on Linux
+``$XDG_CACHE_HOME/trustuav/jax``, else ``~/.cache/trustuav/jax``). The same directory keeps
+trustuav's own entries (:mod:`trustuav.engine._cache`, ``trustuav cache info``).
 Programs that contain host callbacks are never cached by JAX, so equinox's runtime checks are
 set to report through NaNs (``EQX_ON_ERROR=nan``) unless the user chose otherwise.
 
@@ -53,8 +55,9 @@ def cache_dir() -> Path | None:
     env = os.environ.get("TRUSTUAV_CACHE_DIR")
     if env is not None:
         return None if env.strip().lower() in ("", "off", "0", "none") else Path(env).expanduser()
-    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-    return Path(base) / "trustuav" / "jax"
+    import platformdirs  # $XDG_CACHE_HOME/trustuav (~/.cache/trustuav) on Linux
+
+    return Path(platformdirs.user_cache_dir("trustuav", appauthor=False)) / "jax"
 
 
 def jax_module():

@@ -35,7 +35,7 @@ from ..analysis.trust import (
     verify_switches,
 )
 from ..controllers.design import paper_controllers
-from ..engine._config import cache_dir
+from ..engine._cache import cache_key, module_files, section_dir
 from ..errors import TrustUAVError
 from ..model.aircraft import INPUT_NAMES, Aircraft
 from ..model.linearize import linearize
@@ -422,13 +422,11 @@ SWEEP_CONFIG = "sweep-paper.toml"
 
 def _step_sweep(run: _Run) -> None:
     """The shipped trust map (paper's four gains): its summary into results.json, its dataset
-    for the figures. The result is kept in the cache directory under a key of the configuration,
-    the aircraft, trustuav's version and the engine's source, so a second reproduction loads it."""
-    import hashlib
+    for the figures. The result is kept in the cache directory under a key (:func:`_key`) of the
+    configuration, the aircraft and the source of the sweep's code, so a second reproduction
+    loads it."""
     from importlib import resources
 
-    from .._version import __version__
-    from ..engine._aot import _engine_hash
     from ..sweep import plan, run_sweep, summarize
     from ..sweep.reporting import open_result
 
@@ -437,9 +435,8 @@ def _step_sweep(run: _Run) -> None:
         return
     with resources.as_file(resources.files("trustuav") / "data" / SWEEP_CONFIG) as cfg:
         p = plan(cfg)
-    key = hashlib.sha256(f"{p.config_hash}|{__version__}|{_engine_hash()}".encode()).hexdigest()[:16]
-    base = cache_dir() or Path(tempfile.gettempdir()) / "trustuav"
-    store = base / "sweeps" / f"paper-{key}.nc"
+    key = _key(("trustuav.sweep",), p.config_hash, _aircraft_key(run.ac))
+    store = section_dir("sweeps") / f"paper-{key}.nc"
     if not store.is_file():
         store.parent.mkdir(parents=True, exist_ok=True)
         run_sweep(p, store, force=True, progress=False)
@@ -479,10 +476,24 @@ def _step_sweep(run: _Run) -> None:
     }
 
 
+def _key(computed_by: tuple[str, ...], *inputs: str) -> str:
+    """The cache key of an entry computed by the modules ``computed_by`` from ``inputs``: the
+    versions of the numerical stack, trustuav's version and the source of this module and of
+    those modules with everything they import (:func:`trustuav.engine._cache.cache_key`)."""
+    from .._version import __version__
+
+    sources = (Path(__file__), *module_files(*computed_by))
+    return cache_key(*sources, extra="|".join((__version__, *inputs)))
+
+
+def _aircraft_key(ac: Aircraft) -> str:
+    return json.dumps(ac.params[0].tolist()) + f"|{ac}"
+
+
 def _cached_json(name: str, key: str, compute):
     """``compute()`` (a JSON-able dict), kept in the cache directory under ``name``-``key``."""
-    d = cache_dir()
-    path = None if d is None else d / "results" / f"{name}-{key}.json"
+    d = section_dir("results")
+    path = None if d is None else d / f"{name}-{key}.json"
     if path is not None and path.is_file():
         try:
             return json.loads(path.read_text(encoding="utf-8"))
@@ -503,11 +514,7 @@ def _cached_json(name: str, key: str, compute):
 def _step_trust_matrices(run: _Run) -> None:
     """The trust matrices (SSTT verdict and TTT fraction for every ordered pair, input limits
     enforced) of the paper's gains and of the designed FCM library, on the shipped aircraft."""
-    import hashlib
-
-    from .._version import __version__
     from ..controllers.design import load_controllers
-    from ..engine._aot import _engine_hash
     from ..synthesis.library import trust_matrix
 
     if run.ac != Aircraft.default():
@@ -516,10 +523,9 @@ def _step_trust_matrices(run: _Run) -> None:
     sets = {"paper": run.cs, "library": load_controllers("library", run.ac)}
     out = {}
     for name, cs in sets.items():
-        gains = json.dumps({n: c.gain.tolist() for n, c in cs.items()}) + json.dumps(
-            run.ac.params[0].tolist()
-        )
-        key = hashlib.sha256(f"{gains}|{__version__}|{_engine_hash()}|{run.ac}".encode()).hexdigest()[:16]
+        gains = json.dumps({n: c.gain.tolist() for n, c in cs.items()})
+        x0 = json.dumps(np.asarray(run.x0, dtype=float).tolist())
+        key = _key(("trustuav.synthesis.library",), gains, x0, _aircraft_key(run.ac))
         m = _cached_json(f"trust-{name}", key, lambda cs=cs: trust_matrix(cs, run.ac, run.x0))
         out[name] = {
             k: m[k] for k in ("names", "sstt", "ttt_fraction", "t_d", "input_policy", "ttt_mean") if k in m
