@@ -22,8 +22,8 @@ Rows (the ``engine`` names are a public contract):
     the batch, single-threaded. The compiled limit; compile time excluded.
 ``trustuav``
     ``trustuav.engine.fly_switches`` at n = 1, 10^3, 10^4, 10^5 (``--quick``: up to 10^4),
-    timed warm (one call per batch size first, to compile). Skipped, with a note, when
-    ``trustuav.engine`` is not importable.
+    timed warm (one call per batch size first, to compile; up to n = 10^3 a second one sizes a
+    sample). Skipped, with a note, when ``trustuav.engine`` is not importable.
 
 The batch members at n > 1 are member 0 = the paper's x0 and the others x0 perturbed
 (seeded: V ± 0.01 m/s, the other states ± 1e-4), the same set for every engine (each row
@@ -33,15 +33,28 @@ NumPy field, over up to 20 members spread over the batch. ``ratio_vs_rk45`` is h
 times cheaper per trajectory a row is than the ``scipy-rk45`` row of the same run: the
 machines are shared, so ratios are what to compare, not milliseconds.
 
+Timing is interleaved, so that a change of load during the run (another process starting)
+cannot distort a ratio: after every row's first call (compile, accuracy), k rounds (3 with
+``--quick``, 7 otherwise; n = 10^5 joins the first 3) each take, for each row, one
+``scipy-rk45`` sample and then one sample of the row (A B A C A D ...). A sample is one call,
+or as many calls as make about 25 ms. ``per_traj_ms`` is the minimum of a row's samples (the
+least disturbed), ``ratio_vs_rk45`` the minimum of the k ``scipy-rk45`` samples paired with
+them (``rk45_per_traj_ms``) over it, k against k; each row adds
+``per_traj_ms_median``, ``per_traj_ms_max``, ``spread`` ((max - min) / min), ``repeats`` (its
+samples), ``inner`` (calls a sample) and ``ratio_vs_rk45_paired`` ([min, median, max] of the
+ratios within a round); the report adds ``rounds``, ``timing`` and ``load_average`` (before
+and after the rounds).
+
 ``--supervisor`` (a mode of its own)
     The supervisor's decision latency (docs/supervisor.md): active FCM G3 in its transient
     (flown from x0 to t = 3 s), an instruction naming 4 candidate FCMs (G1, G2, G4 and an LQR
     gain G5), each verified from the current state over a 10 s horizon, 26 monitoring
     samples, rtol 1e-7, in one batched call; then the same with 32 aircraft variants (mass ±1 %,
     C_Lα and C_mα ±10 %, seeded, a gust on V and α; rtol 1e-6 and convergence to 0.04, as in
-    missions/profile-uncertain.toml): 128 flights. Medians of warm calls. Prints
-    ``{"decision_ms", "decision_uncertain_ms", "candidates": 4, "variants": 32, ...}`` with
-    ``--json`` (these keys are a contract; more may be added).
+    missions/profile-uncertain.toml): 128 flights. Medians of warm calls, the two supervisors
+    called alternately. Prints ``{"decision_ms", "decision_uncertain_ms", "candidates": 4,
+    "variants": 32, ...}`` with ``--json`` (these keys are a contract; more may be added: the
+    minima and maxima, ``spread`` and ``uncertain_over_nominal``, the ratio of the minima).
 
 Run::
 
@@ -72,7 +85,7 @@ import statistics
 import sys
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -228,15 +241,105 @@ def check_field(prob: Problem) -> None:
 
 
 # --------------------------------------------------------------------------- helpers
-def median_time(fn: Callable[[], object], repeats: int, inner: int = 1) -> float:
-    """Median wall time of ``fn()`` in seconds over ``repeats`` samples of ``inner`` calls each."""
-    samples = []
-    for _ in range(repeats):
+SAMPLE_S = 0.025
+"""A sample is about this long (``inner`` calls of a fast row), so the timer's resolution and
+a call's fixed cost are small beside it."""
+
+
+def calls_for(seconds_per_call: float) -> int:
+    """How many calls make one sample of about :data:`SAMPLE_S` (one at least)."""
+    return max(1, round(SAMPLE_S / max(seconds_per_call, 1e-9)))
+
+
+def timed(fn: Callable[[], object]) -> float:
+    """Wall time of one call of ``fn()``, seconds."""
+    t = time.perf_counter()
+    fn()
+    return time.perf_counter() - t
+
+
+@dataclass
+class Timer:
+    """A row's timed call: one sample is ``inner`` calls of ``fn``, each flying ``n`` trajectories.
+
+    ``samples`` are seconds per trajectory; ``base`` the baseline's sample taken just before
+    each of them, ``paired`` the one over the other (the ratio of that round); ``rounds`` caps
+    how many rounds the row joins (None: all); ``error`` is set when a sample raised (the row
+    is then dropped).
+    """
+
+    fn: Callable[[], object]
+    n: int
+    inner: int = 1
+    rounds: int | None = None
+    samples: list[float] = field(default_factory=list)
+    base: list[float] = field(default_factory=list)
+    paired: list[float] = field(default_factory=list)
+    error: str | None = None
+
+    def sample(self) -> float:
         t = time.perf_counter()
-        for _ in range(inner):
-            fn()
-        samples.append((time.perf_counter() - t) / inner)
-    return statistics.median(samples)
+        for _ in range(self.inner):
+            self.fn()
+        s = (time.perf_counter() - t) / (self.inner * self.n)
+        self.samples.append(s)
+        return s
+
+
+@dataclass
+class Pending:
+    """A row whose accuracy is known and whose timing is still to come (see :func:`interleave`)."""
+
+    engine: str
+    timer: Timer
+    err: float
+    notes: str
+
+
+def interleave(base: Timer, rows: list[Pending], rounds: int, log: Callable[[str], None]) -> None:
+    """``rounds`` rounds of A B A C A D ...: in each round, for each row, one sample of the
+    baseline ``base`` and then one of the row, so that a change of load during the run (the
+    machines are shared) reaches the baseline and every row alike; each row's time is then the
+    minimum of its samples and its ratio the minimum of the baseline samples paired with it
+    over that (k against k: the baseline's minimum over all its samples would have more
+    chances at a quiet moment than any row). A row whose call raises gets ``timer.error`` and
+    takes no further part."""
+    for k in range(rounds):
+        t0 = time.perf_counter()
+        if not rows:
+            base.sample()
+        for p in rows:
+            t = p.timer
+            if t.error is not None or (t.rounds is not None and k >= t.rounds):
+                continue
+            b = base.sample()
+            try:
+                t.paired.append(b / t.sample())
+                t.base.append(b)
+            except Exception as e:
+                t.error = f"{p.engine} n={t.n} failed: {type(e).__name__}: {e}"
+        log(f"round {k + 1}/{rounds}: {time.perf_counter() - t0:.1f} s")
+
+
+TIMING = (
+    "{rounds} interleaved rounds; in each, for each row, one scipy-rk45 sample and then one sample of the "
+    "row (A B A C ...), so that a change of load reaches the baseline and the rows alike. per_traj_ms is "
+    "the minimum of a row's samples, per_traj_ms_median and per_traj_ms_max the others, spread "
+    "(max - min) / min; ratio_vs_rk45 is rk45_per_traj_ms, the minimum of the row's k scipy-rk45 samples, "
+    "over the row's minimum (k against k), ratio_vs_rk45_paired the [min, median, max] of the ratios "
+    "within a round (the scipy-rk45 sample just before over the row's)"
+)
+
+
+def spread_of(samples: list[float]) -> dict:
+    """min, median and max (ms per trajectory) and (max - min) / min of a row's samples."""
+    lo, mid, hi = min(samples), statistics.median(samples), max(samples)
+    return {
+        "per_traj_ms_median": 1e3 * mid,
+        "per_traj_ms_max": 1e3 * hi,
+        "spread": (hi - lo) / lo,
+        "repeats": len(samples),
+    }
 
 
 class Reference:
@@ -455,7 +558,27 @@ def row(engine: str, n: int, per_traj_s: float, err: float, **extra) -> dict:
     return {"engine": engine, "n": n, "per_traj_ms": 1e3 * per_traj_s, "max_abs_err": err, **extra}
 
 
-def bench_scipy(prob: Problem, ref: Reference, repeats: int) -> dict:
+def finish(p: Pending) -> dict:
+    """The row of a timed :class:`Pending`: per_traj_ms is the minimum of its samples."""
+    t = p.timer
+    calls = f" x {t.inner} calls" if t.inner > 1 else ""
+    return row(
+        p.engine,
+        t.n,
+        min(t.samples),
+        p.err,
+        **spread_of(t.samples),
+        inner=t.inner,
+        # the baseline's own row (no pairs): its ratio is 1
+        ratio_vs_rk45=min(t.base) / min(t.samples) if t.paired else 1.0,
+        rk45_per_traj_ms=1e3 * min(t.base if t.paired else t.samples),
+        ratio_vs_rk45_paired=[min(q), statistics.median(q), max(q)] if (q := t.paired) else [1.0, 1.0, 1.0],
+        notes=f"{p.notes}; min of {len(t.samples)} samples{calls}"
+        + (", interleaved with scipy-rk45" if t.paired else ", one before each of the other rows' samples"),
+    )
+
+
+def bench_scipy(prob: Problem, ref: Reference) -> Pending:
     fp, fc = numpy_field(prob, prob.G_parent), numpy_field(prob, prob.G_child)
     x0 = prob.x0
 
@@ -463,20 +586,19 @@ def bench_scipy(prob: Problem, ref: Reference, repeats: int) -> dict:
         return two_segments(fp, fc, x0, "RK45", RTOL, ATOL)
 
     xf = run()
-    t = median_time(run, repeats)
+    inner = calls_for(timed(run))
     s1 = solve_ivp(fp, (0.0, T_D), x0, method="RK45", rtol=RTOL, atol=ATOL)
     s2 = solve_ivp(fc, (T_D, T_D + HORIZON), s1.y[:, -1], method="RK45", rtol=RTOL, atol=ATOL)
-    return row(
+    return Pending(
         "scipy-rk45",
-        1,
-        t,
+        Timer(run, 1, inner),
         ref.max_abs_err(xf[None]),
-        notes=f"solve_ivp RK45, plain NumPy field; {s1.nfev + s2.nfev} f evaluations, "
-        f"{s1.t.size + s2.t.size - 2} steps; median of {repeats}",
+        f"solve_ivp RK45, plain NumPy field; {s1.nfev + s2.nfev} f evaluations, "
+        f"{s1.t.size + s2.t.size - 2} steps",
     )
 
 
-def bench_control(prob: Problem, ref: Reference, repeats: int) -> dict | str:
+def bench_control(prob: Problem, ref: Reference) -> Pending | str:
     try:
         import control
     except ImportError:
@@ -503,18 +625,17 @@ def bench_control(prob: Problem, ref: Reference, repeats: int) -> dict | str:
         return r2.states[:, -1]
 
     xf = run()
-    t = median_time(run, repeats)
-    return row(
+    inner = calls_for(timed(run))
+    return Pending(
         "python-control",
-        1,
-        t,
+        Timer(run, 1, inner),
         ref.max_abs_err(xf[None]),
-        notes=f"control {control.__version__} nlsys + input_output_response, RK45 via solve_ivp_method/"
-        f"solve_ivp_kwargs, output at the segment ends only; median of {repeats}",
+        f"control {control.__version__} nlsys + input_output_response, RK45 via solve_ivp_method/"
+        "solve_ivp_kwargs, output at the segment ends only",
     )
 
 
-def bench_numba(prob: Problem, ref: Reference, X0: np.ndarray, sizes, repeats: int) -> list[dict] | str:
+def bench_numba(prob: Problem, ref: Reference, X0: np.ndarray, sizes) -> list[Pending] | str:
     if numba is None:
         return "numba-dopri5 rows skipped: numba is not installed (pip install -e '.[bench]')"
     args = (prob.G_parent, prob.G_child, prob.x_ref, prob.u_ref, prob.params, prob.drag_polar)
@@ -528,19 +649,18 @@ def bench_numba(prob: Problem, ref: Reference, X0: np.ndarray, sizes, repeats: i
         def run(Xn=Xn):
             return _nb_fly_batch(Xn, *args, T_D, HORIZON, RTOL, ATOL)
 
+        t0 = time.perf_counter()
         xf, status, steps = run()
-        inner = max(1, 2000 // n)
-        t = median_time(run, repeats, inner=inner)
+        inner = calls_for(time.perf_counter() - t0)
         bad = int(np.count_nonzero(status))
         acc, rej = steps.mean(axis=0)
         rows.append(
-            row(
+            Pending(
                 "numba-dopri5",
-                n,
-                t / n,
+                Timer(run, n, inner),
                 ref.max_abs_err(xf),
-                notes=f"numba {numba.__version__} @njit, Hairer PI controller, single thread; "
-                f"{acc:.0f} accepted + {rej:.0f} rejected steps per trajectory; median of {repeats}x{inner}; "
+                f"numba {numba.__version__} @njit, Hairer PI controller, single thread; "
+                f"{acc:.0f} accepted + {rej:.0f} rejected steps per trajectory; "
                 f"first call (compile or cache load) {compile_s:.1f} s"
                 + (f"; {bad} members failed" if bad else ""),
             )
@@ -549,8 +669,8 @@ def bench_numba(prob: Problem, ref: Reference, X0: np.ndarray, sizes, repeats: i
 
 
 def bench_trustuav(
-    ref: Reference, X0: np.ndarray, sizes, repeats_for, failures: list[str]
-) -> list[dict] | str:
+    ref: Reference, X0: np.ndarray, sizes, rounds_for, failures: list[str]
+) -> list[Pending] | str:
     """trustuav's rows; an engine that raises or answers in the wrong shape goes to ``failures``."""
     import trustuav
 
@@ -578,21 +698,17 @@ def bench_trustuav(
             status = np.asarray(out.status)
             if xf.shape != (n, 4) or status.shape != (n,):
                 raise ValueError(f"x_final {xf.shape}, status {status.shape}; expected ({n}, 4), ({n},)")
-            repeats = repeats_for(n)
-            t = median_time(run, repeats, inner=20 if n == 1 else 1)
+            inner = calls_for(timed(run)) if n <= 10**3 else 1  # one warm call sizes a sample
         except Exception as e:
             failures.append(f"trustuav n={n} failed: {type(e).__name__}: {e}")
             continue
         bad = int(np.count_nonzero(status))
         rows.append(
-            row(
+            Pending(
                 "trustuav",
-                n,
-                t / n,
+                Timer(run, n, inner, rounds=rounds_for(n)),
                 ref.max_abs_err(xf),
-                notes=f"trustuav.engine.fly_switches{solver}, warm; median of {repeats}"
-                + (" x 20 calls" if n == 1 else "")
-                + f"; first call (compile) {first_s:.1f} s"
+                f"trustuav.engine.fly_switches{solver}, warm; first call (compile) {first_s:.1f} s"
                 + (f"; {bad} members with status != 0" if bad else ""),
             )
         )
@@ -634,15 +750,20 @@ def machine_line(info: dict) -> str:
 
 
 def table(report: dict) -> str:
-    head = ("engine", "n", "per traj (ms)", "x cheaper than rk45", "max abs err")
+    head = (
+        "engine", "n", "per traj (ms)", "x cheaper than rk45", "max abs err",
+        "median (ms)", "max (ms)", "spread", "paired ratios",
+    )  # fmt: skip
     lines = [
         "| " + " | ".join(head) + " |",
-        "|" + "|".join(["---", "--:", "--:", "--:", "--:"]) + "|",
+        "|" + "|".join(["---"] + ["--:"] * (len(head) - 1)) + "|",
     ]
     for r in report["results"]:
+        lo, _, hi = r["ratio_vs_rk45_paired"]
         lines.append(
             f"| {r['engine']} | {r['n']} | {r['per_traj_ms']:.4g} | {r['ratio_vs_rk45']:.3g} "
-            f"| {r['max_abs_err']:.2e} |"
+            f"| {r['max_abs_err']:.2e} | {r['per_traj_ms_median']:.4g} | {r['per_traj_ms_max']:.4g} "
+            f"| {100 * r['spread']:.0f} % | {lo:.3g} to {hi:.3g} |"
         )
     return "\n".join(lines)
 
@@ -665,8 +786,13 @@ def markdown(report: dict, argv: list[str]) -> str:
         "",
         table(report),
         "",
-        "`x cheaper than rk45` is `ratio_vs_rk45`: the scipy-rk45 row's time per trajectory divided by the "
-        "row's, both from this run. Compare ratios, not milliseconds: the machine is shared.",
+        "`x cheaper than rk45` is `ratio_vs_rk45`: scipy-rk45's time per trajectory divided by the row's, "
+        "both the minimum of the k samples taken in turn in this run (`rk45_per_traj_ms` in the JSON; the "
+        "scipy-rk45 row itself is the minimum of all its samples). Compare ratios, not milliseconds: the "
+        "machine is shared. `spread` is (max - min) / min of the row's samples, `paired ratios` the lowest "
+        "and highest ratio within one round.",
+        "",
+        f"Timing: {report['timing']}",
         "",
         f"Peak RSS: {report['peak_rss_mb']:.0f} MB.",
         "",
@@ -690,17 +816,7 @@ def bench_supervisor(repeats: int = 31) -> dict:
     ins = {"do": "fcm", "fcm": ["G1", "G2", "G4", "G5"]}
     settings = Settings(horizon=HORIZON, samples=26, two_hop=False, track_variants=False)
 
-    def timed(sup) -> tuple[float, object]:
-        d = sup.decide(ins, T_D, x)  # compile / load
-        ts = []
-        for _ in range(repeats):
-            t0 = time.perf_counter()
-            d = sup.decide(ins, T_D, x)
-            ts.append(time.perf_counter() - t0)
-        return statistics.median(ts) * 1e3, d
-
     nominal = fcm_set(cs)
-    ms, d = timed(Supervisor(nominal, "G3", settings=settings))
     variants = sample_variants(
         nominal.params, 32, seed=SEED, relative={"mass": 0.01, "CL_alpha": 0.1, "Cm_alpha": 0.1},
         gust=(0.02, 0.001), gust_period=6.0,
@@ -710,7 +826,19 @@ def bench_supervisor(repeats: int = 31) -> dict:
     import dataclasses
 
     settings_u = dataclasses.replace(settings, tolerance=0.04, rtol=1e-6, atol=1e-8)
-    ms_u, d_u = timed(Supervisor(fcm_set(cs, variants=variants), "G3", settings=settings_u))
+    sups = (
+        Supervisor(nominal, "G3", settings=settings),
+        Supervisor(fcm_set(cs, variants=variants), "G3", settings=settings_u),
+    )
+    d, d_u = (sup.decide(ins, T_D, x) for sup in sups)  # compile / load
+    # interleaved, nominal and uncertain alternately, so that a change of load reaches both
+    ts: tuple[list[float], list[float]] = ([], [])
+    for _ in range(repeats):
+        for sup, t in zip(sups, ts):
+            t0 = time.perf_counter()
+            sup.decide(ins, T_D, x)
+            t.append(1e3 * (time.perf_counter() - t0))
+    ms, ms_u = (statistics.median(t) for t in ts)
     verified = [c["name"] for c in d.candidates if c["verified"]]
     return {
         "decision_ms": ms,
@@ -725,6 +853,15 @@ def bench_supervisor(repeats: int = 31) -> dict:
         "repeats": repeats,
         "machine": machine_line(machine_info()),
         "load_average": list(os.getloadavg()),
+        "decision_ms_min": min(ts[0]),
+        "decision_ms_max": max(ts[0]),
+        "decision_uncertain_ms_min": min(ts[1]),
+        "decision_uncertain_ms_max": max(ts[1]),
+        "spread": {k: (max(t) - min(t)) / min(t) for k, t in zip(("decision", "decision_uncertain"), ts)},
+        "uncertain_over_nominal": min(ts[1]) / min(ts[0]),
+        "timing": "decision_ms and decision_uncertain_ms are medians of warm calls, the two supervisors "
+        "called alternately (interleaved); spread is (max - min) / min, uncertain_over_nominal the "
+        "ratio of the minima",
     }
 
 
@@ -741,17 +878,24 @@ def main(argv: list[str] | None = None) -> int:
         if args.json:
             print(json.dumps(rep))
         else:
+            sp = rep["spread"]
             print(
-                f"supervisor decision: {rep['decision_ms']:.2f} ms for {rep['candidates']} candidates; "
+                f"supervisor decision: {rep['decision_ms']:.2f} ms for {rep['candidates']} candidates "
+                f"(min {rep['decision_ms_min']:.2f}, max {rep['decision_ms_max']:.2f}, "
+                f"spread {100 * sp['decision']:.0f} %); "
                 f"{rep['decision_uncertain_ms']:.2f} ms with {rep['variants']} variants "
-                f"({rep['flights_uncertain']} flights); {rep['machine']}; load {rep['load_average'][0]:.1f}"
+                f"({rep['flights_uncertain']} flights; min {rep['decision_uncertain_ms_min']:.2f}, "
+                f"max {rep['decision_uncertain_ms_max']:.2f}, "
+                f"spread {100 * sp['decision_uncertain']:.0f} %); medians of {rep['repeats']}, interleaved; "
+                f"{rep['machine']}; load {rep['load_average'][0]:.1f}"
             )
         return 0
 
-    def log(msg: str) -> None:
-        print(f"[bench] {msg}", file=sys.stderr, flush=True)
-
     t_start = time.perf_counter()
+
+    def log(msg: str) -> None:
+        print(f"[bench {time.perf_counter() - t_start:5.1f} s] {msg}", file=sys.stderr, flush=True)
+
     quick = args.quick
     sizes_trustuav = [1, 10**3, 10**4] if quick else [1, 10**3, 10**4, 10**5]
     sizes_numba = [1, 10**3] if quick else [1, 10**3, 10**4]
@@ -760,36 +904,36 @@ def main(argv: list[str] | None = None) -> int:
     ref = Reference(prob, X0)
     check_field(prob)
     notes: list[str] = []
-    results: list[dict] = []
+    pending: list[Pending] = []
 
-    def collect(outcome: dict | list[dict] | str) -> None:
+    def collect(outcome: Pending | list[Pending] | str) -> None:
         if isinstance(outcome, str):
             notes.append(outcome)  # a skipped row
-        elif isinstance(outcome, dict):
-            results.append(outcome)
+        elif isinstance(outcome, Pending):
+            pending.append(outcome)
         else:
-            results.extend(outcome)
+            pending.extend(outcome)
 
     log("scipy-rk45")
-    collect(bench_scipy(prob, ref, repeats=5 if quick else 21))
+    base = bench_scipy(prob, ref)
     log("python-control")
-    collect(bench_control(prob, ref, repeats=3 if quick else 11))
+    collect(bench_control(prob, ref))
     log("numba-dopri5")
-    collect(bench_numba(prob, ref, X0, sizes_numba, repeats=3 if quick else 7))
+    collect(bench_numba(prob, ref, X0, sizes_numba))
     log("trustuav")
 
-    def trustuav_repeats(n: int) -> int:
-        if quick:
-            return 3 if n <= 10**3 else 1
-        return 7 if n <= 10**3 else 3 if n <= 10**4 else 1  # one call at 10^5 is ~a minute here
+    def trustuav_rounds(n: int) -> int | None:
+        return 3 if n >= 10**5 else None  # one call at 10^5 is over a thousand scipy-rk45 flights
 
     failures: list[str] = []
-    collect(bench_trustuav(ref, X0, sizes_trustuav, trustuav_repeats, failures))
+    collect(bench_trustuav(ref, X0, sizes_trustuav, trustuav_rounds, failures))
+    rounds = 3 if quick else 7
+    log(f"timing: {rounds} interleaved rounds")
+    load_before = list(os.getloadavg())
+    interleave(base.timer, pending, rounds, log)
+    failures += [p.timer.error for p in pending if p.timer.error is not None]
     notes += failures
-
-    base = results[0]["per_traj_ms"]
-    for r in results:
-        r["ratio_vs_rk45"] = base / r["per_traj_ms"]
+    results = [finish(p) for p in [base, *pending] if p.timer.error is None]
     info = machine_info()
     notes.append(f"total wall time {time.perf_counter() - t_start:.1f} s" + (" (--quick)" if quick else ""))
     report = {
@@ -800,6 +944,9 @@ def main(argv: list[str] | None = None) -> int:
         "machine_info": info,
         "quick": quick,
         "notes": notes,
+        "rounds": rounds,
+        "timing": TIMING.format(rounds=rounds),
+        "load_average": {"before": load_before, "after": list(os.getloadavg())},
     }
     if args.markdown:
         Path(args.markdown).write_text(markdown(report, argv), encoding="utf-8")

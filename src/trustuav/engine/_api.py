@@ -35,8 +35,8 @@ MIN_CAPACITY = 4096
 """Output grids are padded to this many samples (or the next power of two above), so that
 every everyday flight (up to 40 s at 0.01 s) runs one compiled program: a new horizon is new
 data, not a new program. (The padding is not free: the solver saves every padded sample at
-the end time, about 0.26 µs each with the loop compiled whole, 1 µs before; a smaller
-minimum made a 3 s segment cheaper but compiled again for a longer horizon.)"""
+the end time (docs/sweeps.md, *Measured costs*); a smaller minimum made a 3 s segment
+cheaper but compiled again for a longer horizon.)"""
 
 
 BLOCK = 512
@@ -102,7 +102,8 @@ CHUNK_COST = {1: 0.51, 32: 5.35, 512: 72.6}
 """Wall time of one chunk of each size, ms, measured warm on the paper's switch (G3 → G1 at
 3 s, 10 s horizon, rtol 1e-8) on one core (``TRUSTUAV_THREADS=1``), host work included: a chunk
 of one runs unbatched (see :func:`~trustuav.engine._aot.batch_map`); batching pays from 32
-members up (0.17 ms a member at 32, 0.14 at 512)."""
+members up. Measured 2026-12-15 (commit ad06f0f); the sizes' ratios, not the milliseconds,
+are what :func:`chunk_size` uses."""
 
 
 def chunk_size(B: int, n_threads: int | None = None) -> int:

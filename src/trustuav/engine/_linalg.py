@@ -6,8 +6,8 @@ intra-op thread pool and waits for the pieces, and two programs doing that at on
 deadlock the pool (see :func:`trustuav.engine._aot._serialised`); each call also costs a few
 microseconds of dispatch per 4×4 matrix. The largest singular value is the square root of the
 largest eigenvalue of the symmetric EᵀE, and cyclic Jacobi rotations find that eigenvalue in
-straight-line arithmetic that XLA fuses across a batch: 1.3 µs a sample (five sweeps) instead
-of 3.1 for ``svd`` on this machine, to a relative 1e-15 of numpy's SVD (``tests/test_engine.py``).
+straight-line arithmetic that XLA fuses across a batch (five sweeps), cheaper than ``svd``
+(docs/sweeps.md, *Measured costs*), to a relative 1e-15 of numpy's SVD (``tests/test_engine.py``).
 
 The largest real part of a 4×4's eigenvalues along a flight comes from a few eigenvalue solves
 (:func:`max_real_eig_candidates`): the Routh-Hurwitz terms of each characteristic polynomial,
@@ -78,8 +78,9 @@ def eigvals(J):
     becomes a loop (``lax.map``) of single-matrix LAPACK calls. JAX's batched eigenvalue call
     splits its batch over the intra-op pool and waits for the pieces, which deadlocks two
     programs running at once (:func:`trustuav.engine._aot._serialised`); one matrix at a time it
-    runs in the calling thread, at 5.8 µs a 4×4 matrix instead of 3.9 (measured here), and
-    programs that use it run side by side. Not differentiable (nothing differentiates it)."""
+    runs in the calling thread, somewhat dearer per matrix than the batched call
+    (docs/sweeps.md, *Measured costs*), and programs that use it run side by side. Not
+    differentiable (nothing differentiates it)."""
     return jnp.linalg.eigvals(J)
 
 

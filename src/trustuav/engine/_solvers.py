@@ -8,9 +8,8 @@ same tableau, error estimate, FSAL state, dense output and interpolation; diffra
 the step-size control, events and output), with one method replaced: ``step`` writes the
 stages out as straight-line code, which XLA fuses.
 
-Measured on the paper's switch (G3 → G1, 13 s, rtol 1e-8) on this 2-core machine: a batch of
-512 costs 0.095 ms per trajectory instead of 0.135, and one flight 0.90 ms instead of 1.15
-(before XLA compiled the solver loop whole: :mod:`trustuav.engine._config`).
+On the paper's switch this makes both a batch and a single flight cheaper (the figures, dated,
+are in docs/sweeps.md, *Measured costs*).
 ``tests/test_engine.py`` checks a step against diffrax's to round-off.
 """
 
