@@ -14,7 +14,7 @@ from numpy.testing import assert_allclose, assert_array_equal
 from scipy.optimize import linear_sum_assignment
 
 from trustuav.analysis.equilibria import auxiliary_equilibrium
-from trustuav.analysis.monitor import error_matrix, lyapunov_matrix, monitor, monitor_trajectory
+from trustuav.analysis.monitor import error_matrix, monitor, monitor_trajectory
 from trustuav.analysis.simulate import simulate
 
 NAMES = ("G1", "G2", "G3", "G4")
@@ -206,7 +206,7 @@ def test_bauer_fike_guarantee_holds_along_trajectories(aircraft, controllers, x0
 @pytest.mark.parametrize("name", NAMES)
 def test_lyapunov_matrix(controllers, name):
     c = controllers[name]
-    P = lyapunov_matrix(c)
+    P = c.P  # A0ᵀP + P A0 = −I (paper eq. 14 with Q = I)
     A0 = c.A0
     assert np.max(np.abs(A0.T @ P + P @ A0 + np.eye(4))) < 1e-9
     assert_allclose(P, P.T, rtol=0, atol=1e-9 * np.abs(P).max())

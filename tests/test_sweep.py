@@ -15,13 +15,14 @@ import pytest
 from numpy.testing import assert_allclose
 
 from cli_helpers import fails, ok_json
+from sweep_hooks import FailOnce
 from trustuav.analysis.trust import choose_parent as trust_choose_parent
 from trustuav.analysis.trust import transcription, verify_switch
 from trustuav.engine._status import Verdict
 from trustuav.sweep import choose_parent, parse_config, plan, run_sweep, sstt, summarize, ttt
 from trustuav.sweep.config import SweepConfigError
 from trustuav.sweep.criterion import qualifies, steady
-from trustuav.sweep.run import FailOnce, SweepError
+from trustuav.sweep.run import SweepError
 
 HORIZON = 10.0
 TINY = f"""
@@ -90,6 +91,34 @@ def test_dataset_layout(base):
     counts = np.bincount(base["verdict"].values.ravel(), minlength=6)
     assert counts[Verdict.PARENT_NOT_REACHED] == 0
     assert counts[Verdict.TRUSTABLE] > 0 and counts[Verdict.INPUT_LIMIT] > 0 and counts[Verdict.DIVERGED] > 0
+
+
+def test_code_words_are_the_members_words(base):
+    """The NetCDF flags, summary.json's verdict counts and the region legends read the members'
+    words: a member added without words, or words kept in a table of their own, fail here."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from trustuav.engine._status import Status
+    from trustuav.sweep.reporting import _fig_regions
+
+    va, sa = base["verdict"].attrs, base["child_status"].attrs
+    assert va["flag_values"].tolist() == [int(e) for e in Verdict]
+    assert va["flag_meanings"].split() == [e.key for e in Verdict]
+    assert va["flag_descriptions"].split("; ") == [f"{int(e)} {e.key}: {e.text}" for e in Verdict]
+    assert sa["flag_meanings"].split() == [e.key for e in Status]
+    assert sa["note"] == f"{Status.NOT_STARTED.key}: {Status.NOT_STARTED.text}"
+    for counts in summarize(base)["pairs"].values():
+        assert list(counts["verdicts"]) == [e.key for e in Verdict]
+    fig = _fig_regions(base, "alpha", "q", 0, plt)
+    try:
+        labels = [t.get_text() for t in fig.legends[0].get_texts()]
+    finally:
+        plt.close(fig)
+    assert labels[0].endswith(Verdict.TRUSTABLE.label)
+    assert labels[2:] == [e.label for e in Verdict if e != Verdict.TRUSTABLE]
 
 
 _REASON = {

@@ -252,14 +252,16 @@ def _umask() -> int:
 
 
 @contextlib.contextmanager
-def atomic_path(path, *, overwrite: bool = True) -> Iterator[Path]:
+def atomic_path(path, *, overwrite: bool = True, durable: bool = False) -> Iterator[Path]:
     """Yield a temporary path in ``path``'s folder; move it onto ``path`` when the block ends
     without an error, remove it otherwise.
 
     The temporary file keeps ``path``'s suffix (writers that pick a format by suffix work)
     and ends up with the mode a new file would have (or the replaced file's). An
     ``OSError`` (a full disk, a read-only folder) becomes an :class:`OutputError`; nothing
-    is left behind and an existing ``path`` is untouched.
+    is left behind and an existing ``path`` is untouched. With ``durable`` the file's data
+    reach the disk (``fsync``) before it is moved into place, so a crash of the machine right
+    after leaves the whole file or none of it (a sweep's parts, which a resumed run trusts).
 
     Example
     -------
@@ -285,6 +287,9 @@ def atomic_path(path, *, overwrite: bool = True) -> Iterator[Path]:
         except OSError:
             mode = 0o666 & ~_umask()
         os.chmod(tmp, mode)
+        if durable:
+            with open(tmp, "rb+") as fh:
+                os.fsync(fh.fileno())
         if not overwrite and p.exists():
             raise OutputError(f"{p} exists; choose another path or pass {fix('overwrite')}")
         os.replace(tmp, p)

@@ -44,6 +44,8 @@ def classify_fcm(gamma: float, tol: float = HOLD_TOLERANCE) -> tuple[str, str]:
     tol : float
         |γ| below this (rad) is a hold.
     """
+    gamma = check.real(gamma, "gamma")
+    tol = check.nonnegative(tol, "tol", " rad")
     if gamma > tol:
         return "ascent", "Descent"
     if gamma < -tol:

@@ -131,11 +131,6 @@ class Monitor(ShortRepr):
         }
 
 
-def lyapunov_matrix(controller: Controller) -> np.ndarray:
-    """P solving ``A0ᵀP + P A0 = −I`` (paper eq. 14 with Q = I)."""
-    return controller.P
-
-
 def error_matrix(controller: Controller, x) -> np.ndarray:
     """E_G(x) = A_G(x) − A0 at one state (paper eq. 16).
 
@@ -145,7 +140,9 @@ def error_matrix(controller: Controller, x) -> np.ndarray:
     x : array_like, shape (4,)
         ``[V, alpha, theta, q]``.
     """
-    J, *_ = _one(controller, np.asarray(x, float)[None, :])
+    controller_arg(controller)
+    x = check.state_arg(x, "x")
+    J, *_ = _one(controller, x[None, :])
     return J[0] - controller.A0
 
 
@@ -196,6 +193,9 @@ def monitor_trajectory(trajectory) -> Monitor:
     ----------
     trajectory : Trajectory
     """
+    from .simulate import Trajectory
+
+    check.instance(trajectory, "trajectory", Trajectory, "a Trajectory (trustuav.simulate())")
     parts = []
     active = np.array(trajectory.active, dtype=object)
     for name in dict.fromkeys(trajectory.active):

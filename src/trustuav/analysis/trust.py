@@ -229,6 +229,8 @@ def verify_switches(
             f"raise {check.name('dt')}, or shorten {check.name('t_d')} or {check.name('horizon')}",
         )
     if child_fcms is not None:
+        if isinstance(child_fcms, (str, bytes, Mapping)) or not isinstance(child_fcms, Sequence):
+            raise check.wrong("child_fcms", "a sequence of FCMs, one per child", child_fcms)
         if len(child_fcms) != B:
             raise ArgumentError(
                 f"{check.name('child_fcms')} has {len(child_fcms)} entries for {B} children",
@@ -401,7 +403,7 @@ def reason_text(
             f"the child commands {met['worst_input']} {side} limit, by {met['worst_violation']:.3g} at "
             f"t = {met['worst_time']:.3g} s (input policy 'check'; the policy 'saturate' flies it clipped)"
         )
-    return "trustable"
+    return Verdict.TRUSTABLE.label
 
 
 # --------------------------------------------------------------------------- criterion
@@ -414,6 +416,11 @@ def choose_parent(sigma_max: Mapping[str, float]) -> str | None:
     sigma_max : mapping of str to float
         σmax(E) at t_d of each controller flown from x0 (NaN or None where undefined).
     """
+    if not isinstance(sigma_max, Mapping):
+        raise check.wrong("sigma_max", "a mapping of controller names to σmax(E)", sigma_max)
+    for n, v in sigma_max.items():
+        if v is not None and v == v:  # None and NaN mean undefined
+            check.real(v, f"sigma_max[{n!r}]", finite=False)
     finite = {n: float(v) for n, v in sigma_max.items() if v is not None and np.isfinite(v)}
     return min(finite, key=finite.get) if finite else None
 
@@ -669,6 +676,13 @@ def transcription(
         if parent is None:
             raise TrustUAVError(f"no controller flown from x0 reaches t_d = {t_d} s; pick another x0 or t_d")
         kids = [n for n in involved if n != parent] if children is None else [k for k in kids if k != parent]
+        if not kids:
+            raise ArgumentError(
+                f"the parent chosen by the smallest σmax(E) at t_d = {t_d:g} s is {parent}, and no other "
+                "controller is left to switch to; give more controllers, or name other "
+                f"{check.name('children')}",
+                check.name("children"),
+            )
     if not np.isfinite(sigma[parent]):
         raise TrustUAVError(
             f"the parent {parent} flown from x0 does not reach t_d = {t_d} s "

@@ -347,6 +347,11 @@ def trust(
         _pick(cs, n)
     if auto and kids is not None:
         # --auto --children A,B,C: the parent is chosen among the named controllers.
+        if len(kids) < 2:
+            raise TrustUAVError(
+                f"--auto --children chooses the parent among the controllers it names, and {kids[0]} alone "
+                "leaves no child; name at least two (e.g. --children G1,G4), or leave --children out"
+            )
         pool, kids = {n: cs[n] for n in kids}, None
     else:
         pool = cs if kids is None else {n: cs[n] for n in [parent, *kids]}

@@ -231,6 +231,8 @@ def parse_poles(text: str | Sequence) -> np.ndarray:
     if isinstance(text, str):
         tokens = [t for t in text.replace(";", ",").split(",") if t.strip()]
     elif isinstance(text, (Sequence, np.ndarray)) and not isinstance(text, bytes):
+        if np.ndim(text) > 1:
+            raise DesignError(f"poles must be one list of poles, got an array of shape {np.shape(text)}")
         tokens = list(np.asarray(text).reshape(-1)) if isinstance(text, np.ndarray) else list(text)
     else:
         raise DesignError(f"poles must be text like '-5±5.5j,-2±2.5j' or a sequence of numbers, got {text!r}")
@@ -628,8 +630,8 @@ def robust(
     """
     model = _model(model, None)
     name = _name(name, "RPA")
-    if method not in ("YT", "KNV0"):
-        raise DesignError(f"robust method must be 'YT' or 'KNV0', got {method!r}")
+    if not isinstance(method, str) or method not in ("YT", "KNV0"):
+        raise DesignError(f"robust {check.name('method')} must be 'YT' or 'KNV0', got {method!r}")
     P = _check_poles(poles, model.A, model.B, allow_unstable)
     if method == "KNV0" and np.any(P.imag != 0):
         raise DesignError("KNV0 places real poles only; use method 'YT' for complex poles")

@@ -39,7 +39,6 @@ __all__ = [
 STATE_NAMES = ("V", "alpha", "theta", "q")
 INPUT_NAMES = ("CT", "delta_e")
 STATE_UNITS = ("m/s", "rad", "rad", "rad/s")
-INPUT_UNITS = ("-", "rad")
 
 DEFAULT_AIRCRAFT = "langelaan-mav.toml"
 
@@ -378,7 +377,7 @@ class Aircraft:
             if bound < 8:
                 return f"{STATE_NAMES[i]} = {x[i]:.4g} fell below the bound {x_lo[i]:.4g} set for this run"
             return f"{STATE_NAMES[i]} = {x[i]:.4g} rose above the bound {x_hi[i]:.4g} set for this run"
-        return status.name.lower().replace("_", " ")
+        return status.label
 
 
 def load_aircraft(path: str | Path | None = None) -> Aircraft:

@@ -681,7 +681,7 @@ def _krasovskii(r: dict) -> str:
     return " ".join(out)
 
 
-def _fig9_parent(r: dict) -> str:
+def _fig09_parent_section(r: dict) -> str:
     f9, t_d = r["fig09"], r["eq23"]["t_d"]
     s = f9["sigma_max_at_t_d"]
     p9 = _fig09_parent(r)
@@ -716,6 +716,6 @@ DIFFERENCES = [
     ("Ascent and descent labels", _labels),
     ("Input limits and the eq. 23 verdict", _thrust),
     ("The Krasovskii function", _krasovskii),
-    ("Parent of the Fig. 9 set", _fig9_parent),
+    ("Parent of the Fig. 9 set", _fig09_parent_section),
 ]
 """(title, text(results)) for §6 of the report."""

@@ -28,9 +28,9 @@ POLICIES = ("check", "saturate")
 _EPS = 1e-9
 
 SEQUENTIAL_MAX = 8
-"""Up to this many nominal verification flights run in one program, one after the other
-(measured on 2 cores: 4 candidates 3.4 ms so, 3.9 ms as four programs on the thread pool,
-3.7 ms vmapped together)."""
+"""Up to this many nominal verification flights run in one program, one after the other:
+on two cores that is cheaper than as many programs on the thread pool, or a vmapped batch
+(docs/supervisor.md, *Speed*, has the figures)."""
 
 
 @dataclass(frozen=True)
@@ -887,8 +887,8 @@ class Supervisor:
         for i, n in enumerate(names):
             self._steps[n] = int(np.max(out.steps[i]))
         # the worst Re λ of A_G(x) over each flight, at the sample the kernel found nearest
-        # instability (Routh-Hurwitz), from numpy's eigenvalue solve (one call: for 128 flights
-        # 0.8 ms, where the pruned search of max_real_eig_candidates took 2.6)
+        # instability (Routh-Hurwitz), from numpy's eigenvalue solve (one call, cheaper than
+        # the pruned search of max_real_eig_candidates; docs/supervisor.md, *Speed*)
         out = SimpleNamespace(
             **out._asdict(), max_real_eig=np.linalg.eigvals(out.worst_jacobian).real.max(-1)
         )
@@ -899,7 +899,7 @@ class Supervisor:
             j = int(bad[0]) if bad.size else 0
             r = {
                 "verified": bool(bad.size == 0),
-                "verdict": Verdict(int(verdicts[j])).name.lower(),
+                "verdict": Verdict(int(verdicts[j])).key,
                 "reason": self._reason(out, i, j, n, V, bad.size, vidx, V0),
                 "final_distance": float(np.max(out.final_distance[i])),
                 "tail_distance": float(np.max(out.tail_distance[i])),
@@ -959,7 +959,7 @@ class Supervisor:
                 f"A_G(x) of {name} is not Hurwitz along the way (Re λ = {float(out.max_real_eig[i, j]):.3g})"
                 + who
             )
-        return f"{v.name.lower()}{who}"
+        return f"{v.key}{who}"
 
     # ------------------------------------------------------------------ the log
     def _fallback(self) -> np.ndarray:

@@ -107,7 +107,7 @@ def summarize(ds) -> dict:
             "trustable": trust[:, :, k].mean(axis=0).tolist(),
             "ttt": ttt[:, :, k].mean(axis=0).tolist(),
             "qualifies": qual[:, :, k].mean(axis=0).tolist(),
-            "verdicts": {e.name.lower(): np.sum(v == e, axis=0).tolist() for e in Verdict},
+            "verdicts": {e.key: np.sum(v == e, axis=0).tolist() for e in Verdict},
         }
     regions = {
         str(c): float(ds["in_region"].values[:, i].mean()) for i, c in enumerate(ds["controller"].values)
@@ -286,14 +286,10 @@ def _fig_regions(ds, a, b, ti, plt):
             if c == 0:
                 ax.set_ylabel(lb)
     handles = [
-        Patch(color="#2ca02c", label="converges alone / trustable"),
+        Patch(color="#2ca02c", label=f"converges alone / {Verdict.TRUSTABLE.label}"),
         Patch(color="#f2c6c6", label="does not converge alone"),
     ]
-    handles += [
-        Patch(color=VERDICT_COLOURS[e], label=e.name.lower().replace("_", " "))
-        for e in Verdict
-        if e != Verdict.TRUSTABLE
-    ]
+    handles += [Patch(color=VERDICT_COLOURS[e], label=e.label) for e in Verdict if e != Verdict.TRUSTABLE]
     fig.legend(handles=handles, loc="outside lower center", ncol=4, fontsize=9)
     td = float(ds["t_d"].values[ti])
     how = "slice, other axes at their middle value" if is_grid else "projection of all samples"

@@ -15,7 +15,6 @@ from __future__ import annotations
 import contextlib
 import json
 import logging
-import os
 import shutil
 import time
 from collections.abc import Callable
@@ -24,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._io import atomic_path
 from ..engine._status import Status, Verdict
 from ..errors import TrustUAVError
 from ..model.aircraft import INPUT_NAMES, STATE_NAMES, STATE_UNITS
@@ -34,17 +34,6 @@ __all__ = ["SweepError", "SweepResult", "build_dataset", "problem_arrays", "run_
 
 PART_FORMAT = 1
 MANIFEST = "sweep.json"
-
-VERDICT_TEXT = {
-    Verdict.TRUSTABLE: "the child converged to its own x_a, A_G(x) stayed Hurwitz and the inputs "
-    "stayed within their limits (as the input policy asks)",
-    Verdict.PARENT_NOT_REACHED: "the parent, flown alone from x0, left the envelope before t_d",
-    Verdict.DIVERGED: "the child's flight stopped: it left the envelope, went non-finite or ran out of steps",
-    Verdict.NOT_CONVERGED: "the child did not come within the convergence tolerance of its x_a by "
-    "t_d + horizon",
-    Verdict.NOT_HURWITZ: "A_G(x) had an eigenvalue with Re >= 0 at a monitoring sample",
-    Verdict.INPUT_LIMIT: "a command left its limits at a monitoring sample (input policy 'check')",
-}
 
 
 class SweepError(TrustUAVError):
@@ -126,35 +115,6 @@ def chunk_task(problem: dict, x0: np.ndarray, size: int, index: int, hook: Calla
     return out
 
 
-class FailOnce:
-    """A test hook: the first time a chunk named in ``how`` runs, fail it: ``"raise"`` an
-    exception, or ``"die"`` (end the worker's process at once, as a crashed worker does).
-    Marker files in ``folder`` remember what happened, across processes.
-
-    Parameters
-    ----------
-    folder : path
-    how : dict of int to str
-        Chunk index to ``"raise"`` or ``"die"``.
-    """
-
-    def __init__(self, folder, how: dict):
-        self.folder, self.how = str(folder), {int(k): str(v) for k, v in how.items()}
-
-    def __call__(self, index: int) -> None:
-        if index not in self.how:
-            return
-        marker = Path(self.folder) / f"failed-{index}"
-        try:
-            fd = os.open(marker, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
-        except FileExistsError:
-            return
-        os.close(fd)
-        if self.how[index] == "die":
-            os._exit(1)
-        raise RuntimeError(f"chunk {index} failed on purpose (test hook)")
-
-
 # --------------------------------------------------------------------------- part store
 class PartStore:
     """``RESULT.nc.parts/``: a manifest and one ``.npz`` per finished chunk."""
@@ -193,7 +153,8 @@ class PartStore:
             shutil.rmtree(folder)
         folder.mkdir(parents=True, exist_ok=True)
         if not manifest.is_file():
-            _atomic_write(manifest, lambda fh: fh.write(json.dumps(want, indent=1).encode()))
+            with atomic_path(manifest, durable=True) as tmp:
+                tmp.write_text(json.dumps(want, indent=1), encoding="utf-8")
 
     def path(self, i: int) -> Path:
         return self.folder / f"chunk-{i:05d}.npz"
@@ -202,20 +163,12 @@ class PartStore:
         return [i for i in range(self.plan.n_chunks) if self.path(i).is_file()]
 
     def write(self, i: int, arrays: dict) -> None:
-        _atomic_write(self.path(i), lambda fh: np.savez(fh, **arrays))
+        with atomic_path(self.path(i), durable=True) as tmp:
+            np.savez(tmp, **arrays)
 
     def read(self, i: int) -> dict:
         with np.load(self.path(i)) as z:
             return {k: z[k] for k in z.files}
-
-
-def _atomic_write(path: Path, write: Callable) -> None:
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    with open(tmp, "wb") as fh:
-        write(fh)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
 
 
 # --------------------------------------------------------------------------- executors
@@ -392,9 +345,8 @@ def run_sweep(
     if complete:
         merged = _merge(store)
         ds = build_dataset(p, merged)
-        tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp")
-        ds.to_netcdf(tmp, engine="h5netcdf")
-        os.replace(tmp, out)
+        with atomic_path(out, durable=True) as tmp:
+            ds.to_netcdf(tmp, engine="h5netcdf")
         shutil.rmtree(parts)
     return SweepResult(out, parts, complete, n_done, p.n_chunks, ran, time.perf_counter() - t0)
 
@@ -477,7 +429,7 @@ def _merge(store: PartStore) -> dict:
 def _flags(enum) -> dict:
     return {
         "flag_values": np.array([int(e) for e in enum], np.int8),
-        "flag_meanings": " ".join(e.name.lower() for e in enum),
+        "flag_meanings": " ".join(e.key for e in enum),
     }
 
 
@@ -624,9 +576,7 @@ def build_dataset(p: SweepPlan, a: dict):
             {
                 "long_name": "verified verdict of the switch, the first reason that applies",
                 **v_flags,
-                "flag_descriptions": "; ".join(
-                    f"{int(k)} {k.name.lower()}: {t}" for k, t in VERDICT_TEXT.items()
-                ),
+                "flag_descriptions": "; ".join(f"{int(k)} {k.key}: {k.text}" for k in Verdict),
             },
         ),
         "trustable": (dims3, verdict == Verdict.TRUSTABLE, {"long_name": "verdict == trustable"}),
@@ -635,7 +585,7 @@ def build_dataset(p: SweepPlan, a: dict):
             a["child_status"].astype(np.int8),
             {
                 "long_name": "how the child's flight over the horizon ended",
-                "note": "not_started: the parent did not reach t_d",
+                "note": f"{Status.NOT_STARTED.key}: {Status.NOT_STARTED.text}",
                 **s_flags,
             },
         ),

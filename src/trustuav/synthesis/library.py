@@ -42,7 +42,6 @@ __all__ = [
     "plot_trust_matrix",
     "save_library",
     "spec_path",
-    "steady_verdicts",
     "switch_verdicts",
     "trust_matrix",
 ]
@@ -169,15 +168,6 @@ def switch_verdicts(
         raise TrustUAVError("decision times t_d must be positive")
     x_as = {parent.name: _x_a(parent), child.name: _x_a(child)}
     return _switches([(parent, child)], x0, t, horizon, tol, input_policy, x_as)[0]
-
-
-def steady_verdicts(parent: Controller, child: Controller, **kw) -> bool:
-    """Whether the child, switched in at the parent's auxiliary equilibrium, verifies (SSTT)."""
-    x_as = {parent.name: _x_a(parent), child.name: _x_a(child)}
-    return bool(
-        _steady([(parent, child)], kw.get("horizon", HORIZON), kw.get("tol", 1e-4),
-                kw.get("input_policy", "check"), x_as)[0]
-    )  # fmt: skip
 
 
 def trust_matrix(
