@@ -25,8 +25,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from trustuav import _checks as _validate
+from trustuav._io import tomllib
 from trustuav.cli import app
-from trustuav.model.aircraft import tomllib
 
 FUZZ = settings(
     max_examples=40,

@@ -317,7 +317,7 @@ def test_bad_config_is_one_clear_error(text, message):
 
 
 def _toml(text: str) -> dict:
-    from trustuav.model.aircraft import tomllib
+    from trustuav._io import tomllib
 
     return tomllib.loads(text)
 

@@ -19,11 +19,17 @@ import contextlib
 import errno
 import os
 import stat
+import sys
 import tempfile
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 
 from ._spelling import fix, name
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
 from .errors import OutputError, TrustUAVError
 
 __all__ = [
@@ -34,6 +40,7 @@ __all__ = [
     "check_output",
     "check_output_dir",
     "read_data_file",
+    "read_toml",
 ]
 
 MAX_DATA_FILE_BYTES = 1 << 20
@@ -138,6 +145,16 @@ def read_data_file(path, kind: str, error: type[TrustUAVError], hint: str) -> st
             f"{kind} {p} is not UTF-8 text (byte 0x{data[e.start]:02x} on line {line}); save it as UTF-8"
         ) from None
     return text.removeprefix("\ufeff")
+
+
+def read_toml(path, kind: str, error: type[TrustUAVError], hint: str) -> dict:
+    """The table of the TOML data file ``path`` (read by :func:`read_data_file`); a file that
+    is not TOML is an ``error`` naming the file, the line and the column."""
+    text = read_data_file(path, kind, error, hint)
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise error(f"{kind} {Path(path)} is not valid TOML: {e}") from None
 
 
 # --------------------------------------------------------------------------- writing

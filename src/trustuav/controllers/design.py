@@ -36,7 +36,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 from .. import _checks as check
 from .._numerics import sort_poles, unit_eigvecs
 from ..errors import ArgumentError, ControllerFileError, DesignError, UnstableDesignWarning
-from ..model.aircraft import Aircraft, aircraft_arg, schema_message, tomllib
+from ..model.aircraft import Aircraft, aircraft_arg, schema_message
 from ..model.linearize import LinearModel, linear_model_arg, linearize
 
 __all__ = [
@@ -875,7 +875,7 @@ def load_controllers(
     ControllerFileError
         One line naming the file, the key and the problem.
     """
-    from .._io import read_data_file
+    from .._io import read_toml
 
     if aircraft is not None:
         aircraft_arg(aircraft)
@@ -892,12 +892,7 @@ def load_controllers(
         if str(path) == "library" and not p.exists():  # the shipped FCM library
             p = library_path()
         hint = "pass 'paper' or the path of a TOML file written by `trustuav design --save`"
-        text = read_data_file(p, "controller file", ControllerFileError, hint)
-        source = str(p)
-        try:
-            raw = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as e:
-            raise ControllerFileError(f"controller file {source} is not valid TOML: {e}") from None
+        raw, source = read_toml(p, "controller file", ControllerFileError, hint), str(p)
     try:
         f = _ControllerFile.model_validate(raw)
     except ValidationError as e:

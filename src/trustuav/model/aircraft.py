@@ -12,7 +12,6 @@ from __future__ import annotations
 import difflib
 import math
 import os
-import sys
 from dataclasses import dataclass, field
 from functools import cached_property
 from importlib import resources
@@ -23,11 +22,6 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 
 from .. import _checks as check
 from ..errors import AircraftFileError
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
 
 __all__ = [
     "INPUT_NAMES",
@@ -395,21 +389,17 @@ def load_aircraft(path: str | Path | None = None) -> Aircraft:
         than 1 MiB, not TOML, or a key is missing, unknown or of the wrong type or value. The
         message (one line) names the file and the key.
     """
-    from .._io import read_data_file
+    from .._io import read_toml, tomllib
 
     if path is None:
         ref = resources.files("trustuav") / "data" / DEFAULT_AIRCRAFT
-        text, source = ref.read_text(encoding="utf-8"), f"trustuav/data/{DEFAULT_AIRCRAFT}"
+        raw, source = tomllib.loads(ref.read_text(encoding="utf-8")), f"trustuav/data/{DEFAULT_AIRCRAFT}"
     else:
         if not isinstance(path, (str, os.PathLike)):
             raise check.wrong("path", "the path of an aircraft file, or None", path)
         p = Path(path)
         hint = f"pass the path of a TOML file like {SCHEMA_EXAMPLE}"
-        text, source = read_data_file(p, "aircraft file", AircraftFileError, hint), str(p)
-    try:
-        raw = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise AircraftFileError(f"aircraft file {source} is not valid TOML: {e}") from None
+        raw, source = read_toml(p, "aircraft file", AircraftFileError, hint), str(p)
     try:
         model = AircraftFile.model_validate(raw)
     except ValidationError as e:

@@ -7,7 +7,7 @@ from importlib import resources
 
 import numpy as np
 
-from .aircraft import tomllib
+from .._io import tomllib
 
 __all__ = ["paper_reference", "paper_values"]
 

@@ -19,9 +19,9 @@ from .core import Settings, Supervisor
 from .instructions import Instruction
 
 if sys.version_info >= (3, 11):
-    import tomllib
+    pass
 else:  # pragma: no cover
-    import tomli as tomllib
+    pass
 
 __all__ = ["Mission", "MissionError", "MissionResult", "load_mission", "mission_from_dict", "run_mission"]
 
@@ -184,17 +184,11 @@ def load_mission(path) -> Mission:
     in time order and before the end, every FCM named (``initial_fcm``, ``do = "fcm"``) in the
     set, ``x0`` in the envelope, and the initial FCM usable.
     """
-    from .._io import read_data_file
+    from .._io import read_toml
 
     p = Path(path)
-    text = read_data_file(
-        p, "mission file", MissionError, "pass the path of a mission TOML file (see missions/)"
-    )
+    raw = read_toml(p, "mission file", MissionError, "pass the path of a mission TOML file (see missions/)")
     source = str(p)
-    try:
-        raw = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise MissionError(f"mission file {source} is not valid TOML: {e}") from None
     return mission_from_dict(raw, source=source, base=p.resolve().parent)
 
 

@@ -48,7 +48,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from ..errors import TrustUAVError
-from ..model.aircraft import STATE_NAMES, tomllib
+from ..model.aircraft import STATE_NAMES
 
 __all__ = ["SweepConfig", "SweepConfigError", "SweepPlan", "load_config", "plan"]
 
@@ -167,13 +167,10 @@ def _format(source: str, err: ValidationError) -> str:
 
 def load_config(path: str | Path) -> SweepConfig:
     """Read and validate a sweep configuration (schema only; :func:`plan` checks the rest)."""
+    from .._io import read_toml
+
     p = Path(path)
-    if not p.is_file():
-        raise SweepConfigError(f"sweep config {p} does not exist; pass the path of a TOML file")
-    try:
-        raw = tomllib.loads(p.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as e:
-        raise SweepConfigError(f"sweep config {p} is not valid TOML: {e}") from None
+    raw = read_toml(p, "sweep config", SweepConfigError, "pass the path of a TOML file (see sweeps/)")
     return parse_config(raw, source=str(p))
 
 

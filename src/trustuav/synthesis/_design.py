@@ -10,10 +10,11 @@ from pathlib import Path
 import numpy as np
 
 from .. import _checks as check
+from .._io import tomllib
 from .._numerics import sort_poles
 from ..controllers.design import Controller, _representatives, controller_arg, lfc, parse_poles
 from ..errors import TrustUAVError
-from ..model.aircraft import Aircraft, tomllib
+from ..model.aircraft import Aircraft
 from ..model.linearize import LinearModel, linearize
 
 __all__ = [

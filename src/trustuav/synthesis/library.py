@@ -29,7 +29,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 from .. import _checks as check
 from ..controllers.design import Controller, _fmt, library_path
 from ..errors import ControllerFileError, TrustUAVError
-from ..model.aircraft import Aircraft, aircraft_arg, schema_message, tomllib
+from ..model.aircraft import Aircraft, aircraft_arg, schema_message
 
 __all__ = [
     "DEFAULT_TD_GRID",
@@ -376,14 +376,10 @@ def load_spec(path=None) -> dict:
     Unknown keys, duplicate names and impossible γ* are errors (:class:`LibrarySpecError`),
     naming the file and the key.
     """
-    from .._io import read_data_file
+    from .._io import read_toml
 
     p = spec_path() if path is None or str(path) == "shipped" else Path(path)
-    text = read_data_file(p, "library spec", LibrarySpecError, "pass a TOML file like " + _SPEC_EXAMPLE)
-    try:
-        raw = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise LibrarySpecError(f"library spec {p} is not valid TOML: {e}") from None
+    raw = read_toml(p, "library spec", LibrarySpecError, "pass a TOML file like " + _SPEC_EXAMPLE)
     try:
         s = _Spec.model_validate(raw)
     except ValidationError as e:
@@ -606,8 +602,10 @@ def load_library(path=None, aircraft: Aircraft | None = None) -> tuple[dict, dic
     from ..controllers.design import load_controllers
 
     p = library_path() if path is None or str(path) == "library" else Path(path)
-    cs = load_controllers(p, aircraft)
-    raw = tomllib.loads(p.read_text(encoding="utf-8"))
+    from .._io import read_toml
+
+    cs = load_controllers(p, aircraft)  # has read and checked the file: the read below succeeds
+    raw = read_toml(p, "library file", ControllerFileError, "pass 'library' or a library TOML file")
     fcms = {}
     for name, entry in raw.get("controllers", {}).items():
         f = entry.get("fcm")
