@@ -6,6 +6,7 @@ from __future__ import annotations
 import itertools
 import json
 import math
+import re
 import sys
 from pathlib import Path
 
@@ -65,36 +66,61 @@ def _trajectory(out: Path):
 
 
 # --------------------------------------------------------------------------- the paper's scenario
-def test_paper_every_switch_verified_before_it_happened(paper_run):
+def _fly(rhs, y0, t0, t1):
+    """scipy's own flight of a closed-loop right-hand side (rtol 1e-10), dense."""
+    from scipy.integrate import solve_ivp
+
+    sol = solve_ivp(rhs, (t0, t1), y0, method="DOP853", rtol=1e-10, atol=1e-12, dense_output=True)
+    assert sol.success, sol.message
+    return sol
+
+
+@pytest.mark.slow
+def test_paper_every_switch_verified_before_it_happened(paper_run, aircraft):
+    """Each direct switch is checked again without the supervisor: scipy flies the child's closed
+    loop from the recorded switch state for the 10 s horizon; it must settle on the child's
+    auxiliary equilibrium (within 1e-4 over the last quarter) with 0 ≤ C_T and |δe| ≤ 0.35."""
+    from trustuav import paper_controllers
+    from trustuav.analysis.equilibria import auxiliary_equilibrium
+    from trustuav.analysis.simulate import closed_loop_vector_field
+
     _out, events, summary = paper_run
-    keys = {"t", "kind", "state", "from", "to", "verified", "reason"}
+    cs = paper_controllers(aircraft)
     for e in events:
-        assert keys <= set(e), e
         assert e["kind"] in ("instruction", "check", "switch", "defer", "reject")
     switches = [(i, e) for i, e in enumerate(events) if e["kind"] == "switch"]
-    assert len(switches) == 9  # two two-hop routes: G3 → G2 → G4 and G3 → G2 → G1, and G1 → G2 → G3
+    # two two-hop routes: G3 → G2 → G4 and G3 → G2 → G1, and G1 → G2 → G3
     assert [e["to"] for _, e in switches] == ["G2", "G3", "G2", "G4", "G3", "G2", "G1", "G2", "G3"]
+    direct = 0
     for i, e in switches:
         check = events[i - 1]
-        assert check["kind"] == "check" and check["verified"] is True and check["to"] == e["to"]
-        assert check["t"] == e["t"] and check["state"] == e["state"]
-        assert e["verified"] is True
-        c = next(c for c in check["candidates"] if c["name"] == e["to"]) if "route" not in e else None
-        if c is not None:
-            assert c["verified"] is True and c["tail_distance"] < 1e-4 and c["u_range"][0][0] >= 0.0
-        # auditable without the library: the gain and reference travel with the switch
-        assert (
-            np.shape(e["gain"]) == (2, 4) and len(e["reference"]["x"]) == 4 and len(e["reference"]["u"]) == 2
-        )
+        assert check["kind"] == "check" and check["t"] == e["t"] and check["to"] == e["to"]
+        c = cs[e["to"]]
+        # auditable without the library: the gain and reference that travel are the child's
+        np.testing.assert_array_equal(e["gain"], c.gain)
+        np.testing.assert_array_equal(e["reference"]["x"], c.x_ref)
+        np.testing.assert_array_equal(e["reference"]["u"], c.u_ref)
+        if "route" in e:  # the first hop of a route is verified with its second hop
+            continue
+        direct += 1
+        sol = _fly(closed_loop_vector_field(aircraft, c), np.r_[e["state"], 0.0, 0.0], 0.0, 10.0)
+        ts = np.linspace(0.0, 10.0, 2001)
+        x = sol.sol(ts)[:4].T
+        u = c.u_ref - (x - c.x_ref) @ np.asarray(c.gain).T
+        assert u[:, 0].min() >= 0.0 and np.abs(u[:, 1]).max() <= 0.35, (e["t"], e["to"])
+        tail = np.linalg.norm(x[ts >= 7.5] - auxiliary_equilibrium(c).state, axis=1).max()
+        assert tail < 1e-4, (e["t"], e["to"], tail)
+    assert direct >= 5
     # some decisions were taken in the active FCM's transient (eq. 19), others at its steady state
     kinds = {e.get("transcription") for e in events if e["kind"] == "check"}
     assert {"TTT", "SSTT"} <= kinds
     assert not summary["rejected"] and not summary["deferred"]
 
 
+@pytest.mark.slow
 def test_paper_trajectory_converges_after_each_switch_with_nonnegative_thrust(paper_run, aircraft):
     from trustuav.analysis.equilibria import auxiliary_equilibrium
-    from trustuav.controllers.design import paper_controllers
+    from trustuav.controllers.files import paper_controllers
 
     out, events, _ = paper_run
     t, x, u, active = _trajectory(out)
@@ -111,19 +137,17 @@ def test_paper_trajectory_converges_after_each_switch_with_nonnegative_thrust(pa
             assert d[-1] < 1e-4, (e["to"], e["t"], d[-1])
 
 
+@pytest.mark.slow
 def test_paper_outputs_written(paper_run):
+    """The page embeds exactly the two figures written beside it, each a PNG."""
+    import base64
+
     out, _, summary = paper_run
-    for f in (
-        "events.jsonl",
-        "trajectory.csv",
-        "flight_path.png",
-        "controls.png",
-        "mission.html",
-        "summary.json",
-    ):
-        assert (out / f).stat().st_size > 0
     page = (out / "mission.html").read_text()
-    assert page.count("data:image/png;base64,") == 2 and "<table>" in page
+    embedded = re.findall(r"data:image/png;base64,([A-Za-z0-9+/=]+)", page)
+    files = [(out / f).read_bytes() for f in ("flight_path.png", "controls.png")]
+    assert all(b.startswith(b"\x89PNG\r\n\x1a\n") for b in files)
+    assert sorted(base64.b64decode(b) for b in embedded) == sorted(files)
     assert "switched 9 times" in " ".join(summary["text"])
 
 
@@ -201,7 +225,7 @@ def test_step_by_hand_matches_the_mission_runner():
 
 
 def test_step_rejects_a_nan_state_without_raising():
-    from trustuav.controllers.design import paper_controllers
+    from trustuav.controllers.files import paper_controllers
     from trustuav.supervisor import Supervisor, fcm_set
 
     sup = Supervisor(fcm_set(paper_controllers()), "G3")
@@ -219,7 +243,7 @@ def test_verification_does_not_depend_on_the_order_flights_are_scheduled():
     """The supervisor sends the costliest candidates' flights to the thread pool first (by the
     steps they took last time); the results, in the caller's order, are the same as the first
     time, when nothing was known, and as each candidate verified alone."""
-    from trustuav.controllers.design import paper_controllers
+    from trustuav.controllers.files import paper_controllers
     from trustuav.supervisor import Supervisor, fcm_set, sample_variants
 
     cs = paper_controllers()
@@ -236,13 +260,84 @@ def test_verification_does_not_depend_on_the_order_flights_are_scheduled():
     assert again == first and alone == first
 
 
+@pytest.mark.slow
+def test_supervisor_and_engine_verify_through_one_reduction():
+    """One verification (engine/_verify.reduce_flight): the supervisor's kernel with the
+    engine's options (the final distance only, no stop at an input limit) gives the engine's
+    verdict and distance for the same switch; its own options (the last quarter of the
+    horizon) refuse a flight that is within tol at the end but not over the last quarter."""
+    import trustuav as tu
+    from trustuav.engine import Verdict
+    from trustuav.engine._verify import child_batch
+    from trustuav.supervisor import Supervisor, fcm_set
+    from trustuav.supervisor._kernel import verify_batch
+
+    cs = tu.paper_controllers()
+    sup = Supervisor(fcm_set(cs), "G3")
+    s = sup.settings
+    # the paper mission's first switch, G3 → G2 at t_d = 1 s, by the public function
+    v = tu.verify_switch(cs["G3"], cs["G2"], tu.paper_x0(), 1.0, horizon=s.horizon, tol=s.tolerance)
+    assert v.verified
+    p, g, rest = sup._members(("G2",), False)
+    y0 = np.r_[v.x_dp, 0.0, 0.0][None]
+    t0 = np.array([1.0])
+    args = (p, g, y0, t0, *rest)
+    as_engine = verify_batch(*args, n_samples=s.samples, tail_fraction=0.0, input_stops=False)
+    own = verify_batch(*args, n_samples=s.samples)
+    # the engine's own kernel on the same flight: the same verdict and the same distance
+    horizon, x_a, tol, rtol, atol, x_lo, x_hi, saturate, check = rest[:9]
+    eng = child_batch(
+        p, g, y0, t0, horizon, x_a, tol, rtol, atol, x_lo, x_hi, saturate, check > 0, np.array([True]),
+        n_samples=s.samples,
+    )  # fmt: skip
+    assert int(as_engine.verdict[0]) == int(eng.verdict[0]) == int(own.verdict[0]) == Verdict.TRUSTABLE
+    # (the flights are the engine's and the supervisor's solves, each within rtol = 1e-7: the
+    # distances, about 1e-9 here, agree to the solvers' error)
+    np.testing.assert_array_equal(as_engine.tail_distance, as_engine.final_distance)
+    np.testing.assert_allclose(as_engine.final_distance, eng.final_distance, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(as_engine.final_distance[0], v.final_distance, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(as_engine.x_stop, eng.x_stop, rtol=0, atol=1e-8)
+    np.testing.assert_array_equal(own.final_distance, as_engine.final_distance)
+    # a tol between the final distance and the largest over the last quarter
+    final, tail = float(own.final_distance[0]), float(own.tail_distance[0])
+    assert final < tail
+    tight = (*rest[:2], np.full(1, math.sqrt(final * tail)), *rest[3:])
+    args = (p, g, y0, t0, *tight)
+    assert int(verify_batch(*args, n_samples=s.samples, tail_fraction=0.0)[0][0]) == Verdict.TRUSTABLE
+    assert int(verify_batch(*args, n_samples=s.samples)[0][0]) == Verdict.NOT_CONVERGED
+
+
+def test_settings_and_the_mission_schema_share_one_table_of_ranges():
+    """Each of the supervisor's ranges and defaults is stated once (SETTINGS_RANGES): the
+    mission schema's defaults and bounds are read from it, and Settings checks itself with it."""
+    from trustuav.supervisor import Settings
+    from trustuav.supervisor.core import SETTINGS_RANGES
+    from trustuav.supervisor.mission import MissionError, _Verification
+
+    schema = _Verification()
+    for k, r in SETTINGS_RANGES.items():
+        assert getattr(schema, k) == getattr(Settings(), k) == r.default
+    assert schema.two_hop is Settings().two_hop
+    bad_values = {"horizon": 601.0, "samples": 1, "rtol": 1.0, "timeout": -1.0, "max_candidates": 65}
+    for k, bad in bad_values.items():
+        with pytest.raises(TrustUAVError, match=f"^{k} must be "):
+            Settings(**{k: bad})
+        with pytest.raises(MissionError, match=f"verification.{k}"):
+            _mission("paper.toml", verification={k: bad})
+
+
 # --------------------------------------------------------------------------- uncertainty
-def test_uncertain_schedule_holds_for_every_variant():
+@pytest.mark.slow
+def test_uncertain_schedule_holds_for_every_variant(aircraft):
     """Fly every aircraft variant (and its gust) through the switch schedule the mission
-    recorded: each stays in the envelope, and its commands within the limits."""
-    from trustuav.engine._api import run_chunked, stack
+    recorded, with scipy on each variant's own right-hand side written again in numpy
+    (tests/test_monitor.py's model with the variant's scaled parameters, plus its wind on V̇
+    and α̇): each stays in the envelope, its commands within the
+    limits; and the nominal variant's flight is the trajectory the mission recorded."""
+    import dataclasses
+
+    from test_monitor import _dynamics as numpy_dynamics
     from trustuav.supervisor import run_mission
-    from trustuav.supervisor._kernel import segment_batch
 
     m = _mission("profile-uncertain.toml", duration=50.0, uncertainty={"variants": 12})
     res = run_mission(m)
@@ -253,39 +348,41 @@ def test_uncertain_schedule_holds_for_every_variant():
         c = next(c for c in check["candidates"] if c["name"] == e["to"])
         assert c["variants"] == 12 and c["variants_failed"] == 0
     var = m.fcms.variants
-    V = var.count
+    assert var.count == 12
+    w = var.wind
+    const, amp, omega, phase = (np.asarray(a, float) for a in (w.const, w.amp, w.omega, w.phase))
     sched = [(0.0, m.spec.initial_fcm)] + [(e["t"], e["to"]) for e in sw] + [(m.spec.duration, None)]
-    y = np.tile(np.r_[m.x0, m.spec.position0], (V, 1))
     lo, hi = m.fcms.u_lower, m.fcms.u_upper
-    for (ta, name), (tb, _) in itertools.pairwise(sched):
-        g = m.fcms[name].controller.gains
-        steps = max(2, math.ceil((tb - ta) / 0.5))
-        for t0, t1 in itertools.pairwise(np.linspace(ta, tb, steps)):
-            full = lambda v: np.full(V, float(v))  # noqa: E731
-            seg = run_chunked(
-                segment_batch,
-                (
-                    var.params,
-                    stack([g] * V),
-                    y,
-                    full(t0),
-                    full(t1),
-                    full(1e-8),
-                    full(1e-10),
-                    np.full((V, 4), -np.inf),
-                    np.full((V, 4), np.inf),
-                    full(0.0),
-                    var.wind,
-                ),
-                V,
-                n_out=6,
-            )
-            assert np.all(seg.status == 0), (name, t0, seg.status)
-            X = seg.ys[..., :4].reshape(-1, 4)
-            cmd = g.u_ref - (X - g.x_ref) @ np.asarray(g.G).T
-            assert np.all(cmd >= lo - 1e-12) and np.all(cmd <= hi + 1e-12), (name, t0)
-            y = seg.y_stop
-    assert np.all(y[:, 0] > 5.0)
+    assert m.aircraft.V_range == aircraft.V_range and m.aircraft.alpha_range == aircraft.alpha_range
+    (V_lo, V_hi), (a_lo, a_hi) = aircraft.V_range, aircraft.alpha_range
+    for v in range(var.count):
+        ac = dataclasses.replace(
+            m.aircraft, **{k: getattr(m.aircraft, k) * s[v] for k, s in var.scales.items()}
+        )
+        y = np.r_[m.x0, m.spec.position0]
+        for (ta, name), (tb, _) in itertools.pairwise(sched):
+            c = m.fcms[name].controller
+            G, xr, ur = np.asarray(c.gain), np.asarray(c.x_ref), np.asarray(c.u_ref)
+
+            def rhs(t, y, ac=ac, G=G, xr=xr, ur=ur, v=v):
+                x = y[:4]
+                d = const[v] + amp[v] * np.sin(omega[v] * t + phase[v])
+                V, alpha, theta = x[0], x[1], x[2]
+                kin = [V * math.cos(theta - alpha), V * math.sin(theta - alpha)]
+                return np.r_[numpy_dynamics(ac, x, ur - G @ (x - xr)) + np.r_[d, 0.0, 0.0], kin]
+
+            sol = _fly(rhs, y, ta, tb)
+            ts = np.linspace(ta, tb, max(3, math.ceil((tb - ta) / 0.05)))
+            X = sol.sol(ts)[:4].T
+            assert np.all((X[:, 0] > V_lo) & (X[:, 0] < V_hi)), (v, name, ta)
+            assert np.all((X[:, 1] > a_lo) & (X[:, 1] < a_hi)), (v, name, ta)
+            cmd = c.u_ref - (X - c.x_ref) @ np.asarray(c.gain).T
+            assert np.all(cmd >= lo - 1e-12) and np.all(cmd <= hi + 1e-12), (v, name, ta)
+            if v == 0:  # the flown aircraft meets the nominal variant's wind
+                seg = (res.time >= ta) & (res.time <= tb) & np.array([a == name for a in res.active])
+                err = np.abs(res.states[seg] - sol.sol(res.time[seg])[:4].T).max()
+                assert err < 1e-5, (name, ta, err)
+            y = sol.y[:, -1]
 
 
 # --------------------------------------------------------------------------- errors before anything runs

@@ -5,11 +5,19 @@ A switch parent → child at t_d is flown as the child from ``x_dp = x_p(t_d)`` 
 verdict code orders the reasons (the first that applies wins):
 
 ``PARENT_NOT_REACHED``  the parent did not reach t_d;
+``INPUT_LIMIT``         (``input_stops``) the flight stopped where a command crossed a limit;
 ``DIVERGED``            the child's flight stopped (envelope, bound, non-finite, step limit);
-``NOT_CONVERGED``       ‖x(t_d + horizon) − x_a(child)‖₂ ≥ tol;
-``NOT_HURWITZ``         A_G(x) had an eigenvalue with Re λ ≥ 0 at a sample;
+``NOT_CONVERGED``       ‖x − x_a(child)‖₂ ≥ tol at the end (``tail_fraction`` > 0: at some
+                        valid sample of the last ``tail_fraction`` of the horizon, or the end);
+``NOT_HURWITZ``         A_G(x) was not Hurwitz at a sample (the per-sample ``instability``
+                        measure ≥ 0: the engine's max Re λ, the supervisor's −Routh–Hurwitz margin);
 ``INPUT_LIMIT``         a command left its limits, and the input policy is ``check``;
 ``TRUSTABLE``           none of these.
+
+:func:`reduce_flight` is that tree and those definitions, for the engine's callers
+(:func:`reduce_metrics`: ``trust``, ``verify_switch(es)``, the sweep, the library) and for the
+supervisor's verification kernel, which passes its options (the tail of the horizon, the stop
+at an input limit, its Hurwitz measure).
 """
 
 from __future__ import annotations
@@ -23,11 +31,26 @@ jax = jax_module()
 import jax.numpy as jnp  # noqa: E402
 
 from ._aot import batch_map, kernel, register_pytree  # noqa: E402
-from ._kernel import _flight, evaluate, input_violation  # noqa: E402
+from ._kernel import STATE_MARGINS, _flight, evaluate, input_violation  # noqa: E402
 from ._linalg import max_real_eig_at_max  # noqa: E402
 from ._status import Status, Verdict  # noqa: E402
 
-__all__ = ["SwitchMetrics", "child_batch", "switch_batch", "switch_metrics"]
+__all__ = [
+    "INPUT_STOP",
+    "Reduction",
+    "SwitchMetrics",
+    "child_batch",
+    "reduce_flight",
+    "sample_mask",
+    "switch_batch",
+    "switch_metrics",
+]
+
+
+INPUT_STOP = 20
+"""Status of a flight stopped where a command crossed one of its limits (the supervisor's
+verification flights; ``bound`` then indexes ``[CT lo, δe lo, CT hi, δe hi]`` after the
+:data:`~trustuav.engine._kernel.STATE_MARGINS` state margins)."""
 
 
 class SwitchMetrics(NamedTuple):
@@ -58,11 +81,151 @@ class SwitchMetrics(NamedTuple):
     krasovskii_first_increase: object
 
 
+class Reduction(NamedTuple):
+    """What :func:`reduce_flight` decides about one flight.
+
+    verdict : :class:`Verdict`; completed : the flight reached its end (:data:`Status.OK`);
+    final_distance : ‖x_stop − x_a‖₂; tail_distance : the distance convergence is judged by
+    (``final_distance`` when ``tail_fraction`` is 0); converged; i_unstable : the valid sample
+    with the largest ``instability`` (0 when none is valid), worst_instability : its value,
+    hurwitz : it is negative; worst_violation, worst_input (index, −1 when none), worst_time,
+    worst_below (the violated limit is the lower one): the worst sampled input violation or,
+    for a flight stopped at an input limit (``input_stops``), that crossing (violation 0).
+    """
+
+    verdict: object
+    completed: object
+    final_distance: object
+    tail_distance: object
+    converged: object
+    i_unstable: object
+    worst_instability: object
+    hurwitz: object
+    worst_violation: object
+    worst_input: object
+    worst_time: object
+    worst_below: object
+
+
+def sample_mask(ts, ys, n_valid=None):
+    """The samples a flight's reduction reads: finite times and states (``inf`` past a stop),
+    and, when given, the first ``n_valid`` only."""
+    valid = jnp.isfinite(ts) & jnp.all(jnp.isfinite(ys), axis=1)
+    if n_valid is not None:
+        valid = valid & (jnp.arange(ts.shape[0]) < n_valid)
+    return valid
+
+
+def reduce_flight(
+    ts,
+    valid,
+    instability,
+    command,
+    u_lo,
+    u_hi,
+    status,
+    y_stop,
+    x_a,
+    tol,
+    check_inputs,
+    parent_ok=True,
+    *,
+    xs=None,
+    t0=None,
+    horizon=None,
+    tail_fraction=0.0,
+    input_stops=False,
+    bound=None,
+    t_stop=None,
+):
+    """The verdict of one flight (the tree in this module's docstring) from its samples: the
+    one definition of convergence, of the Jacobian test and of the input-limit test.
+
+    ``ts`` (N,) sample times, ``valid`` (N,) the samples to read (:func:`sample_mask`);
+    ``instability`` (N,) per sample, negative exactly where A_G(x) is Hurwitz; ``command``
+    (N, 2) ``u`` before limits; ``status``, ``y_stop`` how and where the flight ended;
+    ``check_inputs`` (bool) the input policy is ``check``; ``parent_ok`` the flight started.
+
+    Options (Python values, fixed per compiled program):
+
+    tail_fraction : float
+        0: convergence is the final distance. In (0, 1]: the largest ‖x − x_a‖₂ over the valid
+        samples ``xs`` (N, 4) at ``ts ≥ t0 + (1 − tail_fraction) · horizon`` and the end.
+    input_stops : bool
+        A flight that stopped where a command crossed a limit (status :data:`INPUT_STOP`,
+        ``bound`` its margin, at ``t_stop``) is ``INPUT_LIMIT`` before anything else.
+    """
+    inst = jnp.where(valid, instability, -jnp.inf)
+    i_un = jnp.argmax(inst)
+    hurwitz = inst[i_un] < 0
+    viol = jnp.where(valid[:, None], input_violation(command, u_lo, u_hi), 0.0)
+    flat = jnp.argmax(viol)
+    i_v, j_v = flat // viol.shape[1], flat % viol.shape[1]
+    worst = viol[i_v, j_v]
+    below = command[i_v, j_v] < u_lo[j_v]
+    worst_input = jnp.where(worst > 0, j_v, -1)
+    worst_time = jnp.where(worst > 0, ts[i_v], jnp.nan)
+    worst_below = below & (worst > 0)
+    inputs_bad = (worst > 0) & check_inputs
+    input_stop = False
+    if input_stops:
+        # a flight stopped where a command crossed a limit: that crossing is the worst known
+        input_stop = status == INPUT_STOP
+        j_stop = jnp.clip(bound - STATE_MARGINS, 0, 3)
+        worst_input = jnp.where(input_stop, j_stop % 2, worst_input)
+        worst_time = jnp.where(input_stop, t_stop, worst_time)
+        worst_below = jnp.where(input_stop, j_stop < 2, worst_below)
+        inputs_bad = check_inputs & (input_stop | (worst > 0))
+        worst = jnp.where(input_stop, 0.0, worst)
+    final = jnp.linalg.norm(y_stop[:4] - x_a)
+    tail_d = final
+    if tail_fraction > 0:
+        dist = jnp.linalg.norm(xs - x_a, axis=1)
+        tail = valid & (ts >= t0 + (1.0 - tail_fraction) * horizon)
+        tail_d = jnp.maximum(jnp.max(jnp.where(tail, dist, 0.0)), final)
+    completed = status == Status.OK
+    converged = completed & (tail_d < tol)
+    verdict = jnp.where(
+        jnp.logical_not(parent_ok),
+        Verdict.PARENT_NOT_REACHED,
+        jnp.where(
+            input_stop,
+            Verdict.INPUT_LIMIT,
+            jnp.where(
+                ~completed,
+                Verdict.DIVERGED,
+                jnp.where(
+                    ~converged,
+                    Verdict.NOT_CONVERGED,
+                    jnp.where(
+                        ~hurwitz,
+                        Verdict.NOT_HURWITZ,
+                        jnp.where(inputs_bad, Verdict.INPUT_LIMIT, Verdict.TRUSTABLE),
+                    ),
+                ),
+            ),
+        ),
+    )
+    return Reduction(
+        verdict=verdict,
+        completed=completed,
+        final_distance=final,
+        tail_distance=tail_d,
+        converged=converged,
+        i_unstable=i_un,
+        worst_instability=inst[i_un],
+        hurwitz=hurwitz,
+        worst_violation=worst,
+        worst_input=worst_input,
+        worst_time=worst_time,
+        worst_below=worst_below,
+    )
+
+
 def switch_metrics(p, g, ts, ys, n_valid, status, y_stop, x_a, tol, check_inputs, parent_ok=True):
     """Reduce one child flight (samples ``ts`` (N,), ``ys`` (N, 6), the first ``n_valid``
     meant) to :class:`SwitchMetrics`. Samples past a stop (``inf``) are ignored."""
-    N = ts.shape[0]
-    valid = (jnp.arange(N) < n_valid) & jnp.isfinite(ts) & jnp.all(jnp.isfinite(ys), axis=1)
+    valid = sample_mask(ts, ys, n_valid)
     X = jnp.where(valid[:, None], ys[:, :4], y_stop[:4])  # masked rows: a harmless copy
     ev = jax.vmap(lambda x: evaluate(p, g, x, sigma=False))(X)
     # the largest Re λ(A_G) and where: one eigenvalue solve, at the sample that holds it
@@ -76,52 +239,26 @@ def switch_metrics(p, g, ts, ys, n_valid, status, y_stop, x_a, tol, check_inputs
 def reduce_metrics(
     ts, valid, re, V_K_dot, f_norm, command, u_lo, u_hi, status, y_stop, x_a, tol, check_inputs, parent_ok
 ):
-    """The verdict and its metrics from the monitoring terms at the child's samples: the
-    one definition of convergence, the Jacobian test and the worst input violation."""
-    re = jnp.where(valid, re, -jnp.inf)
-    i_re = jnp.argmax(re)
-    viol = jnp.where(valid[:, None], input_violation(command, u_lo, u_hi), 0.0)
-    flat = jnp.argmax(viol)
-    i_v, j_v = flat // viol.shape[1], flat % viol.shape[1]
-    worst = viol[i_v, j_v]
-    below = command[i_v, j_v] < u_lo[j_v]
+    """:class:`SwitchMetrics` from the monitoring terms at the child's samples: the verdict of
+    :func:`reduce_flight` (its Hurwitz measure ``re``, the largest Re λ(A_G) per sample; the
+    final distance), with the engine's report (the Krasovskii terms, the last sample)."""
+    r = reduce_flight(ts, valid, re, command, u_lo, u_hi, status, y_stop, x_a, tol, check_inputs, parent_ok)
     kras_bad = valid & (V_K_dot >= 0) & (f_norm >= 1e-9)
     first = jnp.where(kras_bad.any(), ts[jnp.argmax(kras_bad)], jnp.nan)
-    dist = jnp.linalg.norm(y_stop[:4] - x_a)
-    completed = status == Status.OK
-    converged = completed & (dist < tol)
-    hurwitz = re[i_re] < 0
-    verdict = jnp.where(
-        ~parent_ok,
-        Verdict.PARENT_NOT_REACHED,
-        jnp.where(
-            ~completed,
-            Verdict.DIVERGED,
-            jnp.where(
-                ~converged,
-                Verdict.NOT_CONVERGED,
-                jnp.where(
-                    ~hurwitz,
-                    Verdict.NOT_HURWITZ,
-                    jnp.where((worst > 0) & check_inputs, Verdict.INPUT_LIMIT, Verdict.TRUSTABLE),
-                ),
-            ),
-        ),
-    )
     return SwitchMetrics(
-        verdict=verdict,
+        verdict=r.verdict,
         child_status=status,
         t_stop=ts[jnp.argmax(jnp.where(valid, ts, -jnp.inf))],
         x_stop=y_stop[:4],
-        final_distance=dist,
-        converged=converged,
-        max_real_eig=re[i_re],
-        t_max_real_eig=ts[i_re],
-        hurwitz=hurwitz,
-        worst_violation=worst,
-        worst_input=jnp.where(worst > 0, j_v, -1),
-        worst_time=jnp.where(worst > 0, ts[i_v], jnp.nan),
-        worst_below=below & (worst > 0),
+        final_distance=r.final_distance,
+        converged=r.converged,
+        max_real_eig=r.worst_instability,
+        t_max_real_eig=ts[r.i_unstable],
+        hurwitz=r.hurwitz,
+        worst_violation=r.worst_violation,
+        worst_input=r.worst_input,
+        worst_time=r.worst_time,
+        worst_below=r.worst_below,
         max_V_K_dot=jnp.max(jnp.where(valid, V_K_dot, -jnp.inf)),
         krasovskii_first_increase=first,
     )
@@ -310,7 +447,7 @@ def _switch_states_batch(
     return batch_map(one, p, gp, gc, x0, t_d, t_end, rtol, atol, x_lo, x_hi, saturate)
 
 
-register_pytree(SwitchMetrics)
+register_pytree(SwitchMetrics, Reduction)
 reduce_batch = kernel(_reduce_batch, "reduce_batch")
 child_batch = kernel(_child_batch, "child_batch", static=("n_samples", "solver", "max_steps"))
 switch_batch = kernel(_switch_batch, "switch_batch", static=("n_samples", "solver", "max_steps"))

@@ -29,13 +29,14 @@ import jax.numpy as jnp  # noqa: E402
 
 from ..engine._aot import batch_map, kernel, register_pytree  # noqa: E402
 from ..engine._dynamics import closed_loop, control_law, dynamics, kinematics, margins  # noqa: E402
-from ..engine._kernel import SOLVERS, STATE_MARGINS, evaluate, stop  # noqa: E402
-from ..engine._limits import apply_limits, input_violation  # noqa: E402
+from ..engine._kernel import SOLVERS, evaluate, stop  # noqa: E402
+from ..engine._limits import apply_limits  # noqa: E402
 from ..engine._linalg import charpoly4, eigvals, routh_hurwitz  # noqa: E402
-from ..engine._status import Status, Verdict  # noqa: E402
+from ..engine._verify import INPUT_STOP, reduce_flight, sample_mask  # noqa: E402
 
 __all__ = [
     "INPUT_STOP",
+    "TAIL_FRACTION",
     "Check",
     "Segment",
     "Wind",
@@ -46,10 +47,12 @@ __all__ = [
 ]
 
 
-INPUT_STOP = 20
-"""Status of a verification flight stopped where a command crossed one of its limits
-(``bound`` then indexes ``[CT lo, δe lo, CT hi, δe hi]`` after the engine's
-:data:`~trustuav.engine._kernel.STATE_MARGINS` state margins)."""
+TAIL_FRACTION = 0.25
+"""The supervisor's verification judges convergence over the last quarter of the horizon (and
+its end), where the engine's callers judge the end only: its ``tail_fraction`` option of the
+engine's one reduction (:func:`~trustuav.engine._verify.reduce_flight`). Its other option,
+``input_stops``: a flight stopped where a command crossed a limit (status
+:data:`~trustuav.engine._verify.INPUT_STOP`) is ``INPUT_LIMIT``."""
 
 
 class Wind(NamedTuple):
@@ -161,7 +164,8 @@ class Check(NamedTuple):
 
     verdict : engine :class:`~trustuav.engine.Verdict` code; status, bound : how the flight
     ended; t_stop, x_stop; final_distance : ‖x_stop − x_a‖; tail_distance : the largest
-    ‖x − x_a‖ over the last quarter of the horizon and the end; worst_jacobian (4, 4) : A_G at
+    ‖x − x_a‖ over the last quarter of the horizon (:data:`TAIL_FRACTION`) and the end, the
+    distance convergence is judged by; worst_jacobian (4, 4) : A_G at
     the sample nearest instability (the caller takes its eigenvalues: this kernel makes no
     LAPACK call, so its chunks run side by side), t_max_real_eig : that sample's time;
     worst_violation, worst_input (−1 none), worst_time, worst_below : the worst sampled input
@@ -216,6 +220,8 @@ def _verify(
     n_samples,
     solver,
     max_steps,
+    tail_fraction,
+    input_stops,
 ):
     ts = t0 + horizon * jnp.linspace(0.0, 1.0, n_samples)
     fl = _fly(
@@ -235,67 +241,34 @@ def _verify(
         solver=solver,
         max_steps=max_steps,
     )
-    valid = jnp.isfinite(fl.ts) & jnp.all(jnp.isfinite(fl.ys), axis=1)
+    valid = sample_mask(fl.ts, fl.ys)
     X = jnp.where(valid[:, None], fl.ys[:, :4], fl.y_stop[:4])
     # A_G(x) Hurwitz at every sample by the Routh-Hurwitz conditions on its characteristic
-    # polynomial (necessary and sufficient; no eigenvalue solve in the kernel).
+    # polynomial (necessary and sufficient; no eigenvalue solve in the kernel): the measure
+    # −margin is negative exactly where A_G is Hurwitz.
     J = jax.vmap(jax.jacfwd(lambda x: closed_loop(p, g, x)))(X)
-    rh = jnp.where(valid, jax.vmap(_routh_hurwitz_margin)(J), jnp.inf)
-    i_re = jnp.argmin(rh)
-    hurwitz = rh[i_re] > 0
     cmd = control_law(g, X)
-    viol = jnp.where(valid[:, None], input_violation(cmd, p.u_lo, p.u_hi), 0.0)
-    flat = jnp.argmax(viol)
-    i_v, j_v = flat // 2, flat % 2
-    worst = viol[i_v, j_v]
-    below = cmd[i_v, j_v] < p.u_lo[j_v]
-    completed = fl.status == Status.OK
-    input_stop = fl.status == INPUT_STOP
-    # A flight stopped where a command crossed a limit: that crossing is the worst known.
-    j_stop = jnp.clip(fl.bound - STATE_MARGINS, 0, 3)
-    worst_input = jnp.where(input_stop, j_stop % 2, jnp.where(worst > 0, j_v, -1))
-    worst_time = jnp.where(input_stop, fl.t_stop, jnp.where(worst > 0, ts[i_v], jnp.nan))
-    worst_below = jnp.where(input_stop, j_stop < 2, below & (worst > 0))
-    dist = jnp.linalg.norm(X - x_a, axis=1)
-    tail = valid & (ts >= t0 + 0.75 * horizon)
-    final = jnp.linalg.norm(fl.y_stop[:4] - x_a)
-    tail_d = jnp.maximum(jnp.max(jnp.where(tail, dist, 0.0)), final)
-    converged = completed & (tail_d < tol)
-    inputs_bad = check > 0
-    inputs_bad = inputs_bad & (input_stop | (worst > 0))
-    verdict = jnp.where(
-        input_stop,
-        Verdict.INPUT_LIMIT,
-        jnp.where(
-            ~completed,
-            Verdict.DIVERGED,
-            jnp.where(
-                ~converged,
-                Verdict.NOT_CONVERGED,
-                jnp.where(
-                    ~hurwitz,
-                    Verdict.NOT_HURWITZ,
-                    jnp.where(inputs_bad, Verdict.INPUT_LIMIT, Verdict.TRUSTABLE),
-                ),
-            ),
-        ),
-    )
+    r = reduce_flight(
+        ts, valid, -jax.vmap(_routh_hurwitz_margin)(J), cmd, p.u_lo, p.u_hi, fl.status, fl.y_stop,
+        x_a, tol, check > 0, xs=X, t0=t0, horizon=horizon, tail_fraction=tail_fraction,
+        input_stops=input_stops, bound=fl.bound, t_stop=fl.t_stop,
+    )  # fmt: skip
     big = jnp.where(valid[:, None], cmd, jnp.inf)
     small = jnp.where(valid[:, None], cmd, -jnp.inf)
     return Check(
-        verdict=verdict,
+        verdict=r.verdict,
         status=fl.status,
         bound=fl.bound,
         t_stop=fl.t_stop,
         x_stop=fl.y_stop[:4],
-        final_distance=final,
-        tail_distance=tail_d,
-        worst_jacobian=J[i_re],
-        t_max_real_eig=ts[i_re],
-        worst_violation=jnp.where(input_stop, 0.0, worst),
-        worst_input=worst_input,
-        worst_time=worst_time,
-        worst_below=worst_below,
+        final_distance=r.final_distance,
+        tail_distance=r.tail_distance,
+        worst_jacobian=J[r.i_unstable],
+        t_max_real_eig=ts[r.i_unstable],
+        worst_violation=r.worst_violation,
+        worst_input=r.worst_input,
+        worst_time=r.worst_time,
+        worst_below=r.worst_below,
         u_min=big.min(axis=0),
         u_max=small.max(axis=0),
         steps=fl.steps,
@@ -322,12 +295,23 @@ def _verify_batch(
     solver="tsit5",
     max_steps=20_000,
     sequential=False,
+    tail_fraction=TAIL_FRACTION,
+    input_stops=True,
 ):
     """Fly each member's candidate from ``y0`` (B, 6) at ``t0`` (B,) over ``horizon`` (B,),
     under its own aircraft ``p`` and wind, and reduce to :class:`Check`. Every argument has a
     leading batch axis; ``check`` (B,) 1 stops a flight where a command crosses its limits.
-    ``sequential``: the members one after the other, unbatched (:func:`batch_map`)."""
-    one = partial(_verify, n_samples=n_samples, solver=solver, max_steps=max_steps)
+    ``sequential``: the members one after the other, unbatched (:func:`batch_map`).
+    ``tail_fraction``, ``input_stops``: the options of the engine's reduction
+    (:func:`~trustuav.engine._verify.reduce_flight`); 0 and False verify as the engine does."""
+    one = partial(
+        _verify,
+        n_samples=n_samples,
+        solver=solver,
+        max_steps=max_steps,
+        tail_fraction=tail_fraction,
+        input_stops=input_stops,
+    )
     args = (p, g, y0, t0, horizon, x_a, tol, rtol, atol, x_lo, x_hi, saturate, check, wind)
     return batch_map(one, *args, sequential=sequential)
 
@@ -363,7 +347,9 @@ def _sigma_batch(p, g, x):
 register_pytree(Wind, Segment, Check)
 segment_batch = kernel(_segment_batch, "supervisor_segment", static=("n_out", "solver", "max_steps"))
 verify_batch = kernel(
-    _verify_batch, "supervisor_verify", static=("n_samples", "solver", "max_steps", "sequential")
+    _verify_batch,
+    "supervisor_verify",
+    static=("n_samples", "solver", "max_steps", "sequential", "tail_fraction", "input_stops"),
 )
 equilibrium_w_batch = kernel(_equilibrium_w_batch, "supervisor_equilibrium")
 sigma_batch = kernel(_sigma_batch, "supervisor_sigma")

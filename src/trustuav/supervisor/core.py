@@ -22,7 +22,7 @@ from ..errors import TrustUAVError
 from ..model.aircraft import INPUT_NAMES
 from .instructions import Altitude, Hold, Switch, describe, parse_instruction
 
-__all__ = ["Decision", "Settings", "Supervisor"]
+__all__ = ["SETTINGS_RANGES", "Decision", "Range", "Settings", "Supervisor"]
 
 POLICIES = ("check", "saturate")
 _EPS = 1e-9
@@ -31,6 +31,67 @@ SEQUENTIAL_MAX = 8
 """Up to this many nominal verification flights run in one program, one after the other:
 on two cores that is cheaper than as many programs on the thread pool, or a vmapped batch
 (docs/supervisor.md, *Speed*, has the figures)."""
+
+
+@dataclass(frozen=True)
+class Range:
+    """A setting's default and the numbers it accepts: finite, ``> gt``, ``≥ ge``, ``< lt``,
+    ``≤ le`` (those given), an integer where ``integer``; ``unit`` for messages. The
+    :class:`Settings` dataclass checks itself with it, and the mission schema's pydantic
+    ``Field`` bounds and defaults are read from it (:meth:`bounds`)."""
+
+    default: float | int
+    unit: str = ""
+    gt: float | None = None
+    ge: float | None = None
+    lt: float | None = None
+    le: float | None = None
+    integer: bool = False
+
+    def bounds(self) -> dict:
+        """The bounds as pydantic ``Field`` keywords."""
+        return {k: getattr(self, k) for k in ("gt", "ge", "lt", "le") if getattr(self, k) is not None}
+
+    def describe(self) -> str:
+        """``"a positive number"``, ``"a number ≥ 0"``, ``"an integer in [2, 2001]"``, ..."""
+        if self.integer and self.ge is not None and self.le is not None:
+            text = f"an integer in [{self.ge:g}, {self.le:g}]"
+        else:
+            text = "a positive number" if self.gt == 0 else "a number"
+            if self.gt not in (None, 0):
+                text += f" > {self.gt:g}"
+            if self.ge is not None:
+                text += f" ≥ {self.ge:g}"
+            if self.lt is not None:
+                text += f" < {self.lt:g}"
+            if self.le is not None:
+                text += f" ≤ {self.le:g}"
+        return text + (f" ({self.unit})" if self.unit else "")
+
+    def check(self, name: str, v) -> None:
+        """Raise :class:`TrustUAVError` unless ``v`` is in the range."""
+        kind = int if self.integer else (int, float)
+        ok = isinstance(v, kind) and not isinstance(v, bool) and math.isfinite(v)
+        ok = ok and (self.gt is None or v > self.gt) and (self.ge is None or v >= self.ge)
+        ok = ok and (self.lt is None or v < self.lt) and (self.le is None or v <= self.le)
+        if not ok:
+            raise TrustUAVError(f"{name} must be {self.describe()}, got {v!r}")
+
+
+SETTINGS_RANGES = {
+    "horizon": Range(10.0, "s", gt=0, le=600),
+    "samples": Range(26, ge=2, le=2001, integer=True),
+    "tolerance": Range(1e-4, gt=0),
+    "rtol": Range(1e-7, gt=0, lt=1),
+    "atol": Range(1e-9, gt=0, lt=1),
+    "recheck": Range(1.0, "s", gt=0),
+    "timeout": Range(10.0, "s", ge=0),
+    "settle": Range(1e-3, gt=0),
+    "max_candidates": Range(4, ge=1, le=64, integer=True),
+}
+"""The supervisor's numeric settings, each range and default stated once: :class:`Settings`
+and the ``[verification]`` table of a mission file (:mod:`trustuav.supervisor.mission`)."""
+_R = SETTINGS_RANGES
 
 
 @dataclass(frozen=True)
@@ -71,16 +132,16 @@ class Settings:
         aircraft's envelope always applies).
     """
 
-    horizon: float = 10.0
-    samples: int = 26
-    tolerance: float = 1e-4
-    rtol: float = 1e-7
-    atol: float = 1e-9
+    horizon: float = _R["horizon"].default
+    samples: int = _R["samples"].default
+    tolerance: float = _R["tolerance"].default
+    rtol: float = _R["rtol"].default
+    atol: float = _R["atol"].default
     input_policy: str = "check"
-    recheck: float = 1.0
-    timeout: float = 10.0
-    settle: float = 1e-3
-    max_candidates: int = 4
+    recheck: float = _R["recheck"].default
+    timeout: float = _R["timeout"].default
+    settle: float = _R["settle"].default
+    max_candidates: int = _R["max_candidates"].default
     two_hop: bool = True
     track_variants: bool = True
     x_lower: tuple = (-math.inf,) * 4
@@ -89,16 +150,8 @@ class Settings:
     def __post_init__(self):
         if self.input_policy not in POLICIES:
             raise TrustUAVError(f"input_policy must be one of {POLICIES}, got {self.input_policy!r}")
-        for k in ("horizon", "tolerance", "rtol", "atol", "recheck", "settle"):
-            v = getattr(self, k)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise TrustUAVError(f"{k} must be a positive number, got {v!r}")
-        if not (isinstance(self.timeout, (int, float)) and self.timeout >= 0):
-            raise TrustUAVError(f"timeout must be a number ≥ 0, got {self.timeout!r}")
-        if not (isinstance(self.samples, int) and 2 <= self.samples <= 2001):
-            raise TrustUAVError(f"samples must be an integer in [2, 2001], got {self.samples!r}")
-        if not (isinstance(self.max_candidates, int) and 1 <= self.max_candidates <= 64):
-            raise TrustUAVError(f"max_candidates must be an integer in [1, 64], got {self.max_candidates!r}")
+        for k, r in SETTINGS_RANGES.items():
+            r.check(k, getattr(self, k))
 
 
 @dataclass
@@ -914,6 +967,8 @@ class Supervisor:
         return results
 
     def _reason(self, out, i, j, name, V, n_bad, vidx, V0) -> str:
+        from ..analysis.trust import limit_side
+
         s = self.settings
         fc = self.fcms
         v = Verdict(int(out.verdict[i, j]))
@@ -937,7 +992,7 @@ class Supervisor:
             inp = INPUT_NAMES[k] if k >= 0 else "an input"
             below = bool(out.worst_below[i, j])
             lim = (fc.variants.params.u_lo if below else fc.variants.params.u_hi)[vj][k]
-            side = f"below its lower limit {lim:g}" if below else f"above its upper limit {lim:g}"
+            side = f"{limit_side(below)} limit {lim:g}"
             tw = float(out.worst_time[i, j])
             amount = float(out.worst_violation[i, j])
             return (

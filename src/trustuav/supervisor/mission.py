@@ -15,7 +15,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from ..errors import TrustUAVError
-from .core import Settings, Supervisor
+from .core import POLICIES, SETTINGS_RANGES, Settings, Supervisor
 from .instructions import Instruction
 
 if sys.version_info >= (3, 11):
@@ -46,7 +46,7 @@ class _Limits(_Strict):
     model_config = ConfigDict(allow_inf_nan=True)
     CT: list[float] | None = None
     delta_e: list[float] | None = None
-    policy: str = "check"
+    policy: str = Settings.input_policy
     V: list[float] | None = None
     alpha: list[float] | None = None
     theta: list[float] | None = None
@@ -56,22 +56,29 @@ class _Limits(_Strict):
     def _check(self):
         for k in ("CT", "delta_e", "V", "alpha", "theta", "q"):
             _pair(getattr(self, k), k)
-        if self.policy not in ("check", "saturate"):
-            raise ValueError(f"policy must be 'check' or 'saturate', got {self.policy!r}")
+        if self.policy not in POLICIES:
+            raise ValueError(f"policy must be {' or '.join(map(repr, POLICIES))}, got {self.policy!r}")
         return self
 
 
+def _setting(name: str):
+    """The schema's field for one of the supervisor's settings: its default and bounds from
+    :data:`~trustuav.supervisor.core.SETTINGS_RANGES` (stated once, there)."""
+    r = SETTINGS_RANGES[name]
+    return Field(default=r.default, **r.bounds())
+
+
 class _Verification(_Strict):
-    horizon: float = Field(default=10.0, gt=0, le=600)
-    samples: int = Field(default=26, ge=2, le=2001)
-    tolerance: float = Field(default=1e-4, gt=0)
-    rtol: float = Field(default=1e-7, gt=0, lt=1)
-    atol: float = Field(default=1e-9, gt=0, lt=1)
-    recheck: float = Field(default=1.0, gt=0)
-    timeout: float = Field(default=10.0, ge=0)
-    settle: float = Field(default=1e-3, gt=0)
-    max_candidates: int = Field(default=4, ge=1, le=64)
-    two_hop: bool = True
+    horizon: float = _setting("horizon")
+    samples: int = _setting("samples")
+    tolerance: float = _setting("tolerance")
+    rtol: float = _setting("rtol")
+    atol: float = _setting("atol")
+    recheck: float = _setting("recheck")
+    timeout: float = _setting("timeout")
+    settle: float = _setting("settle")
+    max_candidates: int = _setting("max_candidates")
+    two_hop: bool = Settings.two_hop
 
 
 class _Wind(_Strict):
@@ -195,7 +202,7 @@ def load_mission(path) -> Mission:
 def mission_from_dict(raw: dict, *, source: str = "<mission>", base=".") -> Mission:
     """A mission from the parsed content of a mission file (relative paths start at ``base``);
     the same checks as :func:`load_mission`."""
-    from ..controllers.design import load_controllers
+    from ..controllers.files import load_controllers
     from ..model.aircraft import load_aircraft, schema_message
     from .fcms import fcm_set
     from .uncertainty import sample_variants
@@ -262,16 +269,8 @@ def mission_from_dict(raw: dict, *, source: str = "<mission>", base=".") -> Miss
         raise MissionError(f"mission file {source}: key 'x0' = {x0.tolist()} is outside the state limits")
     v = spec.verification
     settings = Settings(
-        horizon=v.horizon,
-        samples=v.samples,
-        tolerance=v.tolerance,
-        rtol=v.rtol,
-        atol=v.atol,
+        **{k: getattr(v, k) for k in SETTINGS_RANGES},
         input_policy=lim.policy,
-        recheck=v.recheck,
-        timeout=v.timeout,
-        settle=v.settle,
-        max_candidates=v.max_candidates,
         two_hop=v.two_hop,
         x_lower=tuple(xl),
         x_upper=tuple(xu),
