@@ -13,16 +13,10 @@ from hypothesis import strategies as st
 from numpy.testing import assert_allclose
 from scipy.optimize import linear_sum_assignment
 
-from trustuav.controllers.design import (
-    Controller,
-    lfc,
-    lfc_family,
-    load_controllers,
-    lqr,
-    parse_poles,
-    robust,
-    save_controllers,
-)
+from trustuav.controllers.controller import Controller
+from trustuav.controllers.files import load_controllers, save_controllers
+from trustuav.controllers.methods import lfc, lfc_family, lqr, robust
+from trustuav.controllers.poles import parse_poles
 from trustuav.errors import ControllerFileError, DesignError, OutputError, UnstableDesignWarning
 from trustuav.model.linearize import LinearModel, linearize
 from trustuav.model.paper_data import paper_reference
@@ -370,3 +364,38 @@ def test_save_load_round_trip_any_name(tmp_path, model, name):
     c = robust(model, PAPER_POLES, name=name)
     p = save_controllers([c], tmp_path / "ctl.toml")
     assert np.array_equal(load_controllers(p)[name].gain, c.gain)
+
+
+def test_save_load_round_trip_is_exact(tmp_path, model):
+    """tomli_w writes each float as its repr: gains, reference and poles read back bit for bit,
+    and the file written from what was read is the same file, byte for byte."""
+    from trustuav._io import tomllib
+
+    cs = [
+        lqr(model, name="LQR"),
+        *lfc_family(model, PAPER_POLES, count=2),
+        robust(model, PAPER_POLES, name="my gain"),
+    ]
+    p = save_controllers(cs, tmp_path / "a.toml")
+    text = p.read_text(encoding="utf-8")
+    assert text.startswith("# trustuav controllers: u = u_ref - G (x - x_ref)\n")
+    assert f"# LQR: kappa = {cs[0].kappa:.6g}\n" in text
+    raw = tomllib.loads(text)
+    assert raw["reference"] == {"x": model.x_ref.tolist(), "u": model.u_ref.tolist()}
+    back = load_controllers(p)
+    assert list(back) == [c.name for c in cs]
+    for c in cs:
+        b = back[c.name]
+        assert raw["controllers"][c.name]["gain"] == c.gain.tolist()
+        assert np.array_equal(b.gain, c.gain) and b.method == c.method
+        assert np.array_equal(b.requested_poles, c.requested_poles)
+    q = save_controllers(list(back.values()), tmp_path / "b.toml")
+    assert q.read_bytes() == p.read_bytes()
+
+
+def test_save_refuses_a_name_it_could_not_read_back(tmp_path, model):
+    c = robust(model, PAPER_POLES)
+    bad = Controller("tab\there", c.gain, model)
+    with pytest.raises(ControllerFileError, match="printable"):
+        save_controllers([bad], tmp_path / "c.toml")
+    assert not (tmp_path / "c.toml").exists()

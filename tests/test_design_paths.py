@@ -11,7 +11,7 @@ from scipy.integrate import solve_ivp
 
 import trustuav as tu
 from trustuav.analysis.simulate import closed_loop_vector_field
-from trustuav.controllers.design import lfc, robust
+from trustuav.controllers.methods import lfc, robust
 from trustuav.errors import TrimError
 
 REF = dict(method="DOP853", rtol=1e-12, atol=1e-14)

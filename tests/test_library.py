@@ -10,10 +10,11 @@ import pytest
 from trustuav.analysis.equilibria import auxiliary_equilibrium
 from trustuav.analysis.trust import verify_switch
 from trustuav.cli import app
-from trustuav.controllers.design import load_controllers
+from trustuav.controllers.files import load_controllers
 from trustuav.errors import ControllerFileError
 from trustuav.synthesis.library import (
     LibrarySpecError,
+    TrustMatrix,
     build_library,
     library_path,
     library_text,
@@ -124,11 +125,11 @@ def test_library_fcm_table_unknown_key(tmp_path, shipped):
 
 def test_paper_trust_matrix(matrices, controllers, x0):
     paper, _ = matrices
-    assert paper["names"] == ["G1", "G2", "G3", "G4"]
-    assert paper["sstt"][0][0] is None and paper["ttt_fraction"][2][2] is None
-    assert paper["sstt_verified"] == 9 and paper["sstt_pairs"] == 12
-    fails = {(a, b) for i, a in enumerate(paper["names"]) for j, b in enumerate(paper["names"])
-             if i != j and not paper["sstt"][i][j]}  # fmt: skip
+    assert paper.names == ["G1", "G2", "G3", "G4"]
+    assert paper.sstt[0][0] is None and paper.ttt_fraction[2][2] is None
+    assert paper.sstt_verified == 9 and paper.sstt_pairs == 12
+    fails = {(a, b) for i, a in enumerate(paper.names) for j, b in enumerate(paper.names)
+             if i != j and not paper.sstt[i][j]}  # fmt: skip
     assert fails == {("G1", "G3"), ("G3", "G1"), ("G3", "G4")}
     # independent: verify_switch (simulate + monitor) from G3's steady state and from x0 at t_d = 3
     xa3 = auxiliary_equilibrium(controllers["G3"]).state
@@ -136,14 +137,113 @@ def test_paper_trust_matrix(matrices, controllers, x0):
     assert verify_switch(controllers["G3"], controllers["G2"], xa3, 0.5).verified
     i3, i2 = 2, 1
     v = verify_switch(controllers["G3"], controllers["G2"], x0, 3.0).verified
-    assert v == (paper["ttt_fraction"][i3][i2] == 1.0) or 0 < paper["ttt_fraction"][i3][i2] < 1
+    assert v == (paper.ttt_fraction[i3][i2] == 1.0) or 0 < paper.ttt_fraction[i3][i2] < 1
+
+
+BEFORE = {
+    "names": ["G1", "G2", "G3", "G4"],
+    "sstt": [
+        [None, True, False, True],
+        [True, None, True, True],
+        [False, True, None, False],
+        [True, True, True, None],
+    ],
+    "ttt_fraction": [
+        [None, 1.0, 0.0, 1.0],
+        [1.0, None, 1.0, 1.0],
+        [0.0, 1.0, None, 0.0],
+        [1.0, 1.0, 0.8571428571428571, None],
+    ],
+    "t_d": [1.0, 4.0, 7.0, 10.0, 13.0, 16.0, 19.0],
+    "x0": [21.021, 0.0002, 0.0001, 0.0001],
+    "input_policy": "check",
+    "sstt_verified": 9,
+    "sstt_pairs": 12,
+    "ttt_mean": 0.7380952380952381,
+    "fcm": {
+        "G1": {
+            "gamma": -0.023209609803137275,
+            "input": [0.007774021712575362, -0.0008962494055775845],
+            "within_limits": True,
+        },
+        "G2": {
+            "gamma": 0.01211533924369923,
+            "input": [0.020527025019357492, -0.0011148122605361146],
+            "within_limits": True,
+        },
+        "G3": {
+            "gamma": -0.009506162143278053,
+            "input": [0.012720866851379015, -0.0011646360341636994],
+            "within_limits": True,
+        },
+        "G4": {
+            "gamma": 0.01946253549504546,
+            "input": [0.023150972073427104, -0.001196529808186568],
+            "within_limits": True,
+        },
+    },
+}
+"""``trust_matrix(paper_controllers(), None, x0, every 3 s)`` as the dict it returned before
+:class:`TrustMatrix` (the JSON of ``trustuav library matrix --json``)."""
+
+
+def test_trust_matrix_to_dict_is_the_dict_of_before(matrices):
+    paper, _ = matrices
+    assert isinstance(paper, TrustMatrix)
+    d = paper.to_dict()
+    assert list(d) == list(BEFORE)  # the same keys in the same order: the same JSON
+    assert {k: v for k, v in d.items() if k != "fcm"} == {k: v for k, v in BEFORE.items() if k != "fcm"}
+    assert list(d["fcm"]) == list(BEFORE["fcm"])
+    for n, f in BEFORE["fcm"].items():
+        assert list(d["fcm"][n]) == list(f) and d["fcm"][n]["within_limits"] is f["within_limits"]
+        assert d["fcm"][n]["gamma"] == pytest.approx(f["gamma"], rel=1e-9, abs=1e-15)
+        assert d["fcm"][n]["input"] == pytest.approx(f["input"], rel=1e-9, abs=1e-15)
+    assert TrustMatrix.from_dict(json.loads(json.dumps(d))).to_dict() == d
+    d["names"].append("changed")  # a copy: the result itself is not changed
+    assert paper.names == BEFORE["names"]
+
+
+def test_trust_matrix_to_xarray_holds_the_same_numbers(matrices):
+    paper, _ = matrices
+    ds = paper.to_xarray()
+    assert dict(ds.sizes) == {"parent": 4, "child": 4, "t_d": 7, "state": 4, "controller": 4, "input": 2}
+    assert ds.parent.values.tolist() == ds.child.values.tolist() == paper.names
+    for i, a in enumerate(paper.names):
+        for j, b in enumerate(paper.names):
+            s, t = ds.sstt.sel(parent=a, child=b).item(), ds.ttt_fraction.sel(parent=a, child=b).item()
+            if i == j:
+                assert np.isnan(s) and np.isnan(t)
+            else:
+                assert s == float(paper.sstt[i][j]) and t == paper.ttt_fraction[i][j]
+        assert ds.gamma.sel(controller=a).item() == paper.fcm[a]["gamma"]
+        assert ds.u_a.sel(controller=a).values.tolist() == paper.fcm[a]["input"]
+        assert ds.within_limits.sel(controller=a).item() == paper.fcm[a]["within_limits"]
+    assert ds.t_d.values.tolist() == paper.t_d and ds.x0.values.tolist() == paper.x0
+    assert ds.attrs == {
+        "input_policy": paper.input_policy,
+        "sstt_verified": paper.sstt_verified,
+        "sstt_pairs": paper.sstt_pairs,
+        "ttt_mean": paper.ttt_mean,
+    }
+    assert float(ds.ttt_fraction.mean()) == pytest.approx(paper.ttt_mean, rel=1e-12)
+
+
+def test_trust_matrix_plots_into_axes_and_files(matrices, tmp_path):
+    import matplotlib.pyplot as plt
+
+    paper, _ = matrices
+    fig, ax = plt.subplots()
+    assert paper.plot(ax) is ax
+    assert len(ax.texts) == 16 and ax.get_xlabel() == "child"
+    plt.close(fig)
+    assert paper.plot(tmp_path / "m.png").stat().st_size > 1000
 
 
 def test_library_trust_matrix_beats_the_paper(matrices):
     paper, lib = matrices
-    n = len(lib["names"])
-    assert lib["sstt_verified"] == lib["sstt_pairs"] == n * (n - 1)
-    assert lib["ttt_mean"] > paper["ttt_mean"]
+    n = len(lib.names)
+    assert lib.sstt_verified == lib.sstt_pairs == n * (n - 1)
+    assert lib.ttt_mean > paper.ttt_mean
 
 
 def test_cli_matrix_json_and_plot(runner, tmp_path):
@@ -189,3 +289,41 @@ def test_build_reproduces_the_shipped_library(shipped, tmp_path):
         assert abs(m.controller.kappa - t["kappa"]) < 1e-3 * t["kappa"]
         np.testing.assert_allclose(m.controller.gain, cs[m.controller.name].gain, rtol=1e-4, atol=1e-6)
     assert library_text(lib).count("[controllers.") == 2 * len(fcms)
+
+
+def test_library_text_reads_back_exactly(shipped, tmp_path):
+    """library_text (tomli_w) from the shipped library's members: load_library reads every
+    gain, pole and fcm number back as written."""
+    from types import SimpleNamespace
+
+    cs, fcms = shipped
+    members = [
+        SimpleNamespace(
+            controller=c,
+            fcm=auxiliary_equilibrium(c),
+            gamma_target=fcms[n]["gamma_target"],
+            min_CT=fcms[n]["min_CT"],
+            search={"z": np.asarray(fcms[n]["free_parameters"])},
+        )
+        for n, c in cs.items()
+    ]
+    lib = SimpleNamespace(members=members, spec={"source": "spec.toml"})
+    text = library_text(lib)
+    assert (
+        text.startswith("# trustuav FCM library")
+        and "built by `trustuav library build` from spec.toml" in text
+    )
+    assert text.count("[controllers.") == 2 * len(cs)
+    p = tmp_path / "lib.toml"
+    p.write_text(text, encoding="utf-8")
+    cs2, fcms2 = load_library(p)
+    assert list(cs2) == list(cs)
+    for n, c in cs.items():
+        assert np.array_equal(cs2[n].gain, c.gain)
+        assert np.array_equal(cs2[n].requested_poles, c.requested_poles)
+        f, f2 = members[list(cs).index(n)].fcm, fcms2[n]
+        assert f2["state"] == f.state.tolist() and f2["input"] == f.input.tolist()
+        assert f2["gamma"] == f.gamma and f2["kappa"] == c.kappa and f2["mode"] == f.fcm
+        assert f2["free_parameters"] == fcms[n]["free_parameters"]
+        assert f2["poles"] == [[float(z.real), float(z.imag)] for z in c.poles]
+    assert library_text(SimpleNamespace(members=members, spec={"source": "spec.toml"})) == text

@@ -184,8 +184,9 @@ def design(
     At the paper's point (default) each gain flies its own FCM; at an exact trim (--at trim)
     every gain's auxiliary equilibrium is that trim (the gain-scheduled design)."""
     from .._io import check_output
-    from ..controllers.design import METHODS, save_controllers
-    from ..controllers.design import design as design_fn
+    from ..controllers.files import save_controllers
+    from ..controllers.methods import METHODS
+    from ..controllers.methods import design as design_fn
 
     if method not in METHODS:
         raise TrustUAVError(f"--method must be one of {', '.join(METHODS)}, got {method!r}")

@@ -135,7 +135,7 @@ def synthesize(
 ):
     """Synthesise the LFC that flies γ* with C_T and δe within limits, at x_a and in its transients."""
     from .._io import check_output
-    from ..controllers.design import save_controllers
+    from ..controllers.files import save_controllers
     from ..synthesis import synthesize as synth
 
     _finite(gamma, "--gamma")
@@ -205,7 +205,7 @@ def synthesize_child(
 
     Without --poles or --pole-region the child's poles move in re=-6:-1, im=0.5:8."""
     from .._io import check_output
-    from ..controllers.design import save_controllers
+    from ..controllers.files import save_controllers
     from ..synthesis import synthesize_child as synth_child
 
     _finite(gamma, "--gamma")
@@ -341,19 +341,19 @@ def library_matrix(
 ):
     """Trust matrix: SSTT verdict and TTT fraction for every ordered pair (row parent, column child)."""
     from .._io import check_output
-    from ..synthesis.library import plot_trust_matrix, trust_matrix
+    from ..synthesis.library import trust_matrix
 
     if plot is not None:
         check_output(plot, overwrite=force, arg="--plot")
     ac = _aircraft(aircraft)
     cs = _controllers(library, ac)
-    m = trust_matrix(cs, None, _x0(x0), _grid(t_d), input_policy=input_policy)
+    tm = trust_matrix(cs, None, _x0(x0), _grid(t_d), input_policy=input_policy)
     if plot is not None:
-        plot_trust_matrix(m, plot, overwrite=force)
+        tm.plot(plot, overwrite=force)
     if as_json:
-        _emit(m)
+        _emit(tm.to_dict())
         return
-    names = m["names"]
+    names = tm.names
     t = Table(title=escape(f"Trust matrix of {library}: SSTT / TTT fraction (row parent, column child)"))
     t.add_column("parent \\ child")
     for n in names:
@@ -364,15 +364,15 @@ def library_matrix(
             if i == j:
                 cells.append("—")
             else:
-                cells.append(f"{'✓' if m['sstt'][i][j] else '✗'} {m['ttt_fraction'][i][j]:.2f}")
+                cells.append(f"{'✓' if tm.sstt[i][j] else '✗'} {tm.ttt_fraction[i][j]:.2f}")
         t.add_row(escape(n), *cells)
     out.print(t)
     out.print(
-        f"SSTT verified {m['sstt_verified']} of {m['sstt_pairs']}; "
-        f"mean TTT fraction {m['ttt_mean']:.3f} over "
-        f"{len(m['t_d'])} decision times ({input_policy})"
+        f"SSTT verified {tm.sstt_verified} of {tm.sstt_pairs}; "
+        f"mean TTT fraction {tm.ttt_mean:.3f} over "
+        f"{len(tm.t_d)} decision times ({input_policy})"
     )
-    bad = [n for n, f in m["fcm"].items() if not f["within_limits"]]
+    bad = [n for n, f in tm.fcm.items() if not f["within_limits"]]
     if bad:
         out.print(escape(f"warning: the steady inputs of {', '.join(bad)} are outside the limits"))
     if plot is not None:

@@ -9,17 +9,17 @@ the trust matrix between them (docs/design-for-trust.md).
   ``--controllers library`` loads the shipped ``data/fcm-library.toml``;
 - :func:`trust_matrix`: for every ordered pair (parent, child), whether the switch verifies
   from the parent's steady state (SSTT) and the fraction of decision times from x0 for which
-  it verifies (TTT), input limits enforced; :func:`plot_trust_matrix` draws it.
+  it verifies (TTT), input limits enforced, as a :class:`TrustMatrix` (``to_dict`` for JSON,
+  ``to_xarray``, ``plot``; :func:`plot_trust_matrix` draws its dict too).
 
 Every flight goes through the engine's batched kernels (``switch_batch``, ``child_batch``).
 """
 
 from __future__ import annotations
 
-import json
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 from importlib import resources
 from pathlib import Path
 
@@ -27,7 +27,9 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from .. import _checks as check
-from ..controllers.design import Controller, _fmt, library_path
+from ..controllers.controller import Controller
+from ..controllers.files import library_path
+from ..controllers.poles import format_pole
 from ..errors import ControllerFileError, TrustUAVError
 from ..model.aircraft import Aircraft, aircraft_arg, schema_message
 
@@ -35,6 +37,7 @@ __all__ = [
     "DEFAULT_TD_GRID",
     "Library",
     "LibrarySpecError",
+    "TrustMatrix",
     "build_library",
     "library_path",
     "load_library",
@@ -170,6 +173,112 @@ def switch_verdicts(
     return _switches([(parent, child)], x0, t, horizon, tol, input_policy, x_as)[0]
 
 
+@dataclass(frozen=True, eq=False)
+class TrustMatrix:
+    """:func:`trust_matrix`'s result: row = parent, column = child, ``None`` on the diagonal.
+
+    The fields are plain JSON values (lists, floats, booleans), exactly the keys of
+    ``trustuav library matrix --json``; :meth:`to_dict` gives them as that dict,
+    :meth:`from_dict` reads it back, :meth:`to_xarray` gives the matrices as a Dataset and
+    :meth:`plot` draws them.
+
+    Attributes
+    ----------
+    names : list of str
+        The controllers, in order (rows and columns).
+    sstt : list of list of bool or None
+        ``sstt[i][j]``: the switch i → j verifies from i's auxiliary equilibrium.
+    ttt_fraction : list of list of float or None
+        ``ttt_fraction[i][j]``: the fraction of ``t_d`` for which the switch i → j verifies
+        with i flown from ``x0`` until t_d.
+    t_d : list of float
+        The decision times, s.
+    x0 : list of float
+        The initial state of the TTT flights.
+    input_policy : str
+    sstt_verified, sstt_pairs : int
+        How many of the ordered pairs verify from the steady state, of how many.
+    ttt_mean : float
+        The mean TTT fraction over the pairs.
+    fcm : dict
+        Per controller: ``{"gamma", "input", "within_limits"}`` of its auxiliary equilibrium.
+    """
+
+    names: list
+    sstt: list
+    ttt_fraction: list
+    t_d: list
+    x0: list
+    input_policy: str
+    sstt_verified: int
+    sstt_pairs: int
+    ttt_mean: float
+    fcm: dict
+
+    def to_dict(self) -> dict:
+        """The JSON-ready dict (``trustuav library matrix --json``), a deep copy."""
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: Mapping) -> TrustMatrix:
+        """The inverse of :meth:`to_dict` (e.g. a cached or saved JSON result)."""
+        missing = [f.name for f in fields(cls) if f.name not in d]
+        if missing:
+            raise TrustUAVError(f"a trust matrix needs the keys {', '.join(missing)}")
+        return cls(**{f.name: d[f.name] for f in fields(cls)})
+
+    def to_xarray(self):
+        """An ``xarray.Dataset`` with dims ``parent`` and ``child`` (both ``names``):
+        ``sstt`` (1.0 verified, 0.0 not) and ``ttt_fraction``, NaN on the diagonal; with
+        ``t_d`` and ``x0`` (dim ``state``), the FCMs' ``gamma``, ``u_a`` (the input at x_a,
+        dims ``controller``, ``input``) and ``within_limits`` (dim ``controller``), and
+        ``input_policy`` and the counts as attributes."""
+        import xarray as xr
+
+        from ..model.aircraft import INPUT_NAMES, STATE_NAMES
+
+        def grid(rows):
+            return np.array([[np.nan if v is None else float(v) for v in row] for row in rows], float)
+
+        names = list(self.names)
+        pc = ("parent", "child")
+        f = [self.fcm[n] for n in names]
+        return xr.Dataset(
+            {
+                "sstt": (pc, grid(self.sstt), {"long_name": "verified from the parent's x_a (SSTT)"}),
+                "ttt_fraction": (pc, grid(self.ttt_fraction), {"long_name": "fraction of t_d verified"}),
+                "t_d": ("t_d", np.asarray(self.t_d, float), {"units": "s"}),
+                "x0": ("state", np.asarray(self.x0, float)),
+                "gamma": ("controller", np.array([v["gamma"] for v in f], float), {"units": "rad"}),
+                "u_a": (
+                    ("controller", "input"),
+                    np.array([v["input"] for v in f], float),
+                    {"long_name": "the input at x_a"},
+                ),
+                "within_limits": ("controller", np.array([v["within_limits"] for v in f], bool)),
+            },
+            coords={
+                "parent": names,
+                "child": names,
+                "controller": names,
+                "state": list(STATE_NAMES),
+                "input": list(INPUT_NAMES),
+            },
+            attrs={
+                "input_policy": self.input_policy,
+                "sstt_verified": self.sstt_verified,
+                "sstt_pairs": self.sstt_pairs,
+                "ttt_mean": self.ttt_mean,
+            },
+        )
+
+    def plot(self, path_or_ax, *, title: str | None = None, overwrite: bool = False):
+        """The TTT fraction as a heat map with a mark for each SSTT verdict: into a
+        matplotlib ``Axes`` (returned), or written to a file path (PNG, or any suffix
+        matplotlib writes; the path returned), as :func:`plot_trust_matrix`."""
+        return plot_trust_matrix(self, path_or_ax, title=title, overwrite=overwrite)
+
+
 def trust_matrix(
     controllers: Mapping[str, Controller] | Sequence[Controller],
     aircraft: Aircraft | None = None,
@@ -179,7 +288,7 @@ def trust_matrix(
     horizon: float = HORIZON,
     tol: float = 1e-4,
     input_policy: str = "check",
-) -> dict:
+) -> TrustMatrix:
     """The trust matrix of a set of controllers, row = parent, column = child.
 
     ``sstt[i][j]``: the switch i → j verifies from i's auxiliary equilibrium.
@@ -191,10 +300,11 @@ def trust_matrix(
 
     Returns
     -------
-    dict
-        ``{"names", "sstt", "ttt_fraction", "t_d", "x0", "input_policy", "sstt_verified",
-        "sstt_pairs", "ttt_mean", "fcm"}`` (``fcm``: γ, the input at x_a and whether it is
-        within the limits, per controller).
+    TrustMatrix
+        With ``names``, ``sstt``, ``ttt_fraction``, ``t_d``, ``x0``, ``input_policy``,
+        ``sstt_verified``, ``sstt_pairs``, ``ttt_mean`` and ``fcm`` (γ, the input at x_a and
+        whether it is within the limits, per controller); ``to_dict()`` is the JSON of
+        ``trustuav library matrix --json``.
     """
     from ..analysis.equilibria import auxiliary_equilibrium
     from ..model.paper_data import paper_x0
@@ -233,21 +343,21 @@ def trust_matrix(
             if i != j:
                 sstt[i][j], ttt[i][j] = bool(ss[k]), float(tt[k])
                 k += 1
-    return {
-        "names": names,
-        "sstt": sstt,
-        "ttt_fraction": ttt,
-        "t_d": t_ds.tolist(),
-        "x0": np.asarray(x0, float).tolist(),
-        "input_policy": input_policy,
-        "sstt_verified": int(ss.sum()),
-        "sstt_pairs": len(pairs),
-        "ttt_mean": float(tt.mean()),
-        "fcm": {
+    return TrustMatrix(
+        names=names,
+        sstt=sstt,
+        ttt_fraction=ttt,
+        t_d=t_ds.tolist(),
+        x0=np.asarray(x0, float).tolist(),
+        input_policy=input_policy,
+        sstt_verified=int(ss.sum()),
+        sstt_pairs=len(pairs),
+        ttt_mean=float(tt.mean()),
+        fcm={
             nm: {"gamma": f.gamma, "input": f.input.tolist(), "within_limits": _within(f)}
             for nm, f in fcms.items()
         },
-    }
+    )
 
 
 def _within(fcm) -> bool:
@@ -255,21 +365,43 @@ def _within(fcm) -> bool:
     return bool(np.all(ac.input_violation(fcm.input) == 0))
 
 
-def plot_trust_matrix(matrix: dict, path, *, title: str | None = None, overwrite: bool = False) -> Path:
-    """Draw :func:`trust_matrix`'s result as a heat map of the TTT fraction, with a mark for
-    each SSTT verdict, and write it to ``path`` (PNG, or any suffix matplotlib writes)."""
+def plot_trust_matrix(
+    matrix: TrustMatrix | Mapping, path, *, title: str | None = None, overwrite: bool = False
+):
+    """Draw a :class:`TrustMatrix` (or its dict; the keys ``names``, ``sstt``,
+    ``ttt_fraction`` and, without ``title``, ``t_d``, ``sstt_verified``, ``sstt_pairs``) as a
+    heat map of the TTT fraction, with a mark for each SSTT verdict.
+
+    ``path`` is a matplotlib ``Axes`` to draw into (returned) or a file to write (PNG, or any
+    suffix matplotlib writes; refuses an existing one without ``overwrite``; returned).
+    """
     import matplotlib
 
     matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
+    from matplotlib.axes import Axes
 
+    m = matrix.to_dict() if isinstance(matrix, TrustMatrix) else matrix
+    if isinstance(path, Axes):
+        _draw(path, m, title)
+        return path
     from .._io import atomic_path, check_output
 
     p = check_output(path, overwrite=overwrite, arg="--plot")
+    n = len(m["names"])
+    fig, ax = plt.subplots(figsize=(1.2 * n + 2.5, 1.0 * n + 1.8))
+    _draw(ax, m, title)
+    fig.tight_layout()
+    with atomic_path(p, overwrite=overwrite) as tmp:
+        fig.savefig(tmp, dpi=120, format=p.suffix.lstrip(".").lower() or "png")
+    plt.close(fig)
+    return p
+
+
+def _draw(ax, matrix: Mapping, title: str | None) -> None:
     names = matrix["names"]
     n = len(names)
     F = np.array([[np.nan if v is None else v for v in row] for row in matrix["ttt_fraction"]], float)
-    fig, ax = plt.subplots(figsize=(1.2 * n + 2.5, 1.0 * n + 1.8))
     im = ax.imshow(F, vmin=0.0, vmax=1.0, cmap="viridis")
     for i in range(n):
         for j in range(n):
@@ -290,12 +422,7 @@ def plot_trust_matrix(matrix: dict, path, *, title: str | None = None, overwrite
         or f"TTT fraction ({len(matrix['t_d'])} decision times), "
         f"SSTT {matrix['sstt_verified']}/{matrix['sstt_pairs']}"
     )
-    fig.colorbar(im, ax=ax, label="fraction of t_d verified")
-    fig.tight_layout()
-    with atomic_path(p, overwrite=overwrite) as tmp:
-        fig.savefig(tmp, dpi=120, format=p.suffix.lstrip(".").lower() or "png")
-    plt.close(fig)
-    return p
+    ax.figure.colorbar(im, ax=ax, label="fraction of t_d verified")
 
 
 # --------------------------------------------------------------------------- the spec
@@ -384,7 +511,7 @@ def load_spec(path=None) -> dict:
         s = _Spec.model_validate(raw)
     except ValidationError as e:
         raise LibrarySpecError(schema_message(f"library spec {p}", e, _SPEC_EXAMPLE)) from None
-    from ..controllers.design import parse_poles
+    from ..controllers.poles import parse_poles
     from . import parse_pole_region
 
     for where, poles, region in [("", s.poles, s.pole_region)] + [
@@ -520,55 +647,48 @@ def build_library(spec=None, aircraft: Aircraft | None = None, *, progress=None)
 
 
 # --------------------------------------------------------------------------- files
-def _num(v) -> str:
-    return repr(float(v))
-
-
-def _vec(v) -> str:
-    return "[" + ", ".join(_num(x) for x in np.ravel(v)) + "]"
+def _floats(v) -> list[float]:
+    return [float(x) for x in np.ravel(v)]
 
 
 def library_text(lib: Library) -> str:
-    """The library as a controller file with ``[controllers.NAME.fcm]`` tables."""
+    """The library as a controller file with ``[controllers.NAME.fcm]`` tables (TOML written
+    by ``tomli_w``, floats as their ``repr``: read back exactly), under a comment header."""
+    import tomli_w
+
     ms = lib.members
     c0 = ms[0].controller
-    lines = [
+    header = [
         "# trustuav FCM library: u = u_ref - G (x - x_ref)",
         "# states [V, alpha, theta, q], inputs [CT, delta_e]",
         f"# built by `trustuav library build` from {Path(lib.spec.get('source', 'a spec')).name}",
-        "[reference]",
-        f"x = {_vec(c0.x_ref)}",
-        f"u = {_vec(c0.u_ref)}",
     ]
+    data: dict = {"reference": {"x": _floats(c0.x_ref), "u": _floats(c0.u_ref)}, "controllers": {}}
     for m in ms:
         c = m.controller
         if not (np.array_equal(c.x_ref, c0.x_ref) and np.array_equal(c.u_ref, c0.u_ref)):
             raise ControllerFileError("all controllers in one library must share the reference point")
         f = m.fcm
-        rows = ", ".join(_vec(r) for r in c.gain)
-        key = json.dumps(c.name)
-        lines += [
-            "",
-            f"[controllers.{key}]",
-            f"gain = [{rows}]",
-            "poles = [" + ", ".join(f'"{_fmt(complex(p), exact=True)}"' for p in c.requested_poles) + "]",
-            'method = "lfc"',
-            "",
-            f"[controllers.{key}.fcm]",
-            f"gamma_target = {_num(m.gamma_target)}",
-            f"gamma = {_num(f.gamma)}",
-            f'mode = "{f.fcm}"',
-            f"state = {_vec(f.state)}",
-            f"input = {_vec(f.input)}",
-            f"climb_rate = {_num(f.climb_rate)}",
-            f"kappa = {_num(c.kappa)}",
-            f"bauer_fike_radius = {_num(c.bauer_fike_radius)}",
-            f"min_CT = {_num(m.min_CT)}",
-            f"within_limits = {'true' if _within(f) else 'false'}",
-            "poles = [" + ", ".join(f"[{_num(p.real)}, {_num(p.imag)}]" for p in c.poles) + "]",
-            f"free_parameters = {_vec(m.search['z'])}",
-        ]
-    return "\n".join(lines) + "\n"
+        data["controllers"][c.name] = {
+            "gain": [_floats(r) for r in c.gain],
+            "poles": [format_pole(complex(p), exact=True) for p in c.requested_poles],
+            "method": "lfc",
+            "fcm": {
+                "gamma_target": float(m.gamma_target),
+                "gamma": float(f.gamma),
+                "mode": str(f.fcm),
+                "state": _floats(f.state),
+                "input": _floats(f.input),
+                "climb_rate": float(f.climb_rate),
+                "kappa": float(c.kappa),
+                "bauer_fike_radius": float(c.bauer_fike_radius),
+                "min_CT": float(m.min_CT),
+                "within_limits": _within(f),
+                "poles": [[float(p.real), float(p.imag)] for p in c.poles],
+                "free_parameters": _floats(m.search["z"]),
+            },
+        }
+    return "\n".join(header) + "\n" + tomli_w.dumps(data)
 
 
 def save_library(lib: Library, path, *, overwrite: bool = False) -> Path:
@@ -597,9 +717,9 @@ _FCM_KEYS = {
 
 def load_library(path=None, aircraft: Aircraft | None = None) -> tuple[dict, dict]:
     """``(controllers, fcm tables)`` of a library file (default the shipped one). The
-    controllers come from :func:`trustuav.controllers.design.load_controllers`; each ``fcm`` table is
+    controllers come from :func:`trustuav.controllers.files.load_controllers`; each ``fcm`` table is
     checked for unknown keys and types."""
-    from ..controllers.design import load_controllers
+    from ..controllers.files import load_controllers
 
     p = library_path() if path is None or str(path) == "library" else Path(path)
     from .._io import read_toml
