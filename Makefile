@@ -7,20 +7,28 @@ OUT    ?= out
 # Test processes (pytest-xdist); the suite is CPU-bound and one process runs one flight at a time.
 TEST_WORKERS ?= 2
 
-.PHONY: reproduce test lint format bench clean
+.PHONY: reproduce test test-slow test-all lint format bench clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	@echo "installing trustuav and its dependencies into $(VENV) (about 1.5 minutes on a fresh machine)"
+	$(BIN)/python -m pip install --progress-bar on -e '.[dev]'
 	touch $(STAMP)
 
 ## Reproduce the paper's case study into out/.
 reproduce: $(STAMP)
 	$(BIN)/trustuav reproduce --out $(OUT) --force
+	@echo "the trustuav command is $(BIN)/trustuav; '. $(VENV)/bin/activate' puts it on PATH"
 
-## Run the test suite.
+## Run the test suite (the tests marked slow are left out: make test-slow, or make test-all).
 test: $(STAMP)
+	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) -m "not slow"
+
+test-slow: $(STAMP)
+	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) -m slow
+
+test-all: $(STAMP)
 	$(BIN)/python -m pytest -q -n $(TEST_WORKERS)
 
 lint: $(STAMP)

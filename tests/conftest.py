@@ -44,7 +44,7 @@ matplotlib.use("Agg")
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-from trustuav.controllers.design import paper_controllers  # noqa: E402
+from trustuav.controllers.files import paper_controllers  # noqa: E402
 from trustuav.engine._config import jax_module  # noqa: E402
 from trustuav.model.aircraft import Aircraft  # noqa: E402
 from trustuav.model.paper_data import paper_values, paper_x0  # noqa: E402

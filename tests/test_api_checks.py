@@ -10,12 +10,19 @@ work: never numpy's or JAX's bare errors, never a silent NaN.
 from __future__ import annotations
 
 import inspect
+import sys
+from importlib import resources
 
 import numpy as np
 import pytest
 
 import trustuav as tu
 from trustuav.errors import TrustUAVError
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
 
 BAD = {
     "a wrong type": object(),
@@ -157,3 +164,130 @@ def test_a_bad_argument_is_named(world, tmp_path, fn, param, what):
         getattr(tu, fn)(**kwargs)
     named = ALIASES.get((fn, param), param)
     assert named in str(e.value), f"{fn}({param}={what}) raised {type(e.value).__name__}: {e.value}"
+
+
+# --------------------------------------------------------------------------- public methods
+def _public_classes() -> list[str]:
+    return sorted(
+        n
+        for n in tu.__all__
+        if inspect.isclass(getattr(tu, n)) and not issubclass(getattr(tu, n), (BaseException, Warning))
+    )
+
+
+def _method_params(cls, name: str) -> list[str]:
+    """The parameters a caller passes: ``self`` and ``cls`` left out."""
+    params = list(inspect.signature(getattr(cls, name)).parameters)
+    return params[1:] if inspect.isfunction(inspect.getattr_static(cls, name)) else params
+
+
+METHODS = sorted(
+    (c, a)
+    for c in _public_classes()
+    for a in dir(getattr(tu, c))
+    if not a.startswith("_")
+    and callable(getattr(getattr(tu, c), a))
+    and not isinstance(inspect.getattr_static(getattr(tu, c), a), property)
+    and _method_params(getattr(tu, c), a)
+)
+"""Every public method with arguments of every public class (``to_dict``, ``summary``,
+``to_control`` and ``Aircraft.default`` take none)."""
+
+
+def _valid_methods(w, tmp_path) -> dict:
+    """A valid call of each public method: (class, method) -> (object, keyword arguments)."""
+    from trustuav.model.aircraft import AircraftFile
+
+    ac, cs, x0 = w["ac"], w["cs"], w["x0"]
+    G3 = cs["G3"]
+    raw = tomllib.loads(
+        (resources.files("trustuav") / "data" / "langelaan-mav.toml").read_text(encoding="utf-8")
+    )
+    traj = tu.simulate(ac, G3, x0, 0.5, dt=0.25)
+    mon = tu.monitor(G3, np.array([x0, x0]), np.array([0.0, 1.0]))
+    return {
+        ("Aircraft", "dynamics"): (ac, dict(x=x0, u=[0.0163, 0.0])),
+        ("Aircraft", "envelope_violation"): (ac, dict(x=x0)),
+        ("Aircraft", "from_file_model"): (tu.Aircraft, dict(f=AircraftFile.model_validate(raw), source="x")),
+        ("Aircraft", "input_violation"): (ac, dict(u=[0.0163, 0.0])),
+        ("Aircraft", "kinematics"): (tu.Aircraft, dict(x=x0)),
+        ("Aircraft", "stop_reason"): (
+            ac,
+            dict(status=5, bound=6, x=x0, x_lo=[-np.inf, -np.inf, -0.01, -np.inf], x_hi=[np.inf] * 4),
+        ),
+        ("Controller", "control"): (G3, dict(x=x0)),
+        ("Monitor", "at"): (mon, dict(t=1.0)),
+        ("Trajectory", "plot"): (traj, dict(fig=None)),
+        ("Trajectory", "sample"): (traj, dict(times=[0.25])),
+        ("Trajectory", "segment"): (traj, dict(name="G3")),
+        ("Trajectory", "to_csv"): (traj, dict(path=tmp_path / "t.csv", overwrite=False)),
+    }
+
+
+METHOD_CASES = [
+    (c, m, p, what) for c, m in METHODS for p in _method_params(getattr(tu, c), m) for what in BAD
+]
+
+UNCHECKED = {
+    ("Aircraft", "dynamics"): "x and u are not checked: a bare TypeError, IndexError or ValueError "
+    "from engine/_dynamics.py",
+    ("Aircraft", "envelope_violation"): "x is not checked: a bare TypeError or ValueError, and NaN "
+    "or inf pass silently",
+    ("Aircraft", "from_file_model"): "f is not checked (a bare AttributeError) and source is not "
+    "checked at all (anything passes)",
+    ("Aircraft", "input_violation"): "u is not checked: a bare TypeError or ValueError, and NaN or "
+    "inf pass silently",
+    ("Aircraft", "kinematics"): "x is not checked: a bare TypeError, and a wrong shape passes",
+    ("Aircraft", "stop_reason"): "no argument is checked: bare TypeError, ValueError or "
+    "OverflowError from int()/float()/format, or the bad value passes",
+    ("Controller", "control"): "x is not checked: a bare TypeError or ValueError, and NaN or inf "
+    "give a NaN or inf command silently",
+    ("Monitor", "at"): "t is not checked: a bare TypeError or ValueError, and NaN or inf a bare KeyError",
+    ("Trajectory", "plot"): "fig is not checked: a bare AttributeError from matplotlib",
+    ("Trajectory", "sample"): "times is not checked: a bare TypeError, and a wrong shape passes",
+    ("Trajectory", "segment"): "name is not checked: a bare KeyError or ValueError",
+    ("Trajectory", "to_csv"): "path is not checked (a bare TypeError) and overwrite is not "
+    "checked (anything truthy passes, an array a bare ValueError)",
+}
+"""Public methods whose bad arguments are not refused with a TrustUAVError naming them today
+(found by this walk; every one of their cases fails now, so they are strict xfails)."""
+
+METHOD_XFAIL: dict[tuple[str, str, str, str], str] = {
+    case: UNCHECKED[case[0], case[1]] for case in METHOD_CASES if (case[0], case[1]) in UNCHECKED
+}
+
+
+def _call(obj, method, kwargs):
+    import matplotlib.pyplot as plt
+
+    try:
+        return getattr(obj, method)(**kwargs)
+    finally:
+        plt.close("all")
+
+
+def test_every_public_method_has_a_valid_call_that_runs(world, tmp_path):
+    valid = _valid_methods(world, tmp_path)
+    assert sorted(valid) == METHODS
+    for (c, m), (obj, kwargs) in valid.items():
+        assert sorted(kwargs) == sorted(_method_params(getattr(tu, c), m)), (c, m)
+        assert isinstance(obj, getattr(tu, c)) or obj is getattr(tu, c)
+        _call(obj, m, kwargs)  # the valid call raises nothing
+
+
+@pytest.mark.parametrize(
+    ("cls", "method", "param", "what"),
+    [
+        pytest.param(*case, marks=pytest.mark.xfail(strict=True, reason=METHOD_XFAIL[case]))
+        if case in METHOD_XFAIL
+        else case
+        for case in METHOD_CASES
+    ],
+    ids=[f"{c}.{m}-{p}-{w}" for c, m, p, w in METHOD_CASES],
+)
+def test_a_bad_method_argument_is_named(world, tmp_path, cls, method, param, what):
+    obj, kwargs = _valid_methods(world, tmp_path)[cls, method]
+    kwargs[param] = BAD[what]
+    with pytest.raises(TrustUAVError) as e:
+        _call(obj, method, kwargs)
+    assert param in str(e.value), f"{cls}.{method}({param}={what}) raised {type(e.value).__name__}: {e.value}"

@@ -104,7 +104,7 @@ def test_reproduce_keys_follow_the_code_that_computes_them():
     names = {"/".join(p.parts[-2:]) for p in _cache.module_files("trustuav.sweep")}
     assert {"sweep/run.py", "sweep/_kernel.py", "analysis/trust.py", "engine/_kernel.py"} <= names
     names = {"/".join(p.parts[-2:]) for p in _cache.module_files("trustuav.synthesis.library")}
-    assert {"synthesis/library.py", "engine/_verify.py", "controllers/design.py"} <= names
+    assert {"synthesis/library.py", "engine/_verify.py", "controllers/controller.py"} <= names
     assert not any(n.startswith("cli/") for n in names)
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import sys
 
 import numpy as np
 import pytest
@@ -10,6 +11,11 @@ from numpy.testing import assert_allclose
 
 from cli_helpers import fails, ok_json
 from trustuav.cli import app
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
 
 PAPER_POLES = "-5+5.5j,-5-5.5j,-2+2.5j,-2-2.5j"
 
@@ -51,13 +57,18 @@ def test_linearize_json_at_paper(runner, paper):
     assert_allclose(d["B"], paper["linear_model"]["B"], atol=1.5e-4, rtol=0)
 
 
-def test_linearize_json_at_trim(runner):
+def test_linearize_json_at_trim(runner, aircraft):
+    """At the level trim the state is the published one, ẋ vanishes, and A, B are the central
+    differences of the model there."""
+    from test_linearize import _central_difference
+
     d = ok_json(runner, ["linearize", "--at", "trim", "--json"])
-    _shape(d["A"], (4, 4))
-    _shape(d["B"], (4, 2))
-    _shape(d["state"], (4,))
-    _shape(d["input"], (2,))
     assert_allclose(d["state"], [21.021, -0.0017469, -0.0017469, 0.0], atol=2e-7, rtol=0)
+    x, u = np.array(d["state"]), np.array(d["input"])
+    assert np.linalg.norm(np.asarray(aircraft.dynamics(x, u))) < 1e-10
+    A_fd, B_fd = _central_difference(aircraft, x, u)
+    assert_allclose(d["A"], A_fd, atol=1e-6, rtol=1e-7)
+    assert_allclose(d["B"], B_fd, atol=1e-6, rtol=1e-7)
 
 
 def _check_controllers(d, n):
@@ -71,37 +82,65 @@ def _check_controllers(d, n):
     return cs
 
 
-def test_design_lfc_json(runner):
+WANTED = np.array([-5 + 5.5j, -5 - 5.5j, -2 + 2.5j, -2 - 2.5j])
+
+
+def _paper_A_B(aircraft):
+    """A and B at the paper's reference point, by central differences of the model."""
+    from test_linearize import _central_difference
+    from trustuav.model.paper_data import paper_reference
+
+    x, u = paper_reference()
+    return _central_difference(aircraft, np.asarray(x, float), np.asarray(u, float))
+
+
+def _closed_loop_poles(aircraft, gain):
+    A, B = _paper_A_B(aircraft)
+    return np.sort_complex(np.linalg.eigvals(A - B @ np.asarray(gain)))
+
+
+def test_design_lfc_json(runner, aircraft):
     args = ["design", "--poles", PAPER_POLES, "--method", "lfc", "--count", "3", "--seed", "1"]
     cs = _check_controllers(ok_json(runner, [*args, "--json"]), 3)
-    wanted = np.array([[-5, 5.5], [-5, -5.5], [-2, 2.5], [-2, -2.5]])
-    for c in cs:
-        got = sorted(map(tuple, np.round(c["poles"], 6)))
-        assert_allclose(got, sorted(map(tuple, wanted)), atol=1e-6)
+    for c in cs:  # numpy's eigenvalues of A − B G, not the poles the command reports
+        assert_allclose(_closed_loop_poles(aircraft, c["gain"]), np.sort_complex(WANTED), atol=1e-5)
+        reported = np.sort_complex(np.array(c["poles"]) @ [1, 1j])
+        assert_allclose(reported, np.sort_complex(WANTED), atol=1e-6)
     assert len({json.dumps(c["gain"]) for c in cs}) == 3
     again = _check_controllers(ok_json(runner, [*args, "--json"]), 3)
     assert [c["gain"] for c in again] == [c["gain"] for c in cs]
 
 
-def test_design_robust_and_lqr_json(runner):
+def test_design_robust_and_lqr_json(runner, aircraft):
+    from scipy.linalg import solve_continuous_are
+
     r = _check_controllers(
         ok_json(runner, ["design", "--poles", PAPER_POLES, "--method", "robust", "--json"]), 1
     )
     assert r[0]["method"] == "robust"
+    assert_allclose(_closed_loop_poles(aircraft, r[0]["gain"]), np.sort_complex(WANTED), atol=1e-5)
     q = _check_controllers(ok_json(runner, ["design", "--method", "lqr", "--json"]), 1)
     assert q[0]["method"] == "lqr"
-    assert all(re < 0 for re, _ in q[0]["poles"])
+    # the LQR gain with Q = I, R = I: K = R⁻¹ Bᵀ P, P from scipy's Riccati solver
+    A, B = _paper_A_B(aircraft)
+    P = solve_continuous_are(A, B, np.eye(4), np.eye(2))
+    assert_allclose(q[0]["gain"], B.T @ P, rtol=1e-4, atol=1e-6)
+    assert np.all(_closed_loop_poles(aircraft, q[0]["gain"]).real < 0)
 
 
 def test_design_save(runner, tmp_path):
     p = tmp_path / "c.toml"
     args = ["design", "--poles", PAPER_POLES, "--count", "2", "--save", str(p), "--json"]
     d = ok_json(runner, args)
-    assert p.is_file()
+    saved = tomllib.loads(p.read_text(encoding="utf-8"))  # the file, read without trustuav
+    assert [c["gain"] for c in saved["controllers"].values()] == [c["gain"] for c in d["controllers"]]
+    assert saved["reference"] == {"x": [21.021, 0.0, 0.0, 0.0], "u": [0.0163, 0.0]}
+    before = p.read_bytes()
     msg = fails(runner, args)
     assert "exists" in msg
-    d2 = ok_json(runner, [*args, "--force"])
-    assert d2 == d
+    assert p.read_bytes() == before
+    ok_json(runner, [*args, "--force"])
+    assert p.read_bytes() == before  # the same seed designs the same gains
 
 
 def test_aux_json(runner, paper):
@@ -117,14 +156,30 @@ def test_aux_json(runner, paper):
         assert e["gamma"] == pytest.approx(paper["table1"][name]["gamma"], abs=0.0015)
 
 
-def test_simulate_json_at_times(runner):
+def _scipy_g3_g1(aircraft, controllers, x0, ts):
+    """scipy's flight (rtol 1e-10) of G3 from x0, switched to G1 at 3 s, sampled at ``ts`` > 3."""
+    from scipy.integrate import solve_ivp
+
+    from trustuav.analysis.simulate import closed_loop_vector_field
+
+    kw = dict(method="DOP853", rtol=1e-10, atol=1e-12)
+    p = solve_ivp(closed_loop_vector_field(aircraft, controllers["G3"]), (0, 3), np.r_[x0, 0, 0], **kw)
+    c = solve_ivp(
+        closed_loop_vector_field(aircraft, controllers["G1"]), (3, max(ts)), p.y[:, -1], t_eval=ts, **kw
+    )
+    return c.y.T
+
+
+def test_simulate_json_at_times(runner, aircraft, controllers, x0):
     args = ["simulate", "--controller", "G3", "--switch", "G1@3.0", "--t-final", "10"]
     d = ok_json(runner, [*args, "--at", "5,10", "--json"])
     assert d["t"] == [5.0, 10.0]
-    _shape(d["x"], (2, 4))
-    _shape(d["u"], (2, 2))
-    _shape(d["X"], (2,))
-    _shape(d["h"], (2,))
+    ref = _scipy_g3_g1(aircraft, controllers, x0, [5.0, 10.0])
+    assert_allclose(d["x"], ref[:, :4], rtol=0, atol=1e-6)
+    assert_allclose(d["X"], ref[:, 4], rtol=0, atol=1e-5)
+    assert_allclose(d["h"], ref[:, 5], rtol=0, atol=1e-5)
+    G1 = controllers["G1"]
+    assert_allclose(d["u"], G1.u_ref - (ref[:, :4] - G1.x_ref) @ G1.gain.T, rtol=0, atol=1e-6)
     assert d["active"] == ["G1", "G1"]
     assert d["completed"] is True
     assert d["inputs_within_limits"] is False
@@ -139,13 +194,23 @@ def test_simulate_warns_about_inputs_on_stderr(runner):
     json.loads(res.stdout)
 
 
-def test_simulate_csv(runner, tmp_path):
+def test_simulate_csv(runner, tmp_path, aircraft, controllers, x0):
+    """The CSV of a 1 s flight of G3 (the default controller) holds scipy's flight every 0.01 s."""
+    from scipy.integrate import solve_ivp
+
+    from trustuav.analysis.simulate import closed_loop_vector_field
+
     p = tmp_path / "t.csv"
     res = runner.invoke(app, ["simulate", "--t-final", "1", "--csv", str(p)])
     assert res.exit_code == 0, res.output
-    assert p.is_file()
-    rows = p.read_text(encoding="utf-8").splitlines()
-    assert len(rows) == 1 + 101
+    data = np.genfromtxt(p, delimiter=",", names=True, dtype=None, encoding="utf-8")
+    t = data["t_s"]
+    assert_allclose(t, np.linspace(0.0, 1.0, 101), rtol=0, atol=1e-12)
+    f = closed_loop_vector_field(aircraft, controllers["G3"])
+    ref = solve_ivp(f, (0, 1), np.r_[x0, 0, 0], t_eval=t, method="DOP853", rtol=1e-10, atol=1e-12).y.T
+    got = np.c_[[data[k] for k in ("V_mps", "alpha_rad", "theta_rad", "q_radps")]].T
+    assert_allclose(got, ref[:, :4], rtol=0, atol=1e-6)
+    assert set(data["active"]) == {"G3"}
 
 
 # --------------------------------------------------------------------------- errors

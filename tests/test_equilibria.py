@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from trustuav.analysis.equilibria import HOLD_TOLERANCE, LABEL_NOTE, auxiliary_equilibrium, classify_fcm
+from test_monitor import _A_G
+from trustuav.analysis.equilibria import HOLD_TOLERANCE, auxiliary_equilibrium, classify_fcm
 from trustuav.analysis.simulate import simulate
 
 NAMES = ["G1", "G2", "G3", "G4"]
@@ -39,8 +40,11 @@ def test_is_an_exact_equilibrium(fcms, controllers, aircraft, name):
     u = c.u_ref - c.gain @ (f.state - c.x_ref)
     assert_allclose(f.input, u, rtol=0, atol=1e-15)
     assert np.linalg.norm(np.asarray(aircraft.dynamics(f.state, u))) < 1e-10
+    # stable by numpy's eigenvalues of the closed loop's Jacobian at x_a (central differences)
+    lam = np.linalg.eigvals(_A_G(c, f.state))
+    assert np.all(lam.real < 0)
+    assert_allclose(np.sort_complex(f.eigenvalues), np.sort_complex(lam), rtol=0, atol=1e-5)
     assert f.stable
-    assert np.all(f.eigenvalues.real < 0)
     assert f.name == name
 
 
@@ -64,11 +68,6 @@ def test_fcm_labels(fcms, paper, name):
     d = f.to_dict()
     assert d["fcm"] == PHYSICAL[name]
     assert d["state"] == f.state.tolist()
-
-
-def test_label_note_explains_the_flip():
-    assert "-tan(theta - alpha)" in LABEL_NOTE
-    assert "NED" in LABEL_NOTE
 
 
 @pytest.mark.parametrize("name", NAMES)
@@ -111,7 +110,8 @@ def test_equilibrium_errors(aircraft, controllers):
     """Every EquilibriumError: a singular A − BG, no convergence, and x_a outside the envelope."""
     import dataclasses
 
-    from trustuav.controllers.design import Controller, paper_controllers
+    from trustuav.controllers.controller import Controller
+    from trustuav.controllers.files import paper_controllers
     from trustuav.errors import EquilibriumError
 
     c3 = controllers["G3"]

@@ -65,9 +65,9 @@ def no_flight(monkeypatch):
     def boom(*a, **k):
         raise AssertionError("the flight ran before the bad argument was reported")
 
-    # trustuav.analysis.simulate is the function there; the module is in sys.modules
-    monkeypatch.setattr(sys.modules["trustuav.analysis.simulate"], "simulate", boom)
-    monkeypatch.setattr(sys.modules["trustuav.analysis.trust"], "transcription", boom)
+    # Where every flight goes through: simulate, simulate_many and the verifications fly their
+    # segments by fly_segments, after checking their arguments.
+    monkeypatch.setattr(sys.modules["trustuav.analysis.simulate"], "fly_segments", boom)
 
 
 # --------------------------------------------------------------------------- data files
@@ -392,7 +392,7 @@ def test_simulate_table_rows_at_round_times(runner):
         (["--children", ","], "--children names no controller"),
         (["--children", "G1,G1"], "--children names G1 twice"),
         (["--children", "G3"], "--children includes the parent G3"),
-        (["--input-policy", "clip"], "--input-policy must be one of check, saturate, ignore"),
+        (["--input-policy", "clip"], "--input-policy must be one of 'check', 'saturate', 'ignore'"),
     ],
 )
 def test_trust_arguments(runner, args, fragment):

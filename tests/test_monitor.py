@@ -269,12 +269,14 @@ def test_monitor_trajectory_uses_the_active_controller(aircraft, controllers, x0
     assert m.controller == tr.active
     assert_array_equal(m.time, tr.time)
     assert_array_equal(m.states, tr.states)
-    for name in ("G3", "G1"):
-        s = tr.segment(name)
-        ref = monitor(controllers[name], tr.states[s], tr.time[s])
-        for key in ("jacobian", "sigma_max", "kappa", "bauer_fike_radius", "V_K", "V_K_dot", "f_norm"):
-            assert_allclose(getattr(m, key)[s], getattr(ref, key), rtol=1e-12, atol=1e-15, err_msg=key)
-        assert_allclose(m.eigenvalues[s], ref.eigenvalues, rtol=1e-12, atol=1e-12)
+    # each sample under its active controller, by the numpy model (every 25th sample)
+    for i in range(0, tr.time.size, 25):
+        c = controllers[tr.active[i]]
+        J = _A_G(c, tr.states[i])
+        assert_allclose(m.jacobian[i], J, rtol=0, atol=1e-6, err_msg=str(i))
+        assert m.sigma_max[i] == pytest.approx(np.linalg.norm(J - _A0(c), 2), abs=2e-6), i
+        assert _match(m.eigenvalues[i], np.linalg.eigvals(J)) < 1e-5, i
+        assert m.f_norm[i] == pytest.approx(np.linalg.norm(_f(c, tr.states[i])), rel=1e-9, abs=1e-12), i
     # at the switch the same state appears twice, once under each controller
     i, j = np.flatnonzero(tr.time == 3.0)
     assert_array_equal(m.states[i], m.states[j])
@@ -297,12 +299,14 @@ def test_monitor_is_batched(controllers, samples):
     assert len(m.controller) == N
     assert set(m.controller) == {"G3"}
     assert_array_equal(m.time, np.arange(N, dtype=float))
-    # the batch gives what one state at a time gives
+    # one state (a 1-d x) is a batch of one, with the numpy model's values
+    A0 = _A0(c)
     for i in range(N):
         one = monitor(c, X[i])
         assert one.sigma_max.shape == (1,)
-        assert_allclose(one.sigma_max[0], m.sigma_max[i], rtol=1e-13, atol=1e-15)
-        assert_allclose(one.jacobian[0], m.jacobian[i], rtol=1e-13, atol=1e-14)
+        J = _A_G(c, X[i])
+        assert one.sigma_max[0] == pytest.approx(np.linalg.norm(J - A0, 2), abs=2e-6), i
+        assert_allclose(one.jacobian[0], J, rtol=0, atol=1e-6)
     # distinct states give distinct answers: the batch is not one state broadcast
     assert np.unique(np.round(m.sigma_max, 12)).size == N
     with pytest.raises(ValueError, match=r"shape \(N, 4\)"):

@@ -4,8 +4,10 @@ the shipped one.
 One reproduction runs for the module on a second aircraft file (mass ×1.08, I_yy ×1.1, C_L0
 raised, δe within ±0.3 rad, C_T at most 0.2), whose eq. 23 parent is not the paper's. The
 tests parse the statements of report.md (names, numbers, verdict words, limits) and compare
-them with results.json; a few more render the report's optional sections from hand-made
-results.
+them with an eq. 23 transcription computed again without the pipeline (scipy flights, the
+numpy model of tests/test_monitor.py: the ``expected`` fixture), or where that is not
+recomputed here, with results.json; a few more render the report's optional sections from
+hand-made results.
 """
 
 from __future__ import annotations
@@ -16,11 +18,15 @@ import math
 import re
 from importlib import resources
 
+import numpy as np
 import pytest
 
 from trustuav.model.aircraft import load_aircraft
+from trustuav.model.paper_data import paper_values
 from trustuav.paper import report
 from trustuav.paper import reproduce as rp
+
+pytestmark = pytest.mark.slow  # every test reads the module's reproduction (about 5 s warm)
 
 WORD = r"(G\d+)"
 
@@ -53,6 +59,58 @@ def run(tmp_path_factory):
     return results, md, html
 
 
+@pytest.fixture(scope="module")
+def expected(tmp_path_factory):
+    """The eq. 23 transcription of the variant aircraft computed without trustuav's pipeline:
+    scipy flies each controller's closed loop from x0 to t_d = 3 s (rtol 1e-10); σmax(E) comes
+    from tests/test_monitor.py's numpy model (central differences, numpy's 2-norm); eq. 23 is
+    applied by hand; each child is flown again by scipy from the parent's x_p(t_d) for the 30 s
+    horizon and judged by each input policy (converged within 1e-4 of its equilibrium, found by
+    scipy's root on the numpy model; under ``check`` its commands within the variant's limits;
+    under ``saturate`` flown on the clipped inputs)."""
+    from scipy.integrate import solve_ivp
+    from scipy.optimize import root
+
+    import trustuav as tu
+    from test_monitor import _A0, _A_G, _f
+    from trustuav.analysis.simulate import closed_loop_vector_field
+
+    path = tmp_path_factory.mktemp("variant-expected") / "variant.toml"
+    path.write_text(_variant_text(), encoding="utf-8")
+    ac = load_aircraft(path)
+    cs = tu.paper_controllers(ac)
+    x0, t_d, horizon = tu.paper_x0(), 3.0, 30.0
+    fly = dict(method="DOP853", rtol=1e-10, atol=1e-12)
+    names = sorted(tu.paper_values()["eq23"]["sigma_max"])
+    sigma, x_d = {}, {}
+    for n in names:
+        sol = solve_ivp(closed_loop_vector_field(ac, cs[n]), (0.0, t_d), np.r_[x0, 0.0, 0.0], **fly)
+        assert sol.success and sol.t[-1] == t_d
+        x_d[n] = sol.y[:4, -1]
+        sigma[n] = float(np.linalg.norm(_A_G(cs[n], x_d[n]) - _A0(cs[n]), 2))
+    parent = min(sigma, key=sigma.get)
+    children = sorted(k for k in names if k != parent and sigma[parent] < sigma[k])
+    lo, hi = np.array([0.0, -0.3]), np.array([0.2, 0.3])  # the variant's file
+    verified = {pol: {} for pol in ("ignore", "check", "saturate")}
+    for k in (n for n in names if n != parent):
+        c = cs[k]
+        x_a = root(lambda x, c=c: _f(c, x), c.x_ref, tol=1e-14).x
+        assert np.linalg.norm(_f(c, x_a)) < 1e-10
+        for pol in verified:
+            f = closed_loop_vector_field(ac, c, saturate=pol == "saturate")
+            sol = solve_ivp(f, (t_d, t_d + horizon), np.r_[x_d[parent], 0.0, 0.0], dense_output=True, **fly)
+            x = sol.sol(np.linspace(t_d, t_d + horizon, 30_001))[:4].T
+            inside = np.all(np.isfinite(x)) and bool(
+                np.all((x[:, 0] > ac.V_range[0]) & (x[:, 0] < ac.V_range[1]))
+                and np.all((x[:, 1] > ac.alpha_range[0]) & (x[:, 1] < ac.alpha_range[1]))
+            )
+            converged = sol.success and inside and float(np.linalg.norm(x[-1] - x_a)) < 1e-4
+            u = c.u_ref - (x - c.x_ref) @ np.asarray(c.gain).T
+            within = bool(np.all(u >= lo) and np.all(u <= hi))
+            verified[pol][k] = converged and (within or pol != "check")
+    return {"sigma": sigma, "parent": parent, "children": children, "verified": verified}
+
+
 def _section(md: str, title_start: str) -> str:
     m = re.search(rf"^## {re.escape(title_start)}.*?(?=^## |\Z)", md, flags=re.M | re.S)
     assert m, title_start
@@ -63,28 +121,36 @@ def _names(text: str) -> list[str]:
     return re.findall(WORD, text)
 
 
-def _close(quoted: str, value: float) -> bool:
-    """A number as printed (however many decimals) is ``value`` rounded."""
+def _close(quoted: str, value: float, slack: float = 0.0) -> bool:
+    """A number as printed (however many decimals) is ``value`` rounded (give or take ``slack``,
+    for a value computed independently)."""
     decimals = len(quoted.split(".")[1]) if "." in quoted else 0
-    return abs(float(quoted) - value) <= 0.51 * 10**-decimals
+    return abs(float(quoted) - value) <= 0.51 * 10**-decimals + slack
+
+
+SLACK = 1e-6
+"""How far the numpy σmax (central differences) may be from the pipeline's (JAX's jacobian)."""
 
 
 # --------------------------------------------------------------------------- the run itself
-def test_variant_differs_from_the_paper(run):
+def test_variant_differs_from_the_paper(run, expected):
     """The point of this aircraft: another parent, so every comparison must say 'differs'."""
     r, _, _ = run
-    assert r["eq23"]["parent"] != r["paper"]["eq23"]["parent"]
+    pe = paper_values()["eq23"]
+    assert expected["parent"] != pe["parent"]
+    assert r["eq23"]["parent"] == expected["parent"]
+    assert sorted(r["eq23"]["children"]) == expected["children"]
     cmp = r["comparison"]["eq23"]
     assert cmp["same_parent"] is False
-    assert cmp["same_children"] is (sorted(r["eq23"]["children"]) == sorted(r["paper"]["eq23"]["children"]))
+    assert cmp["same_children"] is (expected["children"] == sorted(pe["children"]))
     # a switch is not the paper's when its parent is not: never 'same'
     assert not any(cmp["same_verified"].values())
-    assert set(cmp["children_only_paper"]) == set(r["paper"]["eq23"]["children"]) - set(r["eq23"]["children"])
+    assert set(cmp["children_only_paper"]) == set(pe["children"]) - set(expected["children"])
 
 
-def test_parent_and_children_named_are_the_results(run):
-    r, md, _ = run
-    e, pe = r["eq23"], r["paper"]["eq23"]
+def test_parent_and_children_named_are_computed_again(run, expected):
+    _, md, _ = run
+    e, pe = expected, paper_values()["eq23"]
     m = re.search(r"Parent: paper \*\*(G\d+)\*\*, ours \*\*(G\d+)\*\* \((the same|\*\*differs\*\*)\)", md)
     assert m
     assert (m[1], m[2]) == (pe["parent"], e["parent"])
@@ -101,9 +167,9 @@ def test_parent_and_children_named_are_the_results(run):
         assert f"the paper's parent is {pe['parent']}" in fig7
 
 
-def test_sigma_values_quoted_are_the_results(run):
+def test_sigma_values_quoted_are_computed_again(run, expected):
     r, md, _ = run
-    e, pe = r["eq23"], r["paper"]["eq23"]
+    e, pe = {"sigma_max": expected["sigma"], "t_d": 3.0}, paper_values()["eq23"]
     rows = dict(
         (m[1], (m[2], m[3]))
         for m in re.finditer(r"^\| (G\d+) \| ([\d.]+|n/a) \| ([\d.]+|n/a) \| [\d.]+ % \|", md, re.M)
@@ -111,14 +177,14 @@ def test_sigma_values_quoted_are_the_results(run):
     assert set(rows) == set(pe["sigma_max"]) | set(e["sigma_max"])
     for n, (paper_q, ours_q) in rows.items():
         assert _close(paper_q, pe["sigma_max"][n]), n
-        assert _close(ours_q, e["sigma_max"][n]), n
+        assert _close(ours_q, e["sigma_max"][n], SLACK), (n, ours_q, e["sigma_max"][n])
     fig7 = _section(md, "5. Figures").split("### Fig. 8")[0]
     m = re.search(r"At t_d = ([\d.]+) s \(dashed\): (.*?) \(paper: (.*?)\)", fig7)
     assert m and float(m[1]) == e["t_d"]
     ours = dict(re.findall(r"(G\d+) (\d+\.\d+)", m[2]))
     paper = dict(re.findall(r"(G\d+) (\d+\.\d+)", m[3]))
     assert set(ours) == set(e["sigma_max"]) and set(paper) == set(pe["sigma_max"])
-    assert all(_close(v, e["sigma_max"][n]) for n, v in ours.items())
+    assert all(_close(v, e["sigma_max"][n], SLACK) for n, v in ours.items()), (ours, e["sigma_max"])
     assert all(_close(v, pe["sigma_max"][n]) for n, v in paper.items())
     fig9 = _section(md, "5. Figures").split("### Fig. 9")[1].split("### Fig. 10")[0]
     said = re.search(r"At t_d = [\d.]+ s: ((?:G\d+ (?:\d+\.\d+|n/a)(?:, )?)+)", fig9)[1]
@@ -128,13 +194,15 @@ def test_sigma_values_quoted_are_the_results(run):
     assert all(_close(v, s9[n]) for n, v in quoted.items())
 
 
-def test_verdict_words_follow_the_verdicts(run):
+def test_verdict_words_follow_the_verdicts(run, expected):
     r, md, _ = run
     e, f11 = r["eq23"], r["fig11"]
+    want = expected["verified"]
+    assert e["parent"] == expected["parent"]
     # the summary row: one verdict per switch, ours and the paper's
     row = re.search(r"^\| switches verified trustable.*$", md, re.M)[0]
     pairs = re.findall(r"(G\d+) → (G\d+): (yes|no)", row.split("|")[2])
-    assert {c: v == "yes" for p, c, v in pairs} == e["verified"]
+    assert {c: v == "yes" for p, c, v in pairs} == want["check"]
     assert pairs and all(p == e["parent"] for p, _, _ in pairs)
     # Fig. 11: the criterion's word, the verification's word, agree or disagree
     fig11 = _section(md, "5. Figures").split("### Fig. 11")[1].split("### Fig. 12")[0]
@@ -151,25 +219,23 @@ def test_verdict_words_follow_the_verdicts(run):
     m = re.search(r"so `verified` in results\.json is (.*?);", md)
     assert m
     said = m[1]
-    vals = set(e["verified"].values())
+    vals = set(want["check"].values())
     if len(vals) == 1:
         assert said.startswith("true" if vals.pop() else "false")
     else:
         t, f = re.fullmatch(r"true for (.*) and false for (.*)", said).groups()
-        assert sorted(_names(t)) == sorted(n for n, v in e["verified"].items() if v)
-        assert sorted(_names(f)) == sorted(n for n, v in e["verified"].items() if not v)
+        assert sorted(_names(t)) == sorted(n for n, v in want["check"].items() if v)
+        assert sorted(_names(f)) == sorted(n for n, v in want["check"].items() if not v)
     # the §4 table: one row per switch, the policy verdicts as in results.json
-    vb = e["verified_by_policy"]
-    for n in e["verified"]:
+    for n in want["check"]:
         cells = re.search(rf"^\| {e['parent']} → {n} \|(.*)$", md, re.M)[1].split("|")
         marks = [c.strip().startswith("✓") for c in cells[:4]]
         crit = r"TTT" if "criterion at t_d: TTT" in md else "SSTT"
-        assert marks[0] is e["candidates"][n]["ttt" if crit == "TTT" else "sstt"]
-        assert marks[1:] == [
-            vb["ignore"][n]["verified"],
-            vb["check"][n]["verified"],
-            vb["saturate"][n]["verified"],
-        ]
+        if crit == "TTT":  # eq. 19 by hand
+            assert marks[0] is (n in expected["children"])
+        else:
+            assert marks[0] is e["candidates"][n]["sstt"]
+        assert marks[1:] == [want["ignore"][n], want["check"][n], want["saturate"][n]], n
 
 
 def test_krasovskii_statement_follows_the_results(run):

@@ -265,25 +265,55 @@ def test_sample(g3_g1):
 
 
 def test_timepts(aircraft, controllers, x0):
-    tr = simulate(aircraft, controllers["G3"], x0, 10.0, timepts=[0.0, 2.5, 5.0, 7.5, 10.0])
-    assert_array_equal(tr.time, [0.0, 2.5, 5.0, 7.5, 10.0])
+    ts = [0.0, 2.5, 5.0, 7.5, 10.0]
+    tr = simulate(aircraft, controllers["G3"], x0, 10.0, timepts=ts, **TIGHT)
+    assert_array_equal(tr.time, ts)
     assert tr.active == ("G3",) * 5
+    ref = _scipy(aircraft, controllers["G3"], np.r_[x0, 0.0, 0.0], 0.0, 10.0, ts)
+    assert_allclose(np.c_[tr.states, tr.position], ref, atol=1e-7, rtol=0)
 
 
-def test_to_dict_shapes(g3_g1):
+def test_to_dict_values(g3_g1, aircraft, controllers, x0):
+    """The dict of two samples holds scipy's flight there and the control law's commands."""
     d = g3_g1.sample([5.0, 10.0]).to_dict()
     assert d["t"] == [5.0, 10.0]
-    assert np.shape(d["x"]) == (2, 4)
-    assert np.shape(d["u"]) == (2, 2)
-    assert len(d["X"]) == len(d["h"]) == len(d["active"]) == 2
-    assert d["inputs_within_limits"] is False
+    y3 = _scipy(aircraft, controllers["G3"], np.r_[x0, 0.0, 0.0], 0.0, 3.0, [3.0])[-1]
+    ref = _scipy(aircraft, controllers["G1"], y3, 3.0, 10.0, [5.0, 10.0])
+    assert_allclose(d["x"], ref[:, :4], atol=1e-7, rtol=0)
+    assert_allclose(np.c_[d["X"], d["h"]], ref[:, 4:], atol=1e-7, rtol=0)
+    G1 = controllers["G1"]
+    assert_allclose(d["u"], G1.u_ref - (ref[:, :4] - G1.x_ref) @ G1.gain.T, atol=1e-7, rtol=0)
+    assert d["active"] == ["G1", "G1"]
+    assert d["inputs_within_limits"] is False  # G1's C_T dips below 0 after the switch
 
 
-def test_plot_returns_figure(g3_g1):
+def test_plot_draws_the_trajectory(g3_g1):
+    """Seven panels draw V, α, θ, q (degrees), C_T, δe (degrees) and γ = θ − α (degrees) against
+    time, one line per FCM run in time order; the eighth draws the path h against X."""
     fig = g3_g1.plot()
     try:
         assert isinstance(fig, matplotlib.figure.Figure)
         assert len(fig.axes) == 8
         assert "G3 → G1" in fig._suptitle.get_text()
+        x, u = g3_g1.states, g3_g1.inputs
+        deg = np.degrees
+        panels = [
+            x[:, 0],
+            deg(x[:, 1]),
+            deg(x[:, 2]),
+            deg(x[:, 3]),
+            u[:, 0],
+            deg(u[:, 1]),
+            deg(x[:, 2] - x[:, 1]),
+        ]
+        for k, (ax, want) in enumerate(zip(fig.axes, panels, strict=False)):
+            *lines, switch = ax.get_lines()
+            assert [ln.get_color() for ln in lines] == ["C0", "C1"], k  # G3's run, then G1's
+            assert_array_equal(switch.get_xdata(), [3.0, 3.0])  # the switch marked
+            assert_array_equal(np.concatenate([ln.get_xdata() for ln in lines]), g3_g1.time)
+            assert_allclose(np.concatenate([ln.get_ydata() for ln in lines]), want, rtol=1e-15, atol=0)
+        path = fig.axes[7].get_lines()
+        assert_array_equal(np.concatenate([ln.get_xdata() for ln in path]), g3_g1.position[:, 0])
+        assert_array_equal(np.concatenate([ln.get_ydata() for ln in path]), g3_g1.position[:, 1])
     finally:
         plt.close(fig)

@@ -206,6 +206,7 @@ def test_chunk_program_is_kept_for_the_next_process(base):
 
 
 # --------------------------------------------------------------------------- Dask, resuming
+@pytest.mark.slow
 def test_dask_cluster_with_a_dying_worker_equals_in_process(tiny, folder, base):
     """Two local worker processes; the first try of chunk 0 kills its worker, the first try of
     chunk 1 raises: both are retried, and the result equals the in-process one."""
@@ -234,6 +235,7 @@ def test_interrupted_sweep_resumes_and_equals(tiny, folder, base):
         run_sweep(tiny, out, progress=False)
 
 
+@pytest.mark.slow
 def test_ctrl_c_stops_a_cli_sweep_with_status_130_and_it_resumes_equal(folder):
     """Ctrl-C in ``trustuav sweep`` (a real SIGINT to a real process): exit status 130, the
     finished chunks kept and named, and the same command finishes the sweep, equal to one
@@ -348,6 +350,7 @@ def test_uniform_and_normal_samples_are_seeded():
 
 
 # --------------------------------------------------------------------------- commands
+@pytest.mark.slow
 def test_cli_sweep_and_report(runner, tiny, folder, base):
     out = folder / "cli.nc"
     res = ok_json(runner, ["sweep", str(tiny), "--out", str(out), "--no-progress", "--json"])

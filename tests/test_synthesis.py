@@ -77,6 +77,7 @@ def test_transient_ct_bound_holds_in_an_independent_flight(synth, aircraft):
     assert synth.starts.shape == (2, 4)
 
 
+@pytest.mark.slow
 def test_infeasible_gamma_is_named_with_the_nearest_and_nothing_saved(runner, tmp_path):
     path = tmp_path / "steep.toml"
     r = runner.invoke(
@@ -84,8 +85,10 @@ def test_infeasible_gamma_is_named_with_the_nearest_and_nothing_saved(runner, tm
     )
     assert r.exit_code == 2
     msg = " ".join(r.stderr.split())
-    assert "cannot be flown" in msg and "nearest reached is gamma =" in msg
-    nearest = float(msg.split("nearest reached is gamma = ")[1].split()[0])
+    # a search that found nothing says so, and does not claim that nothing exists
+    assert "was not found by the search" in msg and "no proof that none exists" in msg
+    assert "cannot be flown" not in msg
+    nearest = float(msg.split("nearest gamma reached is ")[1].split()[0])
     # with C_T >= 0 nothing steeper than the zero-thrust glide (about -0.045 rad) is reachable
     assert -0.047 < nearest < -0.040
     assert not path.exists()
@@ -133,12 +136,13 @@ def test_cli_synthesize_json_contract(runner, tmp_path):
     assert np.shape(d["gain"]) == (2, 4) and np.shape(d["poles"]) == (4, 2)
     assert set(d["reference"]) >= {"x", "u"} and len(d["state"]) == 4
     assert abs(d["gamma"] - 0.01) < 1e-4 and d["min_CT"] >= 0
-    from trustuav.controllers.design import load_controllers
+    from trustuav.controllers.files import load_controllers
 
     (c,) = load_controllers(path).values()
     np.testing.assert_allclose(c.gain, d["gain"], rtol=1e-12)
 
 
+@pytest.mark.slow
 def test_child_keeps_eq22_on_a_dense_grid(aircraft, controllers, x0):
     import trustuav as tu
     from trustuav.synthesis import synthesize_child

@@ -7,12 +7,13 @@ import json
 import numpy as np
 import pytest
 from numpy.testing import assert_allclose
+from scipy.integrate import solve_ivp
+from scipy.optimize import root
 
 from cli_helpers import fails, ok_json
+from test_monitor import _A0, _A_G, _f
 from trustuav._numerics import json_safe
-from trustuav.analysis.equilibria import auxiliary_equilibrium
-from trustuav.analysis.monitor import monitor
-from trustuav.analysis.simulate import simulate
+from trustuav.analysis.simulate import closed_loop_vector_field
 from trustuav.analysis.trust import INPUT_POLICIES, criterion_windows, transcription, verify_switch
 from trustuav.cli import app
 from trustuav.errors import TrustUAVError
@@ -25,6 +26,30 @@ FAR_X0 = [21.021, 0.0, 0.0, 1.0]
 # From here G1 leaves the envelope at 0.126 s, G2, G3 and G4 reach t_d = 0.15 s.
 DIVERGE_X0 = [21.021, 0.2, 0.0, 0.0]
 DIVERGE_T_D = 0.15
+
+
+def _flight(aircraft, c, y0, t0, t1, **kw):
+    """scipy's flight of ``c``'s closed loop (rtol 1e-10) from ``y0`` = [x, X, h]."""
+    sol = solve_ivp(
+        closed_loop_vector_field(aircraft, c), (t0, t1), y0, method="DOP853", rtol=1e-10, atol=1e-12, **kw
+    )
+    assert sol.success, sol.message
+    return sol
+
+
+def _numpy_sigma(c, x) -> float:
+    """σmax(E(x)) of tests/test_monitor.py's numpy model: central differences, numpy's 2-norm."""
+    return float(np.linalg.norm(_A_G(c, x) - _A0(c), 2))
+
+
+@pytest.fixture(scope="module")
+def at_t_d(aircraft, controllers, x0):
+    """Each paper controller flown by scipy from x0 to t_d: its state there and σmax(E)."""
+    out = {}
+    for n, c in controllers.items():
+        x = _flight(aircraft, c, np.r_[x0, 0.0, 0.0], 0.0, T_D).y[:4, -1]
+        out[n] = (x, _numpy_sigma(c, x))
+    return out
 
 
 @pytest.fixture(scope="module")
@@ -70,23 +95,22 @@ def test_eq23_sigma_parent_and_children(eq23, paper):
     assert eq23.parent == p["parent"] == "G3"
     assert eq23.smallest_sigma == "G3"
     assert sorted(eq23.candidates) == ["G1", "G4"]
-    assert eq23.children == p["children"] == ["G1", "G4"]
+    assert eq23.ttt_children == p["children"] == ["G1", "G4"]
     for k in ("G1", "G4"):
         c = eq23.candidates[k]
         assert c.ttt is True
         assert c.sigma_max == eq23.sigma_max[k]
 
 
-def test_eq23_sigma_is_the_monitor_at_t_d(eq23, eq23_set, aircraft, x0):
-    """σmax at t_d is that of each controller's own flight from x0, checked by a fresh flight."""
-    for n, c in eq23_set.items():
-        tr = simulate(aircraft, c, x0, T_D, dt=0.01)
-        assert tr.time[-1] == T_D
-        ref = monitor(c, tr.states[-1:]).sigma_max[0]
-        assert eq23.sigma_max[n] == pytest.approx(ref, rel=1e-6), n
-        m = eq23.monitors[n]
-        assert m.sigma_max[m.at(T_D)] == eq23.sigma_max[n]
-        assert set(m.controller) == {n}
+def test_eq23_sigma_is_computed_again_without_the_pipeline(eq23, eq23_set, at_t_d):
+    """σmax at t_d is that of each controller's own flight from x0: scipy's flight, numpy's
+    error matrix and 2-norm; and the parent and children follow eq. 19 applied by hand."""
+    for n in eq23_set:
+        assert eq23.sigma_max[n] == pytest.approx(at_t_d[n][1], abs=1e-6), n
+    sig = {n: at_t_d[n][1] for n in eq23_set}
+    parent = min(sig, key=sig.get)
+    assert eq23.parent == parent
+    assert eq23.ttt_children == sorted(k for k in sig if k != parent and sig[parent] < sig[k])
 
 
 def test_eq23_windows_hold_at_t_d(eq23):
@@ -126,7 +150,7 @@ CT_DIP = {"G1": (0.022, 0.003, 3.15), "G4": (0.0093, 0.0015, 3.43)}
 def test_verification_of_the_paper_switches(by_policy, policy, child, aircraft):
     tr = by_policy[policy]
     assert tr.parent == "G3"
-    assert tr.children == ["G1", "G4"]  # the criterion does not depend on the policy
+    assert tr.ttt_children == ["G1", "G4"]  # the criterion does not depend on the policy
     c = tr.candidates[child]
     v = c.verification
     verified, fragment = EXPECTED[policy, child]
@@ -171,22 +195,24 @@ def test_verification_of_the_paper_switches(by_policy, policy, child, aircraft):
         assert f"by {v.worst_input_violation:.3g} at t = {v.worst_input_time:.3g} s" in v.reason
 
 
-def test_switch_point_is_the_parents_state_at_t_d(eq23):
-    xp = eq23.trajectories["G3"].sample([T_D]).states[0]
-    for k, c in eq23.candidates.items():
-        v = c.verification
-        assert_allclose(v.x_dp, xp, rtol=0, atol=1e-8, err_msg=k)
-        i, j = np.flatnonzero(v.trajectory.time == T_D)
-        assert (v.trajectory.active[i], v.trajectory.active[j]) == ("G3", k)
-        assert_allclose(v.trajectory.states[j], v.x_dp, rtol=0, atol=0)
-
-
-def test_ignore_and_check_fly_the_same_child(by_policy):
+def test_switch_point_and_child_flights_are_scipys(by_policy, at_t_d, aircraft, controllers):
+    """x_p(t_d) is G3's state at t_d by scipy's flight; after it, each unsaturated child flies
+    as scipy flies it from there (``check`` and ``ignore`` alike: the policy only judges)."""
+    xp = at_t_d["G3"][0]
     for k in ("G1", "G4"):
-        a = by_policy["check"].candidates[k].verification
-        b = by_policy["ignore"].candidates[k].verification
-        assert_allclose(a.trajectory.states, b.trajectory.states, rtol=0, atol=0)
-        assert a.worst_input_violation == b.worst_input_violation
+        ref = _flight(aircraft, controllers[k], np.r_[xp, 0.0, 0.0], T_D, T_D + 30.0, dense_output=True)
+        for pol in ("check", "ignore"):
+            v = by_policy[pol].candidates[k].verification
+            assert_allclose(v.x_dp, xp, rtol=0, atol=1e-7, err_msg=k)
+            tr = v.trajectory
+            i, j = np.flatnonzero(tr.time == T_D)
+            assert (tr.active[i], tr.active[j]) == ("G3", k)
+            assert_allclose(tr.states[j], v.x_dp, rtol=0, atol=0)
+            after = tr.time >= T_D
+            after[i] = False
+            assert_allclose(
+                tr.states[after], ref.sol(tr.time[after])[:4].T, rtol=0, atol=1e-6, err_msg=(k, pol)
+            )
 
 
 def test_krasovskii_is_reported_not_decisive(by_policy):
@@ -263,10 +289,12 @@ def test_criterion_windows_empty():
 
 
 def test_sstt_uses_the_parents_auxiliary_equilibrium(eq23, g3_g2, controllers):
-    xa = auxiliary_equilibrium(controllers["G3"]).state
-    assert_allclose(eq23.fcms["G3"].state, xa, rtol=0, atol=1e-12)
-    ref = monitor(controllers["G3"], xa[None]).sigma_max[0]
-    assert eq23.sigma_parent_aux == pytest.approx(ref, rel=1e-12)
+    """x_a of G3 by scipy's root of the numpy closed loop, σmax(E(x_a)) by numpy."""
+    c = controllers["G3"]
+    xa = root(lambda x: _f(c, x), c.x_ref, tol=1e-14).x
+    assert np.linalg.norm(_f(c, xa)) < 1e-10
+    assert_allclose(eq23.fcms["G3"].state, xa, rtol=0, atol=1e-9)
+    assert eq23.sigma_parent_aux == pytest.approx(_numpy_sigma(c, xa), abs=1e-6)
     assert eq23.sigma_parent_aux == pytest.approx(0.1737, abs=2e-4)
     # x_p(t_d) is near x_a but not on it: the two parent values differ
     assert abs(eq23.sigma_parent_aux - eq23.sigma_max["G3"]) > 1e-5
@@ -313,7 +341,7 @@ def test_child_that_diverges_before_t_d(diverging_child):
     assert np.isnan(c.sigma_max)
     assert c.ttt is False
     assert c.sstt is False
-    assert "G1" not in tr.children
+    assert "G1" not in tr.ttt_children
     d = json_safe(tr.to_dict())
     assert d["sigma_max"]["G1"] is None
     json.dumps(d, allow_nan=False)
@@ -346,7 +374,7 @@ def test_other_bad_arguments_raise(controllers, x0):
 
 
 # --------------------------------------------------------------------------- CLI
-def test_cli_trust_json_contract(runner, eq23):
+def test_cli_trust_json_contract(runner, at_t_d):
     d = ok_json(runner, ["trust", "--parent", "G3", "--children", "G1,G4", "--t-d", "3", "--json"])
     assert d["parent"] == "G3"
     assert d["t_d"] == 3.0
@@ -365,31 +393,30 @@ def test_cli_trust_json_contract(runner, eq23):
     for k, cand in d["candidates"].items():
         for key, typ in types.items():
             assert isinstance(cand[key], typ), (k, key)
-        lib = eq23.candidates[k]
-        assert cand["ttt"] is lib.ttt is True
-        assert cand["verified"] is lib.verification.verified is False
-        assert cand["reason"] == lib.verification.reason
+        assert cand["ttt"] is (at_t_d["G3"][1] < at_t_d[k][1]) is True  # eq. 19 by hand
+        assert cand["verified"] is False
+        assert EXPECTED["check", k][1] in cand["reason"]
         assert cand["final_distance"] < 1e-6
         assert cand["max_real_eig"] < 0
     for n, s in d["sigma_max"].items():
-        assert s == pytest.approx(eq23.sigma_max[n], rel=1e-9)
+        assert s == pytest.approx(at_t_d[n][1], abs=1e-6), n
     assert d["children"] == ["G1", "G4"]
 
 
-def test_cli_trust_auto_picks_smallest_sigma(runner):
+def test_cli_trust_auto_picks_smallest_sigma(runner, at_t_d):
     d = ok_json(runner, ["trust", "--auto", "--controllers", "paper", "--t-d", "3", "--json"])
     assert set(d["sigma_max"]) == {"G1", "G2", "G3", "G4"}
     for n, s in MEASURED_SIGMA.items():
         assert d["sigma_max"][n] == pytest.approx(s, abs=2e-4)
-    assert d["parent"] == "G2"
+        assert d["sigma_max"][n] == pytest.approx(at_t_d[n][1], abs=1e-6), n
+    assert d["parent"] == "G2" == min(at_t_d, key=lambda n: at_t_d[n][1])
     assert d["auto"] is True
-    assert d["parent"] == min(d["sigma_max"], key=d["sigma_max"].get)
     assert set(d["candidates"]) == {"G1", "G3", "G4"}
     # G2 has the smallest σmax, so eq. 19 passes every other controller
     assert all(c["ttt"] for c in d["candidates"].values())
 
 
-def test_cli_trust_prints_the_disagreement(runner, far):
+def test_cli_trust_prints_the_disagreement(runner, aircraft, controllers):
     args = ["trust", "--parent", "G3", "--children", "G4", "--t-d", "0.1", "--x0", "21.021,0,0,1.0"]
     res = runner.invoke(app, args)
     assert res.exit_code == 0, (res.output, res.exception)
@@ -400,7 +427,8 @@ def test_cli_trust_prints_the_disagreement(runner, far):
     assert d["candidates"]["G4"]["criterion_agrees"] is False
     assert d["candidates"]["G4"]["ttt"] is True
     assert d["candidates"]["G4"]["verified"] is False
-    assert d["sigma_max"]["G4"] == pytest.approx(far.sigma_max["G4"], rel=1e-9)
+    x = _flight(aircraft, controllers["G4"], np.r_[FAR_X0, 0.0, 0.0], 0.0, 0.1).y[:4, -1]
+    assert d["sigma_max"]["G4"] == pytest.approx(_numpy_sigma(controllers["G4"], x), abs=1e-5)
 
 
 def test_cli_trust_agreeing_switch_prints_no_disagreement(runner):

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-__all__ = ["DEFAULT_SOLVER", "INPUT_POLICIES", "SOLVERS", "SolverOptions"]
+__all__ = ["CHECK_SOLVER", "DEFAULT_SOLVER", "INPUT_POLICIES", "SOLVERS", "SolverOptions"]
 
 INPUT_POLICIES = ("check", "saturate", "ignore")
 """How a verification treats the input limits: ``check`` fails a switch whose commands leave
@@ -43,4 +43,10 @@ class SolverOptions:
 
 
 DEFAULT_SOLVER = SolverOptions()
-"""The defaults of every flight that does not choose its own."""
+"""A flight's defaults (:func:`trustuav.simulate`, a verification's parent and child flights)."""
+
+CHECK_SOLVER = SolverOptions(max_steps=20_000)
+"""The defaults of the batched kernels that reduce each flight to metrics (sweeps, the library,
+the supervisor, :func:`trustuav.engine.fly_switches`): the same tolerances, a smaller step
+budget (a flight that needs more than 20,000 steps over a horizon of tens of seconds is
+stiff or diverging, and is reported as a step-limit stop)."""

@@ -14,7 +14,7 @@ import numpy as np
 
 from .. import _checks as check
 from .._numerics import ShortRepr
-from ..controllers.design import Controller, controller_arg
+from ..controllers.controller import Controller, controller_arg
 from ..errors import EquilibriumError
 
 __all__ = ["FCM", "LABEL_NOTE", "auxiliary_equilibrium", "classify_fcm"]

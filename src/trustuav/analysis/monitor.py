@@ -23,7 +23,7 @@ import numpy as np
 
 from .. import _checks as check
 from .._numerics import ShortRepr
-from ..controllers.design import Controller, controller_arg
+from ..controllers.controller import Controller, controller_arg
 from ..errors import ArgumentError
 
 __all__ = ["Monitor", "error_matrix", "monitor", "monitor_trajectory"]

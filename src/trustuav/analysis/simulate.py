@@ -24,11 +24,11 @@ import numpy as np
 
 from .. import _checks as check
 from .._numerics import ShortRepr, runs
-from ..controllers.design import Controller, controller_arg
+from ..controllers.controller import Controller, controller_arg
 from ..engine._limits import apply_limits
 from ..errors import ArgumentError, SimulationError
 from ..model.aircraft import INPUT_NAMES, Aircraft, aircraft_arg
-from ..options import SOLVERS
+from ..options import DEFAULT_SOLVER, SOLVERS, SolverOptions
 
 __all__ = ["InputReport", "Trajectory", "simulate"]
 
@@ -245,13 +245,13 @@ def simulate(
     timepts=None,
     dt: float = 0.01,
     extra_times=None,
-    rtol: float = 1e-9,
-    atol: float = 1e-11,
+    rtol: float = DEFAULT_SOLVER.rtol,
+    atol: float = DEFAULT_SOLVER.atol,
     saturate: bool = False,
     state_bounds: tuple | None = None,
     position0=(0.0, 0.0),
-    solver: str = "tsit5",
-    max_steps: int = 200_000,
+    solver: str = DEFAULT_SOLVER.solver,
+    max_steps: int = DEFAULT_SOLVER.max_steps,
 ) -> Trajectory:
     """Fly the nonlinear closed loop from ``x0``, switching controllers at decision points.
 
@@ -318,9 +318,7 @@ def simulate(
     grid = grid[(grid >= t0) & (grid <= t_final)]
 
     y = np.concatenate([x0, np.asarray(position0, dtype=float)])
-    opts = dict(
-        rtol=rtol, atol=atol, x_lo=x_lo, x_hi=x_hi, saturate=saturate, solver=solver, max_steps=max_steps
-    )
+    opts = dict(options=SolverOptions(solver, rtol, atol, max_steps), x_lo=x_lo, x_hi=x_hi, saturate=saturate)
     pieces, completed, message, status = fly_schedule(aircraft, schedule, y, float(t_final), grid, **opts)
     return assemble(aircraft, pieces, saturate, completed, message, status, [t for _, t in schedule[1:]])
 
@@ -407,11 +405,11 @@ def simulate_many(
     *,
     timepts=None,
     dt: float = 0.01,
-    rtol: float = 1e-9,
-    atol: float = 1e-11,
+    rtol: float = DEFAULT_SOLVER.rtol,
+    atol: float = DEFAULT_SOLVER.atol,
     saturate: bool = False,
-    solver: str = "tsit5",
-    max_steps: int = 200_000,
+    solver: str = DEFAULT_SOLVER.solver,
+    max_steps: int = DEFAULT_SOLVER.max_steps,
 ) -> list[Trajectory]:
     """Fly each ``controllers[i]`` from ``x0s[i]`` over ``[0, t_final]``, all in one batch.
 
@@ -460,8 +458,8 @@ def simulate_many(
         if why is not None:
             raise SimulationError(f"initial condition {x.tolist()} is outside the envelope: {why}")
     g = _segment_grid(grid, 0.0, float(t_final))
-    opts = dict(rtol=rtol, atol=atol, x_lo=np.full(4, -np.inf), x_hi=np.full(4, np.inf))
-    opts.update(saturate=saturate, solver=solver, max_steps=max_steps)
+    opts = dict(options=SolverOptions(solver, rtol, atol, max_steps), saturate=saturate)
+    opts.update(x_lo=np.full(4, -np.inf), x_hi=np.full(4, np.inf))
     items = [(c, np.r_[x, 0.0, 0.0], 0.0, float(t_final), g) for c, x in zip(controllers, X0)]
     out = []
     for (c, *_), (seg_t, seg_y, status, message) in zip(items, fly_segments(aircraft, items, **opts)):
@@ -495,10 +493,11 @@ def _segment_grid(grid, ta: float, tb: float) -> np.ndarray:
     return np.concatenate([[ta], grid[(grid > ta) & (grid < tb)], [tb]])
 
 
-def fly_segments(aircraft: Aircraft, items, *, rtol, atol, x_lo, x_hi, saturate, solver, max_steps):
+def fly_segments(aircraft: Aircraft, items, *, options: SolverOptions, x_lo, x_hi, saturate):
     """Fly single-controller segments as one batch: ``items`` is a list of ``(controller, y0,
-    t_start, t_end, output_times)``. Returns, per item, ``(times, rows, status, message)``
-    with the samples past a stop removed and the message naming why it stopped."""
+    t_start, t_end, output_times)``, flown with the solver ``options``. Returns, per item,
+    ``(times, rows, status, message)`` with the samples past a stop removed and the message
+    naming why it stopped."""
     from ..engine._api import broadcast, capacity, run_chunked, stack
     from ..engine._kernel import flight_batch
     from ..engine._status import Status
@@ -517,13 +516,13 @@ def fly_segments(aircraft: Aircraft, items, *, rtol, atol, x_lo, x_hi, saturate,
         np.array([it[2] for it in items], float),
         np.array([it[3] for it in items], float),
         ts,
-        full(rtol),
-        full(atol),
+        full(options.rtol),
+        full(options.atol),
         np.broadcast_to(np.asarray(x_lo, float), (B, 4)),
         np.broadcast_to(np.asarray(x_hi, float), (B, 4)),
         full(saturate),
     )
-    fl = run_chunked(flight_batch, args, B, solver=solver, max_steps=int(max_steps))
+    fl = run_chunked(flight_batch, args, B, solver=options.solver, max_steps=int(options.max_steps))
     out = []
     for i, (c, _, ta, _, grid) in enumerate(items):
         seg_t, seg_y = fl.ts[i, : len(grid)], fl.ys[i, : len(grid)]
@@ -534,7 +533,7 @@ def fly_segments(aircraft: Aircraft, items, *, rtol, atol, x_lo, x_hi, saturate,
         last = float(seg_t[-1]) if seg_t.size else ta
         if status in (Status.STEP_LIMIT, Status.SOLVER_FAILED):
             message = (
-                f"under {c.name} the solver's step budget of {max_steps} steps per segment ran out "
+                f"under {c.name} the solver's step budget of {options.max_steps} steps per segment ran out "
                 f"at t = {last:.4g} s; raise max_steps or loosen rtol/atol"
                 if status == Status.STEP_LIMIT
                 else f"under {c.name} the solver stopped at t = {last:.4g} s (the step size collapsed): "

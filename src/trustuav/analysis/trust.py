@@ -30,11 +30,11 @@ import numpy as np
 
 from .. import _checks as check
 from .._numerics import ShortRepr, runs
-from ..controllers.design import Controller, controller_arg
+from ..controllers.controller import Controller, controller_arg
 from ..engine._status import Verdict
 from ..errors import ArgumentError, TrustUAVError
 from ..model.aircraft import INPUT_NAMES
-from ..options import INPUT_POLICIES
+from ..options import DEFAULT_SOLVER, INPUT_POLICIES
 from .equilibria import FCM, auxiliary_equilibrium
 from .monitor import Monitor, monitor, monitor_trajectory
 from .simulate import Trajectory, simulate_many
@@ -247,8 +247,8 @@ def verify_switches(
     ac = parent.aircraft
     ends = t_ds + horizons
     grid = np.arange(0.0, float(ends.max()) + 0.5 * dt, dt)
-    opts = dict(rtol=1e-9, atol=1e-11, x_lo=np.full(4, -np.inf), x_hi=np.full(4, np.inf))
-    opts.update(saturate=input_policy == "saturate", solver="tsit5", max_steps=200_000)
+    opts = dict(options=DEFAULT_SOLVER, saturate=input_policy == "saturate")
+    opts.update(x_lo=np.full(4, -np.inf), x_hi=np.full(4, np.inf))
     # The parent once, in segments that end exactly at each decision time.
     stops = np.unique(t_ds)
     schedule = [(parent, 0.0)] + [(parent, float(t)) for t in stops[:-1]]
@@ -379,10 +379,18 @@ def _child_metrics(
     return d
 
 
+def limit_side(below) -> str:
+    """Which limit an ``INPUT_LIMIT`` command left, in words: ``"below its lower"`` or
+    ``"above its upper"`` (then ``" limit"``); shared by :func:`reason_text` and the
+    supervisor's reasons."""
+    return "below its lower" if below else "above its upper"
+
+
 def reason_text(
     verdict, met: dict, *, parent: str, t_d: float, horizon: float, tol: float, message: str
 ) -> str:
-    """Words for a :class:`~trustuav.engine.Verdict` code and its metrics."""
+    """Words for a :class:`~trustuav.engine.Verdict` code and its metrics (the supervisor's,
+    which name the FCM and the variant, are its own: ``Supervisor._reason``)."""
     if verdict == Verdict.PARENT_NOT_REACHED:
         return f"the parent {parent} did not reach t_d = {t_d} s: {message}"
     if verdict == Verdict.DIVERGED:
@@ -398,7 +406,7 @@ def reason_text(
             f"t = {met['t_max_real_eig']:.3g} s)"
         )
     if verdict == Verdict.INPUT_LIMIT:
-        side = "below its lower" if met["worst_below"] else "above its upper"
+        side = limit_side(met["worst_below"])
         return (
             f"the child commands {met['worst_input']} {side} limit, by {met['worst_violation']:.3g} at "
             f"t = {met['worst_time']:.3g} s (input policy 'check'; the policy 'saturate' flies it clipped)"
@@ -527,8 +535,9 @@ class Transcription(ShortRepr):
         return "SSTT" if self.parent_distance < self.steady_tol else "TTT"
 
     @property
-    def children(self) -> list[str]:
-        """Candidates that pass the TTT criterion (eq. 19)."""
+    def ttt_children(self) -> list[str]:
+        """Candidates that pass the TTT criterion (eq. 19): the paper's "children" of eq. 23
+        (``to_dict()["children"]``), not the ``children=`` that were tested."""
         return [n for n, c in self.candidates.items() if c.ttt]
 
     @property
@@ -542,7 +551,7 @@ class Transcription(ShortRepr):
             "t_d": self.t_d,
             "sigma_max": dict(self.sigma_max),
             "candidates": {n: c.to_dict() for n, c in self.candidates.items()},
-            "children": self.children,
+            "children": self.ttt_children,
             "sigma_parent_aux": self.sigma_parent_aux,
             "smallest_sigma": self.smallest_sigma,
             "auto": self.auto,

@@ -268,7 +268,7 @@ def _aircraft(path: Path | None):
 
 
 def _controllers(spec: str, aircraft):
-    from ..controllers.design import load_controllers
+    from ..controllers.files import load_controllers
 
     return load_controllers(None if spec == "paper" else Path(spec), aircraft)
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Annotated
 
@@ -11,6 +12,7 @@ from rich.markup import escape
 from rich.table import Table
 
 from ..errors import TrustUAVError
+from ..options import DEFAULT_SOLVER
 from ._common import (
     AircraftOpt,
     ControllersOpt,
@@ -27,7 +29,7 @@ from ._common import (
     out,
 )
 
-DEFAULT_MAX_STEPS = 200_000
+DEFAULT_MAX_STEPS = DEFAULT_SOLVER.max_steps
 """The step budget per segment of :func:`trustuav.simulate`'s default."""
 TRUST_DT = 0.01
 """The output spacing of :func:`trustuav.transcription`'s flights (its default ``dt``)."""
@@ -108,8 +110,12 @@ def simulate(
         list[str] | None,
         typer.Option("--bound", help="Stop the run outside NAME=LO:HI, e.g. theta=-0.3:0.3; repeatable."),
     ] = None,
-    rtol: Annotated[float, typer.Option("--rtol", help="Relative tolerance of the solver.")] = 1e-9,
-    atol: Annotated[float, typer.Option("--atol", help="Absolute tolerance of the solver.")] = 1e-11,
+    rtol: Annotated[
+        float, typer.Option("--rtol", help="Relative tolerance of the solver.")
+    ] = DEFAULT_SOLVER.rtol,
+    atol: Annotated[
+        float, typer.Option("--atol", help="Absolute tolerance of the solver.")
+    ] = DEFAULT_SOLVER.atol,
     max_steps: Annotated[
         int,
         typer.Option("--max-steps", help="Step budget of the solver per segment (between switches)."),
@@ -127,22 +133,16 @@ def simulate(
     as_json: JsonOpt = False,
 ):
     """Fly the nonlinear closed loop, optionally switching controllers at decision times."""
-    from .. import _checks as check
     from .._io import PLOT_SUFFIXES, atomic_path, check_output
     from ..analysis.simulate import simulate as sim
     from ..engine._status import Status
     from ..model.aircraft import STATE_NAMES
     from ..model.paper_data import paper_x0
 
-    # Every argument and every output path is checked before anything flies.
-    _positive(t_final, "--t-final", " s")
-    _positive(dt, "--dt", " s")
-    _positive(rtol, "--rtol")
-    _positive(atol, "--atol")
-    check.integer(max_steps, "max_steps", lo=1, hi=check.MAX_STEPS)
-    check.samples(
-        t_final / dt + 1, f"--t-final {t_final:g} s at --dt {dt:g} s", "raise --dt or shorten --t-final"
-    )
+    # The output paths and what only the command line has (--at, --switch, --bound) are checked
+    # here, before anything flies; the solver's options, --t-final and --dt by simulate itself,
+    # also before it flies, in the flags' words (cli_flags).
+    _positive(t_final, "--t-final", " s")  # --at and --switch are read against it below
     if csv is not None:
         check_output(csv, overwrite=force, arg="--csv")
     if plot is not None:
@@ -304,42 +304,24 @@ def trust(
         )
     if parent is not None and auto:
         raise TrustUAVError("--parent and --auto exclude each other")
+    # t_d, the horizon, t_final after t_d, the sample count, the input policy and the children
+    # are checked by transcription itself, before it flies, in the flags' words (cli_flags).
     from .. import _checks as check
-    from ..options import INPUT_POLICIES
 
-    _positive(t_d, "--t-d", " s")
-    _positive(horizon, "--horizon", " s")
     if t_final is None:
         t_final = max(20.0, t_d + 10.0)
-    _positive(t_final, "--t-final", " s")
-    if not t_final > t_d:
-        raise TrustUAVError(
-            f"--t-final ({t_final:g} s) must be after --t-d ({t_d:g} s): the flights from x0 must pass "
-            f"the decision time; pass --t-final {t_d + 10:g} for instance, or leave it out"
-        )
-    longest = max(t_final, t_d + horizon)
-    check.samples(
-        longest / TRUST_DT + 1,
-        f"a flight of {longest:g} s at trust's {TRUST_DT:g} s spacing",
-        "shorten --t-d, --horizon or --t-final",
-    )
-    if input_policy not in INPUT_POLICIES:
-        raise TrustUAVError(
-            f"--input-policy must be one of {', '.join(INPUT_POLICIES)}, got {input_policy!r}"
+    longest = max(t_final, t_d + horizon)  # trust has no --dt: say so in the flags it has
+    if math.isfinite(longest):  # a non-finite time is transcription's to refuse
+        check.samples(
+            longest / TRUST_DT + 1,
+            f"a flight of {longest:g} s at trust's {TRUST_DT:g} s spacing",
+            "shorten --t-d, --horizon or --t-final",
         )
     kids = None if children is None else [k.strip() for k in children.split(",") if k.strip()]
-    if kids is not None:
-        if not kids:
-            raise TrustUAVError(
-                f"--children names no controller (got {children!r}); give names like G1,G4, or leave it out"
-            )
-        dup = sorted({k for k in kids if kids.count(k) > 1})
-        if dup:
-            raise TrustUAVError(f"--children names {', '.join(dup)} twice")
-        if parent is not None and parent in kids:
-            raise TrustUAVError(
-                f"--children includes the parent {parent}; a controller cannot switch to itself"
-            )
+    if kids is not None and not kids:
+        raise TrustUAVError(
+            f"--children names no controller (got {children!r}); give names like G1,G4, or leave it out"
+        )
     x_init = paper_x0() if x0 is None else _floats(x0, 4, "--x0")
     ac = _aircraft(aircraft)
     cs = _controllers(controllers, ac)

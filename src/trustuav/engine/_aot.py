@@ -14,14 +14,14 @@ from __future__ import annotations
 
 import inspect
 import math
-import os
-import tempfile
 import threading
 import warnings
 from pathlib import Path
 
 import numpy as np
 
+from .._io import atomic_path
+from ..errors import OutputError
 from ._cache import cache_key
 from ._config import cache_dir, jax_module
 
@@ -279,11 +279,8 @@ def _program(fn, name, key, options, origin):
             _warn_export(name, e)
             return wrap(jax.jit(flat))
         try:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-            with os.fdopen(fd, "wb") as fh:
-                fh.write(blob)
-            os.replace(tmp, path)
-        except OSError:
+            with atomic_path(path) as tmp:
+                tmp.write_bytes(blob)
+        except OutputError:
             pass  # an unwritable cache directory only costs tracing in the next process
     return wrap(jax.jit(exported.call), exported.mlir_module())

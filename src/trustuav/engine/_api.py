@@ -10,6 +10,7 @@ from functools import lru_cache
 
 import numpy as np
 
+from ..options import CHECK_SOLVER
 from ._config import jax_module
 
 jax = jax_module()
@@ -245,8 +246,8 @@ def fly_switches(
     rtol: float = 1e-8,
     atol: float = 1e-10,
     saturate: bool = False,
-    solver: str = "tsit5",
-    max_steps: int = 20_000,
+    solver: str = CHECK_SOLVER.solver,
+    max_steps: int = CHECK_SOLVER.max_steps,
 ) -> SwitchResult:
     """Fly a batch of switches parent → child, states only (the cheapest batched flight).
 

@@ -17,8 +17,7 @@ XLA's CPU runtime runs a program as a sequence of small compiled kernels, a few 
 dispatch each, and a solver's ``while_loop`` body is a few dozen of them per step. XLA compiles
 a *small* loop (by default under 1 KiB of buffer traffic) into one function instead; trustuav
 raises that threshold (:data:`SMALL_LOOP_BYTES`, through ``XLA_FLAGS``) so that every solver
-loop is compiled whole. Measured on the paper's switch on this 2-core machine: one flight
-1.0 -> 0.6 ms, a chunk of 512 0.133 -> 0.093 ms a flight. A threshold the user sets in
+loop is compiled whole (docs/sweeps.md, "Measured costs", gives the gain). A threshold the user sets in
 ``XLA_FLAGS`` is left as it is; the flag takes effect only if trustuav sets it before JAX
 starts its CPU backend.
 """

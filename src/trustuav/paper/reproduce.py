@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._io import atomic_path
 from .._numerics import json_safe
 from ..analysis.equilibria import auxiliary_equilibrium, classify_fcm
 from ..analysis.monitor import monitor_trajectory
@@ -34,9 +35,9 @@ from ..analysis.trust import (
     verify_switch,
     verify_switches,
 )
-from ..controllers.design import paper_controllers
+from ..controllers.files import paper_controllers
 from ..engine._cache import cache_key, module_files, section_dir
-from ..errors import TrustUAVError
+from ..errors import OutputError, TrustUAVError
 from ..model.aircraft import INPUT_NAMES, Aircraft
 from ..model.linearize import linearize
 from ..model.paper_data import paper_reference, paper_values, paper_x0
@@ -288,7 +289,7 @@ def _step_eq23(run: _Run) -> None:
         "t_d": T_D,
         "sigma_max": tr.sigma_max,
         "parent": tr.parent,
-        "children": tr.children,
+        "children": tr.ttt_children,
         "verified": {n: c.verification.verified for n, c in tr.candidates.items()},
         "input_policy": "check",
         "reasons": {n: c.verification.reason for n, c in tr.candidates.items()},
@@ -502,19 +503,17 @@ def _cached_json(name: str, key: str, compute):
     value = json_safe(compute())
     if path is not None:
         try:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            tmp = path.with_suffix(f".{os.getpid()}.tmp")
-            tmp.write_text(json.dumps(value), encoding="utf-8")
-            os.replace(tmp, path)
-        except OSError:
-            pass
+            with atomic_path(path) as tmp:
+                tmp.write_text(json.dumps(value), encoding="utf-8")
+        except OutputError:
+            pass  # an unwritable cache only costs the computation next time
     return value
 
 
 def _step_trust_matrices(run: _Run) -> None:
     """The trust matrices (SSTT verdict and TTT fraction for every ordered pair, input limits
     enforced) of the paper's gains and of the designed FCM library, on the shipped aircraft."""
-    from ..controllers.design import load_controllers
+    from ..controllers.files import load_controllers
     from ..synthesis.library import trust_matrix
 
     if run.ac != Aircraft.default():
@@ -526,7 +525,7 @@ def _step_trust_matrices(run: _Run) -> None:
         gains = json.dumps({n: c.gain.tolist() for n, c in cs.items()})
         x0 = json.dumps(np.asarray(run.x0, dtype=float).tolist())
         key = _key(("trustuav.synthesis.library",), gains, x0, _aircraft_key(run.ac))
-        m = _cached_json(f"trust-{name}", key, lambda cs=cs: trust_matrix(cs, run.ac, run.x0))
+        m = _cached_json(f"trust-{name}", key, lambda cs=cs: trust_matrix(cs, run.ac, run.x0).to_dict())
         out[name] = {
             k: m[k] for k in ("names", "sstt", "ttt_fraction", "t_d", "input_policy", "ttt_mean") if k in m
         }

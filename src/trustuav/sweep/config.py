@@ -49,6 +49,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from ..errors import TrustUAVError
 from ..model.aircraft import STATE_NAMES
+from ..options import CHECK_SOLVER
 
 __all__ = ["SweepConfig", "SweepConfigError", "SweepPlan", "load_config", "plan"]
 
@@ -119,8 +120,8 @@ class NormalIC(_Strict):
 
 
 class _Tolerances(_Strict):
-    rtol: float = Field(default=1e-9, gt=0)
-    atol: float = Field(default=1e-11, gt=0)
+    rtol: float = Field(default=CHECK_SOLVER.rtol, gt=0)
+    atol: float = Field(default=CHECK_SOLVER.atol, gt=0)
     convergence: float = Field(default=1e-4, gt=0)
 
 
@@ -136,8 +137,8 @@ class SweepConfig(_Strict):
     chunk_size: int = Field(default=64, ge=1, le=100_000)
     samples_per_flight: int = Field(default=51, ge=2, le=100_000)
     sample_spacing: Literal["quadratic", "linear"] = "quadratic"
-    solver: Literal["tsit5", "dopri5", "dopri8"] = "tsit5"
-    max_steps: int = Field(default=20_000, ge=1)
+    solver: Literal["tsit5", "dopri5", "dopri8"] = CHECK_SOLVER.solver
+    max_steps: int = Field(default=CHECK_SOLVER.max_steps, ge=1)
     tolerances: _Tolerances = _Tolerances()
     initial_conditions: Annotated[GridIC | UniformIC | NormalIC, Field(discriminator="kind")]
 
@@ -329,7 +330,7 @@ def plan(config: SweepConfig | str | Path, *, base: str | Path | None = None) ->
     x0 = ic.samples()
     # Aircraft and controllers (their own loaders give file errors).
     from ..analysis.equilibria import auxiliary_equilibrium
-    from ..controllers.design import load_controllers
+    from ..controllers.files import load_controllers
     from ..model.aircraft import load_aircraft
 
     ac = load_aircraft(None if cfg.aircraft == "default" else _resolve(cfg.aircraft, base))

@@ -438,45 +438,26 @@ def build_dataset(p: SweepPlan, a: dict):
     state), coordinates and units as attributes, codes explained in the attributes."""
     import xarray as xr
 
-    from .._version import __version__
-
-    cfg = p.config
-    K, T = len(p.names), p.t_d.size
     par = np.array([i for i, _ in p.pairs])
     chi = np.array([j for _, j in p.pairs])
     sigma = np.transpose(a["sigma"], (0, 2, 1))  # (S, T, K)
-    sigma_p = sigma[:, :, par]
-    sigma_c = sigma[:, :, chi]
-    chosen = criterion.choose_parent(sigma, axis=-1)  # (S, T)
     x_solo = np.transpose(a["solo_x"], (0, 2, 1, 3))  # (S, T, K, 4)
-    with np.errstate(invalid="ignore"):
-        p_dist = np.linalg.norm(x_solo[:, :, par] - p.x_a[par][None, None], axis=-1)  # (S, T, P)
-    p_dist = np.where(np.isfinite(p_dist), p_dist, np.nan)
-    ttt = criterion.ttt(sigma_p, sigma_c)
-    sstt = criterion.sstt(p.sigma_aux[par][None, None, :], sigma_c)
-    steady = criterion.steady(p_dist)
-    solo_conv = (a["solo_status"] == Status.OK) & (a["solo_distance"] < cfg.tolerances.convergence)
-    dims3 = ("sample", "t_d", "pair")
-    verdict = a["verdict"].astype(np.int8)
-    # Where the parent did not reach t_d the child never flew: its metrics are undefined
-    # (as in trust.verify_switch).
-    a = dict(a)
-    gone = verdict == Verdict.PARENT_NOT_REACHED
-    for k, fill in (
-        ("final_distance", np.nan),
-        ("max_real_eig", np.nan),
-        ("t_max_real_eig", np.nan),
-        ("worst_violation", 0.0),
-        ("worst_input", -1),
-        ("worst_time", np.nan),
-        ("max_V_K_dot", np.nan),
-        ("child_status", int(Status.NOT_STARTED)),
-    ):
-        a[k] = np.where(gone, fill, a[k])
-    v_flags = _flags(Verdict)
-    s_flags = _flags(Status)
-    pol = cfg.input_policy
+    chosen = criterion.choose_parent(sigma, axis=-1)  # (S, T)
     data = {
+        **_controller_variables(p, a, sigma, x_solo, chosen),
+        **_criterion_variables(p, sigma, x_solo, chosen, par, chi),
+        **_verification_variables(a),
+    }
+    return xr.Dataset(data_vars=data, coords=_coordinates(p, par, chi), attrs=_attributes(p))
+
+
+def _controller_variables(p: SweepPlan, a: dict, sigma, x_solo, chosen) -> dict:
+    """Each controller flown alone from each x0: its state and σ at each t_d, how it ended, and
+    whether x0 lies in its stability region; the paper's parent choice."""
+    cfg = p.config
+    solo_conv = (a["solo_status"] == Status.OK) & (a["solo_distance"] < cfg.tolerances.convergence)
+    s_flags = _flags(Status)
+    return {
         "x0": (("sample", "state"), a["x0"], {"long_name": "initial state", "units": ", ".join(STATE_UNITS)}),
         "x_a": (("controller", "state"), p.x_a, {"long_name": "auxiliary equilibrium (eq. 10)"}),
         "sigma_aux": (
@@ -531,6 +512,22 @@ def build_dataset(p: SweepPlan, a: dict):
                 "note": "-1 where no controller reached t_d",
             },
         ),
+    }
+
+
+def _criterion_variables(p: SweepPlan, sigma, x_solo, chosen, par, chi) -> dict:
+    """The paper's criterion for each pair: σ of parent and child at t_d, TTT (eq. 19), SSTT
+    (eq. 20), which one applies, and whether the pair's parent is the paper's choice."""
+    dims3 = ("sample", "t_d", "pair")
+    sigma_p = sigma[:, :, par]
+    sigma_c = sigma[:, :, chi]
+    with np.errstate(invalid="ignore"):
+        p_dist = np.linalg.norm(x_solo[:, :, par] - p.x_a[par][None, None], axis=-1)  # (S, T, P)
+    p_dist = np.where(np.isfinite(p_dist), p_dist, np.nan)
+    ttt = criterion.ttt(sigma_p, sigma_c)
+    sstt = criterion.sstt(p.sigma_aux[par][None, None, :], sigma_c)
+    steady = criterion.steady(p_dist)
+    return {
         "sigma_parent": (dims3, sigma_p, {"long_name": "sigma_max(E_p(x_p(t_d)))", "units": "1/s"}),
         "sigma_child": (
             dims3,
@@ -570,6 +567,31 @@ def build_dataset(p: SweepPlan, a: dict):
             chosen[:, :, None] == par[None, None, :],
             {"long_name": "the pair's parent is the paper's choice at this sample and t_d"},
         ),
+    }
+
+
+def _verification_variables(a: dict) -> dict:
+    """The verified switch: its verdict code and the child's metrics, undefined (NaN, −1, not
+    started) where the parent did not reach t_d and the child never flew (as in
+    :func:`trustuav.verify_switch`)."""
+    dims3 = ("sample", "t_d", "pair")
+    verdict = a["verdict"].astype(np.int8)
+    a = dict(a)
+    gone = verdict == Verdict.PARENT_NOT_REACHED
+    for k, fill in (
+        ("final_distance", np.nan),
+        ("max_real_eig", np.nan),
+        ("t_max_real_eig", np.nan),
+        ("worst_violation", 0.0),
+        ("worst_input", -1),
+        ("worst_time", np.nan),
+        ("max_V_K_dot", np.nan),
+        ("child_status", int(Status.NOT_STARTED)),
+    ):
+        a[k] = np.where(gone, fill, a[k])
+    v_flags = _flags(Verdict)
+    s_flags = _flags(Status)
+    return {
         "verdict": (
             dims3,
             verdict,
@@ -638,7 +660,10 @@ def build_dataset(p: SweepPlan, a: dict):
             },
         ),
     }
-    coords = {
+
+
+def _coordinates(p: SweepPlan, par, chi) -> dict:
+    return {
         "sample": ("sample", np.arange(p.x0.shape[0]), {"long_name": "initial-condition index"}),
         "t_d": ("t_d", p.t_d, {"long_name": "decision time", "units": "s"}),
         "pair": ("pair", p.pair_labels, {"long_name": "switch parent>child"}),
@@ -647,15 +672,21 @@ def build_dataset(p: SweepPlan, a: dict):
         "controller": ("controller", p.names),
         "state": ("state", list(STATE_NAMES), {"units": ", ".join(STATE_UNITS)}),
     }
-    del K, T
-    attrs = {
+
+
+def _attributes(p: SweepPlan) -> dict:
+    """The run's provenance and settings, and what the criterion and the verification mean."""
+    from .._version import __version__
+
+    cfg = p.config
+    return {
         "title": "trustuav sweep: the paper's transcription criterion against verification",
         "trustuav_version": __version__,
         "source_config": p.source,
         "config": json.dumps(p.normalised, sort_keys=True),
         "config_hash": p.config_hash,
         "aircraft": p.aircraft.name,
-        "input_policy": pol,
+        "input_policy": cfg.input_policy,
         "horizon_s": float(cfg.horizon),
         "rtol": cfg.tolerances.rtol,
         "atol": cfg.tolerances.atol,
@@ -670,4 +701,3 @@ def build_dataset(p: SweepPlan, a: dict):
         "verification": "the child flown from x_p(t_d) over the horizon, reduced by the engine's "
         "switch_metrics at samples_per_flight samples",
     }
-    return xr.Dataset(data_vars=data, coords=coords, attrs=attrs)

@@ -12,7 +12,9 @@ import numpy as np
 from .. import _checks as check
 from .._io import tomllib
 from .._numerics import sort_poles
-from ..controllers.design import Controller, _representatives, controller_arg, lfc, parse_poles
+from ..controllers.controller import Controller, controller_arg
+from ..controllers.methods import lfc
+from ..controllers.poles import check_poles, parse_poles, representatives
 from ..errors import TrustUAVError
 from ..model.aircraft import Aircraft
 from ..model.linearize import LinearModel, linearize
@@ -383,7 +385,7 @@ class _Search:
         self.K = K
         self.model = model
         self.ac = model.aircraft
-        reps = _representatives(sort_poles(P))
+        reps = representatives(sort_poles(P))
         self.kinds = tuple("c" if r.imag else "r" for r in reps)
         self.reps = reps
         self.n_w = sum(2 if k == "c" else 1 for k in self.kinds)
@@ -494,7 +496,7 @@ class _Search:
         for lam in reps:
             poles += [lam, lam.conjugate()] if lam.imag else [lam]
         # design.lfc takes w in the order of the sorted poles' representatives
-        order = _representatives(sort_poles(np.asarray(poles)))
+        order = representatives(sort_poles(np.asarray(poles)))
         w_sorted = []
         used = [False] * len(reps)
         for o in order:
@@ -693,10 +695,15 @@ def _search(sr: _Search, *, seed: int, multistart: int, refine: int, keep_all: b
     picks = [i for i in order[:multistart] if np.isfinite(score[i])]
     if not picks:
         picks = list(range(min(multistart, Z.shape[0])))
-    stage1 = []
+    stage1, as_given, within = [], [], []
     for z in [] if initial is None else np.atleast_2d(np.asarray(initial, float)):
         if z.size != Z.shape[1]:
             raise TrustUAVError(f"initial free parameters must have {Z.shape[1]} entries, got {z.size}")
+        v0, _ = sr.vj(z, True)  # a start that already flies γ* within the limits is a result
+        if sr.feasible(v0, True):
+            as_given.append((float(sr._obj(v0, np.zeros((v0.size, 1)), "kappa")[0]), z, v0))
+        elif sr.violation(v0, True) <= 1e-5 and v0[L.residual] < 1e-9:
+            within.append((z, v0))  # within the limits, at another γ: a candidate for the nearest
         z1, v1 = sr.run(z, flights=False)
         stage1.append((z1, v1, sr.warm))
     for i in picks:
@@ -727,12 +734,17 @@ def _search(sr: _Search, *, seed: int, multistart: int, refine: int, keep_all: b
         z2, v2 = sr.run(z, flights=True, warm=(warm[0], 10.0, warm[2]))
         if sr.feasible(v2, True):
             found.append((float(sr._obj(v2, np.zeros((v2.size, 1)), "kappa")[0]), z2, v2))
+    found += as_given
     found.sort(key=lambda t: t[0])
     nearest = None
     if not found:
         # the nearest γ within the limits: min (γ − γ*)² subject to every limit
         seeds = [z for _, z, _ in distinct[:refine]] or [z for z, _, _ in stage1[:refine]]
         best = None
+        for z, v in within:  # a start that is within the limits already counts as reached
+            d = abs(v[L.gamma] - sr.gamma_t)
+            if best is None or d < best[0]:
+                best = (d, z, v)
         for z in seeds:
             z1, _ = sr.run(z, flights=False, mode="gamma")  # cheap: into the limits at x_a first
             z2, v2 = sr.run(z1, flights=True, mode="gamma")
@@ -804,13 +816,11 @@ def _setup(aircraft, model, at, airspeed, gamma, poles, pole_region):
                 raise TrustUAVError("--airspeed applies to --at trim only")
             model = reference_model(ac, at_)
     P = parse_poles(DEFAULT_POLES if poles is None else poles)
-    from ..controllers.design import _check_poles
-
-    P = _check_poles(P, model.A, model.B, False)
+    P = check_poles(P, model.A, model.B, False)
     region = None if pole_region is None else parse_pole_region(pole_region)
     if region is not None:
         (a, b), (c, d) = region
-        reps = _representatives(P)
+        reps = representatives(P)
         outside = [r for r in reps if not (a <= r.real <= b and (r.imag == 0 or c <= r.imag <= d))]
         if outside:
             # start from the region's centre where a requested pole lies outside it
@@ -912,24 +922,36 @@ def synthesize(
     found, nearest, stats = _search(
         sr, seed=seed, multistart=multistart, refine=refine, keep_all=_eq22 is not None, initial=initial
     )
+    seeds = _library_seeds(g_t, sr) if not found and initial is None else None
+    if seeds is not None:
+        # A search that found nothing is no proof of absence: start again from the shipped
+        # library's members nearest γ* (their free parameters), as continuation in γ* would.
+        found, near2, stats2 = _search(
+            sr, seed=seed, multistart=multistart, refine=refine, keep_all=_eq22 is not None, initial=seeds
+        )
+        stats = {**stats2, "library_seeds": int(seeds.shape[0]), "first_pass": stats}
+        if near2 is not None and (nearest is None or abs(near2[0] - g_t) < abs(nearest[0] - g_t)):
+            nearest = near2
     if not found:
         where = (
             "the paper's reference point"
             if np.allclose(model.x_ref, [21.021, 0, 0, 0])
             else "this reference point"
         )
+        searched = _searched(stats)
         if nearest is None:
             raise SynthesisError(
-                f"no controller of this family flies gamma = {g_t:g} rad from {where} with its inputs "
-                "within the limits, and none was found within the limits at all; try other poles or "
-                "--pole-region"
+                f"no controller flying gamma = {g_t:g} rad from {where} with its inputs within the limits "
+                f"was found by the search ({searched}), nor any within the limits at all; this is no "
+                "proof that none exists: try other poles, --pole-region or another --seed"
             )
         res = _finish(sr, nearest[1], name, g_t, S, objective, t_start, stats)
         raise SynthesisError(
-            f"gamma = {g_t:g} rad cannot be flown from {where} with the inputs within the limits "
-            f"(C_T >= {sr.lo[0]:g} at x_a and along the transients from {S.shape[0]} starting state(s)); "
-            f"the nearest reached is gamma = {res.gamma:.5f} rad (kappa {res.kappa:.4g}); "
-            "relax the target, widen --pole-region or design at a trim (--at trim)",
+            f"gamma = {g_t:g} rad with the inputs within the limits (C_T >= {sr.lo[0]:g} at x_a and "
+            f"along the transients from {S.shape[0]} starting state(s)) was not found by the search from "
+            f"{where} ({searched}); the nearest gamma reached is {res.gamma:.5f} rad (kappa "
+            f"{res.kappa:.4g}). This is no proof that none exists: try another --seed, widen "
+            "--pole-region, or design at a trim (--at trim)",
             nearest=res.gamma,
             result=res,
         )
@@ -944,6 +966,35 @@ def synthesize(
             "independently flown transients; try another --seed"
         )
     return out if _eq22 is not None else out[0]
+
+
+def _searched(stats: dict) -> str:
+    """What the search tried, in words: the draws, the local searches and the library seeds."""
+    first = stats.get("first_pass", stats)
+    text = f"{first['prescreen']} draws prescreened, {first['multistart']} local searches"
+    if "library_seeds" in stats:
+        text += f", then {stats['library_seeds']} seeds from the shipped library's members nearest gamma"
+    return text
+
+
+def _library_seeds(gamma: float, sr: _Search, count: int = 3) -> np.ndarray | None:
+    """The free parameters of the shipped library's members nearest ``gamma`` (at most
+    ``count``), as starting points for a search with as many free parameters; ``None`` when
+    none fits."""
+    from .library import load_library
+
+    try:
+        _, tables = load_library()
+    except TrustUAVError:
+        return None
+    n = sr.random(np.random.default_rng(0), 1).shape[1]
+    cands = [
+        (abs(float(t["gamma"]) - gamma), np.asarray(t["free_parameters"], float))
+        for t in tables.values()
+        if "free_parameters" in t and len(t["free_parameters"]) == n
+    ]
+    cands.sort(key=lambda c: c[0])
+    return np.array([z for _, z in cands[:count]]) if cands else None
 
 
 def _checked(sr, z, name, g_t, S, objective, t_start, stats):
@@ -1044,7 +1095,7 @@ def synthesize_child(
     With neither ``poles`` nor ``pole_region`` the poles move in :data:`CHILD_POLE_REGION`,
     starting from the paper's G1/G2 poles.
     """
-    from ..controllers.design import paper_controllers
+    from ..controllers.files import paper_controllers
     from ..engine._api import evaluate_blocks
     from ..model.paper_data import paper_x0
     from .library import switch_verdicts
