@@ -22,6 +22,7 @@ import numpy as np
 import typer
 from rich.console import Console
 from rich.markup import escape
+from rich.table import Table as _RichTable
 from typer.core import TyperGroup
 
 from .. import _checks as check
@@ -128,10 +129,49 @@ app = typer.Typer(
     add_completion=False,
     pretty_exceptions_enable=False,
 )
-# Piped output is not squeezed into 80 columns: tables stay readable in a log or a file.
-# No emoji codes: a controller named ":x:" stays ":x:".
-out = Console(width=None if sys.stdout.isatty() else 150, emoji=False)
-err = Console(stderr=True, width=None if sys.stderr.isatty() else 150, emoji=False)
+# Piped output is not squeezed into 80 columns: tables stay readable in a log or a file; a
+# COLUMNS the user sets wins (read when each command starts). No emoji codes: a controller
+# named ":x:" stays ":x:".
+PIPED_WIDTH = 150
+
+
+def _width(stream) -> int | None:
+    columns = os.environ.get("COLUMNS", "")
+    if columns.isdigit() and int(columns) > 0:
+        return int(columns)
+    return None if stream.isatty() else PIPED_WIDTH
+
+
+out = Console(width=_width(sys.stdout), emoji=False)
+err = Console(stderr=True, width=_width(sys.stderr), emoji=False)
+
+
+class Table(_RichTable):
+    """rich's Table that never cuts a number: where its rows do not fit the terminal's width
+    they are shown one below the other, a block of ``column  value`` lines per row, and a cell
+    still too wide folds onto further lines (never ``20.96…``)."""
+
+    def add_column(self, *args, **kwargs) -> None:
+        kwargs.setdefault("overflow", "fold")
+        super().add_column(*args, **kwargs)
+
+    def __rich_console__(self, console, options):
+        natural = self.__rich_measure__(console, options).maximum
+        if natural <= options.max_width or len(self.columns) <= 2:
+            yield from super().__rich_console__(console, options)
+            return
+        yield self._vertical()
+
+    def _vertical(self) -> _RichTable:
+        """The same rows as blocks of (column, value) lines, one block per row."""
+        v = _RichTable(title=self.title, show_header=False, expand=False)
+        v.add_column(overflow="fold", style="bold")
+        v.add_column(overflow="fold")
+        columns = [(str(c.header).replace("\n", " "), c._cells) for c in self.columns]
+        for i in range(self.row_count):
+            for k, (header, cells) in enumerate(columns):
+                v.add_row(header, cells[i], end_section=k == len(columns) - 1)
+        return v
 
 
 def _version(value: bool) -> None:
@@ -224,6 +264,7 @@ def _command(fn):
 
     @wraps(fn)
     def run(*args, **kwargs):
+        out.width, err.width = _width(sys.stdout), _width(sys.stderr)  # COLUMNS, as it is now
         with warnings.catch_warnings(record=True) as caught, check.cli_flags(FLAGS):
             warnings.simplefilter("always")
             try:

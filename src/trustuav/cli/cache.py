@@ -4,9 +4,8 @@ from __future__ import annotations
 
 import typer
 from rich.markup import escape
-from rich.table import Table
 
-from ._common import JsonOpt, _command, _emit, app, err, out
+from ._common import JsonOpt, Table, _command, _emit, app, err, out
 
 cache_app = typer.Typer(
     help="The cache directory ($TRUSTUAV_CACHE_DIR): what it holds, and clearing it.",

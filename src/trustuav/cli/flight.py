@@ -9,7 +9,6 @@ from typing import Annotated
 import numpy as np
 import typer
 from rich.markup import escape
-from rich.table import Table
 
 from ..errors import TrustUAVError
 from ..options import DEFAULT_SOLVER
@@ -17,6 +16,7 @@ from ._common import (
     AircraftOpt,
     ControllersOpt,
     JsonOpt,
+    Table,
     _aircraft,
     _command,
     _controllers,

@@ -8,13 +8,13 @@ from typing import Annotated
 import numpy as np
 import typer
 from rich.markup import escape
-from rich.table import Table
 
 from ..errors import TrustUAVError
 from ._common import (
     AircraftOpt,
     ControllersOpt,
     JsonOpt,
+    Table,
     _aircraft,
     _command,
     _controllers,

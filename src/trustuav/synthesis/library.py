@@ -32,6 +32,7 @@ from ..controllers.files import library_path
 from ..controllers.poles import format_pole
 from ..errors import ControllerFileError, TrustUAVError
 from ..model.aircraft import Aircraft, aircraft_arg, schema_message
+from ..options import CHECK_SOLVER
 
 __all__ = [
     "DEFAULT_TD_GRID",
@@ -110,14 +111,21 @@ def _switches(pairs, x0, t_ds, horizon, tol, input_policy, x_as):
         full(horizon),
         xa,
         full(tol),
-        full(1e-9),
-        full(1e-11),
+        full(CHECK_SOLVER.rtol),
+        full(CHECK_SOLVER.atol),
         np.full((B, 4), -np.inf),
         np.full((B, 4), np.inf),
         full(sat),
         np.full(B, chk, bool),
     )
-    _, m = run_chunked(switch_batch, args, B, n_samples=N_SAMPLES, solver="tsit5", max_steps=20_000)
+    _, m = run_chunked(
+        switch_batch,
+        args,
+        B,
+        n_samples=N_SAMPLES,
+        solver=CHECK_SOLVER.solver,
+        max_steps=CHECK_SOLVER.max_steps,
+    )
     return (np.asarray(m.verdict) == Verdict.TRUSTABLE).reshape(len(pairs), T)
 
 
@@ -142,15 +150,22 @@ def _steady(pairs, horizon, tol, input_policy, x_as):
         full(horizon),
         np.stack([x_as[c.name] for _, c in pairs]),
         full(tol),
-        full(1e-9),
-        full(1e-11),
+        full(CHECK_SOLVER.rtol),
+        full(CHECK_SOLVER.atol),
         np.full((B, 4), -np.inf),
         np.full((B, 4), np.inf),
         full(sat),
         np.full(B, chk, bool),
         np.ones(B, bool),
     )
-    m = run_chunked(child_batch, args, B, n_samples=N_SAMPLES, solver="tsit5", max_steps=20_000)
+    m = run_chunked(
+        child_batch,
+        args,
+        B,
+        n_samples=N_SAMPLES,
+        solver=CHECK_SOLVER.solver,
+        max_steps=CHECK_SOLVER.max_steps,
+    )
     return np.asarray(m.verdict) == Verdict.TRUSTABLE
 
 
