@@ -54,6 +54,40 @@ def paper_run(tmp_path_factory, runner):
     return out, read_events(out / "events.jsonl"), summary
 
 
+def test_paper_logged_max_re_eig_is_the_largest_over_the_flight(paper_run):
+    """The figure a verified switch logs as "max Re λ" (and as its candidate's
+    ``max_real_eig``) is the largest real part of the eigenvalues of A_G(x) over the monitoring
+    samples of the candidate's flight: numpy's eigenvalues at each sample of the same flight
+    (tu.simulate, tighter tolerances), not those at the sample nearest instability alone."""
+    import trustuav as tu
+
+    _out, events, _ = paper_run
+    i, sw = next((i, e) for i, e in enumerate(events) if e["kind"] == "switch")  # G3 → G2 at 1 s
+    cand = next(c for c in events[i - 1]["candidates"] if c["name"] == sw["to"])
+    printed = float(re.search(r"max Re λ = (-?[0-9.e+-]+)\)", sw["reason"]).group(1))
+    raw = _raw("paper.toml")
+    horizon, samples = raw["verification"]["horizon"], raw["verification"]["samples"]
+    c = tu.paper_controllers()[sw["to"]]
+    t0 = sw["t"]
+    ts = t0 + horizon * np.linspace(0.0, 1.0, samples)
+    tr = tu.simulate(c.aircraft, c, sw["state"], t0 + horizon, t0=t0, timepts=ts, rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(tr.time, ts, rtol=0, atol=1e-9)
+    J = tu.monitor(c, tr.states).jacobian
+    per_sample = np.linalg.eigvals(J).real.max(axis=1)
+    np.testing.assert_allclose(cand["max_real_eig"], per_sample.max(), rtol=1e-5)
+    assert printed == float(f"{per_sample.max():.3g}")
+    # here the sample nearest instability (the smallest Routh-Hurwitz margin, scaled as the
+    # kernel scales it) is not the one with the largest Re λ: Re λ there (−2.50, the figure
+    # logged before) is well below the maximum (−1.70)
+    from trustuav.engine._linalg import charpoly4, routh_hurwitz
+
+    a = charpoly4(J)
+    b1, b3, b4, d2, d3 = routh_hurwitz(a)
+    r = np.maximum(np.abs(a[0]), 1e-12)
+    margin = np.min(np.stack([b1 / r, b3 / r**3, b4 / r**4, d2 / r**3, d3 / r**6]), axis=0)
+    assert per_sample[np.argmin(margin)] < per_sample.max() - 0.5
+
+
 def _trajectory(out: Path):
     import csv
 
@@ -251,12 +285,13 @@ def test_verification_does_not_depend_on_the_order_flights_are_scheduled():
     variants = sample_variants(nominal.params, 4, seed=3, relative={"mass": 0.02, "Cm_alpha": 0.1})
     sup = Supervisor(fcm_set(cs, variants=variants), "G3")
     names, x = ["G1", "G2", "G4"], sup.fcms["G3"].state + np.array([0.05, 0.001, 0.0, 0.01])
-    first = sup._verify(names, 1.0, x, np.zeros(2), [None] * 3)
-    steps = dict(sup._steps)
+    ver, g = sup._verifier, sup.controller.gains
+    first = ver.verify(names, 1.0, x, np.zeros(2), [None] * 3, g)
+    steps = dict(ver.steps)
     assert sorted(steps) == names
     assert sorted(names, key=lambda n: -steps[n]) != names  # the second call reorders them
-    again = sup._verify(names, 1.0, x, np.zeros(2), [None] * 3)
-    alone = [sup._verify([n], 1.0, x, np.zeros(2), [None])[0] for n in names]
+    again = ver.verify(names, 1.0, x, np.zeros(2), [None] * 3, g)
+    alone = [ver.verify([n], 1.0, x, np.zeros(2), [None], g)[0] for n in names]
     assert again == first and alone == first
 
 
@@ -278,7 +313,7 @@ def test_supervisor_and_engine_verify_through_one_reduction():
     # the paper mission's first switch, G3 → G2 at t_d = 1 s, by the public function
     v = tu.verify_switch(cs["G3"], cs["G2"], tu.paper_x0(), 1.0, horizon=s.horizon, tol=s.tolerance)
     assert v.verified
-    p, g, rest = sup._members(("G2",), False)
+    p, g, rest = sup._verifier.members(("G2",), False)
     y0 = np.r_[v.x_dp, 0.0, 0.0][None]
     t0 = np.array([1.0])
     args = (p, g, y0, t0, *rest)

@@ -7,9 +7,8 @@ from typing import Annotated
 
 import typer
 from rich.markup import escape
-from rich.table import Table
 
-from ._common import JsonOpt, _command, _emit, app, err, out
+from ._common import JsonOpt, Table, _command, _emit, app, err, out
 
 
 @app.command()

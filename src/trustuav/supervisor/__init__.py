@@ -13,7 +13,9 @@ import lazy_loader as _lazy
 __getattr__, __dir__, __all__ = _lazy.attach(
     __name__,
     submod_attrs={
+        "candidates": ["Candidate", "Verification"],
         "core": ["Decision", "Settings", "Supervisor"],
+        "events": ["Event"],
         "fcms": ["FCMSet", "Mode", "fcm_set"],
         "instructions": [
             "Altitude",
@@ -27,6 +29,7 @@ __getattr__, __dir__, __all__ = _lazy.attach(
         ],
         "mission": ["Mission", "MissionError", "MissionResult", "load_mission", "run_mission"],
         "report": ["read_events", "write_outputs"],
+        "routes": ["Route"],
         "uncertainty": ["Variants", "sample_variants"],
     },
 )

@@ -31,7 +31,7 @@ from ..engine._aot import batch_map, kernel, register_pytree  # noqa: E402
 from ..engine._dynamics import closed_loop, control_law, dynamics, kinematics, margins  # noqa: E402
 from ..engine._kernel import SOLVERS, evaluate, stop  # noqa: E402
 from ..engine._limits import apply_limits  # noqa: E402
-from ..engine._linalg import charpoly4, eigvals, routh_hurwitz  # noqa: E402
+from ..engine._linalg import charpoly4, eigvals, max_real_part, routh_hurwitz  # noqa: E402
 from ..engine._verify import INPUT_STOP, reduce_flight, sample_mask  # noqa: E402
 
 __all__ = [
@@ -166,8 +166,11 @@ class Check(NamedTuple):
     ended; t_stop, x_stop; final_distance : ‖x_stop − x_a‖; tail_distance : the largest
     ‖x − x_a‖ over the last quarter of the horizon (:data:`TAIL_FRACTION`) and the end, the
     distance convergence is judged by; worst_jacobian (4, 4) : A_G at
-    the sample nearest instability (the caller takes its eigenvalues: this kernel makes no
-    LAPACK call, so its chunks run side by side), t_max_real_eig : that sample's time;
+    the sample nearest instability (the smallest Routh-Hurwitz margin); max_jacobian (4, 4) :
+    A_G at the sample with the largest real part of an eigenvalue (found by bisection on the
+    Routh-Hurwitz terms, :func:`~trustuav.engine._linalg.max_real_part`; the caller takes its
+    eigenvalues: this kernel makes no LAPACK call, so its chunks run side by side),
+    t_max_real_eig : that sample's time;
     worst_violation, worst_input (−1 none), worst_time, worst_below : the worst sampled input
     violation (or, for a flight stopped at a limit, the crossing); u_min, u_max : (2,) the
     range of the commands over the samples; steps : the solver's steps (its cost).
@@ -181,6 +184,7 @@ class Check(NamedTuple):
     final_distance: object
     tail_distance: object
     worst_jacobian: object
+    max_jacobian: object
     t_max_real_eig: object
     worst_violation: object
     worst_input: object
@@ -253,6 +257,7 @@ def _verify(
         x_a, tol, check > 0, xs=X, t0=t0, horizon=horizon, tail_fraction=tail_fraction,
         input_stops=input_stops, bound=fl.bound, t_stop=fl.t_stop,
     )  # fmt: skip
+    i_max = jnp.argmax(jnp.where(valid, max_real_part(charpoly4(J)), -jnp.inf))
     big = jnp.where(valid[:, None], cmd, jnp.inf)
     small = jnp.where(valid[:, None], cmd, -jnp.inf)
     return Check(
@@ -264,7 +269,8 @@ def _verify(
         final_distance=r.final_distance,
         tail_distance=r.tail_distance,
         worst_jacobian=J[r.i_unstable],
-        t_max_real_eig=ts[r.i_unstable],
+        max_jacobian=J[i_max],
+        t_max_real_eig=ts[i_max],
         worst_violation=r.worst_violation,
         worst_input=r.worst_input,
         worst_time=r.worst_time,

@@ -296,7 +296,9 @@ class MissionResult:
     position : ndarray (N, 2)
         ``[X, h]``.
     active : tuple of str
-    events : list of dict
+    events : list of Event
+        The supervisor's log (:class:`~trustuav.supervisor.events.Event`, each reading as its
+        JSON object; ``to_dict()`` is that object).
     completed : bool
     message : str
     supervisor : Supervisor
@@ -314,7 +316,7 @@ class MissionResult:
     message: str
     supervisor: Supervisor = field(repr=False)
 
-    def switches(self) -> list[dict]:
+    def switches(self) -> list:
         return [e for e in self.events if e["kind"] == "switch"]
 
 

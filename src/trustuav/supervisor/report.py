@@ -437,7 +437,7 @@ def write_outputs(result, out_dir, *, overwrite: bool = False) -> dict:
     with atomic_path(out / "events.jsonl") as tmp:
         with tmp.open("w", encoding="utf-8") as fh:
             for ev in result.events:
-                fh.write(json.dumps(json_safe(ev), allow_nan=False) + "\n")
+                fh.write(json.dumps(json_safe(ev.to_dict()), allow_nan=False) + "\n")
     with atomic_path(out / "trajectory.csv") as tmp:
         write_csv(tmp, result.time, result.states, result.inputs, result.position, result.active)
     p1 = _png(flight_path_figure(result))
