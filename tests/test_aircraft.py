@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import re
 from importlib import resources
 
@@ -9,7 +10,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from trustuav.errors import AircraftFileError
+from trustuav.errors import AircraftFileError, ArgumentError
 from trustuav.model.aircraft import Aircraft, load_aircraft
 from trustuav.model.paper_data import paper_reference
 
@@ -184,3 +185,57 @@ def test_envelope_and_input_violation(aircraft):
     assert "not finite" in aircraft.envelope_violation([np.nan, 0.0, 0.0, 0.0])
     assert_allclose(aircraft.input_violation([-0.02, 0.4]), [0.02, 0.05], atol=1e-15)
     assert_allclose(aircraft.input_violation([0.3, -0.1]), [0.0, 0.0], atol=0)
+    # a batch of inputs gives a batch of violations
+    assert_allclose(aircraft.input_violation([[-0.02, 0.4], [0.3, -0.1]]), [[0.02, 0.05], [0, 0]], atol=1e-15)
+
+
+def test_the_methods_refuse_bad_states_and_inputs_naming_them(aircraft):
+    x, u = paper_reference()
+    with pytest.raises(ArgumentError, match=r"^x must hold finite numbers, got NaN"):
+        aircraft.dynamics([21.0, np.nan, 0.0, 0.0], u)
+    with pytest.raises(ArgumentError, match=r"^x: the airspeed V = 0 m/s must be positive"):
+        aircraft.dynamics([0.0, 0.0, 0.0, 0.0], u)
+    with pytest.raises(ArgumentError, match=r"^u must be \[CT, delta_e\] \(2 numbers\) of shape \(2,\)"):
+        aircraft.dynamics(x, [0.1, 0.0, 0.0])
+    with pytest.raises(ArgumentError, match=r"^u must hold finite numbers, got inf"):
+        aircraft.input_violation([[0.1, 0.0], [np.inf, 0.0]])
+    with pytest.raises(ArgumentError, match=r"^x must be .* of shape \(4,\), got shape \(2, 4\)"):
+        aircraft.envelope_violation(np.zeros((2, 4)))
+    with pytest.raises(ArgumentError, match=r"^x must hold finite numbers"):
+        Aircraft.kinematics([21.0, 0.0, np.inf, 0.0])
+    # the state may go non-finite: that is a reason a flight stopped, not a bad argument
+    assert aircraft.stop_reason(6, -1, [np.nan] * 4) == "the state is not finite"
+    with pytest.raises(ArgumentError, match=r"^status must be an engine Status code"):
+        aircraft.stop_reason(99, -1, x)
+    with pytest.raises(ArgumentError, match=r"^x_lo is needed"):
+        aircraft.stop_reason(5, 6, x)
+
+
+def test_dynamics_still_differentiate_and_batch_under_jax(aircraft):
+    """Under jit, grad and vmap the checks look at shapes only: the dynamics stay jax.numpy."""
+    import jax
+    import jax.numpy as jnp
+
+    x, u = (np.asarray(v, float) for v in paper_reference())
+    J = jax.jacfwd(lambda z: aircraft.dynamics(z, u))(jnp.asarray(x))
+    assert J.shape == (4, 4) and np.all(np.isfinite(np.asarray(J)))
+    assert jax.vmap(lambda z: aircraft.dynamics(z, u))(jnp.tile(x, (3, 1))).shape == (3, 4)
+    assert_allclose(np.asarray(jax.jit(Aircraft.kinematics)(x)), np.asarray(Aircraft.kinematics(x)))
+    with pytest.raises(ArgumentError, match=r"^x must be .* of shape \(4,\)"):
+        jax.jit(lambda z: aircraft.dynamics(z, u))(jnp.zeros(3))
+
+
+def test_an_aircraft_built_by_hand_is_checked(aircraft):
+    heavy = dataclasses.replace(aircraft, mass=1, drag_polar=[0.1, 0.02])
+    assert heavy.mass == 1.0 and type(heavy.mass) is float and heavy.drag_polar == (0.1, 0.02)
+    assert dataclasses.replace(aircraft, name="other") == aircraft  # the name is prose
+    with pytest.raises(ArgumentError, match=r"^mass must be positive, got -1"):
+        dataclasses.replace(aircraft, mass=-1.0)
+    with pytest.raises(ArgumentError, match=r"^V_range's lower bound must be positive"):
+        dataclasses.replace(aircraft, V_range=(0.0, 30.0))
+    with pytest.raises(ArgumentError, match=r"^input_lower must be below input_upper"):
+        dataclasses.replace(aircraft, input_lower=(0.0, 0.5))
+    with pytest.raises(ArgumentError, match=r"^drag_polar must hold 1 to 8 coefficients, got 9"):
+        dataclasses.replace(aircraft, drag_polar=[0.0] * 9)
+    with pytest.raises(ArgumentError, match=r"^CL_alphadot = .* makes k"):
+        dataclasses.replace(aircraft, CL_alphadot=-1e6)

@@ -9,20 +9,14 @@ work: never numpy's or JAX's bare errors, never a silent NaN.
 
 from __future__ import annotations
 
+import dataclasses
 import inspect
-import sys
-from importlib import resources
 
 import numpy as np
 import pytest
 
 import trustuav as tu
 from trustuav.errors import TrustUAVError
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
 
 BAD = {
     "a wrong type": object(),
@@ -196,19 +190,13 @@ METHODS = sorted(
 
 def _valid_methods(w, tmp_path) -> dict:
     """A valid call of each public method: (class, method) -> (object, keyword arguments)."""
-    from trustuav.model.aircraft import AircraftFile
-
     ac, cs, x0 = w["ac"], w["cs"], w["x0"]
     G3 = cs["G3"]
-    raw = tomllib.loads(
-        (resources.files("trustuav") / "data" / "langelaan-mav.toml").read_text(encoding="utf-8")
-    )
     traj = tu.simulate(ac, G3, x0, 0.5, dt=0.25)
     mon = tu.monitor(G3, np.array([x0, x0]), np.array([0.0, 1.0]))
     return {
         ("Aircraft", "dynamics"): (ac, dict(x=x0, u=[0.0163, 0.0])),
         ("Aircraft", "envelope_violation"): (ac, dict(x=x0)),
-        ("Aircraft", "from_file_model"): (tu.Aircraft, dict(f=AircraftFile.model_validate(raw), source="x")),
         ("Aircraft", "input_violation"): (ac, dict(u=[0.0163, 0.0])),
         ("Aircraft", "kinematics"): (tu.Aircraft, dict(x=x0)),
         ("Aircraft", "stop_reason"): (
@@ -228,29 +216,9 @@ METHOD_CASES = [
     (c, m, p, what) for c, m in METHODS for p in _method_params(getattr(tu, c), m) for what in BAD
 ]
 
-UNCHECKED = {
-    ("Aircraft", "dynamics"): "x and u are not checked: a bare TypeError, IndexError or ValueError "
-    "from engine/_dynamics.py",
-    ("Aircraft", "envelope_violation"): "x is not checked: a bare TypeError or ValueError, and NaN "
-    "or inf pass silently",
-    ("Aircraft", "from_file_model"): "f is not checked (a bare AttributeError) and source is not "
-    "checked at all (anything passes)",
-    ("Aircraft", "input_violation"): "u is not checked: a bare TypeError or ValueError, and NaN or "
-    "inf pass silently",
-    ("Aircraft", "kinematics"): "x is not checked: a bare TypeError, and a wrong shape passes",
-    ("Aircraft", "stop_reason"): "no argument is checked: bare TypeError, ValueError or "
-    "OverflowError from int()/float()/format, or the bad value passes",
-    ("Controller", "control"): "x is not checked: a bare TypeError or ValueError, and NaN or inf "
-    "give a NaN or inf command silently",
-    ("Monitor", "at"): "t is not checked: a bare TypeError or ValueError, and NaN or inf a bare KeyError",
-    ("Trajectory", "plot"): "fig is not checked: a bare AttributeError from matplotlib",
-    ("Trajectory", "sample"): "times is not checked: a bare TypeError, and a wrong shape passes",
-    ("Trajectory", "segment"): "name is not checked: a bare KeyError or ValueError",
-    ("Trajectory", "to_csv"): "path is not checked (a bare TypeError) and overwrite is not "
-    "checked (anything truthy passes, an array a bare ValueError)",
-}
-"""Public methods whose bad arguments are not refused with a TrustUAVError naming them today
-(found by this walk; every one of their cases fails now, so they are strict xfails)."""
+UNCHECKED: dict[tuple[str, str], str] = {}
+"""Public methods whose bad arguments are not refused with a TrustUAVError naming them (each
+of their cases a strict xfail, with the reason): none now."""
 
 METHOD_XFAIL: dict[tuple[str, str, str, str], str] = {
     case: UNCHECKED[case[0], case[1]] for case in METHOD_CASES if (case[0], case[1]) in UNCHECKED
@@ -291,3 +259,87 @@ def test_a_bad_method_argument_is_named(world, tmp_path, cls, method, param, wha
     with pytest.raises(TrustUAVError) as e:
         _call(obj, method, kwargs)
     assert param in str(e.value), f"{cls}.{method}({param}={what}) raised {type(e.value).__name__}: {e.value}"
+
+
+# --------------------------------------------------------------------------- constructors
+def _valid_constructors(w) -> dict:
+    """A valid construction of each public class a user may build by hand: name -> keyword
+    arguments (``dataclasses.replace`` goes through the same ``__init__``)."""
+    ac, G3 = w["ac"], w["cs"]["G3"]
+    return {
+        "Aircraft": {f.name: getattr(ac, f.name) for f in dataclasses.fields(ac)},
+        "Controller": dict(
+            name="G", gain=G3.gain, model=G3.model, method="given", requested_poles=[-1.0, -2 + 1j], info={}
+        ),
+    }
+
+
+NOT_WALKED = {
+    # results: built by trustuav from its own checked arguments, never by hand
+    "Trajectory": "built by simulate() and simulate_many()",
+    "Monitor": "built by monitor() and monitor_trajectory()",
+    "Transcription": "built by transcription()",
+    "Verification": "built by verify_switch() and verify_switches()",
+    "Candidate": "built by transcription(), one per child",
+    "FCM": "built by auxiliary_equilibrium()",
+    "OperatingPoint": "built by trim()",
+    "LinearModel": "built by linearize() (the design functions take it from there)",
+}
+"""The public classes whose constructors are not walked, and why."""
+
+CONSTRUCTORS = ("Aircraft", "Controller")
+"""The public classes a user may build by hand (an Aircraft variant by ``dataclasses.replace``,
+a Controller from a gain of their own): every field is checked in ``__post_init__``."""
+
+CONSTRUCTOR_CASES = [
+    (c, p, what) for c in CONSTRUCTORS for p in inspect.signature(getattr(tu, c)).parameters for what in BAD
+]
+
+
+def test_every_public_class_is_walked_or_excused(world):
+    assert sorted((*CONSTRUCTORS, *NOT_WALKED)) == _public_classes()
+    valid = _valid_constructors(world)
+    assert sorted(valid) == sorted(CONSTRUCTORS)
+    for c, kwargs in valid.items():
+        assert sorted(kwargs) == sorted(inspect.signature(getattr(tu, c)).parameters), c
+        getattr(tu, c)(**kwargs)  # the valid construction raises nothing
+    assert dataclasses.replace(world["ac"], mass=world["ac"].mass) == world["ac"]
+
+
+@pytest.mark.parametrize(
+    ("cls", "param", "what"), CONSTRUCTOR_CASES, ids=[f"{c}-{p}-{w}" for c, p, w in CONSTRUCTOR_CASES]
+)
+def test_a_bad_constructor_argument_is_named(world, cls, param, what):
+    kwargs = _valid_constructors(world)[cls]
+    kwargs[param] = BAD[what]
+    with pytest.raises(TrustUAVError) as e:
+        getattr(tu, cls)(**kwargs)
+    assert param in str(e.value), f"{cls}({param}={what}) raised {type(e.value).__name__}: {e.value}"
+
+
+# --------------------------------------------------------------------------- beyond the walk
+def test_control_takes_a_state_or_rows_of_states_and_refuses_nan(world):
+    G3, x0 = world["cs"]["G3"], np.asarray(world["x0"], float)
+    u = G3.control(x0)
+    assert u.shape == (2,)
+    np.testing.assert_array_equal(G3.control(np.array([x0, x0])), [u, u])
+    with pytest.raises(tu.ArgumentError, match=r"^x must hold finite numbers, got NaN in row 1"):
+        G3.control(np.array([x0, [np.nan] * 4]))
+    with pytest.raises(tu.ArgumentError, match=r"shape \(4,\) or \(N, 4\), got shape \(2, 3\)"):
+        G3.control(np.zeros((2, 3)))
+    # trustuav's own arrays (a stopped flight's inf rows) go through the unchecked twin
+    with np.errstate(invalid="ignore"):
+        assert not np.any(np.isfinite(G3._control(np.array([x0, [np.inf] * 4]))[1]))
+
+
+def test_a_controller_built_by_hand_is_checked(world):
+    G3 = world["cs"]["G3"]
+    c = tu.Controller("mine", G3.gain.tolist(), G3.model)
+    assert c.gain.dtype == float and c.gain.shape == (2, 4) and c.method == "given"
+    np.testing.assert_array_equal(c.poles, G3.poles)
+    with pytest.raises(tu.ArgumentError, match=r"^gain must be a 2x4 gain matrix \(inputs x states\)"):
+        tu.Controller("mine", G3.gain.T, G3.model)
+    with pytest.raises(tu.ArgumentError, match=r"^gain must hold finite numbers"):
+        tu.Controller("mine", np.full((2, 4), np.nan), G3.model)
+    with pytest.raises(tu.ArgumentError, match=r"^method must be one of 'given', 'lfc', 'robust', 'lqr'"):
+        tu.Controller("mine", G3.gain, G3.model, method="pid")

@@ -16,6 +16,7 @@ from scipy.optimize import linear_sum_assignment
 from trustuav.analysis.equilibria import auxiliary_equilibrium
 from trustuav.analysis.monitor import error_matrix, monitor, monitor_trajectory
 from trustuav.analysis.simulate import simulate
+from trustuav.errors import ArgumentError
 
 NAMES = ("G1", "G2", "G3", "G4")
 TIGHT = {"rtol": 1e-11, "atol": 1e-13}
@@ -313,3 +314,9 @@ def test_monitor_is_batched(controllers, samples):
         monitor(c, np.zeros((3, 5)))
     with pytest.raises(KeyError, match="not a sample"):
         m.at(0.5)
+    with pytest.raises(
+        ArgumentError, match=r"^t = 0.5 s is not a sample of this monitor \(samples from 0 to 6 s\)"
+    ):
+        m.at(0.5)
+    with pytest.raises(ArgumentError, match=r"^t must be a finite number, got nan"):
+        m.at(float("nan"))

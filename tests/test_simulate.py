@@ -12,7 +12,7 @@ from numpy.testing import assert_allclose, assert_array_equal
 from scipy.integrate import solve_ivp
 
 from trustuav.analysis.simulate import closed_loop_vector_field, simulate
-from trustuav.errors import SimulationError, TrustUAVError
+from trustuav.errors import ArgumentError, SimulationError, TrustUAVError
 
 TIGHT = {"rtol": 1e-11, "atol": 1e-13}
 REF = {"method": "DOP853", "rtol": 1e-11, "atol": 1e-13}
@@ -91,6 +91,11 @@ def test_active_labels_and_segments(g3_g1):
     assert g3_g1.time[s][-1] == 10.0
     with pytest.raises(KeyError, match="G4"):
         g3_g1.segment("G4")
+    # an unknown name lists the names; the error is the project's own (and a KeyError as before)
+    with pytest.raises(ArgumentError, match=r"'G4' is not active .*; name must be one of 'G3', 'G1'$"):
+        g3_g1.segment("G4")
+    with pytest.raises(ArgumentError, match=r"^name must be a string, got int 3"):
+        g3_g1.segment(3)
 
 
 def test_commands_follow_control_law(g3_g1, controllers):
@@ -246,6 +251,10 @@ def test_to_csv_round_trip_and_no_overwrite(g3_g1, tmp_path):
     assert p.read_bytes() == before
     g3_g1.to_csv(p, overwrite=True)
     assert p.read_bytes() == before
+    with pytest.raises(ArgumentError, match=r"^overwrite must be True or False, got int 1"):
+        g3_g1.to_csv(p, overwrite=1)
+    with pytest.raises(ArgumentError, match=r"^path must be the path of a CSV file"):
+        g3_g1.to_csv(b"t.csv")
 
 
 def test_sample(g3_g1):
@@ -262,6 +271,10 @@ def test_sample(g3_g1):
         g3_g1.sample([1.005])
     with pytest.raises(SimulationError, match="ended at 10"):
         g3_g1.sample([11.0])
+    with pytest.raises(SimulationError, match=r"^times must hold finite numbers, got NaN") as e:
+        g3_g1.sample([1.0, np.nan])
+    assert isinstance(e.value, ArgumentError)
+    assert g3_g1.sample([]).time.size == 0
 
 
 def test_timepts(aircraft, controllers, x0):

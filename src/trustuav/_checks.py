@@ -22,11 +22,13 @@ __all__ = [
     "MAX_COUNT",
     "MAX_SAMPLES",
     "MAX_STEPS",
+    "NotFound",
     "array",
     "as_error",
     "bounded",
     "choice",
     "cli_flags",
+    "complex_array",
     "fix",
     "flag",
     "instance",
@@ -39,6 +41,7 @@ __all__ = [
     "setting",
     "state_arg",
     "text",
+    "vector",
     "wrong",
 ]
 
@@ -162,6 +165,86 @@ def array(value, arg: str, shape: tuple, *, what: str = "", allow_inf: bool = Fa
         bad = "NaN" if np.any(np.isnan(a)) else "inf"
         raise ArgumentError(f"{name(arg)} must hold finite numbers, got {bad} in {a.tolist()}", name(arg))
     return a
+
+
+_FLOAT = np.dtype(float)
+
+
+def vector(value, arg: str, n: int, *, batch: bool = False, finite: bool = True, what: str = ""):
+    """``n`` real numbers (shape ``(n,)``), or with ``batch`` also rows of them (``(N, n)``):
+    the check of a method called in loops, about a microsecond for a float array. Never NaN
+    and never inf, unless ``finite=False`` (for a method that says why a state is not finite).
+
+    A JAX tracer (under ``jit``, ``grad`` or ``vmap``) is checked by its shape and dtype only,
+    and returned as it is; everything else comes back as a float ndarray."""
+    a = value
+    if type(a) is not np.ndarray or a.dtype != _FLOAT:
+        a = _real_array(value, arg, n, batch, what)
+    shape = a.shape
+    if not (shape == (n,) or (batch and len(shape) == 2 and shape[1] == n)):
+        want = f"({n},)" + (f" or (N, {n})" if batch else "")
+        got = f"shape {shape}" if shape else "a scalar"
+        raise ArgumentError(f"{name(arg)} must be {what or 'an array'} of shape {want}, got {got}", name(arg))
+    if finite and type(a) is np.ndarray and not _finite(a):
+        bad = "NaN" if np.isnan(a).any() else "inf"
+        where = a.tolist() if a.ndim == 1 else f"row {int(np.flatnonzero(~np.isfinite(a).all(axis=1))[0])}"
+        raise ArgumentError(f"{name(arg)} must hold finite numbers, got {bad} in {where}", name(arg))
+    return a
+
+
+def _finite(a: np.ndarray) -> bool:
+    # a few numbers: a Python loop is four times faster than np.isfinite(a).all()
+    return all(map(math.isfinite, a.tolist())) if a.ndim == 1 else bool(np.isfinite(a).all())
+
+
+def _real_array(value, arg: str, n: int, batch: bool, what: str):
+    """``value`` as a float ndarray, or a JAX tracer as it is (its dtype checked)."""
+    want = (what or f"an array of {n} numbers") + (" or rows of them" if batch else "")
+    if isinstance(value, (str, bytes)):
+        raise wrong(arg, want, value)
+    if type(value).__module__.startswith("jax"):
+        try:
+            a = np.asarray(value)
+        except Exception:  # a tracer: no values to look at
+            if np.dtype(value.dtype).kind not in "iuf":
+                raise wrong(arg, want + " of real numbers", value) from None
+            return value
+    else:
+        try:
+            a = np.asarray(value)
+        except (ValueError, TypeError):
+            raise wrong(arg, want, value) from None
+    if a.dtype.kind not in "iuf":
+        raise wrong(arg, want + " of real numbers", value)
+    return a.astype(float)
+
+
+def complex_array(value, arg: str, shape: tuple, *, what: str = "") -> np.ndarray:
+    """A complex (or real) array of ``shape`` (``None`` for any length), finite."""
+    if isinstance(value, (str, bytes)):
+        raise wrong(arg, what or f"an array of shape {_shape_text(shape)}", value)
+    try:
+        a = np.asarray(value)
+    except (ValueError, TypeError):
+        raise wrong(arg, what or f"an array of shape {_shape_text(shape)}", value) from None
+    if a.dtype.kind not in "iufc":
+        raise wrong(arg, (what or f"an array of shape {_shape_text(shape)}") + " of numbers", value)
+    if a.ndim != len(shape) or any(s is not None and s != d for s, d in zip(shape, a.shape)):
+        got = f"shape {a.shape}" if a.ndim else "a scalar"
+        raise ArgumentError(
+            f"{name(arg)} must be {what or 'an array'} of shape {_shape_text(shape)}, got {got}", name(arg)
+        )
+    a = a.astype(complex)
+    if not np.all(np.isfinite(a)):
+        raise ArgumentError(f"{name(arg)} must hold finite numbers, got {a.tolist()}", name(arg))
+    return a
+
+
+class NotFound(ArgumentError, KeyError):
+    """An argument that names something absent (a controller, a sample time): an
+    :class:`ArgumentError`, and a ``KeyError`` as the lookup raised before."""
+
+    __str__ = BaseException.__str__
 
 
 def _shape_text(shape: tuple) -> str:

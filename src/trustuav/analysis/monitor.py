@@ -110,10 +110,19 @@ class Monitor(ShortRepr):
         return (self.V_K_dot < 0) | (self.f_norm < 1e-9)
 
     def at(self, t: float) -> int:
-        """Index of the last sample at time ``t``."""
+        """Index of the last sample at time ``t`` (a finite number, s).
+
+        Raises
+        ------
+        ArgumentError
+            When ``t`` is not a finite number; when it is not a sample time (an error that is
+            a ``KeyError`` too).
+        """
+        t = check.real(t, "t")
         hits = np.nonzero(np.isclose(self.time, t, rtol=0, atol=1e-9))[0]
         if hits.size == 0:
-            raise KeyError(f"t = {t} s is not a sample of this monitor")
+            span = f" (samples from {self.time[0]:g} to {self.time[-1]:g} s)" if self.time.size else ""
+            raise check.NotFound(f"t = {t:g} s is not a sample of this monitor{span}", check.name("t"))
         return int(hits[-1])
 
     def to_dict(self) -> dict:

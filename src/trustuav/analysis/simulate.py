@@ -126,17 +126,42 @@ class Trajectory(ShortRepr):
         return self.states[:, 2] - self.states[:, 1]
 
     def segment(self, name: str) -> slice:
-        """Index range of the first stretch flown by controller ``name``."""
+        """Index range of the first stretch flown by controller ``name``.
+
+        Raises
+        ------
+        ArgumentError
+            When ``name`` is not a string, or names no controller active in this trajectory
+            (an error that is a ``KeyError`` too, listing the names).
+        """
+        check.text(name, "name")
         found = self._runs(name)
         if not found:
-            raise KeyError(f"controller {name} is not active in this trajectory")
+            names = ", ".join(repr(n) for n in dict.fromkeys(self.active))
+            raise check.NotFound(
+                f"controller {name!r} is not active in this trajectory; "
+                f"{check.name('name')} must be one of {names}",
+                check.name("name"),
+            )
         return found[0]
 
     def sample(self, times: Sequence[float]) -> Trajectory:
-        """The samples at ``times`` (each must be an output time; pass them to
-        :func:`simulate` as ``timepts``). At a switch time the child's sample is taken."""
+        """The samples at ``times`` (a 1-D array of finite times, each an output time; pass them to
+        :func:`simulate` as ``timepts``). At a switch time the child's sample is taken.
+
+        Raises
+        ------
+        SimulationError
+            When ``times`` is not a 1-D array of finite numbers (also an ArgumentError naming
+            it), or one of them is not an output time.
+        """
+        try:
+            times = check.array(times, "times", (None,), what="a 1-D array of times")
+            check.bounded(times.size, "times", check.MAX_SAMPLES, "times")
+        except ArgumentError as e:
+            raise check.as_error(SimulationError, e) from None
         idx = []
-        for t in times:
+        for t in times.tolist():
             hits = np.nonzero(np.isclose(self.time, t, rtol=0, atol=1e-9))[0]
             if hits.size == 0:
                 raise SimulationError(
@@ -144,7 +169,7 @@ class Trajectory(ShortRepr):
                     + (f" (it ended at {self.t_end:.4g} s)" if t > self.t_end else "")
                 )
             idx.append(int(hits[-1]))
-        idx = np.asarray(idx)
+        idx = np.asarray(idx, dtype=int)
         return Trajectory(
             self.time[idx],
             self.states[idx],
@@ -183,8 +208,13 @@ class Trajectory(ShortRepr):
         Refuses to overwrite an existing file unless ``overwrite=True``; the file appears
         whole or not at all (written to a temporary file, then renamed).
         """
+        import os
+
         from .._io import atomic_path, check_output
 
+        if not isinstance(path, (str, os.PathLike)):
+            raise check.wrong("path", "the path of a CSV file (a str or a Path)", path)
+        overwrite = check.flag(overwrite, "overwrite")
         p = check_output(path, overwrite=overwrite, arg="path")
         with atomic_path(p, overwrite=overwrite) as tmp:
             write_csv(tmp, self.time, self.states, self.inputs, self.position, self.active)
@@ -192,7 +222,12 @@ class Trajectory(ShortRepr):
 
     def plot(self, fig=None):
         """States, inputs and flight path against time, the active controller coloured
-        (:func:`trustuav.analysis.figures.trajectory_figure`). Returns the matplotlib ``Figure``."""
+        (:func:`trustuav.analysis.figures.trajectory_figure`), into ``fig`` when given (a
+        matplotlib ``Figure`` or ``SubFigure``), else a new one. Returns the ``Figure``."""
+        if fig is not None:
+            from matplotlib.figure import FigureBase
+
+            check.instance(fig, "fig", FigureBase, "None or a matplotlib Figure")
         from .figures import trajectory_figure
 
         return trajectory_figure(self, fig)
@@ -556,7 +591,7 @@ def assemble(aircraft: Aircraft, pieces, saturate: bool, completed: bool, messag
     states = Y[:, :4]
     active = sum(((c.name,) * t.size for c, t, _ in pieces), ())
     gains = {c.name: c for c, _, _ in pieces}
-    commands = np.vstack([c.control(y[:, :4]).reshape(-1, 2) for c, _, y in pieces])
+    commands = np.vstack([c._control(y[:, :4]).reshape(-1, 2) for c, _, y in pieces])
     applied = apply_limits(commands, aircraft.u_lower, aircraft.u_upper, bool(saturate))
     viol = aircraft.input_violation(commands)
     worst = float(viol.max()) if viol.size else 0.0

@@ -16,11 +16,15 @@ import scipy.linalg
 
 from .. import _checks as check
 from .._numerics import unit_eigvecs
+from ..errors import ArgumentError
 from ..model.aircraft import Aircraft
 from ..model.linearize import LinearModel
 from .poles import format_pole
 
 __all__ = ["Controller", "controller_arg"]
+
+_METHODS = ("given", "lfc", "robust", "lqr")
+"""How a gain was designed (:attr:`Controller.method`)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -48,6 +52,23 @@ class Controller:
     method: str = "given"
     requested_poles: np.ndarray | None = None
     info: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        # Every field checked, each error naming it: a few microseconds, once per design.
+        check.text(self.name, "name")
+        check.instance(self.model, "model", LinearModel, "a LinearModel (trustuav.linearize())")
+        n, m = self.model.B.shape  # states, inputs
+        gain = self.gain
+        if not (type(gain) is np.ndarray and gain.dtype == float and gain.shape == (m, n)):
+            gain = check.array(gain, "gain", (m, n), what=f"a {m}x{n} gain matrix (inputs x states)")
+        elif not np.isfinite(gain).all():
+            raise ArgumentError(f"gain must hold finite numbers, got {gain.tolist()}", check.name("gain"))
+        object.__setattr__(self, "gain", gain)
+        check.choice(self.method, "method", _METHODS)
+        if self.requested_poles is not None:
+            poles = check.complex_array(self.requested_poles, "requested_poles", (None,), what="1-D poles")
+            object.__setattr__(self, "requested_poles", poles)
+        check.instance(self.info, "info", dict, "a dict")
 
     def __repr__(self) -> str:
         try:
@@ -121,7 +142,16 @@ class Controller:
         return Gains(self.gain, self.x_ref, self.u_ref, self.A0, self.P)
 
     def control(self, x) -> np.ndarray:
-        """``u = u_ref − G (x − x_ref)``, unsaturated (rows of ``x`` give rows of ``u``)."""
+        """``u = u_ref − G (x − x_ref)``, unsaturated (rows of ``x`` give rows of ``u``).
+
+        ``x`` is 4 finite numbers ``[V, alpha, theta, q]`` or rows of them (shape (N, 4)); an
+        :class:`~trustuav.errors.ArgumentError` naming ``x`` otherwise.
+        """
+        return self._control(check.vector(x, "x", 4, batch=True, what="[V, alpha, theta, q] (4 numbers)"))
+
+    def _control(self, x) -> np.ndarray:
+        """:meth:`control` unchecked, for arrays trustuav built itself (they may hold the NaN
+        rows of a flight that stopped)."""
         from ..engine._dynamics import control_law
 
         return control_law(self.gains, np.asarray(x, float))

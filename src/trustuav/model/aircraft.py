@@ -21,7 +21,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from .. import _checks as check
-from ..errors import AircraftFileError
+from ..errors import AircraftFileError, ArgumentError
 
 __all__ = [
     "INPUT_NAMES",
@@ -35,6 +35,13 @@ INPUT_NAMES = ("CT", "delta_e")
 STATE_UNITS = ("m/s", "rad", "rad", "rad/s")
 
 DEFAULT_AIRCRAFT = "langelaan-mav.toml"
+
+_X = "[V, alpha, theta, q] (4 numbers)"
+_U = "[CT, delta_e] (2 numbers)"
+_POSITIVE = ("mass", "wing_area", "chord", "Iyy", "rho", "g")
+_DERIVATIVES = (
+    "CL0", "CL_alpha", "CL_alphadot", "CL_q", "CL_de", "CD_de", "Cm0", "Cm_alpha", "Cm_q", "Cm_de",
+)  # fmt: skip
 
 
 # --------------------------------------------------------------------------- file schema
@@ -193,7 +200,9 @@ class Aircraft:
     Two aircraft are equal when their model is: the name, description and source are
     prose and do not take part. The numbers reach compiled code as data
     (:attr:`params`), never as compile-time constants.
-    Build one with :func:`load_aircraft` (or :meth:`Aircraft.default`).
+    Build one with :func:`load_aircraft` (or :meth:`Aircraft.default`); one built by hand or as
+    a variant (``dataclasses.replace(ac, mass=...)``) has every field checked, an
+    :class:`~trustuav.errors.ArgumentError` naming the field.
 
     Attributes
     ----------
@@ -240,10 +249,53 @@ class Aircraft:
     description: str = field(default="", compare=False)
     source: str = field(default="", compare=False)
 
+    def __post_init__(self) -> None:
+        # Every field checked and converted (python floats, tuples of them), each error naming
+        # the field: about 30 us, once per aircraft (load_aircraft, dataclasses.replace).
+        set_ = object.__setattr__
+        for key in ("name", "description", "source"):
+            check.text(getattr(self, key), key)
+        for key in _POSITIVE:
+            set_(self, key, check.positive(getattr(self, key), key))
+        for key in _DERIVATIVES:
+            set_(self, key, check.real(getattr(self, key), key))
+        polar = check.array(self.drag_polar, "drag_polar", (None,), what="1 to 8 coefficients")
+        if not 1 <= polar.size <= 8:
+            raise ArgumentError(
+                f"drag_polar must hold 1 to 8 coefficients, got {polar.size}", check.name("drag_polar")
+            )
+        set_(self, "drag_polar", tuple(polar.tolist()))
+        lo = check.array(self.input_lower, "input_lower", (2,), what="[CT, delta_e] bounds", allow_inf=True)
+        hi = check.array(self.input_upper, "input_upper", (2,), what="[CT, delta_e] bounds", allow_inf=True)
+        if not np.all(lo < hi):
+            raise ArgumentError(
+                f"input_lower must be below input_upper, got {lo.tolist()} and {hi.tolist()}",
+                check.name("input_lower"),
+            )
+        set_(self, "input_lower", tuple(lo.tolist()))
+        set_(self, "input_upper", tuple(hi.tolist()))
+        for key in ("V_range", "alpha_range"):
+            r = check.array(getattr(self, key), key, (2,), what="[lower, upper]")
+            if not r[0] < r[1]:
+                raise ArgumentError(f"{key} must have lower < upper, got {r.tolist()}", check.name(key))
+            set_(self, key, tuple(r.tolist()))
+        if not self.V_range[0] > 0:
+            raise ArgumentError(
+                f"V_range's lower bound must be positive (the model divides by V), got {self.V_range[0]}",
+                check.name("V_range"),
+            )
+        if not self.k > 0:
+            raise ArgumentError(
+                f"CL_alphadot = {self.CL_alphadot:g} makes k = 1 + rho*S*c/(4m)*CL_alphadot = {self.k:.4g} "
+                "<= 0, and the alpha equation divides by k",
+                check.name("CL_alphadot"),
+            )
+
     # ---- construction
     @classmethod
-    def from_file_model(cls, f: AircraftFile, source: str = "") -> Aircraft:
-        """Build from a validated :class:`AircraftFile`."""
+    def _from_file_model(cls, f: AircraftFile, source: str = "") -> Aircraft:
+        """Build from a validated :class:`AircraftFile` (private: :func:`load_aircraft` is the
+        way in)."""
         a = f.aerodynamics
         return cls(
             name=f.name,
@@ -306,7 +358,23 @@ class Aircraft:
         Returns
         -------
         jax.Array, shape (4,)
+
+        Raises
+        ------
+        ArgumentError
+            When ``x`` or ``u`` is not 4 (2) finite numbers, or V <= 0. Under ``jax.jit``,
+            ``grad`` or ``vmap`` only the shapes are checked.
         """
+        x = check.vector(x, "x", 4, what=_X)
+        u = check.vector(u, "u", 2, what=_U)
+        if type(x) is np.ndarray and not x[0] > 0:
+            raise ArgumentError(
+                f"x: the airspeed V = {x[0]:g} m/s must be positive (the model divides by V)", check.name("x")
+            )
+        return self._dynamics(x, u)
+
+    def _dynamics(self, x, u):
+        """:meth:`dynamics` unchecked, for arrays trustuav built itself."""
         from ..engine._dynamics import dynamics
 
         return dynamics(self.params, x, u)
@@ -316,10 +384,11 @@ class Aircraft:
         """Position rates ``[Ẋ, ḣ] = V [cos γ, sin γ]``, γ = θ − α, h the altitude (up).
 
         The paper's ``Z_i`` is the NED down coordinate, ``Z_i = −h`` (paper eqs. 2-3).
+        ``x`` is 4 finite numbers (an :class:`ArgumentError` naming it otherwise).
         """
         from ..engine._dynamics import kinematics
 
-        return kinematics(x)
+        return kinematics(check.vector(x, "x", 4, what=_X))
 
     # ---- limits
     @property
@@ -331,16 +400,22 @@ class Aircraft:
         return np.asarray(self.input_upper, dtype=float)
 
     def input_violation(self, u) -> np.ndarray:
-        """How far each input is outside its limits (0 inside), same shape as ``u``."""
+        """How far each input is outside its limits (0 inside), same shape as ``u``: 2 finite
+        numbers ``[CT, delta_e]``, or rows of them (shape (N, 2))."""
+        return self._input_violation(check.vector(u, "u", 2, batch=True, what=_U))
+
+    def _input_violation(self, u) -> np.ndarray:
+        """:meth:`input_violation` unchecked, for arrays trustuav built itself."""
         from ..engine._limits import input_violation
 
         return input_violation(np.asarray(u, dtype=float), self.u_lower, self.u_upper)
 
     def envelope_violation(self, x) -> str | None:
-        """Why ``x`` is outside the model's envelope, or ``None`` when inside."""
-        x = np.asarray(x, dtype=float)
+        """Why ``x`` (4 numbers ``[V, alpha, theta, q]``) is outside the model's envelope, or
+        ``None`` when inside; a state that is not finite is outside ("the state is not finite")."""
+        x = check.vector(x, "x", 4, finite=False, what=_X)
         if not np.all(np.isfinite(x)):
-            return self.stop_reason(6, -1, x)
+            return self._stop_reason(6, -1, x)
         m = np.array(
             [
                 x[0] - self.V_range[0],
@@ -350,11 +425,42 @@ class Aircraft:
             ]
         )
         k = int(np.argmin(m))
-        return None if m[k] >= 0 else self.stop_reason(k + 1, k, x)
+        return None if m[k] >= 0 else self._stop_reason(k + 1, k, x)
 
     def stop_reason(self, status: int, bound: int, x, x_lo=None, x_hi=None) -> str:
         """Words for a flight that stopped with kernel status ``status`` at state ``x``;
-        ``bound`` indexes the margins ``[V lo, V hi, α lo, α hi, x ≥ x_lo (4), x ≤ x_hi (4)]``."""
+        ``bound`` indexes the margins ``[V lo, V hi, α lo, α hi, x ≥ x_lo (4), x ≤ x_hi (4)]``
+        (-1 for none); ``x_lo``, ``x_hi`` are the run's own state bounds (±inf for none), needed
+        for a stop at one of them. ``x`` may be non-finite: that is a reason to stop."""
+        from ..engine._status import Status
+
+        code = check.integer(status, "status")
+        try:
+            Status(code)
+        except ValueError:
+            codes = ", ".join(str(int(s)) for s in Status)
+            raise ArgumentError(
+                f"status must be an engine Status code ({codes}), got {code}",
+                check.name("status"),
+            ) from None
+        bound = check.integer(bound, "bound", lo=-1)
+        if code == Status.USER_BOUND and not 4 <= bound <= 11:
+            raise ArgumentError(
+                f"bound must index a run's own bound (4 to 11) for a stop at one, got {bound}",
+                check.name("bound"),
+            )
+        x = check.vector(x, "x", 4, finite=False, what=_X)
+        bounds = []
+        for key, b in (("x_lo", x_lo), ("x_hi", x_hi)):
+            if b is not None:
+                b = check.array(b, key, (4,), what="4 state bounds (inf for none)", allow_inf=True)
+            elif code == Status.USER_BOUND:
+                raise ArgumentError(f"{key} is needed for a stop at a run's own bound", check.name(key))
+            bounds.append(b)
+        return self._stop_reason(code, bound, x, *bounds)
+
+    def _stop_reason(self, status: int, bound: int, x, x_lo=None, x_hi=None) -> str:
+        """:meth:`stop_reason` unchecked, for codes and arrays trustuav built itself."""
         from ..engine._status import Status
 
         status = Status(int(status))
@@ -404,7 +510,7 @@ def load_aircraft(path: str | Path | None = None) -> Aircraft:
         model = AircraftFile.model_validate(raw)
     except ValidationError as e:
         raise AircraftFileError(_format_validation_error(source, e)) from None
-    return Aircraft.from_file_model(model, source=source)
+    return Aircraft._from_file_model(model, source=source)
 
 
 def aircraft_arg(value, arg: str = "aircraft") -> Aircraft:
