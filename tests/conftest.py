@@ -37,6 +37,11 @@ def _suite_cache() -> str:
 if "TRUSTUAV_CACHE_DIR" not in os.environ or cache_dir() is not None:
     os.environ["TRUSTUAV_CACHE_DIR"] = _suite_cache()
 
+# pytest-xdist's workers start with COLUMNS=80 and LINES=24 in their environment; the CLI reads
+# COLUMNS as the terminal's width, so each test that needs a width sets it (tests/test_tables.py).
+os.environ.pop("COLUMNS", None)
+os.environ.pop("LINES", None)
+
 import matplotlib  # noqa: E402
 
 matplotlib.use("Agg")

@@ -84,7 +84,7 @@ def test_spec_infeasible_gamma_at_build(tmp_path):
     p.write_text(
         SPEC.replace("gamma = 0.02", "gamma = -0.06").replace("seed = 0", "seed = 0\nmultistart = 1")
     )
-    with pytest.raises(LibrarySpecError, match=r"fcm 'up'.*nearest reached is gamma = -0\.04"):
+    with pytest.raises(LibrarySpecError, match=r"fcm 'up'.*nearest gamma reached is -0\.04"):
         build_library(p)
 
 

@@ -4,11 +4,14 @@ line is wider than the terminal; a table too wide for it is shown as one block p
 from __future__ import annotations
 
 import re
+from pathlib import Path
 
 import pytest
 from typer.testing import CliRunner
 
 from trustuav.cli import app
+
+ROOT = Path(__file__).resolve().parents[1]
 
 COMMANDS = {
     "trim": ["trim", "--airspeed", "21"],
@@ -19,13 +22,15 @@ COMMANDS = {
     "trust": ["trust", "--parent", "G3", "--children", "G1,G4", "--t-d", "3"],
     "library matrix": ["library", "matrix", "paper"],
     "cache info": ["cache", "info"],
+    "mission": ["mission", str(ROOT / "missions" / "paper.toml"), "--out", "{tmp}/m"],
 }
 
 
 @pytest.mark.parametrize("columns", [80, 60])
 @pytest.mark.parametrize("name", sorted(COMMANDS))
-def test_no_number_is_cut(name, columns):
-    r = CliRunner().invoke(app, COMMANDS[name], env={"COLUMNS": str(columns)})
+def test_no_number_is_cut(name, columns, tmp_path):
+    args = [a.replace("{tmp}", str(tmp_path)) for a in COMMANDS[name]]
+    r = CliRunner().invoke(app, args, env={"COLUMNS": str(columns)})
     assert r.exit_code == 0, r.output
     assert "…" not in r.output
     box = set("│┃─━┌┏└┗├┡")

@@ -242,6 +242,7 @@ def _table1(r: dict) -> list[str]:
 
 
 def _eq23(r: dict) -> list[str]:
+    """σmax(E) at t_d from x0, the parent and the children it picks (eq. 19), against the paper."""
     cmp, st = r["comparison"], tx.setup(r)
     e, pe = r["eq23"], r["paper"]["eq23"]
     x0 = st.get("x0")
@@ -277,9 +278,15 @@ def _eq23(r: dict) -> list[str]:
         tx.criterion_sentence(r),
         "",
     ]
+    return out + _eq23_verification(r)
+
+
+def _eq23_verification(r: dict) -> list[str]:
+    """The switches from the parent verified three ways (the input policies), against the paper."""
+    st, e, pe = tx.setup(r), r["eq23"], r["paper"]["eq23"]
     horizon = st.get("horizon")
     crit = tx.criterion_at_td(r)
-    out += [
+    out = [
         "Verification flies the child from the switch point x_p(t_d)"
         + (f" for {horizon:g} s" if tx.finite(horizon) else "")
         + f". Three ways of treating the input limits ({tx.limits_text(r)}):",

@@ -585,12 +585,18 @@ def render(results: dict, art: dict, out: Path) -> None:
 
     matplotlib.use("Agg")  # files only, whatever the session's backend
     from ..analysis import figures
-    from . import report
 
     def save(fig, name: str) -> None:
         fig.savefig(out / name, dpi=130)
         figures.plt.close(fig)
 
+    _paper_figures(results, art, figures, save)
+    _further_figures(results, art, out)
+    _write_files(results, out)
+
+
+def _paper_figures(results: dict, art: dict, figures, save) -> None:
+    """Figures 7-12 of the paper, each handed to ``save(fig, name)``."""
     e = results["eq23"]
     names7 = figures.colour_key(art["eq23"].monitors)
     save(
@@ -650,6 +656,11 @@ def render(results: dict, art: dict, out: Path) -> None:
         ),
         "fig12.png",
     )
+
+
+def _further_figures(results: dict, art: dict, out: Path) -> None:
+    """The trust map's figures and the trust matrices' (where they were computed); the paths of
+    the trust map's go into ``results``."""
     if art.get("sweep") is not None:
         figs = _sweep_figures(art["sweep"], art.get("sweep_store"), out / SWEEP_DIR)
         results["sweep"]["figures"] = [f"{SWEEP_DIR}/{f}" for f in figs]
@@ -661,6 +672,12 @@ def render(results: dict, art: dict, out: Path) -> None:
             plot_trust_matrix(
                 m, out / m["figure"], title=f"Trust matrix: {name} (row = parent, column = child)"
             )
+
+
+def _write_files(results: dict, out: Path) -> None:
+    """results.json, Table 1 (JSON and Markdown) and the report (Markdown and HTML)."""
+    from . import report
+
     (out / "results.json").write_text(json.dumps(json_safe(results), indent=2), encoding="utf-8")
     (out / "table1.json").write_text(json.dumps(json_safe(results["table1"]), indent=2), encoding="utf-8")
     (out / "table1.md").write_text(

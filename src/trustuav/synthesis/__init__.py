@@ -16,20 +16,10 @@ import lazy_loader as _lazy
 __getattr__, __dir__, __all__ = _lazy.attach(
     __name__,
     submod_attrs={
-        "_design": [
-            "CHILD_POLE_REGION",
-            "CT_MARGIN",
-            "ChildSynthesis",
-            "DEFAULT_POLES",
-            "GAMMA_TOL",
-            "Synthesis",
-            "SynthesisError",
-            "parse_pole_region",
-            "reference_model",
-            "reference_point",
-            "synthesize",
-            "synthesize_child",
-            "transients",
-        ],
+        "child": ["CHILD_POLE_REGION", "ChildSynthesis", "synthesize_child"],
+        "fcm": ["synthesize"],
+        "reference": ["DEFAULT_POLES", "parse_pole_region", "reference_model", "reference_point"],
+        "result": ["Synthesis", "SynthesisError", "transients"],
+        "search": ["CT_MARGIN", "GAMMA_TOL"],
     },
 )

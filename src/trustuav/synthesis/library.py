@@ -84,14 +84,39 @@ def _x_a(c: Controller) -> np.ndarray:
     return auxiliary_equilibrium(c).state
 
 
+def _settings(B: int, tol: float, input_policy: str) -> tuple:
+    """The verification kernels' common trailing arguments for a batch of ``B``: the
+    convergence tolerance, the solver's tolerances, no state bounds beyond the envelope, and
+    the input policy (saturate, check)."""
+    sat, chk = _policy(input_policy)
+    full = lambda v: np.full(B, float(v))  # noqa: E731
+    return (
+        full(tol),
+        full(CHECK_SOLVER.rtol),
+        full(CHECK_SOLVER.atol),
+        np.full((B, 4), -np.inf),
+        np.full((B, 4), np.inf),
+        full(sat),
+        np.full(B, chk, bool),
+    )
+
+
+def _run(kernel, args, B: int):
+    """A verification kernel over the batch, with the library's sample count and solver."""
+    from ..engine._api import run_chunked
+
+    return run_chunked(
+        kernel, args, B, n_samples=N_SAMPLES, solver=CHECK_SOLVER.solver, max_steps=CHECK_SOLVER.max_steps
+    )
+
+
 def _switches(pairs, x0, t_ds, horizon, tol, input_policy, x_as):
     """Verdicts of parent → child switched at each ``t_d`` after flying the parent from ``x0``:
     ``pairs`` [(parent, child)], one batch for all of them. Returns (P, T) booleans."""
-    from ..engine._api import broadcast, run_chunked, stack
+    from ..engine._api import broadcast, stack
     from ..engine._status import Verdict
     from ..engine._verify import switch_batch
 
-    sat, chk = _policy(input_policy)
     t_ds = np.asarray(t_ds, float)
     T = t_ds.size
     B = len(pairs) * T
@@ -110,32 +135,18 @@ def _switches(pairs, x0, t_ds, horizon, tol, input_policy, x_as):
         np.tile(t_ds, len(pairs)),
         full(horizon),
         xa,
-        full(tol),
-        full(CHECK_SOLVER.rtol),
-        full(CHECK_SOLVER.atol),
-        np.full((B, 4), -np.inf),
-        np.full((B, 4), np.inf),
-        full(sat),
-        np.full(B, chk, bool),
+        *_settings(B, tol, input_policy),
     )
-    _, m = run_chunked(
-        switch_batch,
-        args,
-        B,
-        n_samples=N_SAMPLES,
-        solver=CHECK_SOLVER.solver,
-        max_steps=CHECK_SOLVER.max_steps,
-    )
+    _, m = _run(switch_batch, args, B)
     return (np.asarray(m.verdict) == Verdict.TRUSTABLE).reshape(len(pairs), T)
 
 
 def _steady(pairs, horizon, tol, input_policy, x_as):
     """Verdicts of each child flown from its parent's auxiliary equilibrium (SSTT)."""
-    from ..engine._api import broadcast, run_chunked, stack
+    from ..engine._api import broadcast, stack
     from ..engine._status import Verdict
     from ..engine._verify import child_batch
 
-    sat, chk = _policy(input_policy)
     B = len(pairs)
     if B == 0:
         return np.zeros(0, bool)
@@ -149,23 +160,10 @@ def _steady(pairs, horizon, tol, input_policy, x_as):
         full(0.0),
         full(horizon),
         np.stack([x_as[c.name] for _, c in pairs]),
-        full(tol),
-        full(CHECK_SOLVER.rtol),
-        full(CHECK_SOLVER.atol),
-        np.full((B, 4), -np.inf),
-        np.full((B, 4), np.inf),
-        full(sat),
-        np.full(B, chk, bool),
+        *_settings(B, tol, input_policy),
         np.ones(B, bool),
     )
-    m = run_chunked(
-        child_batch,
-        args,
-        B,
-        n_samples=N_SAMPLES,
-        solver=CHECK_SOLVER.solver,
-        max_steps=CHECK_SOLVER.max_steps,
-    )
+    m = _run(child_batch, args, B)
     return np.asarray(m.verdict) == Verdict.TRUSTABLE
 
 

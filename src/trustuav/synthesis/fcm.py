@@ -1,0 +1,175 @@
+"""The design for one flight control mode: :func:`synthesize`, the LFC whose auxiliary
+equilibrium flies γ* within the limits, with the least κ(V) or the largest Bauer–Fike radius."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from .. import _checks as check
+from ..model.aircraft import Aircraft
+from ..model.linearize import LinearModel
+from .reference import design_setup
+from .result import Synthesis, SynthesisError, checked, result_of
+from .search import CT_MARGIN, Search, library_seeds, prepare_starts, run_search, search_summary
+
+__all__ = ["synthesize"]
+
+
+def synthesize(
+    aircraft: Aircraft | None = None,
+    gamma: float = 0.0,
+    *,
+    model: LinearModel | None = None,
+    at="paper",
+    airspeed: float | None = None,
+    poles=None,
+    pole_region=None,
+    starts=None,
+    objective: str = "kappa",
+    multistart: int = 3,
+    refine: int = 2,
+    initial=None,
+    seed: int = 0,
+    margin: float = CT_MARGIN,
+    name: str = "FCM",
+    airspeed_target: float | None = None,
+    _eq22=None,
+) -> Synthesis:
+    """The LFC of one pole set whose auxiliary equilibrium flies ``gamma`` within the limits.
+
+    Among the LFC family (its free parameters w, and the poles too when ``pole_region`` is
+    given), find the member whose auxiliary equilibrium x_a has γ = θ_a − α_a = ``gamma``,
+    whose inputs are within the aircraft's limits at x_a and along the transients from every
+    state in ``starts``, and with the least κ(V) (``objective="kappa"``) or the largest
+    Bauer–Fike radius R/κ (``objective="radius"``: the largest neighbourhood, in σmax(E), in
+    which A_G(x) is guaranteed Hurwitz). Gradients: the equilibrium by implicit
+    differentiation, the transients by forward sensitivities through diffrax; a seeded
+    multistart (``seed``, ``multistart`` draws out of a prescreen of 256) keeps it off poor
+    local minima.
+
+    Parameters
+    ----------
+    aircraft : Aircraft, optional
+    gamma : float
+        γ*, rad; positive climbs.
+    model : LinearModel, optional
+        The reference point's linear model; else built from ``at`` (see
+        :func:`reference_point`; ``at="trim"`` trims at ``airspeed`` and γ*).
+    poles : str or sequence, optional
+        The poles (default the paper's −5 ± 5.5j, −2 ± 2.5j); with ``pole_region``, where
+        the search starts.
+    pole_region : str or ((re_lo, re_hi), (im_lo, im_hi)), optional
+    starts : array_like (S, 4), optional
+        States whose transients must keep the inputs within limits (default: the paper's x0).
+    margin : float
+        How far inside its limits each input is kept inside the optimiser.
+    airspeed_target : float, optional
+        Also pin V_a (then x_a is the trim at (V_a, γ*); a library's later passes use it so
+        that the steady states their transients start from do not move).
+
+    Returns
+    -------
+    Synthesis
+
+    Raises
+    ------
+    SynthesisError
+        When no member flies γ* within the limits; ``err.nearest`` is the nearest γ reached.
+    """
+    t_start = time.perf_counter()
+    g_t = check.real(gamma, "gamma")
+    if not abs(g_t) < 0.5:
+        raise SynthesisError(f"--gamma {g_t:g} rad is not a flight-path angle this model can fly (|γ| < 0.5)")
+    check.choice(objective, "objective", ("kappa", "radius"))
+    multistart = check.integer(multistart, "multistart", lo=0 if initial is not None else 1, hi=64)
+    refine = check.integer(refine, "refine", lo=1, hi=16)
+    seed = check.integer(seed, "seed", lo=0)
+    margin = check.nonnegative(margin, "margin")
+    sr, S = _problem(aircraft, model, at, airspeed, poles, pole_region, starts, g_t, objective, margin, _eq22)
+    if airspeed_target is not None:
+        sr.v_target = check.positive(airspeed_target, "airspeed_target")
+    keep_all = _eq22 is not None
+    found, nearest, stats = _search_with_seeds(sr, seed, multistart, refine, keep_all, initial)
+    if not found:
+        raise _not_found(sr, nearest, stats, name, S, objective, t_start)
+    out = []
+    for _, z, _ in found if keep_all else found[:1]:
+        r = checked(sr, z, name, g_t, S, objective, t_start, stats)
+        if r is not None:
+            out.append(r)
+    if not out:
+        raise SynthesisError(
+            f"gamma = {g_t:g} rad: the optimum keeps C_T >= {sr.lo[0]:g} at its samples but not along the "
+            "independently flown transients; try another --seed"
+        )
+    return out if keep_all else out[0]
+
+
+def _problem(aircraft, model, at, airspeed, poles, pole_region, starts, g_t, objective, margin, eq22):
+    """The search's problem: the reference point's model, the poles (and their region), the
+    starting states of the transients (default: the paper's x0) and eq. 22's parent states.
+    Returns ``(search, starts)``."""
+    from ..model.paper_data import paper_x0
+
+    model, P, region = design_setup(
+        aircraft,
+        model,
+        at,
+        airspeed,
+        g_t if isinstance(at, str) and at == "trim" else None,
+        poles,
+        pole_region,
+    )
+    S = prepare_starts(starts, paper_x0())
+    Xp, sig_p, m22 = (None, None, None) if eq22 is None else eq22
+    return Search(model, P, region is not None, region, g_t, S, Xp, sig_p, objective, margin, m22), S
+
+
+def _search_with_seeds(sr: Search, seed: int, multistart: int, refine: int, keep_all: bool, initial):
+    """:func:`run_search`, and where it finds nothing from random draws, again from the shipped
+    library's members nearest γ*. Returns ``(found, nearest, stats)`` as :func:`run_search`."""
+    g_t = sr.gamma_t
+    found, nearest, stats = run_search(
+        sr, seed=seed, multistart=multistart, refine=refine, keep_all=keep_all, initial=initial
+    )
+    seeds = library_seeds(g_t, sr) if not found and initial is None else None
+    if seeds is not None:
+        # A search that found nothing is no proof of absence: start again from the shipped
+        # library's members nearest γ* (their free parameters), as continuation in γ* would.
+        found, near2, stats2 = run_search(
+            sr, seed=seed, multistart=multistart, refine=refine, keep_all=keep_all, initial=seeds
+        )
+        stats = {**stats2, "library_seeds": int(seeds.shape[0]), "first_pass": stats}
+        if near2 is not None and (nearest is None or abs(near2[0] - g_t) < abs(nearest[0] - g_t)):
+            nearest = near2
+    return found, nearest, stats
+
+
+def _not_found(sr: Search, nearest, stats, name, S, objective, t_start) -> SynthesisError:
+    """The error for a search that found no member flying γ* within the limits, with the
+    nearest γ reached (checked as a result is) where there is one."""
+    g_t = sr.gamma_t
+    where = (
+        "the paper's reference point"
+        if np.allclose(sr.model.x_ref, [21.021, 0, 0, 0])
+        else "this reference point"
+    )
+    summary = search_summary(stats)
+    if nearest is None:
+        return SynthesisError(
+            f"no controller flying gamma = {g_t:g} rad from {where} with its inputs within the limits "
+            f"was found by the search ({summary}), nor any within the limits at all; this is no "
+            "proof that none exists: try other poles, --pole-region or another --seed"
+        )
+    res = result_of(sr, nearest[1], name, g_t, S, objective, t_start, stats)
+    return SynthesisError(
+        f"gamma = {g_t:g} rad with the inputs within the limits (C_T >= {sr.lo[0]:g} at x_a and "
+        f"along the transients from {S.shape[0]} starting state(s)) was not found by the search from "
+        f"{where} ({summary}); the nearest gamma reached is {res.gamma:.5f} rad (kappa "
+        f"{res.kappa:.4g}). This is no proof that none exists: try another --seed, widen "
+        "--pole-region, or design at a trim (--at trim)",
+        nearest=res.gamma,
+        result=res,
+    )
