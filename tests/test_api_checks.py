@@ -104,6 +104,7 @@ def _valid(w, tmp_path) -> dict:
             horizon=1.0,
             input_policy="check",
             dt=0.1,
+            solver=tu.DEFAULT_SOLVER,
         ),
         "trim": dict(aircraft=ac, airspeed=21.0, gamma=0.0, tol=1e-10),
         "verify_switch": dict(
@@ -116,6 +117,7 @@ def _valid(w, tmp_path) -> dict:
             input_policy="check",
             dt=0.1,
             child_fcm=None,
+            solver=tu.DEFAULT_SOLVER,
         ),
         "verify_switches": dict(
             parent=G3,
@@ -127,6 +129,7 @@ def _valid(w, tmp_path) -> dict:
             input_policy="check",
             dt=0.1,
             child_fcms=None,
+            solver=tu.DEFAULT_SOLVER,
         ),
     }
 
@@ -271,6 +274,7 @@ def _valid_constructors(w) -> dict:
         "Controller": dict(
             name="G", gain=G3.gain, model=G3.model, method="given", requested_poles=[-1.0, -2 + 1j], info={}
         ),
+        "SolverOptions": dict(solver="dopri5", rtol=1e-10, atol=1e-12, max_steps=1000),
     }
 
 
@@ -287,7 +291,7 @@ NOT_WALKED = {
 }
 """The public classes whose constructors are not walked, and why."""
 
-CONSTRUCTORS = ("Aircraft", "Controller")
+CONSTRUCTORS = ("Aircraft", "Controller", "SolverOptions")
 """The public classes a user may build by hand (an Aircraft variant by ``dataclasses.replace``,
 a Controller from a gain of their own): every field is checked in ``__post_init__``."""
 

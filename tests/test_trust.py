@@ -479,3 +479,23 @@ def test_cli_auto_chooses_the_parent_among_the_named_children(runner):
     assert d["parent"] == "G3"
     assert set(d["sigma_max"]) == {"G1", "G3", "G4"}
     assert set(d["candidates"]) == {"G1", "G4"}
+
+
+def test_the_solver_options_reach_every_flight_of_a_verification(controllers, x0):
+    """verify_switch passes its SolverOptions to the parent's and the child's flights: another
+    solver at tighter tolerances gives the same verdict and x_dp within its tolerance, and a
+    step budget too small to reach t_d stops the parent (the verdict says so)."""
+    from trustuav.options import SolverOptions
+
+    base = verify_switch(controllers["G3"], controllers["G2"], x0, 1.0, horizon=5.0)
+    tight = verify_switch(
+        controllers["G3"], controllers["G2"], x0, 1.0, horizon=5.0,
+        solver=SolverOptions(solver="dopri8", rtol=1e-11, atol=1e-13),
+    )  # fmt: skip
+    assert tight.verified == base.verified
+    np.testing.assert_allclose(tight.x_dp, base.x_dp, rtol=0, atol=1e-8)
+    starved = verify_switch(
+        controllers["G3"], controllers["G2"], x0, 1.0, horizon=5.0, solver=SolverOptions(max_steps=3)
+    )
+    assert not starved.verified
+    assert "did not reach t_d" in starved.reason and "step budget of 3 steps" in starved.reason

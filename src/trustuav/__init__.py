@@ -57,6 +57,7 @@ __getattr__, __dir__, __all__ = _lazy.attach(
         "model.linearize": ["LinearModel", "linearize"],
         "model.paper_data": ["paper_reference", "paper_values", "paper_x0"],
         "model.trim": ["OperatingPoint", "trim"],
+        "options": ["DEFAULT_SOLVER", "INPUT_POLICIES", "SolverOptions"],
     },
 )
 __all__ = sorted([*__all__, "__version__"])

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from . import _checks as check
+
 __all__ = ["CHECK_SOLVER", "DEFAULT_SOLVER", "INPUT_POLICIES", "SOLVERS", "SolverOptions"]
 
 INPUT_POLICIES = ("check", "saturate", "ignore")
@@ -37,6 +39,12 @@ class SolverOptions:
     rtol: float = 1e-9
     atol: float = 1e-11
     max_steps: int = 200_000
+
+    def __post_init__(self):
+        check.choice(self.solver, "solver", SOLVERS)
+        object.__setattr__(self, "rtol", check.positive(self.rtol, "rtol"))
+        object.__setattr__(self, "atol", check.positive(self.atol, "atol"))
+        check.integer(self.max_steps, "max_steps", lo=1, hi=check.MAX_STEPS)
 
     def to_dict(self) -> dict:
         return {"solver": self.solver, "rtol": self.rtol, "atol": self.atol, "max_steps": self.max_steps}

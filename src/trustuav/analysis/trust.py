@@ -34,7 +34,7 @@ from ..controllers.controller import Controller, controller_arg
 from ..engine._status import Verdict
 from ..errors import ArgumentError, TrustUAVError
 from ..model.aircraft import INPUT_NAMES
-from ..options import DEFAULT_SOLVER, INPUT_POLICIES
+from ..options import DEFAULT_SOLVER, INPUT_POLICIES, SolverOptions
 from .equilibria import FCM, auxiliary_equilibrium
 from .monitor import Monitor, monitor, monitor_trajectory
 from .simulate import Trajectory, simulate_many
@@ -148,6 +148,7 @@ def verify_switch(
     input_policy: str = "check",
     dt: float = 0.01,
     child_fcm: FCM | None = None,
+    solver: SolverOptions = DEFAULT_SOLVER,
 ) -> Verification:
     """Fly ``parent`` from ``x0``, switch to ``child`` at ``t_d`` and check the result.
 
@@ -167,12 +168,14 @@ def verify_switch(
         Output spacing of the checks along the way, s.
     child_fcm : FCM, optional
         The child's auxiliary equilibrium, if already computed.
+    solver : SolverOptions
+        The solver of the parent's and the child's flights (default :data:`DEFAULT_SOLVER`).
     """
     controller_arg(child, "child")  # named as the caller named them; the rest in verify_switches
     check.positive(t_d, "t_d", " s")
     return verify_switches(
         parent, [child], x0, [t_d], horizon=horizon, tol=tol, input_policy=input_policy, dt=dt,
-        child_fcms=None if child_fcm is None else [child_fcm],
+        child_fcms=None if child_fcm is None else [child_fcm], solver=solver,
     )[0]  # fmt: skip
 
 
@@ -187,6 +190,7 @@ def verify_switches(
     input_policy: str = "check",
     dt: float = 0.01,
     child_fcms: Sequence[FCM] | None = None,
+    solver: SolverOptions = DEFAULT_SOLVER,
 ) -> list[Verification]:
     """:func:`verify_switch` for many switches from one ``x0``, as batches: the parent is flown
     once (its state at each decision time seeds every child there), and the children fly
@@ -202,7 +206,7 @@ def verify_switches(
         Decision times, s (> 0), one per child (or one for all).
     horizon : float or sequence of float
         How long each child flies after its switch, s.
-    tol, input_policy, dt
+    tol, input_policy, dt, solver
         As :func:`verify_switch`.
     child_fcms : sequence of FCM, optional
         The children's auxiliary equilibria, if already computed.
@@ -221,6 +225,7 @@ def verify_switches(
     check.positive(tol, "tol")
     check.choice(input_policy, "input_policy", INPUT_POLICIES)
     dt = check.positive(dt, "dt", " s")
+    check.instance(solver, "solver", SolverOptions, "a SolverOptions (trustuav.options.SolverOptions(...))")
     if B:
         check.samples(
             float((t_ds + horizons).max()) / dt + 1,
@@ -247,7 +252,7 @@ def verify_switches(
     ac = parent.aircraft
     ends = t_ds + horizons
     grid = np.arange(0.0, float(ends.max()) + 0.5 * dt, dt)
-    opts = dict(options=DEFAULT_SOLVER, saturate=input_policy == "saturate")
+    opts = dict(options=solver, saturate=input_policy == "saturate")
     opts.update(x_lo=np.full(4, -np.inf), x_hi=np.full(4, np.inf))
     # The parent once, in segments that end exactly at each decision time.
     stops = np.unique(t_ds)
@@ -640,6 +645,7 @@ def transcription(
     horizon: float = 30.0,
     input_policy: str = "check",
     dt: float = 0.01,
+    solver: SolverOptions = DEFAULT_SOLVER,
 ) -> Transcription:
     """Choose the parent, test each child by eqs. 19-20, and verify each switch.
 
@@ -656,10 +662,11 @@ def transcription(
         The child candidates; by default every controller but the parent.
     t_final : float
         Length of the flights from x0 used for σmax(t) and the criterion windows, s.
-    horizon, input_policy, dt
+    horizon, input_policy, dt, solver
         As :func:`verify_switch`.
     """
     _check_transcription(controllers, x0, t_d, parent, children, t_final, horizon, input_policy, dt)
+    check.instance(solver, "solver", SolverOptions, "a SolverOptions (trustuav.options.SolverOptions(...))")
     cs = dict(controllers) if isinstance(controllers, Mapping) else {c.name: c for c in controllers}
     grid = np.union1d(np.arange(0.0, t_final + 0.5 * dt, dt), [t_d])
     names = list(cs)
@@ -671,8 +678,9 @@ def transcription(
             raise TrustUAVError(f"child {k!r} is not among the controllers {names}")
     involved = list(dict.fromkeys(([parent] if parent else []) + kids)) if parent else names
     flown = simulate_many(
-        cs[involved[0]].aircraft, [cs[n] for n in involved], [x0] * len(involved), t_final, timepts=grid
-    )
+        cs[involved[0]].aircraft, [cs[n] for n in involved], [x0] * len(involved), t_final, timepts=grid,
+        rtol=solver.rtol, atol=solver.atol, solver=solver.solver, max_steps=solver.max_steps,
+    )  # fmt: skip
     trajs = dict(zip(involved, flown))
     mons = {n: monitor_trajectory(tr) for n, tr in trajs.items()}
     # A controller that leaves the envelope before t_d has no x(t_d): σ is undefined (NaN).
@@ -711,6 +719,7 @@ def transcription(
         input_policy=input_policy,
         dt=dt,
         child_fcms=[fcms[k] for k in kids],
+        solver=solver,
     )
     cands = {}
     for k, v in zip(kids, verifications):

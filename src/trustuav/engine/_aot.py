@@ -27,7 +27,7 @@ from ._config import cache_dir, jax_module
 
 jax = jax_module()
 
-__all__ = ["CacheWarning", "batch_map", "kernel", "register_pytree"]
+__all__ = ["CacheWarning", "batch_map", "kernel", "register_export_types"]
 
 _SOURCES = (
     "_aot.py",
@@ -73,7 +73,7 @@ def _warn_export(name: str, e: BaseException) -> None:
 _REGISTERED: set = set()
 
 
-def register_pytree(*types) -> None:
+def register_export_types(*types) -> None:
     """Let ``jax.export`` serialise these NamedTuple pytree types (arguments and results)."""
     for t in types:
         if t not in _REGISTERED:
@@ -83,7 +83,7 @@ def register_pytree(*types) -> None:
 
 from ._dynamics import AircraftParams, Gains  # noqa: E402
 
-register_pytree(AircraftParams, Gains)
+register_export_types(AircraftParams, Gains)
 
 
 def batch_map(one, *args, sequential: bool = False):

@@ -22,7 +22,7 @@ import diffrax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import optimistix as optx  # noqa: E402
 
-from ._aot import batch_map, kernel, register_pytree  # noqa: E402
+from ._aot import batch_map, kernel, register_export_types  # noqa: E402
 from ._dynamics import AircraftParams, Gains, closed_loop, control_law, dynamics, kinematics, margins  # noqa: E402
 from ._limits import apply_limits, input_violation  # noqa: E402
 from ._linalg import eigvals, sigma_max  # noqa: E402
@@ -192,7 +192,7 @@ def _sigma_batch(E):
     return jax.vmap(sigma_max)(E)
 
 
-register_pytree(AircraftParams, Gains, Flight, Evaluation)
+register_export_types(AircraftParams, Gains, Flight, Evaluation)
 flight_batch = kernel(_flight_batch, "flight_batch", static=("solver", "max_steps"))
 evaluate_batch = kernel(_evaluate_batch, "evaluate_batch", static=("sigma",))
 eigenvalues_batch = kernel(_eigenvalues_batch, "eigenvalues_batch")

@@ -30,7 +30,7 @@ from ._config import jax_module
 jax = jax_module()
 import jax.numpy as jnp  # noqa: E402
 
-from ._aot import batch_map, kernel, register_pytree  # noqa: E402
+from ._aot import batch_map, kernel, register_export_types  # noqa: E402
 from ._kernel import STATE_MARGINS, _flight, evaluate, input_violation  # noqa: E402
 from ._linalg import max_real_eig_at_max  # noqa: E402
 from ._status import Status, Verdict  # noqa: E402
@@ -447,7 +447,7 @@ def _switch_states_batch(
     return batch_map(one, p, gp, gc, x0, t_d, t_end, rtol, atol, x_lo, x_hi, saturate)
 
 
-register_pytree(SwitchMetrics, Reduction)
+register_export_types(SwitchMetrics, Reduction)
 reduce_batch = kernel(_reduce_batch, "reduce_batch")
 child_batch = kernel(_child_batch, "child_batch", static=("n_samples", "solver", "max_steps"))
 switch_batch = kernel(_switch_batch, "switch_batch", static=("n_samples", "solver", "max_steps"))

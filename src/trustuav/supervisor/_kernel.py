@@ -27,7 +27,7 @@ jax = jax_module()
 import diffrax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 
-from ..engine._aot import batch_map, kernel, register_pytree  # noqa: E402
+from ..engine._aot import batch_map, kernel, register_export_types  # noqa: E402
 from ..engine._dynamics import closed_loop, control_law, dynamics, kinematics, margins  # noqa: E402
 from ..engine._kernel import SOLVERS, evaluate, stop  # noqa: E402
 from ..engine._limits import apply_limits  # noqa: E402
@@ -350,7 +350,7 @@ def _sigma_batch(p, g, x):
     return jax.vmap(lambda p, g, x: evaluate(p, g, x).sigma_max)(p, g, x)
 
 
-register_pytree(Wind, Segment, Check)
+register_export_types(Wind, Segment, Check)
 segment_batch = kernel(_segment_batch, "supervisor_segment", static=("n_out", "solver", "max_steps"))
 verify_batch = kernel(
     _verify_batch,
