@@ -144,23 +144,30 @@ def instance(value, arg: str, cls: type, what: str | None = None):
     return value
 
 
-def array(value, arg: str, shape: tuple, *, what: str = "", allow_inf: bool = False) -> np.ndarray:
-    """A real array of ``shape`` (``None`` for any length along an axis), never NaN, and
-    finite unless ``allow_inf``."""
+def _numbers(value, arg: str, shape: tuple, what: str, kinds: str, noun: str) -> np.ndarray:
+    """``value`` as an array of one of the dtype ``kinds`` and of ``shape`` (``None`` for any
+    length along an axis), else an ArgumentError naming ``arg``."""
+    expected = what or f"an array of shape {_shape_text(shape)}"
     if isinstance(value, (str, bytes)):
-        raise wrong(arg, what or f"an array of shape {_shape_text(shape)}", value)
+        raise wrong(arg, expected, value)
     try:
         a = np.asarray(value)
     except (ValueError, TypeError):
-        raise wrong(arg, what or f"an array of shape {_shape_text(shape)}", value) from None
-    if a.dtype.kind not in "iuf" or a.dtype.kind == "b":
-        raise wrong(arg, (what or f"an array of shape {_shape_text(shape)}") + " of real numbers", value)
-    a = a.astype(float)
+        raise wrong(arg, expected, value) from None
+    if a.dtype.kind not in kinds:
+        raise wrong(arg, f"{expected} of {noun}", value)
     if a.ndim != len(shape) or any(s is not None and s != d for s, d in zip(shape, a.shape)):
         got = f"shape {a.shape}" if a.ndim else "a scalar"
         raise ArgumentError(
             f"{name(arg)} must be {what or 'an array'} of shape {_shape_text(shape)}, got {got}", name(arg)
         )
+    return a
+
+
+def array(value, arg: str, shape: tuple, *, what: str = "", allow_inf: bool = False) -> np.ndarray:
+    """A real array of ``shape`` (``None`` for any length along an axis), never NaN, and
+    finite unless ``allow_inf``."""
+    a = _numbers(value, arg, shape, what, "iuf", "real numbers").astype(float)
     if np.any(np.isnan(a)) or (not allow_inf and not np.all(np.isfinite(a))):
         bad = "NaN" if np.any(np.isnan(a)) else "inf"
         raise ArgumentError(f"{name(arg)} must hold finite numbers, got {bad} in {a.tolist()}", name(arg))
@@ -221,20 +228,7 @@ def _real_array(value, arg: str, n: int, batch: bool, what: str):
 
 def complex_array(value, arg: str, shape: tuple, *, what: str = "") -> np.ndarray:
     """A complex (or real) array of ``shape`` (``None`` for any length), finite."""
-    if isinstance(value, (str, bytes)):
-        raise wrong(arg, what or f"an array of shape {_shape_text(shape)}", value)
-    try:
-        a = np.asarray(value)
-    except (ValueError, TypeError):
-        raise wrong(arg, what or f"an array of shape {_shape_text(shape)}", value) from None
-    if a.dtype.kind not in "iufc":
-        raise wrong(arg, (what or f"an array of shape {_shape_text(shape)}") + " of numbers", value)
-    if a.ndim != len(shape) or any(s is not None and s != d for s, d in zip(shape, a.shape)):
-        got = f"shape {a.shape}" if a.ndim else "a scalar"
-        raise ArgumentError(
-            f"{name(arg)} must be {what or 'an array'} of shape {_shape_text(shape)}, got {got}", name(arg)
-        )
-    a = a.astype(complex)
+    a = _numbers(value, arg, shape, what, "iufc", "numbers").astype(complex)
     if not np.all(np.isfinite(a)):
         raise ArgumentError(f"{name(arg)} must hold finite numbers, got {a.tolist()}", name(arg))
     return a
