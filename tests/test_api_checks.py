@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import inspect
+import re
 
 import numpy as np
 import pytest
@@ -28,6 +29,12 @@ BAD = {
 ALIASES = {("parse_poles", "text"): "poles"}
 """Where a message names the argument as its callers know it: ``parse_poles`` parses the
 ``poles`` of every design function."""
+
+
+def _names(message: str, param: str) -> bool:
+    """Whether ``message`` names ``param`` as a word (``x`` in "x must …" or "x[1] …", not the
+    ``x`` of "x0" or the ``t`` of "must")."""
+    return re.search(rf"(?<![\w.]){re.escape(param)}(?!\w)", message) is not None
 
 
 @pytest.fixture(scope="module")
@@ -104,7 +111,7 @@ def _valid(w, tmp_path) -> dict:
             horizon=1.0,
             input_policy="check",
             dt=0.1,
-            solver=tu.DEFAULT_SOLVER,
+            solver_options=tu.DEFAULT_SOLVER,
         ),
         "trim": dict(aircraft=ac, airspeed=21.0, gamma=0.0, tol=1e-10),
         "verify_switch": dict(
@@ -117,7 +124,7 @@ def _valid(w, tmp_path) -> dict:
             input_policy="check",
             dt=0.1,
             child_fcm=None,
-            solver=tu.DEFAULT_SOLVER,
+            solver_options=tu.DEFAULT_SOLVER,
         ),
         "verify_switches": dict(
             parent=G3,
@@ -129,7 +136,7 @@ def _valid(w, tmp_path) -> dict:
             input_policy="check",
             dt=0.1,
             child_fcms=None,
-            solver=tu.DEFAULT_SOLVER,
+            solver_options=tu.DEFAULT_SOLVER,
         ),
     }
 
@@ -160,7 +167,7 @@ def test_a_bad_argument_is_named(world, tmp_path, fn, param, what):
     with pytest.raises(TrustUAVError) as e:
         getattr(tu, fn)(**kwargs)
     named = ALIASES.get((fn, param), param)
-    assert named in str(e.value), f"{fn}({param}={what}) raised {type(e.value).__name__}: {e.value}"
+    assert _names(str(e.value), named), f"{fn}({param}={what}) raised {type(e.value).__name__}: {e.value}"
 
 
 # --------------------------------------------------------------------------- public methods
@@ -261,7 +268,9 @@ def test_a_bad_method_argument_is_named(world, tmp_path, cls, method, param, wha
     kwargs[param] = BAD[what]
     with pytest.raises(TrustUAVError) as e:
         _call(obj, method, kwargs)
-    assert param in str(e.value), f"{cls}.{method}({param}={what}) raised {type(e.value).__name__}: {e.value}"
+    assert _names(str(e.value), param), (
+        f"{cls}.{method}({param}={what}) raised {type(e.value).__name__}: {e.value}"
+    )
 
 
 # --------------------------------------------------------------------------- constructors
@@ -318,7 +327,7 @@ def test_a_bad_constructor_argument_is_named(world, cls, param, what):
     kwargs[param] = BAD[what]
     with pytest.raises(TrustUAVError) as e:
         getattr(tu, cls)(**kwargs)
-    assert param in str(e.value), f"{cls}({param}={what}) raised {type(e.value).__name__}: {e.value}"
+    assert _names(str(e.value), param), f"{cls}({param}={what}) raised {type(e.value).__name__}: {e.value}"
 
 
 # --------------------------------------------------------------------------- beyond the walk

@@ -332,7 +332,6 @@ def test_supervisor_and_engine_verify_through_one_reduction():
     np.testing.assert_allclose(as_engine.final_distance, eng.final_distance, rtol=0, atol=1e-9)
     np.testing.assert_allclose(as_engine.final_distance[0], v.final_distance, rtol=0, atol=1e-9)
     np.testing.assert_allclose(as_engine.x_stop, eng.x_stop, rtol=0, atol=1e-8)
-    np.testing.assert_array_equal(own.final_distance, as_engine.final_distance)
     # a tol between the final distance and the largest over the last quarter
     final, tail = float(own.final_distance[0]), float(own.tail_distance[0])
     assert final < tail

@@ -490,12 +490,12 @@ def test_the_solver_options_reach_every_flight_of_a_verification(controllers, x0
     base = verify_switch(controllers["G3"], controllers["G2"], x0, 1.0, horizon=5.0)
     tight = verify_switch(
         controllers["G3"], controllers["G2"], x0, 1.0, horizon=5.0,
-        solver=SolverOptions(solver="dopri8", rtol=1e-11, atol=1e-13),
+        solver_options=SolverOptions(solver="dopri8", rtol=1e-11, atol=1e-13),
     )  # fmt: skip
     assert tight.verified == base.verified
     np.testing.assert_allclose(tight.x_dp, base.x_dp, rtol=0, atol=1e-8)
     starved = verify_switch(
-        controllers["G3"], controllers["G2"], x0, 1.0, horizon=5.0, solver=SolverOptions(max_steps=3)
+        controllers["G3"], controllers["G2"], x0, 1.0, horizon=5.0, solver_options=SolverOptions(max_steps=3)
     )
     assert not starved.verified
     assert "did not reach t_d" in starved.reason and "step budget of 3 steps" in starved.reason

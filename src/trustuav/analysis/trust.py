@@ -13,7 +13,8 @@ auxiliary equilibrium (eq. 20).
 
 *Verification* (Definitions 2-5). Fly the child from x_dp = x_p(t_d). The switch is
 **trustable** when the child converges to its own auxiliary equilibrium within the
-horizon, A_G(x) stays Hurwitz along the way, and the inputs stay within their limits.
+horizon, A_G(x) is Hurwitz at every monitoring sample along the way (decided at the samples,
+not between them), and the inputs stay within their limits.
 The Krasovskii derivative V̇_K is reported beside the verdict but does not decide it:
 V̇_K < 0 is sufficient for stability, not necessary, and with P from ``A0ᵀP + PA0 = −I``
 it turns positive for a while after the paper's own G3 → G4 switch although that switch
@@ -148,7 +149,7 @@ def verify_switch(
     input_policy: str = "check",
     dt: float = 0.01,
     child_fcm: FCM | None = None,
-    solver: SolverOptions = DEFAULT_SOLVER,
+    solver_options: SolverOptions = DEFAULT_SOLVER,
 ) -> Verification:
     """Fly ``parent`` from ``x0``, switch to ``child`` at ``t_d`` and check the result.
 
@@ -168,14 +169,16 @@ def verify_switch(
         Output spacing of the checks along the way, s.
     child_fcm : FCM, optional
         The child's auxiliary equilibrium, if already computed.
-    solver : SolverOptions
+    solver_options : SolverOptions
         The solver of the parent's and the child's flights (default :data:`DEFAULT_SOLVER`).
     """
     controller_arg(child, "child")  # named as the caller named them; the rest in verify_switches
     check.positive(t_d, "t_d", " s")
+    if child_fcm is not None:
+        check.instance(child_fcm, "child_fcm", FCM, "an FCM (trustuav.auxiliary_equilibrium(child)) or None")
     return verify_switches(
         parent, [child], x0, [t_d], horizon=horizon, tol=tol, input_policy=input_policy, dt=dt,
-        child_fcms=None if child_fcm is None else [child_fcm], solver=solver,
+        child_fcms=None if child_fcm is None else [child_fcm], solver_options=solver_options,
     )[0]  # fmt: skip
 
 
@@ -190,7 +193,7 @@ def verify_switches(
     input_policy: str = "check",
     dt: float = 0.01,
     child_fcms: Sequence[FCM] | None = None,
-    solver: SolverOptions = DEFAULT_SOLVER,
+    solver_options: SolverOptions = DEFAULT_SOLVER,
 ) -> list[Verification]:
     """:func:`verify_switch` for many switches from one ``x0``, as batches: the parent is flown
     once (its state at each decision time seeds every child there), and the children fly
@@ -206,7 +209,7 @@ def verify_switches(
         Decision times, s (> 0), one per child (or one for all).
     horizon : float or sequence of float
         How long each child flies after its switch, s.
-    tol, input_policy, dt, solver
+    tol, input_policy, dt, solver_options
         As :func:`verify_switch`.
     child_fcms : sequence of FCM, optional
         The children's auxiliary equilibria, if already computed.
@@ -225,7 +228,7 @@ def verify_switches(
     check.positive(tol, "tol")
     check.choice(input_policy, "input_policy", INPUT_POLICIES)
     dt = check.positive(dt, "dt", " s")
-    check.instance(solver, "solver", SolverOptions, "a SolverOptions (trustuav.options.SolverOptions(...))")
+    check.instance(solver_options, "solver_options", SolverOptions, "a trustuav.SolverOptions")
     if B:
         check.samples(
             float((t_ds + horizons).max()) / dt + 1,
@@ -252,7 +255,7 @@ def verify_switches(
     ac = parent.aircraft
     ends = t_ds + horizons
     grid = np.arange(0.0, float(ends.max()) + 0.5 * dt, dt)
-    opts = dict(options=solver, saturate=input_policy == "saturate")
+    opts = dict(options=solver_options, saturate=input_policy == "saturate")
     opts.update(x_lo=np.full(4, -np.inf), x_hi=np.full(4, np.inf))
     # The parent once, in segments that end exactly at each decision time.
     stops = np.unique(t_ds)
@@ -395,7 +398,7 @@ def reason_text(
     verdict, met: dict, *, parent: str, t_d: float, horizon: float, tol: float, message: str
 ) -> str:
     """Words for a :class:`~trustuav.engine.Verdict` code and its metrics (the supervisor's,
-    which name the FCM and the variant, are its own: ``Supervisor._reason``)."""
+    which name the FCM and the variant, are its own: ``supervisor.candidates.Verifier.reason``)."""
     if verdict == Verdict.PARENT_NOT_REACHED:
         return f"the parent {parent} did not reach t_d = {t_d} s: {message}"
     if verdict == Verdict.DIVERGED:
@@ -645,7 +648,7 @@ def transcription(
     horizon: float = 30.0,
     input_policy: str = "check",
     dt: float = 0.01,
-    solver: SolverOptions = DEFAULT_SOLVER,
+    solver_options: SolverOptions = DEFAULT_SOLVER,
 ) -> Transcription:
     """Choose the parent, test each child by eqs. 19-20, and verify each switch.
 
@@ -662,11 +665,11 @@ def transcription(
         The child candidates; by default every controller but the parent.
     t_final : float
         Length of the flights from x0 used for σmax(t) and the criterion windows, s.
-    horizon, input_policy, dt, solver
+    horizon, input_policy, dt, solver_options
         As :func:`verify_switch`.
     """
     _check_transcription(controllers, x0, t_d, parent, children, t_final, horizon, input_policy, dt)
-    check.instance(solver, "solver", SolverOptions, "a SolverOptions (trustuav.options.SolverOptions(...))")
+    check.instance(solver_options, "solver_options", SolverOptions, "a trustuav.SolverOptions")
     cs = dict(controllers) if isinstance(controllers, Mapping) else {c.name: c for c in controllers}
     grid = np.union1d(np.arange(0.0, t_final + 0.5 * dt, dt), [t_d])
     names = list(cs)
@@ -679,7 +682,8 @@ def transcription(
     involved = list(dict.fromkeys(([parent] if parent else []) + kids)) if parent else names
     flown = simulate_many(
         cs[involved[0]].aircraft, [cs[n] for n in involved], [x0] * len(involved), t_final, timepts=grid,
-        rtol=solver.rtol, atol=solver.atol, solver=solver.solver, max_steps=solver.max_steps,
+        rtol=solver_options.rtol, atol=solver_options.atol, solver=solver_options.solver,
+        max_steps=solver_options.max_steps,
     )  # fmt: skip
     trajs = dict(zip(involved, flown))
     mons = {n: monitor_trajectory(tr) for n, tr in trajs.items()}
@@ -719,7 +723,7 @@ def transcription(
         input_policy=input_policy,
         dt=dt,
         child_fcms=[fcms[k] for k in kids],
-        solver=solver,
+        solver_options=solver_options,
     )
     cands = {}
     for k, v in zip(kids, verifications):

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import inspect
 import math
+import os
 import threading
 import warnings
 from pathlib import Path
@@ -22,28 +23,21 @@ import numpy as np
 
 from .._io import atomic_path
 from ..errors import OutputError
-from ._cache import cache_key
+from ._cache import cache_key, module_files
 from ._config import cache_dir, jax_module
 
 jax = jax_module()
 
 __all__ = ["CacheWarning", "batch_map", "kernel", "register_export_types"]
 
-_SOURCES = (
-    "_aot.py",
-    "_analysis.py",
-    "_config.py",
-    "_dynamics.py",
-    "_kernel.py",
-    "_limits.py",
-    "_linalg.py",
-    "_solvers.py",
-    "_status.py",
-    "_verify.py",
-)
+_SOURCE_PATHS = tuple(module_files("trustuav.engine"))
+"""Every engine module and what it imports (found from the imports, not listed by hand)."""
 
 
-_SOURCE_PATHS = tuple(Path(__file__).parent / name for name in _SOURCES)
+def _platform() -> tuple:
+    """What else shapes an exported program: the backend it was lowered for, and equinox's error
+    mode, which changes the traced program (XLA's flags act after it, when it is compiled)."""
+    return (jax.default_backend(), os.environ.get("EQX_ON_ERROR", ""))
 
 
 class CacheWarning(UserWarning):
@@ -238,7 +232,7 @@ def _stored_path(name: str, key, origin: str) -> Path | None:
         return None
     options_, tree, sig, packed = key
     leaves = tuple((tuple(shape), np.dtype(dt).str) for shape, dt in sig)
-    ident = repr((name, options_, str(tree), leaves, packed))
+    ident = repr((name, options_, str(tree), leaves, packed, _platform()))
     sources = (*_SOURCE_PATHS, origin) if origin is not None else _SOURCE_PATHS
     return d / "aot" / f"{name}-{cache_key(*sources, extra=ident)}.exported"
 

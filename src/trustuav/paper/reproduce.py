@@ -522,7 +522,7 @@ def _step_trust_matrices(run: _Run) -> None:
     sets = {"paper": run.cs, "library": load_controllers("library", run.ac)}
     out = {}
     for name, cs in sets.items():
-        gains = json.dumps({n: c.gain.tolist() for n, c in cs.items()})
+        gains = json.dumps({n: [c.gain.tolist(), c.x_ref.tolist(), c.u_ref.tolist()] for n, c in cs.items()})
         x0 = json.dumps(np.asarray(run.x0, dtype=float).tolist())
         key = _key(("trustuav.synthesis.library",), gains, x0, _aircraft_key(run.ac))
         m = _cached_json(f"trust-{name}", key, lambda cs=cs: trust_matrix(cs, run.ac, run.x0).to_dict())

@@ -165,8 +165,7 @@ class Check(NamedTuple):
     verdict : engine :class:`~trustuav.engine.Verdict` code; status, bound : how the flight
     ended; t_stop, x_stop; final_distance : ‖x_stop − x_a‖; tail_distance : the largest
     ‖x − x_a‖ over the last quarter of the horizon (:data:`TAIL_FRACTION`) and the end, the
-    distance convergence is judged by; worst_jacobian (4, 4) : A_G at
-    the sample nearest instability (the smallest Routh-Hurwitz margin); max_jacobian (4, 4) :
+    distance convergence is judged by; max_jacobian (4, 4) :
     A_G at the sample with the largest real part of an eigenvalue (found by bisection on the
     Routh-Hurwitz terms, :func:`~trustuav.engine._linalg.max_real_part`; the caller takes its
     eigenvalues: this kernel makes no LAPACK call, so its chunks run side by side),
@@ -183,7 +182,6 @@ class Check(NamedTuple):
     x_stop: object
     final_distance: object
     tail_distance: object
-    worst_jacobian: object
     max_jacobian: object
     t_max_real_eig: object
     worst_violation: object
@@ -268,7 +266,6 @@ def _verify(
         x_stop=fl.y_stop[:4],
         final_distance=r.final_distance,
         tail_distance=r.tail_distance,
-        worst_jacobian=J[r.i_unstable],
         max_jacobian=J[i_max],
         t_max_real_eig=ts[i_max],
         worst_violation=r.worst_violation,

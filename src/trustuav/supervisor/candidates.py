@@ -15,6 +15,7 @@ import numpy as np
 
 from ..engine._status import Verdict
 from ..model.aircraft import INPUT_NAMES
+from ..options import CHECK_SOLVER
 from ._record import Record
 
 __all__ = ["SEQUENTIAL_MAX", "Candidate", "Verification", "Verifier", "rank"]
@@ -302,7 +303,7 @@ class Verifier:
         order = sorted(range(K), key=lambda i: -self.steps.get(names[i], 0))
         p, g, rest = self.members(tuple(names[i] for i in order), track)
         args = (p, g, y0[order].reshape(B, 6), t0[order].reshape(B), *rest)
-        opts = dict(n_samples=s.samples, solver="tsit5", max_steps=20_000)
+        opts = dict(n_samples=s.samples, solver=CHECK_SOLVER.solver, max_steps=CHECK_SOLVER.max_steps)
         if V == 1 and B <= SEQUENTIAL_MAX:
             # a few nominal flights: one program flies them one after the other, unbatched
             out = verify_batch(*args, sequential=True, **opts)

@@ -137,9 +137,10 @@ def _search_with_seeds(sr: Search, seed: int, multistart: int, refine: int, keep
     seeds = library_seeds(g_t, sr) if not found and initial is None else None
     if seeds is not None:
         # A search that found nothing is no proof of absence: start again from the shipped
-        # library's members nearest γ* (their free parameters), as continuation in γ* would.
+        # library's members nearest γ* (their free parameters), as continuation in γ* would;
+        # the random draws were tried already (the same seed would draw them again).
         found, near2, stats2 = run_search(
-            sr, seed=seed, multistart=multistart, refine=refine, keep_all=keep_all, initial=seeds
+            sr, seed=seed, multistart=0, refine=refine, keep_all=keep_all, initial=seeds
         )
         stats = {**stats2, "library_seeds": int(seeds.shape[0]), "first_pass": stats}
         if near2 is not None and (nearest is None or abs(near2[0] - g_t) < abs(nearest[0] - g_t)):

@@ -307,9 +307,9 @@ def trust_matrix(
     ``sstt[i][j]``: the switch i → j verifies from i's auxiliary equilibrium.
     ``ttt_fraction[i][j]``: the fraction of ``t_d_grid`` (default 1, 2, ..., 20 s) for which
     the switch i → j verifies with i flown from ``x0`` (default the paper's) until t_d.
-    ``None`` on the diagonal. Verification as :func:`trustuav.analysis.trust.verify_switch`: the child
-    converges to its own x_a within ``horizon``, A_G(x) stays Hurwitz, and the inputs stay
-    within the limits under ``input_policy``.
+    ``None`` on the diagonal. Verification as :func:`trustuav.analysis.trust.verify_switch`: the
+    child converges to its own x_a within ``horizon``, A_G(x) is Hurwitz at every monitoring
+    sample, and the inputs stay within the limits under ``input_policy``.
 
     Returns
     -------
