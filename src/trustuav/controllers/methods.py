@@ -64,7 +64,8 @@ def _model(model: LinearModel | None, aircraft: Aircraft | None) -> LinearModel:
     return linearize(aircraft or Aircraft.default(), *paper_reference())
 
 
-def _name(name, default: str) -> str:
+def _name(name) -> str:
+    """``name``, printable text (the design functions' ``name``)."""
     check.text(name, "name")
     if not name.strip() or not name.isprintable():
         raise ArgumentError(f"{check.name('name')} must be printable text, got {name!r}", check.name("name"))
@@ -112,7 +113,7 @@ def given(
     if gain is None:
         raise ArgumentError("given needs a gain: given(model, gain)", "gain")
     model = _model(model, None)
-    name = _name(name, "G")
+    name = _name(name)
     check.flag(allow_unstable, "allow_unstable")
     n, m = model.B.shape
     try:
@@ -175,7 +176,7 @@ def lfc(
         pair, a wrong number of free parameters, or a singular eigenvector matrix.
     """
     model = _model(model, None)
-    name = _name(name, "LFC")
+    name = _name(name)
     A, B = model.A, model.B
     m = B.shape[1]
     P = check_poles(poles, A, B, allow_unstable)
@@ -269,7 +270,7 @@ def lfc_family(
     if seed is not None:
         seed = check.integer(seed, "seed", lo=0)
     check.flag(best, "best")
-    name = _name(name, "LFC")
+    name = _name(name)
     model = _model(model, None)
     P = check_poles(poles, model.A, model.B, allow_unstable)
     reps = representatives(P)
@@ -314,7 +315,7 @@ def robust(
         scipy's algorithm; both minimise the sensitivity (κ) of the modal matrix.
     """
     model = _model(model, None)
-    name = _name(name, "RPA")
+    name = _name(name)
     if not isinstance(method, str) or method not in ("YT", "KNV0"):
         raise DesignError(f"robust {check.name('method')} must be 'YT' or 'KNV0', got {method!r}")
     P = check_poles(poles, model.A, model.B, allow_unstable)
@@ -383,7 +384,7 @@ def lqr(
     import control
 
     model = _model(model, None)
-    name = _name(name, "LQR")
+    name = _name(name)
     n, m = model.B.shape
     Qm, Rm = _weight(Q, "Q", n), _weight(R, "R", m)
     if np.any(np.linalg.eigvalsh(Qm) < -1e-12 * max(1.0, float(np.max(np.abs(Qm))))):

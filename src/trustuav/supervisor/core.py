@@ -487,7 +487,7 @@ class Supervisor:
         return ""
 
     # ------------------------------------------------------------------ the evaluation
-    def _goal(self, ins, h, request=None):
+    def _goal(self, ins, h):
         """(goal words, candidate names in preference order, preference values, note)."""
         fc = self.fcms
         usable = [n for n in fc if not fc[n].problem]
@@ -526,7 +526,7 @@ class Supervisor:
 
     def _evaluate(self, ins, t, x, pos, request=None) -> Decision:
         fc = self.fcms
-        goal, names, pref, note, direction = self._goal(ins, float(pos[1]), request)
+        goal, names, pref, note, direction = self._goal(ins, float(pos[1]))
         if isinstance(ins, Altitude) and request is not None and direction != 0:
             self.target = {"altitude": ins.altitude, "direction": direction, "id": request.id}
         unknown = [n for n in names if n not in fc]
