@@ -528,13 +528,15 @@ def _segment_grid(grid, ta: float, tb: float) -> np.ndarray:
     return np.concatenate([[ta], grid[(grid > ta) & (grid < tb)], [tb]])
 
 
-def fly_segments(aircraft: Aircraft, items, *, options: SolverOptions, x_lo, x_hi, saturate):
+def fly_segments(aircraft: Aircraft, items, *, options: SolverOptions, x_lo, x_hi, saturate, checks=None):
     """Fly single-controller segments as one batch: ``items`` is a list of ``(controller, y0,
     t_start, t_end, output_times)``, flown with the solver ``options``. Returns, per item,
     ``(times, rows, status, message)`` with the samples past a stop removed and the message
-    naming why it stopped."""
+    naming why it stopped. ``checks`` (:data:`~trustuav.engine._kernel.CHECKS`,) 0/1, for
+    every item: those checks are decided between the samples too, and each tuple gains a fifth
+    member, ``Flight.t_first``."""
     from ..engine._api import broadcast, capacity, run_chunked, stack
-    from ..engine._kernel import flight_batch
+    from ..engine._kernel import checked_flight_batch, flight_batch
     from ..engine._status import Status
 
     B = len(items)
@@ -557,7 +559,10 @@ def fly_segments(aircraft: Aircraft, items, *, options: SolverOptions, x_lo, x_h
         np.broadcast_to(np.asarray(x_hi, float), (B, 4)),
         full(saturate),
     )
-    fl = run_chunked(flight_batch, args, B, solver=options.solver, max_steps=int(options.max_steps))
+    if checks is not None:
+        args = (*args, np.broadcast_to(np.asarray(checks, float), (B, len(checks))))
+    program = flight_batch if checks is None else checked_flight_batch
+    fl = run_chunked(program, args, B, solver=options.solver, max_steps=int(options.max_steps))
     out = []
     for i, (c, _, ta, _, grid) in enumerate(items):
         seg_t, seg_y = fl.ts[i, : len(grid)], fl.ys[i, : len(grid)]
@@ -579,7 +584,7 @@ def fly_segments(aircraft: Aircraft, items, *, options: SolverOptions, x_lo, x_h
             message = f"under {c.name} at t = {last:.4g} s: " + aircraft.stop_reason(
                 status, int(fl.bound[i]), x_end, x_lo, x_hi
             )
-        out.append((seg_t, seg_y, status, message))
+        out.append((seg_t, seg_y, status, message) + (() if checks is None else (np.asarray(fl.t_first[i]),)))
     return out
 
 

@@ -13,8 +13,12 @@ auxiliary equilibrium (eq. 20).
 
 *Verification* (Definitions 2-5). Fly the child from x_dp = x_p(t_d). The switch is
 **trustable** when the child converges to its own auxiliary equilibrium within the
-horizon, A_G(x) is Hurwitz at every monitoring sample along the way (decided at the samples,
-not between them), and the inputs stay within their limits.
+horizon, A_G(x) is Hurwitz along the way, and the inputs stay within their limits. Both
+are decided at every monitoring sample and at every solver step between them: the
+Routh-Hurwitz margin of A_G(x) and the commands' distances to their limits are solver events,
+located by root finding where they cross zero, and the flight goes on past a crossing
+(``engine/_kernel._checked_flight``), so the verdict does not depend on how many samples are
+kept. An excursion that begins and ends inside one solver step is not seen.
 The Krasovskii derivative V̇_K is reported beside the verdict but does not decide it:
 V̇_K < 0 is sufficient for stability, not necessary, and with P from ``A0ᵀP + PA0 = −I``
 it turns positive for a while after the paper's own G3 → G4 switch although that switch
@@ -77,15 +81,21 @@ class Verification(ShortRepr):
     final_distance : float
         ‖x(t_d + horizon) − x_a(child)‖₂ (or at the point the run stopped).
     hurwitz : bool
+        A_G(x) Hurwitz along the whole child's flight: at every monitoring sample and at every
+        solver step between them (its Routh-Hurwitz margin is a solver event).
     max_real_eig : float
-        Worst (largest) real part of an eigenvalue of A_G(x) along the child's flight.
+        Worst (largest) real part of an eigenvalue of A_G(x) at the child's monitoring samples.
+    t_not_hurwitz : float or None
+        The first time A_G(x) was not Hurwitz (at a sample, or located between them), s.
     krasovskii_decreasing : bool
         V̇_K < 0 wherever f ≠ 0 along the child's flight (reported, not part of the verdict).
     max_V_K_dot : float
     krasovskii_first_increase : float or None
         First time V̇_K ≥ 0, s.
     inputs_within_limits : bool
+        No command outside its limits at a sample or (policy ``check``) between the samples.
     worst_input_violation : float
+        The largest violation at a sample (0 when only a crossing between samples was found).
     worst_input : str or None
     worst_input_time : float or None
     input_policy : str
@@ -116,6 +126,7 @@ class Verification(ShortRepr):
     horizon: float
     trajectory: Trajectory = field(repr=False)
     monitor: Monitor = field(repr=False)
+    t_not_hurwitz: float | None = None
 
     def to_dict(self) -> dict:
         return {
@@ -135,6 +146,7 @@ class Verification(ShortRepr):
             "input_policy": self.input_policy,
             "horizon": self.horizon,
             "x_dp": self.x_dp.tolist(),
+            "t_not_hurwitz": self.t_not_hurwitz,
         }
 
 
@@ -214,6 +226,7 @@ def verify_switches(
     child_fcms : sequence of FCM, optional
         The children's auxiliary equilibria, if already computed.
     """
+    from ..engine._verify import child_checks
     from .simulate import assemble, fly_schedule, fly_segments
 
     # every argument, named in any error, before any work
@@ -279,32 +292,37 @@ def verify_switches(
             g = np.concatenate([[t_ds[i]], grid[(grid > t_ds[i]) & (grid < ends[i])], [ends[i]]])
             items.append((child, y_dp, float(t_ds[i]), float(ends[i]), g))
             which.append(i)
-    flown = dict(zip(which, fly_segments(ac, items, **opts))) if items else {}
+    checks = child_checks(input_policy == "check")
+    flown = dict(zip(which, fly_segments(ac, items, checks=checks, **opts))) if items else {}
     out = []
     for i, child in enumerate(children):
         if i in flown:
-            seg_t, seg_y, status, message = flown[i]
+            seg_t, seg_y, status, message, t_first = flown[i]
             ok = int(status) == 0
             pieces = [*parent_part(reached[float(t_ds[i])]), (child, seg_t, seg_y)]
             msg = f"reached t_final = {float(ends[i])} s" if ok else message
             traj = assemble(ac, pieces, opts["saturate"], ok, msg, status, [float(t_ds[i])])
         else:
             traj = assemble(ac, p_pieces, opts["saturate"], False, p_message, p_status, [])
+            t_first = np.full(len(checks), np.inf)
         out.append(
-            _verification(parent, child, float(t_ds[i]), float(horizons[i]), tol, input_policy, traj, fcms[i])
+            _verification(
+                parent, child, float(t_ds[i]), float(horizons[i]), tol, input_policy, traj, fcms[i], t_first
+            )
         )
     return out
 
 
-def _verification(parent, child, t_d, horizon, tol, input_policy, traj, fcm) -> Verification:
-    """Metrics (the engine's reduction), verdict code and reason text for one flown switch."""
+def _verification(parent, child, t_d, horizon, tol, input_policy, traj, fcm, t_first) -> Verification:
+    """Metrics (the engine's reduction), verdict code and reason text for one flown switch;
+    ``t_first``: where the child's flight failed its checks between the samples."""
     mon = monitor_trajectory(traj)
     # the child's samples: from its first to the end (the parent never follows it)
     n = traj.time.size
     first = traj.active.index(child.name) if traj.switch_times and child.name in traj.active else n
     m = np.arange(first, n)
     x_dp = traj.states[m[0]] if m.size else traj.states[-1]
-    met = _child_metrics(child, traj, mon, m, fcm.state, tol, input_policy)
+    met = _child_metrics(child, traj, mon, m, fcm.state, tol, input_policy, t_first)
     verdict = Verdict(met["verdict"])
     reason = reason_text(
         verdict, met, parent=parent.name, t_d=t_d, horizon=horizon, tol=tol, message=traj.message
@@ -323,7 +341,7 @@ def _verification(parent, child, t_d, horizon, tol, input_policy, traj, fcm) -> 
         krasovskii_decreasing=met["krasovskii_first_increase"] is None and m.size > 0,
         max_V_K_dot=met["max_V_K_dot"],
         krasovskii_first_increase=met["krasovskii_first_increase"],
-        inputs_within_limits=met["worst_violation"] == 0.0,
+        inputs_within_limits=met["worst_violation"] == 0.0 and met["worst_input"] is None,
         worst_input_violation=met["worst_violation"],
         worst_input=met["worst_input"],
         worst_input_time=met["worst_time"],
@@ -331,11 +349,19 @@ def _verification(parent, child, t_d, horizon, tol, input_policy, traj, fcm) -> 
         horizon=float(horizon),
         trajectory=traj,
         monitor=mon,
+        t_not_hurwitz=met["t_not_hurwitz"],
     )
 
 
 def _child_metrics(
-    child: Controller, traj: Trajectory, mon: Monitor, m: np.ndarray, x_a, tol: float, input_policy: str
+    child: Controller,
+    traj: Trajectory,
+    mon: Monitor,
+    m: np.ndarray,
+    x_a,
+    tol: float,
+    input_policy: str,
+    t_first: np.ndarray,
 ) -> dict:
     """The engine's metric reduction (:func:`~trustuav.engine._verify.reduce_metrics`) on the
     child's samples ``m`` of ``traj`` and its monitor, as plain Python numbers."""
@@ -372,16 +398,17 @@ def _child_metrics(
         one(float(tol)),
         one(input_policy == "check"),
         one(parent_ok),
+        one(np.asarray(t_first, float)),
     )
     d = {k: np.asarray(v)[0] for k, v in out._asdict().items()}
     d = {k: v.item() if v.ndim == 0 else v for k, v in d.items()}
     j = int(d["worst_input"])
     d["worst_input"] = INPUT_NAMES[j] if j >= 0 else None
-    for k in ("worst_time", "krasovskii_first_increase"):
+    for k in ("worst_time", "krasovskii_first_increase", "t_not_hurwitz"):
         d[k] = None if not np.isfinite(d[k]) else float(d[k])
     if not parent_ok:
         d.update(max_real_eig=float("nan"), hurwitz=False, max_V_K_dot=float("nan"), worst_violation=0.0)
-        d.update(worst_input=None, worst_time=None, krasovskii_first_increase=None)
+        d.update(worst_input=None, worst_time=None, krasovskii_first_increase=None, t_not_hurwitz=None)
     for k in ("converged", "hurwitz", "worst_below"):
         d[k] = bool(d[k])
     return d
@@ -392,6 +419,22 @@ def limit_side(below) -> str:
     ``"above its upper"`` (then ``" limit"``); shared by :func:`reason_text` and the
     supervisor's reasons."""
     return "below its lower" if below else "above its upper"
+
+
+def hurwitz_text(t_not_hurwitz, max_real_eig, t_max_real_eig) -> str:
+    """Why the Jacobian test failed, in words: when it first failed and, where the monitoring
+    samples missed it, the largest Re λ they saw (the one copy of this sentence)."""
+    t = t_not_hurwitz if t_not_hurwitz is not None and np.isfinite(t_not_hurwitz) else t_max_real_eig
+    if max_real_eig >= 0:
+        return (
+            f"A_G(x) was not Hurwitz along the way, from t = {t:.4g} s "
+            f"(Re λ = {max_real_eig:.3g} at t = {t_max_real_eig:.4g} s)"
+        )
+    return (
+        f"A_G(x) was not Hurwitz along the way, from t = {t:.4g} s, between the monitoring samples "
+        f"(located at the solver's steps; at the samples the largest Re λ is {max_real_eig:.3g}, "
+        f"at t = {t_max_real_eig:.4g} s)"
+    )
 
 
 def reason_text(
@@ -409,15 +452,17 @@ def reason_text(
             f"(distance {met['final_distance']:.3g} > {tol:g})"
         )
     if verdict == Verdict.NOT_HURWITZ:
-        return (
-            f"A_G(x) was not Hurwitz along the way (Re λ = {met['max_real_eig']:.3g} at "
-            f"t = {met['t_max_real_eig']:.3g} s)"
-        )
+        return hurwitz_text(met.get("t_not_hurwitz"), met["max_real_eig"], met["t_max_real_eig"])
     if verdict == Verdict.INPUT_LIMIT:
         side = limit_side(met["worst_below"])
+        by = (
+            f"by {met['worst_violation']:.3g} at"
+            if met["worst_violation"] > 0
+            else "crossing it between the monitoring samples at"
+        )
         return (
-            f"the child commands {met['worst_input']} {side} limit, by {met['worst_violation']:.3g} at "
-            f"t = {met['worst_time']:.3g} s (input policy 'check'; the policy 'saturate' flies it clipped)"
+            f"the child commands {met['worst_input']} {side} limit, {by} "
+            f"t = {met['worst_time']:.4g} s (input policy 'check'; the policy 'saturate' flies it clipped)"
         )
     return Verdict.TRUSTABLE.label
 

@@ -382,7 +382,7 @@ def trust(
         f"TTT eq.19{mark['TTT']}",
         f"SSTT eq.20{mark['SSTT']}",
         "verified",
-        "max Re λ(A_G)",
+        "max Re λ(A_G) at the samples",
         "final distance",
     ):
         t.add_column(col)

@@ -25,16 +25,19 @@ import optimistix as optx  # noqa: E402
 from ._aot import batch_map, kernel, register_export_types  # noqa: E402
 from ._dynamics import AircraftParams, Gains, closed_loop, control_law, dynamics, kinematics, margins  # noqa: E402
 from ._limits import apply_limits, input_violation  # noqa: E402
-from ._linalg import eigvals, sigma_max  # noqa: E402
+from ._linalg import eigvals, hurwitz_margin, sigma_max  # noqa: E402
 from ._solvers import SOLVERS  # noqa: E402
 from ._status import Status  # noqa: E402
 
 __all__ = [
+    "CHECKS",
     "SOLVERS",
     "Evaluation",
     "Flight",
     "Status",
     "apply_limits",
+    "check_margins",
+    "checked_flight_batch",
     "evaluate",
     "evaluate_batch",
     "flight_batch",
@@ -62,7 +65,9 @@ class Flight(NamedTuple):
 
     ts : (N,) output times, ``inf`` past a stop; ys : (N, 6) ``[V, α, θ, q, X, h]``;
     status : :class:`Status` code; bound : index into :func:`margins` of the bound that
-    stopped it (−1 when none); t_stop, y_stop : where it ended.
+    stopped it (−1 when none); t_stop, y_stop : where it ended; t_first : (:data:`CHECKS`,)
+    the first time each check of :func:`check_margins` failed, located between the samples
+    (``inf`` when it never did or was not asked for).
     """
 
     ts: object
@@ -71,9 +76,42 @@ class Flight(NamedTuple):
     bound: object
     t_stop: object
     y_stop: object
+    t_first: object
 
 
-def _flight(p, g, y0, t0, t1, ts, rtol, atol, x_lo, x_hi, saturate, *, solver, max_steps):
+CHECKS = 5
+"""The checks a flight can decide between its samples (:func:`check_margins`): A_G(x) Hurwitz,
+then the four input limits ``[C_T ≥ lo, δe ≥ lo, C_T ≤ hi, δe ≤ hi]``."""
+
+_LATCH = 99  # the status :func:`stop` gives a solve stopped by a check (never returned)
+
+
+def check_margins(p, g, x):
+    """``(CHECKS,)`` margins, each positive exactly where its check holds at ``x``: the
+    Routh-Hurwitz margin of A_G(x) (:func:`~trustuav.engine._linalg.hurwitz_margin`), then the
+    command's distances inside its limits ``[u − lo, hi − u]`` (before saturation)."""
+    h = hurwitz_margin(jax.jacfwd(lambda x: closed_loop(p, g, x))(x))
+    u = control_law(g, x)
+    return jnp.concatenate([h[None], u - p.u_lo, p.u_hi - u])
+
+
+def _leave_or_fail(t, y, args, **kwargs):
+    # the state margins and the checks still open (args[5], 0/1 each); real-valued for the root finder
+    p, g, x_lo, x_hi, open_ = args[0], args[1], args[3], args[4], args[5]
+    m = jnp.minimum(
+        jnp.min(margins(p, y[:4], x_lo, x_hi)),
+        jnp.min(jnp.where(open_ > 0, check_margins(p, g, y[:4]), jnp.inf)),
+    )
+    return jnp.where(jnp.all(jnp.isfinite(y)), m, -1.0)
+
+
+def _flight(p, g, y0, t0, t1, ts, rtol, atol, x_lo, x_hi, saturate, checks=None, *, solver, max_steps):
+    """One segment; ``checks`` (:data:`CHECKS`,) 0/1: the checks of :func:`check_margins` to
+    decide between the samples (``None``: none; the flight is then one solve)."""
+    if checks is not None:
+        return _checked_flight(
+            p, g, y0, t0, t1, ts, rtol, atol, x_lo, x_hi, saturate, checks, solver=solver, max_steps=max_steps
+        )
     # ``ts=None``: only the end (or the stop) is kept, which spares the solver its search
     # for output times in every step.
     sol = diffrax.diffeqsolve(
@@ -92,7 +130,75 @@ def _flight(p, g, y0, t0, t1, ts, rtol, atol, x_lo, x_hi, saturate, *, solver, m
         throw=False,
     )
     t_stop, y_stop, status, bound = stop(sol, lambda x: margins(p, x, x_lo, x_hi))
-    return Flight(sol.ts[:-1], sol.ys[:-1], status, bound, t_stop, y_stop)
+    return Flight(sol.ts[:-1], sol.ys[:-1], status, bound, t_stop, y_stop, jnp.full(CHECKS, jnp.inf))
+
+
+def _checked_flight(p, g, y0, t0, t1, ts, rtol, atol, x_lo, x_hi, saturate, checks, *, solver, max_steps):
+    """A segment whose checks are decided at every solver step, not only at the samples: each
+    open check's margin is an event, located by root finding where it crosses zero; the
+    crossing is recorded and the flight goes on from there with that check closed, so the
+    samples, the stop and the end are those of one uninterrupted flight. A check failing at
+    ``t0`` is recorded at ``t0``. Once an input limit fails the other inputs close too, and once
+    the Jacobian test fails every check closes (the verdict needs no more): at most three solves.
+    An excursion that begins and ends inside one solver step is not seen."""
+    n = CHECKS
+    want = checks > 0
+    m0 = check_margins(p, g, y0[:4])
+    bad0 = want & ~(m0 > 0)
+    t_first = jnp.where(bad0, t0, jnp.inf)
+
+    def still_open(t_first):
+        # a failed input closes every input; a failed Jacobian test closes everything
+        inputs_open = ~jnp.isfinite(t_first[1:]).any()
+        hurwitz_open = ~jnp.isfinite(t_first[0])
+        inputs = jnp.concatenate([jnp.ones(1, bool), jnp.full(n - 1, inputs_open)])
+        return want & ~jnp.isfinite(t_first) & hurwitz_open & inputs
+
+    def solve(c):
+        t_c, y_c, ts_out, ys_out, t_first, _, _, _, _, go, k = c
+        open_ = still_open(t_first)
+        # Under vmap every member runs every solve. A member that is done flies a stand-in, the
+        # last thousandth of the segment from its start y0, and its results are not kept: a
+        # solve over an empty interval costs a batch as much as several whole flights.
+        t_a = jnp.where(go, t_c, t1 - 1e-3 * (t1 - t0))
+        sol = diffrax.diffeqsolve(
+            diffrax.ODETerm(_rhs),
+            SOLVERS[solver](),
+            t_a,
+            t1,
+            None,
+            jnp.where(go, y_c, y0),
+            args=(p, g, saturate, x_lo, x_hi, open_.astype(y_c.dtype)),
+            saveat=diffrax.SaveAt(ts=jnp.clip(ts, t_a, t1), t1=True),
+            stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol),
+            event=diffrax.Event(_leave_or_fail, root_finder=optx.Newton(rtol=1e-10, atol=1e-12)),
+            max_steps=max_steps,
+            adjoint=diffrax.ForwardMode(),
+            throw=False,
+        )
+        at = lambda x: jnp.concatenate(  # noqa: E731
+            [margins(p, x, x_lo, x_hi), jnp.where(open_, check_margins(p, g, x), jnp.inf)]
+        )
+        t_stop, y_stop, status, bound = stop(sol, at, beyond=_LATCH)
+        failed = (status == _LATCH) & (jnp.arange(n) == bound - STATE_MARGINS)
+        mine = ts >= t_c  # the rows this solve flew; a failed check's row is flown again next
+        ts_out = jnp.where(mine, sol.ts[:-1], ts_out)
+        ys_out = jnp.where(mine[:, None], sol.ys[:-1], ys_out)
+        again = (status == _LATCH) & (t_stop < t1)
+        t_first = jnp.where(failed, t_stop, t_first)
+        status = jnp.where(status == _LATCH, Status.OK, status)
+        bound = jnp.where(status == Status.OK, -1, bound)
+        new = (t_stop, y_stop, ts_out, ys_out, t_first, status, bound, t_stop, y_stop, again, k + 1)
+        return jax.tree.map(lambda a, b: jnp.where(go, a, b), new, c)
+
+    init = (t0, y0, ts, jnp.full((ts.shape[0], y0.shape[0]), jnp.inf), t_first,
+            Status.OK, -1, t0, y0, True, 0)  # fmt: skip
+    init = jax.tree.map(jnp.asarray, init)
+    # each solve but the last closes a check: three at most (the counter only guards); the loop
+    # ends as soon as no member of a batch has a solve left
+    c = jax.lax.while_loop(lambda c: c[-2] & (c[-1] < 3), solve, init)
+    _, _, ts_out, ys_out, t_first, status, bound, t_stop, y_stop, _, _ = c
+    return Flight(ts_out, ys_out, status, bound, t_stop, y_stop, t_first)
 
 
 STATE_MARGINS = 12
@@ -140,6 +246,15 @@ def _flight_batch(
     """
     one = partial(_flight, solver=solver, max_steps=max_steps)
     return batch_map(one, p, g, y0, t0, t1, ts, rtol, atol, x_lo, x_hi, saturate)
+
+
+def _checked_flight_batch(
+    p, g, y0, t0, t1, ts, rtol, atol, x_lo, x_hi, saturate, checks, *, solver="tsit5", max_steps=200_000
+):
+    """:func:`_flight_batch` with ``checks`` (B, :data:`CHECKS`) 0/1 decided between the
+    samples (``Flight.t_first``)."""
+    one = partial(_flight, solver=solver, max_steps=max_steps)
+    return batch_map(one, p, g, y0, t0, t1, ts, rtol, atol, x_lo, x_hi, saturate, checks)
 
 
 class Evaluation(NamedTuple):
@@ -194,6 +309,7 @@ def _sigma_batch(E):
 
 register_export_types(AircraftParams, Gains, Flight, Evaluation)
 flight_batch = kernel(_flight_batch, "flight_batch", static=("solver", "max_steps"))
+checked_flight_batch = kernel(_checked_flight_batch, "checked_flight_batch", static=("solver", "max_steps"))
 evaluate_batch = kernel(_evaluate_batch, "evaluate_batch", static=("sigma",))
 eigenvalues_batch = kernel(_eigenvalues_batch, "eigenvalues_batch")
 sigma_batch = kernel(_sigma_batch, "sigma_batch")

@@ -27,6 +27,7 @@ import jax.numpy as jnp  # noqa: E402
 __all__ = [
     "charpoly4",
     "eigvals",
+    "hurwitz_margin",
     "max_real_eig_at_max",
     "max_real_eig_candidates",
     "max_real_part",
@@ -132,6 +133,17 @@ def routh_hurwitz(a, shift=0.0):
     b4 = a4 + c * (a3 + c * (a2 + c * (a1 + c)))
     d2 = b1 * b2 - b3
     return b1, b3, b4, d2, b3 * d2 - b1 * b1 * b4
+
+
+def hurwitz_margin(J):
+    """Positive exactly when the 4×4 ``J`` is Hurwitz: the smallest of the Routh-Hurwitz terms
+    (:func:`routh_hurwitz`) of its characteristic polynomial, each scaled by a power of
+    ``|a1|`` to be dimensionless. Continuous in ``J``, so a solver event can locate where a
+    flight's Jacobian stops being Hurwitz (jax)."""
+    a = charpoly4(J)
+    b1, b3, b4, d2, d3 = routh_hurwitz(a)
+    r = jnp.maximum(jnp.abs(a[0]), 1e-12)  # a scale, s⁻¹
+    return jnp.min(jnp.stack([b1 / r, b3 / r**3, b4 / r**4, d2 / r**3, d3 / r**6]))
 
 
 def max_real_eig_candidates(J, seeds: int = 8):

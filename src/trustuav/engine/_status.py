@@ -60,8 +60,8 @@ class Verdict(_Code):
     TRUSTABLE = (
         0,
         "trustable",
-        "the child converged to its own x_a, A_G(x) was Hurwitz at every monitoring sample and the inputs "
-        "stayed within their limits (as the input policy asks)",
+        "the child converged to its own x_a, A_G(x) was Hurwitz at every monitoring sample and every solver "
+        "step between them, and the inputs stayed within their limits (as the input policy asks)",
     )
     PARENT_NOT_REACHED = (
         1,

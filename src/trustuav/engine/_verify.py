@@ -9,8 +9,11 @@ verdict code orders the reasons (the first that applies wins):
 ``DIVERGED``            the child's flight stopped (envelope, bound, non-finite, step limit);
 ``NOT_CONVERGED``       ‖x − x_a(child)‖₂ ≥ tol at the end (``tail_fraction`` > 0: at some
                         valid sample of the last ``tail_fraction`` of the horizon, or the end);
-``NOT_HURWITZ``         A_G(x) was not Hurwitz at a sample (the per-sample ``instability``
-                        measure ≥ 0: the engine's max Re λ, the supervisor's −Routh–Hurwitz margin);
+``NOT_HURWITZ``         A_G(x) was not Hurwitz somewhere along the flight: at a sample (the
+                        per-sample ``instability`` measure ≥ 0: the engine's max Re λ, the
+                        supervisor's −Routh–Hurwitz margin) or between the samples, where the
+                        flight's Routh–Hurwitz margin crossed zero at a solver step
+                        (``Flight.t_first``; the supervisor's flights stop there);
 ``INPUT_LIMIT``         a command left its limits, and the input policy is ``check``;
 ``TRUSTABLE``           none of these.
 
@@ -31,15 +34,17 @@ jax = jax_module()
 import jax.numpy as jnp  # noqa: E402
 
 from ._aot import batch_map, kernel, register_export_types  # noqa: E402
-from ._kernel import STATE_MARGINS, _flight, evaluate, input_violation  # noqa: E402
+from ._kernel import CHECKS, STATE_MARGINS, _flight, evaluate, input_violation  # noqa: E402
 from ._linalg import max_real_eig_at_max  # noqa: E402
 from ._status import Status, Verdict  # noqa: E402
 
 __all__ = [
     "INPUT_STOP",
+    "UNSTABLE_STOP",
     "Reduction",
     "SwitchMetrics",
     "child_batch",
+    "child_checks",
     "reduce_flight",
     "sample_mask",
     "switch_batch",
@@ -51,6 +56,9 @@ INPUT_STOP = 20
 """Status of a flight stopped where a command crossed one of its limits (the supervisor's
 verification flights; ``bound`` then indexes ``[CT lo, δe lo, CT hi, δe hi]`` after the
 :data:`~trustuav.engine._kernel.STATE_MARGINS` state margins)."""
+UNSTABLE_STOP = 21
+"""Status of a flight stopped at the solver step where A_G(x) stopped being Hurwitz (the
+supervisor's verification flights)."""
 
 
 class SwitchMetrics(NamedTuple):
@@ -59,9 +67,10 @@ class SwitchMetrics(NamedTuple):
     verdict : :class:`Verdict`; child_status : :class:`Status` of the child's flight;
     t_stop, x_stop : where it ended; final_distance : ‖x_stop − x_a‖₂; converged;
     max_real_eig, t_max_real_eig : the worst Re λ(A_G(x)) over the samples and when;
-    hurwitz; worst_violation, worst_input (index, −1 when none), worst_time, worst_below
-    (the violated limit is the lower one); max_V_K_dot; krasovskii_first_increase (NaN when
-    V̇_K < 0 throughout, wherever f ≠ 0).
+    hurwitz : A_G(x) Hurwitz along the whole flight (decided between the samples too);
+    t_not_hurwitz : the first time it was not (NaN when never); worst_violation, worst_input
+    (index, −1 when none), worst_time, worst_below (the violated limit is the lower one);
+    max_V_K_dot; krasovskii_first_increase (NaN when V̇_K < 0 throughout, wherever f ≠ 0).
     """
 
     verdict: object
@@ -79,6 +88,7 @@ class SwitchMetrics(NamedTuple):
     worst_below: object
     max_V_K_dot: object
     krasovskii_first_increase: object
+    t_not_hurwitz: object
 
 
 class Reduction(NamedTuple):
@@ -88,9 +98,12 @@ class Reduction(NamedTuple):
     final_distance : ‖x_stop − x_a‖₂; tail_distance : the distance convergence is judged by
     (``final_distance`` when ``tail_fraction`` is 0); converged; i_unstable : the valid sample
     with the largest ``instability`` (0 when none is valid), worst_instability : its value,
-    hurwitz : it is negative; worst_violation, worst_input (index, −1 when none), worst_time,
-    worst_below (the violated limit is the lower one): the worst sampled input violation or,
-    for a flight stopped at an input limit (``input_stops``), that crossing (violation 0).
+    hurwitz : it is negative and no check between the samples failed; worst_violation,
+    worst_input (index, −1 when none), worst_time, worst_below (the violated limit is the lower
+    one): the worst sampled input violation or, for a crossing found between the samples (or a
+    flight stopped at an input limit, ``input_stops``), that crossing (violation 0 when no
+    sample saw it); t_not_hurwitz : the first time the Jacobian test failed, between the
+    samples or at one (NaN when never).
     """
 
     verdict: object
@@ -105,6 +118,7 @@ class Reduction(NamedTuple):
     worst_input: object
     worst_time: object
     worst_below: object
+    t_not_hurwitz: object
 
 
 def sample_mask(ts, ys, n_valid=None):
@@ -137,6 +151,7 @@ def reduce_flight(
     input_stops=False,
     bound=None,
     t_stop=None,
+    t_first=None,
 ):
     """The verdict of one flight (the tree in this module's docstring) from its samples: the
     one definition of convergence, of the Jacobian test and of the input-limit test.
@@ -144,7 +159,9 @@ def reduce_flight(
     ``ts`` (N,) sample times, ``valid`` (N,) the samples to read (:func:`sample_mask`);
     ``instability`` (N,) per sample, negative exactly where A_G(x) is Hurwitz; ``command``
     (N, 2) ``u`` before limits; ``status``, ``y_stop`` how and where the flight ended;
-    ``check_inputs`` (bool) the input policy is ``check``; ``parent_ok`` the flight started.
+    ``check_inputs`` (bool) the input policy is ``check``; ``parent_ok`` the flight started;
+    ``t_first`` (:data:`~trustuav.engine._kernel.CHECKS`,) where the flight's checks failed
+    between the samples (``Flight.t_first``; ``None``: decided at the samples only).
 
     Options (Python values, fixed per compiled program):
 
@@ -153,11 +170,15 @@ def reduce_flight(
         samples ``xs`` (N, 4) at ``ts ≥ t0 + (1 − tail_fraction) · horizon`` and the end.
     input_stops : bool
         A flight that stopped where a command crossed a limit (status :data:`INPUT_STOP`,
-        ``bound`` its margin, at ``t_stop``) is ``INPUT_LIMIT`` before anything else.
+        ``bound`` its margin, at ``t_stop``) is ``INPUT_LIMIT`` before anything else; one
+        that stopped where A_G(x) stopped being Hurwitz (:data:`UNSTABLE_STOP`) is
+        ``NOT_HURWITZ``: the first failure decides, and the flight goes no further.
     """
     inst = jnp.where(valid, instability, -jnp.inf)
     i_un = jnp.argmax(inst)
-    hurwitz = inst[i_un] < 0
+    t_bad_sample = jnp.min(jnp.where(inst >= 0, ts, jnp.inf))
+    t_unstable = t_bad_sample if t_first is None else jnp.minimum(t_bad_sample, t_first[0])
+    hurwitz = (inst[i_un] < 0) & ~jnp.isfinite(t_unstable)
     viol = jnp.where(valid[:, None], input_violation(command, u_lo, u_hi), 0.0)
     flat = jnp.argmax(viol)
     i_v, j_v = flat // viol.shape[1], flat % viol.shape[1]
@@ -167,7 +188,16 @@ def reduce_flight(
     worst_time = jnp.where(worst > 0, ts[i_v], jnp.nan)
     worst_below = below & (worst > 0)
     inputs_bad = (worst > 0) & check_inputs
-    input_stop = False
+    if t_first is not None:
+        # a crossing between the samples: the first one, where no sample saw a violation
+        j_x = jnp.argmin(t_first[1:])
+        crossed = jnp.isfinite(t_first[1 + j_x])
+        seen = worst > 0
+        worst_input = jnp.where(seen, worst_input, jnp.where(crossed, j_x % 2, -1))
+        worst_time = jnp.where(seen, worst_time, jnp.where(crossed, t_first[1 + j_x], jnp.nan))
+        worst_below = jnp.where(seen, worst_below, crossed & (j_x < 2))
+        inputs_bad = check_inputs & (seen | crossed)
+    input_stop = unstable_stop = False
     if input_stops:
         # a flight stopped where a command crossed a limit: that crossing is the worst known
         input_stop = status == INPUT_STOP
@@ -177,6 +207,10 @@ def reduce_flight(
         worst_below = jnp.where(input_stop, j_stop < 2, worst_below)
         inputs_bad = check_inputs & (input_stop | (worst > 0))
         worst = jnp.where(input_stop, 0.0, worst)
+        # a flight stopped where A_G(x) stopped being Hurwitz
+        unstable_stop = status == UNSTABLE_STOP
+        t_unstable = jnp.where(unstable_stop, jnp.minimum(t_unstable, t_stop), t_unstable)
+        hurwitz = hurwitz & ~unstable_stop
     final = jnp.linalg.norm(y_stop[:4] - x_a)
     tail_d = final
     if tail_fraction > 0:
@@ -193,7 +227,7 @@ def reduce_flight(
             Verdict.INPUT_LIMIT,
             jnp.where(
                 ~completed,
-                Verdict.DIVERGED,
+                jnp.where(unstable_stop, Verdict.NOT_HURWITZ, Verdict.DIVERGED),
                 jnp.where(
                     ~converged,
                     Verdict.NOT_CONVERGED,
@@ -219,12 +253,16 @@ def reduce_flight(
         worst_input=worst_input,
         worst_time=worst_time,
         worst_below=worst_below,
+        t_not_hurwitz=jnp.where(jnp.isfinite(t_unstable), t_unstable, jnp.nan),
     )
 
 
-def switch_metrics(p, g, ts, ys, n_valid, status, y_stop, x_a, tol, check_inputs, parent_ok=True):
+def switch_metrics(
+    p, g, ts, ys, n_valid, status, y_stop, x_a, tol, check_inputs, parent_ok=True, t_first=None
+):
     """Reduce one child flight (samples ``ts`` (N,), ``ys`` (N, 6), the first ``n_valid``
-    meant) to :class:`SwitchMetrics`. Samples past a stop (``inf``) are ignored."""
+    meant; ``t_first`` its checks between the samples, ``Flight.t_first``) to
+    :class:`SwitchMetrics`. Samples past a stop (``inf``) are ignored."""
     valid = sample_mask(ts, ys, n_valid)
     X = jnp.where(valid[:, None], ys[:, :4], y_stop[:4])  # masked rows: a harmless copy
     ev = jax.vmap(lambda x: evaluate(p, g, x, sigma=False))(X)
@@ -232,17 +270,20 @@ def switch_metrics(p, g, ts, ys, n_valid, status, y_stop, x_a, tol, check_inputs
     re = max_real_eig_at_max(ev.jacobian, valid)
     return reduce_metrics(
         ts, valid, re, ev.V_K_dot, ev.f_norm, ev.command,
-        p.u_lo, p.u_hi, status, y_stop, x_a, tol, check_inputs, parent_ok,
+        p.u_lo, p.u_hi, status, y_stop, x_a, tol, check_inputs, parent_ok, t_first,
     )  # fmt: skip
 
 
 def reduce_metrics(
-    ts, valid, re, V_K_dot, f_norm, command, u_lo, u_hi, status, y_stop, x_a, tol, check_inputs, parent_ok
-):
+    ts, valid, re, V_K_dot, f_norm, command, u_lo, u_hi, status, y_stop, x_a, tol, check_inputs, parent_ok,
+    t_first=None,
+):  # fmt: skip
     """:class:`SwitchMetrics` from the monitoring terms at the child's samples: the verdict of
     :func:`reduce_flight` (its Hurwitz measure ``re``, the largest Re λ(A_G) per sample; the
     final distance), with the engine's report (the Krasovskii terms, the last sample)."""
-    r = reduce_flight(ts, valid, re, command, u_lo, u_hi, status, y_stop, x_a, tol, check_inputs, parent_ok)
+    r = reduce_flight(
+        ts, valid, re, command, u_lo, u_hi, status, y_stop, x_a, tol, check_inputs, parent_ok, t_first=t_first
+    )
     kras_bad = valid & (V_K_dot >= 0) & (f_norm >= 1e-9)
     first = jnp.where(kras_bad.any(), ts[jnp.argmax(kras_bad)], jnp.nan)
     return SwitchMetrics(
@@ -261,6 +302,7 @@ def reduce_metrics(
         worst_below=r.worst_below,
         max_V_K_dot=jnp.max(jnp.where(valid, V_K_dot, -jnp.inf)),
         krasovskii_first_increase=first,
+        t_not_hurwitz=r.t_not_hurwitz,
     )
 
 
@@ -291,23 +333,19 @@ def _child(
 ):
     ts = t_d + horizon * jnp.linspace(0.0, 1.0, n_samples)
     fl = _flight(
-        p,
-        g,
-        y_dp,
-        t_d,
-        t_d + horizon,
-        ts,
-        rtol,
-        atol,
-        x_lo,
-        x_hi,
-        saturate,
-        solver=solver,
-        max_steps=max_steps,
-    )
+        p, g, y_dp, t_d, t_d + horizon, ts, rtol, atol, x_lo, x_hi, saturate, child_checks(check_inputs),
+        solver=solver, max_steps=max_steps,
+    )  # fmt: skip
     return switch_metrics(
-        p, g, fl.ts, fl.ys, n_samples, fl.status, fl.y_stop, x_a, tol, check_inputs, parent_ok
+        p, g, fl.ts, fl.ys, n_samples, fl.status, fl.y_stop, x_a, tol, check_inputs, parent_ok, fl.t_first
     )
+
+
+def child_checks(check_inputs):
+    """The checks a child's flight decides between its samples (``Flight.t_first``): the
+    Jacobian test always, the input limits under the ``check`` policy."""
+    c = jnp.asarray(check_inputs, float)
+    return jnp.concatenate([jnp.ones(1), jnp.full(CHECKS - 1, c)])
 
 
 def _child_batch(

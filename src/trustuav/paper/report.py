@@ -317,7 +317,7 @@ def _eq23_verification(r: dict) -> list[str]:
                 "stable, paper's Def. 5 (`ignore`)",
                 "inputs within limits (`check`, default)",
                 "flown clipped (`saturate`)",
-                "worst Re λ(A_G)",
+                "worst Re λ(A_G) at the samples",
                 "paper",
             ],
             rows,

@@ -29,10 +29,15 @@ import jax.numpy as jnp  # noqa: E402
 
 from ..engine._aot import batch_map, kernel, register_export_types  # noqa: E402
 from ..engine._dynamics import closed_loop, control_law, dynamics, kinematics, margins  # noqa: E402
-from ..engine._kernel import SOLVERS, evaluate, stop  # noqa: E402
+from ..engine._kernel import (  # noqa: E402
+    SOLVERS,
+    STATE_MARGINS,
+    evaluate,
+    stop,
+)
 from ..engine._limits import apply_limits  # noqa: E402
-from ..engine._linalg import charpoly4, eigvals, max_real_part, routh_hurwitz  # noqa: E402
-from ..engine._verify import INPUT_STOP, reduce_flight, sample_mask  # noqa: E402
+from ..engine._linalg import charpoly4, eigvals, hurwitz_margin, max_real_part  # noqa: E402
+from ..engine._verify import INPUT_STOP, UNSTABLE_STOP, reduce_flight, sample_mask  # noqa: E402
 
 __all__ = [
     "INPUT_STOP",
@@ -80,17 +85,25 @@ def _rhs(t, y, args):
     return jnp.concatenate([dynamics(p, x, u) + disturbance(wind, t), kinematics(x)])
 
 
-def _all_margins(p, g, x, x_lo, x_hi, check):
+def _all_margins(p, g, x, x_lo, x_hi, check, unstable=False):
     """The engine's 12 state margins, then the 4 input margins ``[CT − lo, δe − lo, hi − CT,
-    hi − δe]`` where ``check`` is set (``inf`` otherwise)."""
+    hi − δe]`` where ``check`` is set (``inf`` otherwise), then, with ``unstable`` (a Python
+    flag), the Routh-Hurwitz margin of A_G(x) (index :data:`UNSTABLE_MARGIN`)."""
     u = control_law(g, x)
     m_in = jnp.concatenate([u - p.u_lo, p.u_hi - u])
-    return jnp.concatenate([margins(p, x, x_lo, x_hi), jnp.where(check > 0, m_in, jnp.inf)])
+    out = [margins(p, x, x_lo, x_hi), jnp.where(check > 0, m_in, jnp.inf)]
+    if unstable:
+        out.append(hurwitz_margin(jax.jacfwd(lambda x: closed_loop(p, g, x))(x))[None])
+    return jnp.concatenate(out)
 
 
-def _leave(t, y, args, **kwargs):
+UNSTABLE_MARGIN = STATE_MARGINS + 4
+"""The index of the Jacobian's margin among a verification flight's margins."""
+
+
+def _leave(t, y, args, *, unstable=False, **kwargs):
     p, g, x_lo, x_hi, check = args[0], args[1], args[4], args[5], args[6]
-    m = jnp.min(_all_margins(p, g, y[:4], x_lo, x_hi, check))
+    m = jnp.min(_all_margins(p, g, y[:4], x_lo, x_hi, check, unstable))
     return jnp.where(jnp.all(jnp.isfinite(y)), m, -1.0)
 
 
@@ -108,7 +121,12 @@ class Segment(NamedTuple):
     steps: object
 
 
-def _fly(p, g, y0, t0, t1, ts, rtol, atol, x_lo, x_hi, saturate, check, wind, *, solver, max_steps):
+def _fly(
+    p, g, y0, t0, t1, ts, rtol, atol, x_lo, x_hi, saturate, check, wind, *, solver, max_steps, unstable=False
+):
+    """``unstable`` (a verification flight): the flight also stops at the step where A_G(x)
+    stops being Hurwitz (status :data:`~trustuav.engine._verify.UNSTABLE_STOP`), so the
+    Jacobian test is decided at every solver step, not only at the samples."""
     sol = diffrax.diffeqsolve(
         diffrax.ODETerm(_rhs),
         SOLVERS[solver](),
@@ -119,13 +137,14 @@ def _fly(p, g, y0, t0, t1, ts, rtol, atol, x_lo, x_hi, saturate, check, wind, *,
         args=(p, g, saturate, wind, x_lo, x_hi, check),
         saveat=diffrax.SaveAt(ts=ts, t1=True),
         stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol),
-        event=diffrax.Event(_leave, root_finder=None, direction=False),
+        event=diffrax.Event(partial(_leave, unstable=unstable), root_finder=None, direction=False),
         max_steps=max_steps,
         adjoint=diffrax.ForwardMode(),
         throw=False,
     )
-    margins_at = lambda x: _all_margins(p, g, x, x_lo, x_hi, check)  # noqa: E731
+    margins_at = lambda x: _all_margins(p, g, x, x_lo, x_hi, check, unstable)  # noqa: E731
     t_stop, y_stop, status, bound = stop(sol, margins_at, beyond=INPUT_STOP)
+    status = jnp.where(bound == UNSTABLE_MARGIN, UNSTABLE_STOP, status)
     return Segment(sol.ts[:-1], sol.ys[:-1], status, bound, t_stop, y_stop, sol.stats["num_steps"])
 
 
@@ -172,7 +191,9 @@ class Check(NamedTuple):
     t_max_real_eig : that sample's time;
     worst_violation, worst_input (−1 none), worst_time, worst_below : the worst sampled input
     violation (or, for a flight stopped at a limit, the crossing); u_min, u_max : (2,) the
-    range of the commands over the samples; steps : the solver's steps (its cost).
+    range of the commands over the samples; steps : the solver's steps (its cost);
+    t_not_hurwitz : the first time A_G(x) was not Hurwitz, at a sample or at the solver step
+    that stopped the flight there (NaN when never).
     """
 
     verdict: object
@@ -191,16 +212,7 @@ class Check(NamedTuple):
     u_min: object
     u_max: object
     steps: object
-
-
-def _routh_hurwitz_margin(J):
-    """Positive exactly when the 4×4 ``J`` is Hurwitz: the smallest of the Routh-Hurwitz
-    terms of its characteristic polynomial (the engine's :func:`routh_hurwitz`), each scaled
-    to be dimensionless."""
-    a = charpoly4(J)
-    b1, b3, b4, d2, d3 = routh_hurwitz(a)
-    r = jnp.maximum(jnp.abs(a[0]), 1e-12)  # a scale, s⁻¹
-    return jnp.min(jnp.stack([b1 / r, b3 / r**3, b4 / r**4, d2 / r**3, d3 / r**6]))
+    t_not_hurwitz: object
 
 
 def _verify(
@@ -242,6 +254,7 @@ def _verify(
         wind,
         solver=solver,
         max_steps=max_steps,
+        unstable=input_stops,
     )
     valid = sample_mask(fl.ts, fl.ys)
     X = jnp.where(valid[:, None], fl.ys[:, :4], fl.y_stop[:4])
@@ -251,7 +264,7 @@ def _verify(
     J = jax.vmap(jax.jacfwd(lambda x: closed_loop(p, g, x)))(X)
     cmd = control_law(g, X)
     r = reduce_flight(
-        ts, valid, -jax.vmap(_routh_hurwitz_margin)(J), cmd, p.u_lo, p.u_hi, fl.status, fl.y_stop,
+        ts, valid, -jax.vmap(hurwitz_margin)(J), cmd, p.u_lo, p.u_hi, fl.status, fl.y_stop,
         x_a, tol, check > 0, xs=X, t0=t0, horizon=horizon, tail_fraction=tail_fraction,
         input_stops=input_stops, bound=fl.bound, t_stop=fl.t_stop,
     )  # fmt: skip
@@ -275,6 +288,7 @@ def _verify(
         u_min=big.min(axis=0),
         u_max=small.max(axis=0),
         steps=fl.steps,
+        t_not_hurwitz=r.t_not_hurwitz,
     )
 
 

@@ -24,7 +24,7 @@ import jax.numpy as jnp  # noqa: E402
 
 from ..engine._aot import kernel  # noqa: E402
 from ..engine._kernel import _flight, evaluate  # noqa: E402
-from ..engine._verify import switch_metrics  # noqa: E402
+from ..engine._verify import child_checks, switch_metrics  # noqa: E402
 
 __all__ = ["OUTPUTS", "run_chunk"]
 
@@ -39,6 +39,7 @@ OUTPUTS = (
     "final_distance",
     "max_real_eig",
     "t_max_real_eig",
+    "t_not_hurwitz",
     "worst_violation",
     "worst_input",
     "worst_time",
@@ -70,9 +71,12 @@ def _switch(p, g, x_a, y_dp, ok, t_d, s, horizon, tol, rtol, atol, saturate, che
     y0 = jnp.where(ok, y_dp, jnp.concatenate([x_a, jnp.zeros(2)]))  # a harmless start when not reached
     ts = t_d + horizon * s
     fl = _flight(
-        p, g, y0, t_d, t_d + horizon, ts, rtol, atol, -inf, inf, saturate, solver=solver, max_steps=max_steps
+        p, g, y0, t_d, t_d + horizon, ts, rtol, atol, -inf, inf, saturate, child_checks(check),
+        solver=solver, max_steps=max_steps,
+    )  # fmt: skip
+    return switch_metrics(
+        p, g, fl.ts, fl.ys, s.shape[0], fl.status, fl.y_stop, x_a, tol, check, ok, fl.t_first
     )
-    return switch_metrics(p, g, fl.ts, fl.ys, s.shape[0], fl.status, fl.y_stop, x_a, tol, check, ok)
 
 
 def _chunk_program(
@@ -120,6 +124,7 @@ def _chunk_program(
         "final_distance": per_pair(m.final_distance),
         "max_real_eig": per_pair(m.max_real_eig),
         "t_max_real_eig": per_pair(m.t_max_real_eig),
+        "t_not_hurwitz": per_pair(m.t_not_hurwitz),
         "worst_violation": per_pair(m.worst_violation),
         "worst_input": per_pair(m.worst_input),
         "worst_time": per_pair(m.worst_time),

@@ -582,6 +582,7 @@ def _verification_variables(a: dict) -> dict:
         ("final_distance", np.nan),
         ("max_real_eig", np.nan),
         ("t_max_real_eig", np.nan),
+        ("t_not_hurwitz", np.nan),
         ("worst_violation", 0.0),
         ("worst_input", -1),
         ("worst_time", np.nan),
@@ -633,12 +634,21 @@ def _verification_variables(a: dict) -> dict:
             a["t_max_real_eig"],
             {"long_name": "when max_real_eig occurred", "units": "s"},
         ),
+        "t_not_hurwitz": (
+            dims3,
+            a["t_not_hurwitz"],
+            {
+                "long_name": "the first time A_G(x) was not Hurwitz along the child's flight",
+                "units": "s",
+                "note": "at a sample or between them (a solver event); NaN: Hurwitz throughout",
+            },
+        ),
         "worst_violation": (
             dims3,
             a["worst_violation"],
             {
                 "long_name": "largest distance of a command outside its limit over the child's samples",
-                "note": "0: within the limits",
+                "note": "0: within the limits at the samples (worst_time: a crossing found between them)",
             },
         ),
         "worst_input": (
