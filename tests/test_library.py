@@ -67,7 +67,7 @@ def test_spec_duplicate_names(tmp_path):
 def test_spec_impossible_gamma(tmp_path):
     p = tmp_path / "s.toml"
     p.write_text(SPEC.replace("gamma = 0.02", "gamma = 0.9"))
-    with pytest.raises(LibrarySpecError, match="impossible"):
+    with pytest.raises(LibrarySpecError, match="outside the range the synthesis accepts"):
         load_spec(p)
     p.write_text(SPEC.replace("gamma = 0.02", 'gamma = "0.02"'))
     with pytest.raises(LibrarySpecError, match="gamma"):

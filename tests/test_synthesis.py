@@ -89,13 +89,14 @@ def test_infeasible_gamma_is_named_with_the_nearest_and_nothing_saved(runner, tm
     assert "was not found by the search" in msg and "no proof that none exists" in msg
     assert "cannot be flown" not in msg
     nearest = float(msg.split("nearest gamma reached is ")[1].split()[0])
-    # with C_T >= 0 nothing steeper than the zero-thrust glide (about -0.045 rad) is reachable
-    assert -0.047 < nearest < -0.040
+    # the search gets past the zero-thrust glide at 21 m/s (-0.0447) but not to -0.06, which a
+    # trim sweep does not rule out (at V >= 26 m/s steady flight at -0.06 has C_T >= 0)
+    assert -0.06 < nearest < -0.040
     assert not path.exists()
 
 
 def test_infeasible_raises_synthesis_error(aircraft):
-    with pytest.raises(SynthesisError, match="not a flight-path angle"):
+    with pytest.raises(SynthesisError, match="outside the range the synthesis accepts"):
         synthesize(aircraft, 0.7)
 
 

@@ -12,7 +12,17 @@ from ..model.aircraft import Aircraft
 from ..model.linearize import LinearModel
 from .reference import design_setup
 from .result import Synthesis, SynthesisError, checked, result_of
-from .search import CT_MARGIN, Search, library_seeds, prepare_starts, run_search, search_summary
+from .search import (
+    CT_MARGIN,
+    Search,
+    continuation,
+    library_seeds,
+    prepare_starts,
+    run_search,
+    search_summary,
+    trim_airspeed,
+    within_limits,
+)
 
 __all__ = ["synthesize"]
 
@@ -76,17 +86,27 @@ def synthesize(
     Raises
     ------
     SynthesisError
-        When no member flies γ* within the limits; ``err.nearest`` is the nearest γ reached.
+        When no member flies γ* within the limits. Where a trim sweep over the envelope shows
+        that no steady flight at γ* exists within the limits (:func:`infeasibility`), before
+        any search, with ``err.proof``; else after the search (random draws, the shipped
+        library's members, continuation in γ*), with ``err.nearest`` the nearest γ reached and
+        the words "not found by the search": a failed search proves nothing about absence.
     """
     t_start = time.perf_counter()
     g_t = check.real(gamma, "gamma")
     if not abs(g_t) < 0.5:
-        raise SynthesisError(f"--gamma {g_t:g} rad is not a flight-path angle this model can fly (|γ| < 0.5)")
+        raise SynthesisError(
+            f"--gamma {g_t:g} rad is outside the range the synthesis accepts (|gamma| < 0.5 rad); pass a "
+            "smaller flight-path angle"
+        )
     check.choice(objective, "objective", ("kappa", "radius"))
     multistart = check.integer(multistart, "multistart", lo=0 if initial is not None else 1, hi=64)
     refine = check.integer(refine, "refine", lo=1, hi=16)
     seed = check.integer(seed, "seed", lo=0)
     margin = check.nonnegative(margin, "margin")
+    proven = infeasibility(aircraft if model is None else model.aircraft, g_t)
+    if proven is not None:
+        raise proven
     sr, S = _problem(aircraft, model, at, airspeed, poles, pole_region, starts, g_t, objective, margin, _eq22)
     if airspeed_target is not None:
         sr.v_target = check.positive(airspeed_target, "airspeed_target")
@@ -127,14 +147,36 @@ def _problem(aircraft, model, at, airspeed, poles, pole_region, starts, g_t, obj
     return Search(model, P, region is not None, region, g_t, S, Xp, sig_p, objective, margin, m22), S
 
 
+def infeasibility(aircraft: Aircraft | None, gamma: float) -> SynthesisError | None:
+    """The error for a γ* at which no steady flight exists within the input limits at any
+    airspeed of the envelope (:func:`trustuav.model.trim.no_steady_flight`, a trim sweep), or
+    None. The one place the synthesis commands (``synthesize``, ``synthesize-child``,
+    ``library build``) decide that a γ* is impossible rather than not found."""
+    from ..model.trim import no_steady_flight
+
+    ac = aircraft or Aircraft.default()
+    proof = no_steady_flight(ac, gamma)
+    if proof is None:
+        return None
+    return SynthesisError(
+        f"gamma = {float(gamma):g} rad: {proof.message}. Choose a shallower gamma, or an aircraft with wider "
+        "limits or envelope (--aircraft)",
+        proof=proof,
+    )
+
+
 def _search_with_seeds(sr: Search, seed: int, multistart: int, refine: int, keep_all: bool, initial):
     """:func:`run_search`, and where it finds nothing from random draws, again from the shipped
-    library's members nearest γ*. Returns ``(found, nearest, stats)`` as :func:`run_search`."""
+    library's members nearest γ*, then by continuation in γ* (:func:`continuation`) from the
+    nearest γ reached and from the library member nearest γ* within the limits, in γ* alone and
+    then with V_a pinned toward the trim sweep's airspeed.
+    Returns ``(found, nearest, stats)`` as :func:`run_search`."""
     g_t = sr.gamma_t
     found, nearest, stats = run_search(
         sr, seed=seed, multistart=multistart, refine=refine, keep_all=keep_all, initial=initial
     )
     seeds = library_seeds(g_t, sr) if not found and initial is None else None
+    lib_within = []
     if seeds is not None:
         # A search that found nothing is no proof of absence: start again from the shipped
         # library's members nearest γ* (their free parameters), as continuation in γ* would;
@@ -145,6 +187,27 @@ def _search_with_seeds(sr: Search, seed: int, multistart: int, refine: int, keep
         stats = {**stats2, "library_seeds": int(seeds.shape[0]), "first_pass": stats}
         if near2 is not None and (nearest is None or abs(near2[0] - g_t) < abs(nearest[0] - g_t)):
             nearest = near2
+    if not found and initial is None:
+        # continuation in γ*, each success the next seed: from the nearest γ reached, then from
+        # the library member nearest γ* that is within the limits here (κ-optimal at its own γ,
+        # not at the limits' edge as the nearest γ reached is)
+        if seeds is not None:
+            lib_within = within_limits(sr, seeds)[:1]
+        starts = [nearest[:2]] if nearest is not None else []
+        starts += [(g, z) for g, z in lib_within if all(abs(g - h) > 1e-6 for h, _ in starts)]
+        if starts:
+            found, reached, st = continuation(sr, starts)
+            stats = {**stats, **st}
+            if reached is not None and (nearest is None or abs(reached[0] - g_t) < abs(nearest[0] - g_t)):
+                nearest = reached
+        # then in γ* and V_a together, toward the trim sweep's airspeed for γ* (V_a pinned along
+        # the way): a steep descent needs a faster x_a than the κ-optimal path keeps
+        V_star = trim_airspeed(sr) if not found and starts and sr.v_target is None else None
+        if V_star is not None:
+            found, reached, st = continuation(sr, starts, airspeed=V_star)
+            stats = {**stats, "airspeed_continuation": st}
+            if reached is not None and (nearest is None or abs(reached[0] - g_t) < abs(nearest[0] - g_t)):
+                nearest = reached
     return found, nearest, stats
 
 
@@ -158,18 +221,20 @@ def _not_found(sr: Search, nearest, stats, name, S, objective, t_start) -> Synth
         else "this reference point"
     )
     summary = search_summary(stats)
+    eq22 = " and eq. 22 along the parent's path" if sr.has_eq22 else ""
     if nearest is None:
         return SynthesisError(
-            f"no controller flying gamma = {g_t:g} rad from {where} with its inputs within the limits "
+            f"no controller flying gamma = {g_t:g} rad from {where} with its inputs within the limits{eq22} "
             f"was found by the search ({summary}), nor any within the limits at all; this is no "
             "proof that none exists: try other poles, --pole-region or another --seed"
         )
     res = result_of(sr, nearest[1], name, g_t, S, objective, t_start, stats)
     return SynthesisError(
         f"gamma = {g_t:g} rad with the inputs within the limits (C_T >= {sr.lo[0]:g} at x_a and "
-        f"along the transients from {S.shape[0]} starting state(s)) was not found by the search from "
+        f"along the transients from {S.shape[0]} starting state(s)){eq22} was not found by the search from "
         f"{where} ({summary}); the nearest gamma reached is {res.gamma:.5f} rad (kappa "
-        f"{res.kappa:.4g}). This is no proof that none exists: try another --seed, widen "
+        f"{res.kappa:.4g}). This is no proof that none exists (nor does a trim sweep of the envelope's "
+        "airspeeds rule steady flight at this gamma out): try another --seed, widen "
         "--pole-region, or design at a trim (--at trim)",
         nearest=res.gamma,
         result=res,

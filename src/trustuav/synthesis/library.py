@@ -466,8 +466,9 @@ class _Member(_Strict):
     def _gamma(cls, g):
         if not abs(g) < 0.5:
             raise ValueError(
-                f"gamma = {g:g} rad is impossible: a flight-path angle this model can fly has |gamma| "
-                "well below 0.5 rad (with C_T >= 0 the steepest descent at 21 m/s is about -0.045 rad)"
+                f"gamma = {g:g} rad is outside the range the synthesis accepts (|gamma| < 0.5 rad); "
+                "whether a gamma inside it can be flown is decided at build time (a trim sweep, then "
+                "the search)"
             )
         return g
 
@@ -513,8 +514,8 @@ _SPEC_EXAMPLE = "see src/trustuav/data/fcm-library-spec.toml"
 def load_spec(path=None) -> dict:
     """Read and check a library spec (the shipped one when ``path`` is None or ``"shipped"``).
 
-    Unknown keys, duplicate names and impossible γ* are errors (:class:`LibrarySpecError`),
-    naming the file and the key.
+    Unknown keys, duplicate names and a γ* outside |γ| < 0.5 rad are errors
+    (:class:`LibrarySpecError`), naming the file and the key.
     """
     from .._io import read_toml
 
@@ -592,7 +593,10 @@ def build_library(spec=None, aircraft: Aircraft | None = None, *, progress=None)
     Raises
     ------
     LibrarySpecError
-        When a member's γ* cannot be flown within the limits (naming it and the nearest γ).
+        When the first pass finds no design for a member, naming it and saying why, as
+        :func:`~trustuav.synthesis.synthesize` does: "proven: no steady flight at γ* ..."
+        where a trim sweep of the envelope rules γ* out, else "not found by the search" with
+        the nearest γ reached (no proof of absence).
     """
     from ..model.paper_data import paper_x0
     from . import SynthesisError, reference_model, synthesize, transients

@@ -20,7 +20,8 @@ __all__ = ["Synthesis", "SynthesisError", "checked", "controller_of", "result_of
 
 
 class SynthesisError(TrustUAVError):
-    """No controller of the family flies γ* within the limits from this reference point.
+    """The search found no controller of the family flying γ* within the limits, or (with
+    ``proof``) no steady flight at γ* exists within the limits at all.
 
     Attributes
     ----------
@@ -28,12 +29,16 @@ class SynthesisError(TrustUAVError):
         The flight-path angle nearest γ* that the search reached within the limits, rad.
     result : Synthesis or None
         The controller that flies ``nearest``.
+    proof : trustuav.model.trim.SteadyFlightProof or None
+        Where the failure is proven (:func:`trustuav.model.trim.no_steady_flight`), how; None
+        where only the search failed (no proof of absence).
     """
 
-    def __init__(self, message: str, nearest: float | None = None, result=None):
+    def __init__(self, message: str, nearest: float | None = None, result=None, proof=None):
         super().__init__(message)
         self.nearest = nearest
         self.result = result
+        self.proof = proof
 
 
 @dataclass(frozen=True, eq=False)

@@ -15,10 +15,13 @@ __all__ = [
     "GAMMA_TOL",
     "N_EQ22",
     "Search",
+    "continuation",
     "library_seeds",
     "prepare_starts",
     "run_search",
     "search_summary",
+    "trim_airspeed",
+    "within_limits",
 ]
 
 GAMMA_TOL = 1e-4
@@ -476,12 +479,139 @@ def _nearest(sr: Search, seeds, within, found: list):
     return None
 
 
+CONTINUATION_STEPS = 4
+"""Most steps of one continuation in γ*, over all its starts (each step one or two local searches)."""
+CONTINUATION_MIN_STEP = 5.0 * GAMMA_TOL
+"""A continuation from one start gives up when its step in γ* has been halved below this, rad."""
+
+
+def within_limits(sr: Search, Z) -> list:
+    """Of the free parameters ``Z`` (rows), those whose member is within every limit (at x_a
+    and along the transients) at its own γ: ``[(γ, z)]``, nearest γ* first."""
+    L = sr.lay
+    out = []
+    for z in [] if Z is None else np.atleast_2d(np.asarray(Z, float)):
+        v, _ = sr.vj(z, True)
+        if np.all(np.isfinite(v)) and v[L.residual] < 1e-9 and sr.violation(v, True) <= 1e-5:
+            out.append((float(v[L.gamma]), z))
+    out.sort(key=lambda t: abs(t[0] - sr.gamma_t))
+    return out
+
+
+def continuation(
+    sr: Search,
+    starts,
+    *,
+    airspeed=None,
+    steps: int = CONTINUATION_STEPS,
+    min_step: float = CONTINUATION_MIN_STEP,
+):
+    """Continuation in γ*: from each of ``starts`` ``[(γ, z)]`` in turn (members within the limits
+    at their γ) step γ* toward the search's target, each success (κ-optimal at its γ, the
+    transients within the limits) the seed of the next step; a failed step is halved, a
+    successful one grown by half; ``steps`` local-search steps in all. With ``airspeed`` V*
+    the steps pin V_a too, moved in proportion from the start's V_a to V* (the airspeed at which
+    a trim sweep finds steady flight at γ* within the limits: a steep descent needs a faster
+    x_a than the κ-optimal path keeps). The local searches are sequential (each starts where
+    the last ended); only the prescreen is batched.
+
+    Returns ``(found, reached, stats)``: ``found`` ``[(objective, z, v)]`` at the target (empty
+    unless it was reached), ``reached`` ``(γ, z, v)``, the success nearest the target short of
+    it (None if none), and ``stats`` (the starts' γ, the γ* of each successful step, the steps
+    tried)."""
+    L = sr.lay
+    target, v_pin = sr.gamma_t, sr.v_target
+    path, tried, reached, begun = [], 0, None, []
+    try:
+        for g_start, z_start in starts:
+            if tried >= steps:
+                break
+            g0, z0 = float(g_start), np.asarray(z_start, float)
+            if g0 == target:
+                continue
+            begun.append(g0)
+            V0 = float(sr.vj(z0, False)[0][L.state.start])
+            s0, ds = 0.0, 0.25  # a quarter of the way first: a nearest γ is at the limits' edge
+            while tried < steps and ds * abs(target - g0) >= min_step and s0 < 1.0:
+                tried += 1
+                s = min(1.0, s0 + ds)
+                g = target if s == 1.0 else g0 + s * (target - g0)
+                sr.gamma_t = g
+                if airspeed is not None:
+                    sr.v_target = V0 + s * (float(airspeed) - V0)
+                z1, v1 = sr.run(z0, flights=False)
+                z2, v2 = z1, None
+                if sr.feasible(v1, False):
+                    v2, _ = sr.vj(z1, True)
+                    if not sr.feasible(v2, True):
+                        z2, v2 = sr.run(z1, flights=True)
+                if v2 is not None and sr.feasible(v2, True):
+                    path.append(g)
+                    s0, z0 = s, z2
+                    if reached is None or abs(target - g) < abs(target - reached[0]):
+                        reached = (g, z2, v2)
+                    ds = min(1.0 - s0, 1.5 * ds)
+                else:
+                    ds = 0.5 * ds
+            if reached is not None and reached[0] == target:
+                break
+    finally:
+        sr.gamma_t, sr.v_target = target, v_pin
+    stats = {"continuation_steps": tried, "continuation_path": path, "continuation_starts": begun}
+    if airspeed is not None:
+        stats["continuation_airspeed"] = float(airspeed)
+    if reached is not None and reached[0] == target:
+        z, v = reached[1], reached[2]
+        if airspeed is not None and v_pin is None:  # V_a free again: κ polished from there
+            z3, v3 = sr.run(z, flights=True)
+            if sr.feasible(v3, True):
+                z, v = z3, v3
+        return [(float(_value(sr, v)), z, v)], None, stats
+    return [], reached, stats
+
+
+TRIM_CT_CLEARANCE = 0.002
+"""The airspeed continuation aims at (:func:`trim_airspeed`) keeps the trim's C_T this far inside
+its limits, so that the transients into it have room."""
+
+
+def trim_airspeed(sr: Search) -> float | None:
+    """The airspeed nearest the reference point's at which steady flight at the search's γ*
+    has C_T at least :data:`TRIM_CT_CLEARANCE` inside its limits and δe within its limits, by
+    the trim sweep (:func:`trustuav.model.trim.trim_sweep`); None where the sweep finds none."""
+    from ..model.trim import trim_sweep
+
+    V, U, ok = trim_sweep(sr.ac, sr.gamma_t)
+    with np.errstate(invalid="ignore"):
+        good = ok & (U[:, 0] >= sr.lo[0] + TRIM_CT_CLEARANCE) & (U[:, 0] <= sr.hi[0] - TRIM_CT_CLEARANCE)
+        good &= (U[:, 1] >= sr.lo[1]) & (U[:, 1] <= sr.hi[1])
+    if not good.any():
+        return None
+    Vg = V[good]
+    return float(Vg[np.argmin(np.abs(Vg - float(sr.model.x_ref[0])))])
+
+
 def search_summary(stats: dict) -> str:
-    """What the search tried, in words: the draws, the local searches and the library seeds."""
+    """What the search tried, in words: the draws, the local searches, the library seeds and
+    the continuation in γ*."""
     first = stats.get("first_pass", stats)
     text = f"{first['prescreen']} draws prescreened, {first['multistart']} local searches"
     if "library_seeds" in stats:
         text += f", then {stats['library_seeds']} seeds from the shipped library's members nearest gamma"
+    if stats.get("continuation_path") is not None:
+        path = stats["continuation_path"]
+        froms = ", ".join(f"{g:.5f}" for g in stats["continuation_starts"])
+        text += f", then {stats['continuation_steps']} steps of continuation in gamma* from {froms} rad" + (
+            f" (steps reached {', '.join(f'{g:.4f}' for g in path)})" if path else " (no step succeeded)"
+        )
+    a = stats.get("airspeed_continuation")
+    if a is not None and a.get("continuation_path") is not None:
+        path = a["continuation_path"]
+        text += (
+            f", then {a['continuation_steps']} steps of continuation in gamma* and V_a toward the trim at "
+            f"V = {a['continuation_airspeed']:.3f} m/s"
+            + (f" (steps reached {', '.join(f'{g:.4f}' for g in path)})" if path else " (no step succeeded)")
+        )
     return text
 
 
