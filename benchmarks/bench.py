@@ -54,7 +54,10 @@ and after the rounds).
     missions/profile-uncertain.toml): 128 flights. Medians of warm calls, the two supervisors
     called alternately. Prints ``{"decision_ms", "decision_uncertain_ms", "candidates": 4,
     "variants": 32, ...}`` with ``--json`` (these keys are a contract; more may be added: the
-    minima and maxima, ``spread`` and ``uncertain_over_nominal``, the ratio of the minima).
+    minima and maxima, ``spread`` and ``uncertain_over_nominal``, the ratio of the minima). The
+    cost of the box's corners: ``decision_corners_ms``, the same decision with the 8 corners of
+    the box added (one gust phase each: 40 variants), and ``decision_corner_phases_ms``, with the
+    corners at 4 gust phases each as in the mission (64 variants).
 
 Run::
 
@@ -817,10 +820,16 @@ def bench_supervisor(repeats: int = 31) -> dict:
     settings = Settings(horizon=HORIZON, samples=26, two_hop=False, track_variants=False)
 
     nominal = fcm_set(cs)
-    variants = sample_variants(
-        nominal.params, 32, seed=SEED, relative={"mass": 0.01, "CL_alpha": 0.1, "Cm_alpha": 0.1},
-        gust=(0.02, 0.001), gust_period=6.0,
+    box = {"mass": 0.01, "CL_alpha": 0.1, "Cm_alpha": 0.1}
+    variants, with_corners, with_phases = (
+        sample_variants(
+            nominal.params, 32, seed=SEED, relative=box, gust=(0.02, 0.001), gust_period=6.0,
+            corners=corners, corner_phases=phases,
+        )
+        for corners, phases in ((False, 1), (True, 1), (True, 4))
     )  # fmt: skip
+    # the random variants alone; with the 8 corners of the box (one gust phase each); with the
+    # corners at 4 gust phases each (missions/profile-uncertain.toml)
     # as missions/profile-uncertain.toml: a gust keeps every variant off its equilibrium, so
     # convergence is to within 0.04 and the solver runs at rtol 1e-6
     import dataclasses
@@ -829,16 +838,18 @@ def bench_supervisor(repeats: int = 31) -> dict:
     sups = (
         Supervisor(nominal, "G3", settings=settings),
         Supervisor(fcm_set(cs, variants=variants), "G3", settings=settings_u),
+        Supervisor(fcm_set(cs, variants=with_corners), "G3", settings=settings_u),
+        Supervisor(fcm_set(cs, variants=with_phases), "G3", settings=settings_u),
     )
-    d, d_u = (sup.decide(ins, T_D, x) for sup in sups)  # compile / load
+    d, d_u, d_c, d_p = (sup.decide(ins, T_D, x) for sup in sups)  # compile / load
     # interleaved, nominal and uncertain alternately, so that a change of load reaches both
-    ts: tuple[list[float], list[float]] = ([], [])
+    ts: tuple[list[float], ...] = ([], [], [], [])
     for _ in range(repeats):
         for sup, t in zip(sups, ts):
             t0 = time.perf_counter()
             sup.decide(ins, T_D, x)
             t.append(1e3 * (time.perf_counter() - t0))
-    ms, ms_u = (statistics.median(t) for t in ts)
+    ms, ms_u, ms_c, ms_p = (statistics.median(t) for t in ts)
     verified = [c["name"] for c in d.candidates if c["verified"]]
     return {
         "decision_ms": ms,
@@ -859,9 +870,21 @@ def bench_supervisor(repeats: int = 31) -> dict:
         "decision_uncertain_ms_max": max(ts[1]),
         "spread": {k: (max(t) - min(t)) / min(t) for k, t in zip(("decision", "decision_uncertain"), ts)},
         "uncertain_over_nominal": min(ts[1]) / min(ts[0]),
+        # the cost of the box's corners: the same decision with the 8 corners added (one gust
+        # phase each, 40 variants), and at 4 gust phases each (64 variants)
+        "decision_corners_ms": ms_c,
+        "decision_corners_ms_min": min(ts[2]),
+        "decision_corner_phases_ms_min": min(ts[3]),
+        "variants_corners": with_corners.count,
+        "verified_corners": [c["name"] for c in d_c.candidates if c["verified"]],
+        "decision_corner_phases_ms": ms_p,
+        "variants_corner_phases": with_phases.count,
+        "verified_corner_phases": [c["name"] for c in d_p.candidates if c["verified"]],
+        "corners_over_uncertain": min(ts[2]) / min(ts[1]),
+        "corner_phases_over_uncertain": min(ts[3]) / min(ts[1]),
         "timing": "decision_ms and decision_uncertain_ms are medians of warm calls, the two supervisors "
         "called alternately (interleaved); spread is (max - min) / min, uncertain_over_nominal the "
-        "ratio of the minima",
+        "ratio of the minima (corners_over_uncertain and corner_phases_over_uncertain likewise)",
     }
 
 
@@ -886,7 +909,10 @@ def main(argv: list[str] | None = None) -> int:
                 f"{rep['decision_uncertain_ms']:.2f} ms with {rep['variants']} variants "
                 f"({rep['flights_uncertain']} flights; min {rep['decision_uncertain_ms_min']:.2f}, "
                 f"max {rep['decision_uncertain_ms_max']:.2f}, "
-                f"spread {100 * sp['decision_uncertain']:.0f} %); medians of {rep['repeats']}, interleaved; "
+                f"spread {100 * sp['decision_uncertain']:.0f} %); {rep['decision_corners_ms']:.2f} ms with "
+                f"the 8 corners too ({rep['variants_corners']} variants), "
+                f"{rep['decision_corner_phases_ms']:.2f} ms with them at 4 gust phases "
+                f"({rep['variants_corner_phases']}); medians of {rep['repeats']}, interleaved; "
                 f"{rep['machine']}; load {rep['load_average'][0]:.1f}"
             )
         return 0

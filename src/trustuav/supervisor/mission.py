@@ -17,6 +17,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 from ..errors import TrustUAVError
 from .core import POLICIES, SETTINGS_RANGES, Settings, Supervisor
 from .instructions import Instruction
+from .uncertainty import CORNER_PHASES, DELTA, MAX_CORNER_PHASES
 
 if sys.version_info >= (3, 11):
     pass
@@ -90,14 +91,17 @@ class _Wind(_Strict):
 
 
 class _Uncertainty(_Strict):
-    variants: int = Field(default=1, ge=1, le=512)
+    variants: int = Field(default=1, ge=1, le=512)  # the nominal one and variants − 1 random draws
     seed: int = 0
     relative: dict[str, float] = Field(default_factory=dict)
+    corners: bool = True  # and every corner of the box relative declares (at most 2^6)
+    corner_phases: int = Field(default=CORNER_PHASES, ge=1, le=MAX_CORNER_PHASES)  # gust phases 2πj/n
+    delta: float = Field(default=DELTA, gt=0, lt=1)  # the guarantee's confidence is 1 − delta
     wind: _Wind = _Wind()
 
     @model_validator(mode="after")
     def _fields(self):
-        from .uncertainty import UNCERTAIN_FIELDS
+        from .uncertainty import UNCERTAIN_FIELDS, box_corners
 
         for k, r in self.relative.items():
             if k not in UNCERTAIN_FIELDS:
@@ -106,6 +110,11 @@ class _Uncertainty(_Strict):
                 )
             if not 0 <= r < 1:
                 raise ValueError(f"relative.{k} must be in [0, 1), got {r}")
+        if self.corners:
+            try:
+                box_corners(self.relative)
+            except TrustUAVError as e:
+                raise ValueError(str(e)) from None
         return self
 
 
@@ -252,6 +261,9 @@ def mission_from_dict(raw: dict, *, source: str = "<mission>", base=".") -> Miss
         wind_const=(u.wind.V, u.wind.alpha),
         gust=(u.wind.gust_V, u.wind.gust_alpha),
         gust_period=u.wind.gust_period,
+        corners=u.corners,
+        corner_phases=u.corner_phases,
+        delta=u.delta,
     )
     fcms = fcm_set(cs, ac, u_lower=lo, u_upper=hi, variants=variants)
     if fcms[spec.initial_fcm].problem:
