@@ -29,6 +29,7 @@ def mission(
     """Fly a mission: the supervisor switches FCMs only where the switch verifies, and logs why."""
     from .._io import check_output_dir
     from ..supervisor.mission import load_mission, run_mission
+    from ..supervisor.outcomes import outcome_cells
     from ..supervisor.report import OUTPUT_FILES, write_outputs
 
     check_output_dir(out_dir, arg="--out")
@@ -57,6 +58,16 @@ def mission(
             f"{e['t']:.4g}", e["kind"], str(e["from"]), str(e["to"] or ""), v, escape(e["reason"][:220])
         )
     out.print(t)
+    outcomes = summ.get("instruction_outcomes", [])
+    if outcomes:
+        t = Table(title="instructions: met or not, as flown", show_lines=False)
+        for c in outcome_cells(outcomes[0]):
+            t.add_column(c, overflow="fold")
+        for o in outcomes:
+            cells = outcome_cells(o)
+            cells["reason"] = cells["reason"][:220]
+            t.add_row(*(escape(v) for v in cells.values()))
+        out.print(t)
     for p in summ["text"]:
         out.print(escape(p), highlight=False, soft_wrap=True)
     err.print(

@@ -28,6 +28,7 @@ __getattr__, __dir__, __all__ = _lazy.attach(
             "parse_instruction",
         ],
         "mission": ["Mission", "MissionError", "MissionResult", "load_mission", "run_mission"],
+        "outcomes": ["Outcome", "instruction_outcomes"],
         "report": ["read_events", "write_outputs"],
         "routes": ["Route"],
         "uncertainty": ["Variants", "sample_variants"],

@@ -6,8 +6,10 @@
 ``trajectory.csv``  t, states, applied inputs, X, h, active FCM
 ``flight_path.png`` altitude against downrange, coloured by the active FCM, decisions marked
 ``controls.png``    C_T and δe against time (the paper's Figs. 11 and 12)
-``mission.html``    one self-contained page: the summary, both pictures, the event table
-``summary.json``    the summary's numbers
+``mission.html``    one self-contained page: the summary, whether each instruction was met, both
+                    pictures, the event table
+``summary.json``    the summary's numbers, with ``instruction_outcomes`` (one per instruction,
+                    :func:`~trustuav.supervisor.outcomes.instruction_outcomes`)
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from .._numerics import json_safe
+from .outcomes import instruction_outcomes, outcome_cells
 
 __all__ = ["OUTPUT_FILES", "summary", "write_outputs"]
 
@@ -61,7 +64,8 @@ def _runs(active):
 
 
 def summary(result) -> dict:
-    """The mission in numbers and in words, computed from the events."""
+    """The mission in numbers and in words, computed from the events; whether each instruction
+    was met, from the trajectory (:func:`~trustuav.supervisor.outcomes.instruction_outcomes`)."""
     ev = result.events
     fc = result.mission.fcms
     ins = [e for e in ev if e["kind"] == "instruction" and e.get("source") == "planner"]
@@ -89,7 +93,8 @@ def summary(result) -> dict:
     sent += "s" if len(sw) != 1 else ""
     if sw:
         sent += ": " + ", ".join(f"{e['from']} → {e['to']} at {e['t']:.4g} s" for e in sw)
-        sent += ". Every switch was verified from the state it happened in before it happened."
+        sent += ". Every switch was verified from the state it happened in before it happened"
+        sent += "." if n_var == 1 else f", {m.fcms.variants.guarantee().text}."
     else:
         sent += f": the UAV stayed on {m.spec.initial_fcm} throughout."
     words.append(sent)
@@ -103,6 +108,19 @@ def summary(result) -> dict:
         words.append(f"Rejected at {e['t']:.4g} s (instruction {e.get('id', '?')}): {e['reason']}")
     if not rejected and not deferred:
         words.append("No instruction was deferred or rejected.")
+    outcomes = instruction_outcomes(result)
+    if outcomes:
+        met = [o for o in outcomes if o.met]
+        line = f"Met, as flown: {len(met)} of {len(outcomes)} instruction{'s' if len(outcomes) != 1 else ''}"
+        missed = [o for o in outcomes if not o.met]
+        if missed:
+            line += "; not met: " + "; ".join(
+                f"#{o.index} {o.instruction}"
+                + ("" if o.error is None else f" (error {o.error:+.3g} {o.unit})")
+                + (f", {o.hold}" if o.hold else "")
+                for o in missed
+            )
+        words.append(line + ".")
     words.append(
         f"The flight {'ended' if result.completed else 'stopped'} at t = {result.time[-1]:.4g} s on "
         f"{result.active[-1]} at h = {h[-1]:.2f} m (from {h.min():.2f} to {h.max():.2f} m over the mission)"
@@ -134,9 +152,12 @@ def summary(result) -> dict:
         "worst_input_violation": worst,
         "final_fcm": result.active[-1],
         "variants": m.fcms.variants.count,
+        "guarantee": m.fcms.variants.guarantee().to_dict() if n_var > 1 else None,
         "fcms": fc.to_dict(),
         "hold": {"fcm": fc.hold, "note": fc.hold_note},
         "text": words,
+        "instruction_outcomes": [o.to_dict() for o in outcomes],
+        "instructions_met": sum(o.met for o in outcomes),
     }
 
 
@@ -396,6 +417,25 @@ def mission_html(result, summ: dict, png_path: bytes, png_controls: bytes) -> st
             for lab, val, cls in cells
         )
         rows.append(f"<tr>{tds}</tr>")
+    met_rows = []
+    for o in summ.get("instruction_outcomes", []):
+        c = outcome_cells(o)
+        c["met"] = f'<span class="{"yes" if o["met"] else "no"}">{c["met"]}</span>'
+        tds = "".join(
+            f"<td data-label='{lab}' class='{'reason' if lab == 'reason' else ''}{'' if val else ' empty'}'>"
+            f"{val if lab == 'met' else e(val)}</td>"
+            for lab, val in c.items()
+        )
+        met_rows.append(f"<tr>{tds}</tr>")
+    met_table = (
+        '<h2>Instructions: met or not, as flown</h2>\n<div class="wrap"><table><thead><tr>'
+        + "".join(f"<th>{e(k)}</th>" for k in outcome_cells(summ["instruction_outcomes"][0]))
+        + "</tr></thead><tbody>\n"
+        + "".join(met_rows)
+        + "\n</tbody></table></div>"
+        if met_rows
+        else ""
+    )
     b64 = lambda b: base64.b64encode(b).decode("ascii")  # noqa: E731
     paras = "".join(f"<p>{e(p)}</p>" for p in summ["text"])
     m = result.mission
@@ -406,6 +446,7 @@ def mission_html(result, summ: dict, png_path: bytes, png_controls: bytes) -> st
 <h1>Mission {e(m.name)}</h1>
 <p class="sub">{e(m.spec.description)} — {e(m.source)}</p>
 <div class="summary">{paras}</div>
+{met_table}
 <h2>Flight path</h2>
 <img alt="altitude against downrange, coloured by the active FCM" src="data:image/png;base64,{b64(png_path)}">
 <h2>Controls</h2>
