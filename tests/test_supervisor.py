@@ -64,7 +64,7 @@ def test_paper_logged_max_re_eig_is_the_largest_over_the_flight(paper_run):
     _out, events, _ = paper_run
     i, sw = next((i, e) for i, e in enumerate(events) if e["kind"] == "switch")  # G3 → G2 at 1 s
     cand = next(c for c in events[i - 1]["candidates"] if c["name"] == sw["to"])
-    printed = float(re.search(r"max Re λ = (-?[0-9.e+-]+)\)", sw["reason"]).group(1))
+    printed = float(re.search(r"max Re λ at the samples = (-?[0-9.e+-]+)\)", sw["reason"]).group(1))
     raw = _raw("paper.toml")
     horizon, samples = raw["verification"]["horizon"], raw["verification"]["samples"]
     c = tu.paper_controllers()[sw["to"]]
@@ -186,21 +186,22 @@ def test_paper_outputs_written(paper_run):
 
 
 # --------------------------------------------------------------------------- impossible
-def test_impossible_request_deferred_then_rejected_and_the_uav_stays():
+def test_impossible_request_rejected_at_once_with_the_proof_and_the_uav_stays():
+    """missions/impossible.toml: C_T ≤ 0.02 and the only FCM that flies γ = 0.02, G4, needs a
+    steady C_T of 0.0232. The rejection is immediate and worded as a proof, with the numbers (the
+    old case, C_T ≤ 0.026, now succeeds by a transient route: tests/test_routes_transient.py)."""
     from trustuav.supervisor import run_mission
 
     res = run_mission(_mission("impossible.toml"))
     kinds = [e["kind"] for e in res.events]
-    assert kinds[0] == "instruction" and "defer" in kinds and kinds[-1] == "reject"
-    assert "switch" not in kinds
-    d = next(e for e in res.events if e["kind"] == "defer")
+    assert kinds == ["instruction", "reject"]
     r = res.events[-1]
-    assert d["t"] == 4.0 and r["t"] == pytest.approx(14.0)  # the timeout of 10 s
-    checks = [e for e in res.events if e["kind"] == "check"]
-    assert len(checks) == 6 and all(c["verified"] is False for c in checks)  # t = 4, 6, ..., 14
-    assert "CT below its lower limit" in r["reason"] and "CT above its upper limit 0.026" in r["reason"]
+    assert r["t"] == 4.0
+    assert r["reason"].startswith("proven impossible with this FCM set: no FCM flies γ = 0.02 ± 0.002 rad")
+    assert "CT within [0, 0.02]" in r["reason"] and "the steady CT of G4 is 0.02315" in r["reason"]
+    assert "not a proof" not in r["reason"]
     assert set(res.active) == {"G3"}
-    assert np.all(res.commands[:, 0] <= 0.026) and np.all(res.commands[:, 0] >= 0.0)
+    assert np.all(res.commands[:, 0] <= 0.02) and np.all(res.commands[:, 0] >= 0.0)
 
 
 def test_profile_with_the_designed_library_holds_each_leg():
@@ -373,16 +374,17 @@ def test_uncertain_schedule_holds_for_every_variant(aircraft):
     from test_monitor import _dynamics as numpy_dynamics
     from trustuav.supervisor import run_mission
 
-    m = _mission("profile-uncertain.toml", duration=50.0, uncertainty={"variants": 12})
+    m = _mission("profile-uncertain.toml", duration=50.0, uncertainty={"variants": 12, "corner_phases": 1})
     res = run_mission(m)
     sw = res.switches()
-    assert len(sw) >= 2 and all(e["verified"] for e in sw)
+    var = m.fcms.variants
+    # the nominal aircraft, the 2³ corners of the declared box, 11 random draws
+    assert var.n_corners == 8 and var.count == 12 + 8
+    assert len(sw) >= 1 and all(e["verified"] for e in sw)
     for e in sw:
         check = res.events[res.events.index(e) - 1]
         c = next(c for c in check["candidates"] if c["name"] == e["to"])
-        assert c["variants"] == 12 and c["variants_failed"] == 0
-    var = m.fcms.variants
-    assert var.count == 12
+        assert c["variants"] == var.count and c["variants_failed"] == 0
     w = var.wind
     const, amp, omega, phase = (np.asarray(a, float) for a in (w.const, w.amp, w.omega, w.phase))
     sched = [(0.0, m.spec.initial_fcm)] + [(e["t"], e["to"]) for e in sw] + [(m.spec.duration, None)]

@@ -38,7 +38,9 @@ class Verification(Record):
 
     ``max_real_eig`` is the largest real part of the eigenvalues of A_G(x) over the monitoring
     samples of every flight of the candidate (``np.linalg.eigvals`` at the sample the kernel
-    finds holding it). ``variants``, ``variants_failed``, ``flights``: under uncertainty only.
+    finds holding it). ``variants``, ``variants_failed``, ``flights``, ``corners_failed`` (the
+    failed variants that are corners of the box) and, when verified, ``guarantee`` (its words in
+    numbers, :meth:`~trustuav.supervisor.uncertainty.Variants.guarantee`): under uncertainty only.
     """
 
     verified: bool
@@ -51,6 +53,8 @@ class Verification(Record):
     variants: int | None = None
     variants_failed: int | None = None
     flights: int | None = None
+    corners_failed: int | None = None
+    guarantee: str | None = None
 
     def to_dict(self) -> dict:
         d = {
@@ -64,6 +68,7 @@ class Verification(Record):
         }
         if self.variants is not None:
             d.update(variants=self.variants, variants_failed=self.variants_failed, flights=self.flights)
+            d.update(corners_failed=self.corners_failed, guarantee=self.guarantee)
         return d
 
 
@@ -273,7 +278,8 @@ class Verifier:
 
     def _starts(self, starts, t, x, pos, vidx, track):
         """Each member's initial state (K, V, 6) and time (K, V): the measured state (and,
-        tracking, the variants' own) at ``t``, or an intermediate FCM's x_a at t + horizon."""
+        tracking, the variants' own) at ``t``, an intermediate FCM's x_a at t + horizon, or a
+        given ``(t0, states (V, 4))`` (a route's hop 2 from the intermediate's transient)."""
         fc, s = self.fcms, self.settings
         V0, K, V = fc.variants.count, len(starts), vidx.size
         y0 = np.empty((K, V, 6))
@@ -284,14 +290,18 @@ class Verifier:
                 if track:
                     y0[i, V0:, :4] = self.bank[1:, :4]
                 t0[i] = t
+            elif isinstance(st, tuple):
+                t0[i] = st[0]
+                y0[i, :, :4] = st[1]
             else:
                 y0[i, :, :4] = np.asarray(fc[st].variant_states)[vidx]
                 t0[i] = t + s.horizon
             y0[i, :, 4:] = pos
         return y0, t0
 
-    def _fly(self, names, y0, t0, track):
-        """The batched verification call; its outputs (K, V, ...) in the order of ``names``."""
+    def _fly(self, names, y0, t0, track, spans=None):
+        """The batched verification call; its outputs (K, V, ...) in the order of ``names``.
+        ``spans``: each flight's ``(horizon, tolerance)`` (K, 2) in place of the settings'."""
         from ..engine._api import run_chunked
         from ._kernel import verify_batch
 
@@ -302,6 +312,9 @@ class Verifier:
         # first (by the steps they took last time), so that the chunks finish together.
         order = sorted(range(K), key=lambda i: -self.steps.get(names[i], 0))
         p, g, rest = self.members(tuple(names[i] for i in order), track)
+        if spans is not None:  # rest: (horizon, x_a, tolerance, ...), as _build_members makes it
+            h, tol = (np.repeat(np.asarray(spans, float)[order, j], V) for j in (0, 1))
+            rest = (h, rest[1], tol, *rest[3:])
         args = (p, g, y0[order].reshape(B, 6), t0[order].reshape(B), *rest)
         opts = dict(n_samples=s.samples, solver=CHECK_SOLVER.solver, max_steps=CHECK_SOLVER.max_steps)
         if V == 1 and B <= SEQUENTIAL_MAX:
@@ -321,18 +334,27 @@ class Verifier:
         None) or from the intermediate FCM's equilibrium (``starts[i]`` a name, the second hop
         of a route, at t + horizon); one batched call. ``gains``: the active FCM's (to fly the
         variants' own states to ``t``). One :class:`Verification` per name."""
+        return self.verify_states(names, t, x, pos, starts, gains)[0]
+
+    def verify_states(self, names, t, x, pos, starts, gains, spans=None):
+        """:meth:`verify`, where ``starts[i]`` may also be ``(t0, states (V, 4))`` (one state per
+        flight of the candidate, in the order of the flights) and ``spans[i]`` a flight's
+        ``(horizon, tolerance)`` (tolerance ``inf``: converging is not asked, the flight is
+        judged on the envelope, the limits and A_G(x) Hurwitz alone: a route's hop 1 up to its
+        hop-2 time). Returns the Verifications and where each flight ended, (K, V, 4)."""
         V0 = self.fcms.variants.count
         track = self.settings.track_variants and V0 > 1 and self.bank is not None
         if track:
             self.sync_bank(t, gains)
         vidx = self._variant_index(track)
         y0, t0 = self._starts(starts, t, x, pos, vidx, track)
-        out = self._fly(names, y0, t0, track)
+        out = self._fly(names, y0, t0, track, spans)
         # the largest Re λ of A_G(x) over each flight's samples: the kernel finds the sample
         # (bisection on the Routh-Hurwitz terms, no LAPACK call), one numpy eigenvalue call
         # after the flights gives its value (docs/supervisor.md, *Speed*)
         eig = np.linalg.eigvals(out.max_jacobian).real.max(-1)
-        return [self._result(out, eig, i, n, vidx) for i, n in enumerate(names)]
+        res = [self._result(out, eig, i, n, vidx) for i, n in enumerate(names)]
+        return res, np.asarray(out.x_stop, float)
 
     def _result(self, out, eig, i, name, vidx) -> Verification:
         V0, V = self.fcms.variants.count, vidx.size
@@ -341,7 +363,14 @@ class Verifier:
         j = int(bad[0]) if bad.size else 0
         many = {}
         if V0 > 1:
-            many = dict(variants=V0, variants_failed=int(np.unique(vidx[bad]).size), flights=V)
+            failed = np.unique(vidx[bad])
+            many = dict(
+                variants=V0,
+                variants_failed=int(failed.size),
+                flights=V,
+                corners_failed=int(np.count_nonzero(self.fcms.variants.is_corner()[failed])),
+                guarantee=self.fcms.variants.guarantee().text if bad.size == 0 else None,
+            )
         return Verification(
             verified=bool(bad.size == 0),
             verdict=Verdict(int(verdicts[j])).key,
@@ -363,18 +392,21 @@ class Verifier:
         v = Verdict(int(out.verdict[i, j]))
         vj = int(vidx[j])
         where = "from the measured state" if j < V0 else "from its own state along the schedule"
-        who = (
-            ""
-            if V == 1
-            else (f" for variant {vj} ({fc.variants.describe(vj)}) {where}; {n_bad} of {V} flights fail")
-        )
+        who = ""
+        if V > 1:
+            failed = vidx[out.verdict[i] != Verdict.TRUSTABLE]
+            at_corners = int(np.count_nonzero(fc.variants.is_corner()[failed]))
+            who = f" for variant {vj} ({fc.variants.describe(vj)}) {where}; {n_bad} of {V} flights fail"
+            if fc.variants.n_corners:
+                who += f", {at_corners} of them at the box's corners"
         if v == Verdict.TRUSTABLE:
             lo, hi = np.min(out.u_min[i], axis=0), np.max(out.u_max[i], axis=0)
             return (
                 f"converges to its x_a within {s.horizon:g} s (distance {np.max(out.tail_distance[i]):.1e} "
-                f"< {s.tolerance:g}), A_G(x) Hurwitz (max Re λ = {np.max(eig[i]):.3g}), "
+                f"< {s.tolerance:g}), A_G(x) Hurwitz at every solver step "
+                f"(max Re λ at the samples = {np.max(eig[i]):.3g}), "
                 f"CT in [{lo[0]:.4f}, {hi[0]:.4f}], δe in [{lo[1]:.4f}, {hi[1]:.4f}] rad"
-                + ("" if V == 1 else f", all {V0} variants ({V} flights)")
+                + ("" if V == 1 else f", all {V0} variants ({V} flights): {fc.variants.guarantee().text}")
             )
         if v == Verdict.INPUT_LIMIT:
             k = int(out.worst_input[i, j])
@@ -399,5 +431,15 @@ class Verifier:
                 f"(distance {float(out.tail_distance[i, j]):.3g} over the last quarter){who}"
             )
         if v == Verdict.NOT_HURWITZ:
-            return f"A_G(x) of {name} is not Hurwitz along the way (Re λ = {float(eig[i, j]):.3g})" + who
+            t_bad = float(out.t_not_hurwitz[i, j])
+            if float(eig[i, j]) >= 0:
+                return (
+                    f"A_G(x) of {name} is not Hurwitz along the way, from t = {t_bad:.4g} s "
+                    f"(Re λ = {float(eig[i, j]):.3g} at a sample){who}"
+                )
+            return (
+                f"A_G(x) of {name} is not Hurwitz along the way, from the solver step at t = {t_bad:.4g} s "
+                "(between the monitoring samples; the largest Re λ at the samples is "
+                f"{float(eig[i, j]):.3g}){who}"
+            )
         return f"{v.key}{who}"

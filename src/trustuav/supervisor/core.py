@@ -4,7 +4,7 @@ It owns the active FCM and a queue of instructions. When an instruction arrives 
 point) it finds the FCMs that satisfy it, ranks them by the paper's criterion (eq. 19 in the
 active FCM's transient, eq. 20 at its steady state), verifies the best ones from the current
 state in one batched flight (every aircraft variant too), and switches to the first that
-verifies. Without one it looks for a two-hop route through an intermediate FCM; without that
+verifies. Without one it looks for a route through intermediate FCMs; without that
 it defers, re-checks every ``recheck`` seconds, and rejects after ``timeout``. It never
 switches to an unverified FCM, logs every step, and never raises out of :meth:`step`.
 
@@ -42,8 +42,10 @@ class _Request:
     deadline: float = math.inf
     next_check: float = math.inf
     deferred: bool = False
-    route: tuple | None = None  # (intermediate, target) while a two-hop route is flown
+    route: tuple | None = None  # (intermediate, ..., target) while a route is flown
     t_route: float = 0.0
+    hop2_at: float | None = None  # a transient route: hop 2 this long after entering the intermediate
+    window: tuple | None = None  # its verified window of hop-2 times
     last_reason: str = ""
 
 
@@ -54,7 +56,7 @@ class Decision:
     Attributes
     ----------
     outcome : str
-        ``"switch"``, ``"route"`` (switch to the first hop of a two-hop route), ``"stay"``
+        ``"switch"``, ``"route"`` (switch to the first hop of a route, ``plan``), ``"stay"``
         (the active FCM already complies), ``"none"`` (nothing verified) or ``"reject"``
         (no FCM can comply at all).
     to : str or None
@@ -64,13 +66,18 @@ class Decision:
     excluded : dict of str to str
         FCMs that satisfy the instruction but cannot be used, and why.
     routes : list of Route
-        Two-hop routes tried (:class:`~trustuav.supervisor.routes.Route`).
+        Routes tried (:class:`~trustuav.supervisor.routes.Route`).
     reason : str
     transcription : str
         ``"TTT"`` (eq. 19) or ``"SSTT"`` (eq. 20).
     sigma_active : float
         σmax(E) of the active FCM, at x (TTT) or at its x_a (SSTT).
     goal : str
+    route : tuple of str or None
+        The FCMs after the active one, for ``"route"``.
+    plan : Route or None
+        The route found, for ``"route"`` (``plan.hop2_at``: hop 2 that long after entering
+        the intermediate, for a route through its transient).
     """
 
     outcome: str
@@ -83,6 +90,7 @@ class Decision:
     sigma_active: float | None = None
     goal: str = ""
     route: tuple | None = None
+    plan: object = None  # the Route found (its hop-2 time, for a route through a transient)
 
 
 class Supervisor:
@@ -247,6 +255,8 @@ class Supervisor:
             times.append(self.queue[0].ins.at)
         if self.pending is not None and self.pending.route is None:
             times.append(self.pending.next_check)
+        elif self.pending is not None and self.pending.hop2_at is not None:
+            times.append(self.pending.t_route + self.pending.hop2_at)  # a planned second hop
         times = [v for v in times if v > t + _EPS]
         return min(times) if times else math.inf
 
@@ -291,20 +301,29 @@ class Supervisor:
                     reason=f"reached the target altitude {tg['altitude']:g} m "
                     f"(h = {h:.2f} m, instruction {tg['id']}): hold",
                 )
-        # 3. the second hop of a route, once the intermediate FCM has settled
+        # 3. the second hop of a route: at its planned time (a route through the intermediate's
+        # transient), or once the intermediate FCM has settled
         p = self.pending
         if p is not None and p.route is not None:
             m = p.route[0]
             settled = np.linalg.norm(x - self.fcms[m].variant_states[0]) < self.settings.settle
-            if settled or t - p.t_route >= self.settings.horizon - _EPS:
-                p.route = None
+            if p.hop2_at is not None:
+                due = t >= p.t_route + p.hop2_at - _EPS
+                how = (
+                    f"{m} has flown {t - p.t_route:.3g} s, the planned hop-2 time (verified window "
+                    f"{p.window[0]:.3g}–{p.window[1]:.3g} s)"
+                )
+            else:
+                due = settled or t - p.t_route >= self.settings.horizon - _EPS
+                how = f"{m} has {'settled' if settled else 'flown'} {t - p.t_route:.3g} s"
+            if due:
+                p.route, p.hop2_at, p.window = None, None, None
                 p.deadline = t + self.settings.timeout
                 self._log(
                     "instruction",
                     None,
                     None,
-                    f"second hop: {m} has {'settled' if settled else 'flown'} "
-                    f"{t - p.t_route:.3g} s; deciding '{describe(p.ins)}' again",
+                    f"second hop: {how}; deciding '{describe(p.ins)}' again from the state it is in",
                     x=x,
                     id=p.id,
                     source="supervisor",
@@ -408,6 +427,8 @@ class Supervisor:
             self._switch(d.to, t, x, req, d)
             if d.outcome == "route":
                 req.route, req.t_route, req.deferred = d.route, t, False
+                req.hop2_at = None if d.plan is None else d.plan.hop2_at
+                req.window = None if d.plan is None else d.plan.window
                 self.pending = req
             else:
                 self._clear(req, keep_target=True)
@@ -458,9 +479,12 @@ class Supervisor:
         extra = {}
         if d.route is not None:
             extra["route"] = list(d.route)
+            if d.plan is not None and d.plan.hop2_at is not None:
+                extra.update(hop2_at=d.plan.hop2_at, window=list(d.plan.window))
         why = f"verified from the current state: {self._reason_for(d, name)}"
         if d.outcome == "route":
-            why = f"first hop of the route {old} → {d.route[0]} → {d.route[1]}; " + why
+            route = d.plan.describe(old) if d.plan else "route " + " → ".join((old, *d.route))
+            why = f"first hop of the {route}; " + why
         self._log(
             "switch",
             name,
@@ -481,6 +505,8 @@ class Supervisor:
         for c in d.candidates:
             if c.name == name:
                 return c.reason
+        if d.plan is not None and d.plan.via == name:
+            return d.plan.hop1
         for r in d.routes:
             if r.via == name:
                 return r.hop1
@@ -572,6 +598,9 @@ class Supervisor:
 
     def _nothing_complies(self, ins, goal, names, excluded) -> str:
         fc = self.fcms
+        proof = self._steady_input_proof(goal, names)
+        if proof:
+            return proof
         if names:
             return "every FCM that would comply is unusable: " + "; ".join(
                 f"{k}: {v}" for k, v in excluded.items()
@@ -581,6 +610,37 @@ class Supervisor:
             best = min(fc, key=lambda n: abs(fc[n].gamma - ins.gamma))
             near = f"; the nearest is {best} at γ = {fc[best].gamma:+.4f} rad"
         return f"no FCM in the set flies '{goal}'{near}"
+
+    def _steady_input_proof(self, goal, names) -> str | None:
+        """The proof that no FCM of ``names`` (all those that would comply) can comply within the
+        limits: each has a stable equilibrium in the envelope whose steady input is outside a
+        limit, and complying means settling there, on that input for ever. None when one of
+        them is unusable for another reason."""
+        fc = self.fcms
+        lo, hi = np.asarray(fc.u_lower, float), np.asarray(fc.u_upper, float)
+        words = []
+        for n in names:
+            m = fc[n]
+            u = np.asarray(m.input, float)
+            if not (m.stable and np.all(np.isfinite(u)) and fc.aircraft.envelope_violation(m.state) is None):
+                return None
+            out = [(j, bool(u[j] < lo[j])) for j in range(2) if u[j] < lo[j] or u[j] > hi[j]]
+            if not out:
+                return None
+            words += [
+                f"the steady {('CT', 'δe')[j]} of {n} is {u[j]:.4g}, "
+                f"{'below its lower' if below else 'above its upper'} limit {(lo if below else hi)[j]:g}"
+                for j, below in out
+            ]
+        if not words:
+            return None
+        limits = " and ".join(f"{k} within [{lo[j]:g}, {hi[j]:g}]" for j, k in enumerate(("CT", "δe")))
+        return (
+            f"proven impossible with this FCM set: no FCM flies {goal} with {limits}: "
+            + "; ".join(words)
+            + ". An FCM complies only by settling at its x_a, where it needs that steady input for ever, "
+            "so no switch and no route can make one comply"
+        )
 
     def _rank_and_verify(self, cands, pref, t, x, pos):
         """The candidates ranked by the criterion at x (σmax(E) of the active FCM and of each
@@ -630,12 +690,10 @@ class Supervisor:
             )
             base["routes"] = tried
             if route is not None:
-                why = prefix + (
-                    f"no direct switch verifies ({fails}); route {self.active} → {route[0]} → {route[1]} "
-                    "verified hop by hop"
-                )
-                return Decision("route", route[0], why, route=route, **base)
-            fails += failure_text(tried)
+                text = route.describe(self.active)
+                why = prefix + f"no direct switch verifies ({fails}); {text} verified hop by hop"
+                return Decision("route", route.via, why, route=route.path, plan=route, **base)
+            fails += failure_text(tried, self.settings.horizon, self.active)
         return Decision("none", None, prefix + "no candidate verifies: " + fails, **base)
 
     # ------------------------------------------------------------------ the log

@@ -38,7 +38,8 @@ class Event(Record):
         ``goal``, ``transcription``, ``sigma_active``, ``candidates`` (each a
         :class:`~trustuav.supervisor.candidates.Candidate`), ``excluded``, ``routes`` (each a
         :class:`~trustuav.supervisor.routes.Route`), ``deadline``, ``gain``, ``reference``,
-        ``fcm``, ``route``.
+        ``fcm``, ``route`` (the FCMs after the active one), and for the first hop of a route
+        through the intermediate's transient ``hop2_at`` and ``window`` (s after entering it).
     """
 
     t: float

@@ -90,8 +90,8 @@ class Settings:
         Solver tolerances of the verification and of the flown aircraft.
     input_policy : {"check", "saturate"}
         ``check``: a command outside the limits (anywhere along the flight: the crossing is
-        found exactly) makes a switch untrustable; ``saturate``: the aircraft flies clipped
-        commands and must still converge.
+        found at the solver step that crosses it) makes a switch untrustable; ``saturate``:
+        the aircraft flies clipped commands and must still converge.
     recheck, timeout : float
         A deferred instruction is re-checked every ``recheck`` s and rejected ``timeout`` s
         after it arrived.
