@@ -320,7 +320,10 @@ def test_report_html_is_self_contained(repro, results):
     assert len(srcs) == len(pictures)
     assert all(s.startswith("data:") for s in srcs)
     hrefs = re.findall(r"""\bhref\s*=\s*["']([^"']*)["']""", html)
-    assert all(h.startswith(("#", "data:")) for h in hrefs), hrefs
+    # within the page, or the sweep's interactive explorer written beside it (never the web)
+    outside = [h for h in hrefs if not h.startswith(("#", "data:"))]
+    assert outside == [results["sweep"]["explorer"]], hrefs
+    assert (out / outside[0]).is_file()
     assert "<link" not in html
     assert "url(" not in html
     assert "<script" not in html

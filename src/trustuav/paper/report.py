@@ -364,7 +364,7 @@ def _sweep(r: dict) -> list[str]:
          "precision": float | None, "recall": float | None,
          "pairs": [{"parent": str, "child": str, "n": int,
                     "trustable_fraction": float, "criterion_fraction": float}, ...],
-         "figures": [file name, ...]}
+         "figures": [file name, ...], "explorer": file name of the interactive explorer}
 
     Positive means trustable: the criterion predicts, the verification decides.
     """
@@ -402,6 +402,13 @@ def _sweep(r: dict) -> list[str]:
             for p in pairs
         ]
         out += ["", _table(["switch", "switches", "verified trustable", "criterion says yes"], rows)]
+    if s.get("explorer"):
+        out += [
+            "",
+            f"[Interactive trust explorer]({s['explorer']}) (one offline page): pick a parent, a child "
+            "and t_d to see the verified verdict over the initial conditions beside the criterion's "
+            "prediction, σ of both, the confusion matrix and representative switches.",
+        ]
     for f in s.get("figures") or []:
         out += ["", f"![trust map: {f}]({f})"]
     return out

@@ -664,6 +664,8 @@ def _further_figures(results: dict, art: dict, out: Path) -> None:
     if art.get("sweep") is not None:
         figs = _sweep_figures(art["sweep"], art.get("sweep_store"), out / SWEEP_DIR)
         results["sweep"]["figures"] = [f"{SWEEP_DIR}/{f}" for f in figs]
+        if (out / SWEEP_DIR / "explorer.html").is_file():
+            results["sweep"]["explorer"] = f"{SWEEP_DIR}/explorer.html"
     if results.get("trust_matrices"):
         from ..synthesis.library import plot_trust_matrix
 
@@ -697,7 +699,7 @@ def _sweep_figures(ds, store: Path | None, dest: Path) -> list[str]:
     from ..sweep import report as sweep_report
 
     drawn = None if store is None else Path(f"{store}.report")
-    if drawn is not None and not (drawn / "summary.json").is_file():
+    if drawn is not None and not all((drawn / f).is_file() for f in ("summary.json", "explorer.html")):
         try:
             tmp = Path(tempfile.mkdtemp(prefix=drawn.name, dir=drawn.parent))
             sweep_report(ds, tmp, force=True)

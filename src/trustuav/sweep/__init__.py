@@ -11,7 +11,8 @@ xarray Dataset written as NetCDF.
 - :mod:`.config`: the configuration schema, :func:`load_config`, :func:`plan`;
 - :mod:`.criterion`: the parent choice, TTT and SSTT as array code;
 - :mod:`.run`: :func:`run_sweep`, the part store, the Dataset;
-- :mod:`.reporting`: :func:`report`, figures and ``summary.json``.
+- :mod:`.reporting`: :func:`report`, figures and ``summary.json``;
+- :mod:`.explorer`: :func:`explorer_html`, the interactive trust explorer (one offline page).
 """
 
 import lazy_loader as _lazy
@@ -21,6 +22,7 @@ __getattr__, __dir__, __all__ = _lazy.attach(
     submod_attrs={
         "config": ["SweepConfig", "SweepConfigError", "SweepPlan", "load_config", "parse_config", "plan"],
         "criterion": ["choose_parent", "sstt", "ttt"],
+        "explorer": ["explorer_html"],
         "reporting": ["open_result", "report", "summarize"],
         "run": ["SweepError", "SweepResult", "build_dataset", "run_sweep"],
     },

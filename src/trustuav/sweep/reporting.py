@@ -10,7 +10,9 @@
   stability region S_G, the others the verdict of switching row → column at t_d;
 - ``overlap_<a>_<b>.png`` (up to two axis pairs that the samples vary, V-α and V-q first): how
   many controllers' regions hold each x0, and how many pairs are trustable at each t_d;
-- ``summary.json``: the confusion counts, precision and recall, the per-pair fractions.
+- ``summary.json``: the confusion counts, precision and recall, the per-pair fractions;
+- ``explorer.html``: the interactive trust explorer (:mod:`.explorer`), one offline page;
+- ``index.html``: a page linking the explorer, the figures and ``summary.json``.
 
 **The criterion is the one that applies at t_d** (trustuav.analysis.trust's rule): TTT (eq. 19), or
 SSTT (eq. 20) once the parent is at steady state (‖x_p(t_d) − x_a(G_p)‖₂ < STEADY_TOL). The
@@ -29,26 +31,16 @@ from pathlib import Path
 
 import numpy as np
 
+from .._io import atomic_write_text
 from ..engine._status import Verdict
 from ..errors import TrustUAVError
+from .explorer import AXES, PREFERRED_AXES, VERDICT_COLOURS, explorer_html, index_html
 
-__all__ = ["confusion", "open_result", "report", "summarize"]
+__all__ = ["VERDICT_COLOURS", "confusion", "open_result", "report", "summarize"]
 
-VERDICT_COLOURS = {
-    Verdict.TRUSTABLE: "#2ca02c",
-    Verdict.PARENT_NOT_REACHED: "#d0d0d0",
-    Verdict.DIVERGED: "#d62728",
-    Verdict.NOT_CONVERGED: "#ff7f0e",
-    Verdict.NOT_HURWITZ: "#9467bd",
-    Verdict.INPUT_LIMIT: "#1f77b4",
-}
-_AXES = {
-    "V": ("V (m/s)", 1.0),
-    "alpha": ("α (deg)", 180 / np.pi),
-    "theta": ("θ (deg)", 180 / np.pi),
-    "q": ("q (deg/s)", 180 / np.pi),
-}
-_PREFERRED = [("V", "alpha"), ("V", "q"), ("alpha", "q"), ("alpha", "theta"), ("V", "theta"), ("theta", "q")]
+# One colour table and one axis table for the figures and the explorer page (.explorer).
+_AXES = AXES
+_PREFERRED = PREFERRED_AXES
 
 
 def open_result(path: str | Path):
@@ -331,7 +323,7 @@ def _fig_overlap(ds, a, b, plt):
     return fig
 
 
-def report(ds, out_dir: str | Path, *, force: bool = False) -> dict:
+def report(ds, out_dir: str | Path, *, force: bool = False, on_phase=None) -> dict:
     """Draw the sweep's figures into ``out_dir`` and write ``summary.json`` there.
 
     Parameters
@@ -341,12 +333,20 @@ def report(ds, out_dir: str | Path, *, force: bool = False) -> dict:
     out_dir : path
     force : bool
         Overwrite files that exist.
+    on_phase : callable, optional
+        ``on_phase(phase, done, total)`` as the work moves on ("drawing figures", ``done`` of
+        ``total`` figures); for a progress display, it does not change the result.
 
     Returns
     -------
     dict
-        The summary (as in ``summary.json``), with ``"figures"``: the files written.
+        The summary (as in ``summary.json``), with ``"figures"``: the figures written, and
+        ``"pages"``: ``explorer.html`` and ``index.html``.
     """
+    if on_phase is not None and not callable(on_phase):
+        from .. import _checks as check
+
+        raise check.wrong("on_phase", "a callable on_phase(phase, done, total) or None", on_phase)
     import matplotlib
 
     if matplotlib.get_backend().lower() not in ("agg", "pdf", "svg", "ps", "cairo"):
@@ -371,18 +371,25 @@ def report(ds, out_dir: str | Path, *, force: bool = False) -> dict:
             td = f"{float(ds['t_d'].values[ti]):g}".replace(".", "p")
             figs[f"regions_{a}_{b}_td{td}.png"] = lambda a=a, b=b, ti=ti: _fig_regions(ds, a, b, ti, plt)
         figs[f"overlap_{a}_{b}.png"] = lambda a=a, b=b: _fig_overlap(ds, a, b, plt)
-    names = [*figs, "summary.json"]
+    page = explorer_html(ds)  # built (and its size checked) before any file is written
+    pages = ["explorer.html", "index.html"]
+    names = [*figs, "summary.json", *pages]
     if not force:
         clash = [n for n in names if (out / n).exists()]
         if clash:
             raise TrustUAVError(f"{out / clash[0]} exists; choose another --out or pass --force to overwrite")
     out.mkdir(parents=True, exist_ok=True)
     written = []
-    for name, make in figs.items():
-        fig = make()
+    for k, name in enumerate(figs):
+        if on_phase is not None:
+            on_phase("drawing figures", k, len(figs))
+        fig = figs[name]()
         fig.savefig(out / name, dpi=110)
         plt.close(fig)
         written.append(name)
     summ["figures"] = written
+    summ["pages"] = pages
     (out / "summary.json").write_text(json.dumps(summ, indent=1, allow_nan=False) + "\n", encoding="utf-8")
+    atomic_write_text(out / "explorer.html", page, overwrite=True)
+    atomic_write_text(out / "index.html", index_html(summ, written), overwrite=True)
     return summ
