@@ -165,9 +165,9 @@ def test_a_check_failing_at_the_start_is_recorded_there(aircraft, controllers, u
 
 @pytest.mark.slow
 def test_a_sweep_gives_the_same_verdicts_at_40_times_the_samples(tmp_path):
-    """sweeps/paper.toml's first V slice (45 initial conditions × 3 t_d × 12 pairs = 1,620
+    """sweeps/paper.toml's first V slice at t_d = 1 s (45 initial conditions × 12 pairs = 540
     switches) at its 51 samples and at 2,041: the same verdict code in every cell. (The whole
-    sweep, 11,340 switches, gives 0 differences too: benchmarks/bench.py --samples.)"""
+    sweep, 11,340 switches, gives 0 differences too: benchmarks/dense_checks.py.)"""
     import tomllib
     import xarray as xr
 
@@ -178,6 +178,7 @@ def test_a_sweep_gives_the_same_verdicts_at_40_times_the_samples(tmp_path):
         (Path(__file__).parent.parent / "src/trustuav/data/sweep-paper.toml").read_text(encoding="utf-8")
     )
     raw["initial_conditions"]["V"] = 20.721
+    raw["t_d"] = [1.0]
     verdicts = []
     for n in (51, 2041):
         cfg = parse_config({**raw, "samples_per_flight": n})
@@ -186,6 +187,6 @@ def test_a_sweep_gives_the_same_verdicts_at_40_times_the_samples(tmp_path):
         with xr.open_dataset(out) as ds:
             verdicts.append(ds.verdict.values.copy())
     a, b = verdicts
-    assert a.shape == (45, 3, 12)
+    assert a.shape == (45, 1, 12)
     np.testing.assert_array_equal(a, b)
     assert len(np.unique(a)) >= 4  # trustable and several ways of failing

@@ -32,7 +32,7 @@ def test_no_number_is_cut(name, columns, tmp_path):
     args = [a.replace("{tmp}", str(tmp_path)) for a in COMMANDS[name]]
     r = CliRunner().invoke(app, args, env={"COLUMNS": str(columns)})
     assert r.exit_code == 0, r.output
-    assert "…" not in r.output
+    assert "…" not in r.stdout  # the tables; stderr holds the progress lines ("flying …")
     box = set("│┃─━┌┏└┗├┡")
     too_wide = [line for line in r.stdout.splitlines() if len(line) > columns and box & set(line)]
     assert too_wide == []

@@ -9,6 +9,7 @@ import typer
 from rich.markup import escape
 
 from ._common import JsonOpt, Table, _command, _emit, app, err, out
+from ._progress import phases, seconds_text
 
 
 @app.command()
@@ -38,9 +39,14 @@ def mission(
         from ..errors import OutputError
 
         raise OutputError(f"{out_dir}/ already holds {', '.join(existing)}; pass --force to replace them")
-    m = load_mission(path)
-    res = run_mission(m)
-    summ = write_outputs(res, out_dir, overwrite=force)
+    with phases(json_out, counter=seconds_text) as on_phase:
+        if on_phase is not None:
+            on_phase(f"loading the mission {path}", None, None)
+        m = load_mission(path)
+        res = run_mission(m, on_phase=on_phase)
+        if on_phase is not None:
+            on_phase(f"writing the log, the pictures and the page to {out_dir}/", None, None)
+        summ = write_outputs(res, out_dir, overwrite=force)
     if json_out:
         _emit(
             {k: v for k, v in summ.items() if k != "fcms"}

@@ -9,6 +9,7 @@ import typer
 from rich.markup import escape
 
 from ._common import JsonOpt, Table, _command, _emit, app, err, out
+from ._progress import phases
 
 
 @app.command("sweep")
@@ -29,7 +30,7 @@ def sweep(
         bool, typer.Option("--force", help="Overwrite --out, and discard the parts of another configuration.")
     ] = False,
     progress: Annotated[
-        bool, typer.Option("--progress/--no-progress", help="Progress bar on stderr.")
+        bool, typer.Option("--progress/--no-progress", help="Progress bar on stderr (none under --json).")
     ] = True,
     as_json: JsonOpt = False,
 ):
@@ -40,6 +41,7 @@ def sweep(
     from ..sweep.config import plan
     from ..sweep.run import SweepError, run_sweep
 
+    progress = progress and not as_json
     if workers is not None and scheduler is not None:
         raise SweepError("give --workers or --scheduler, not both")
     if out_file.exists() and not force:
@@ -103,18 +105,25 @@ def sweep(
 @_command
 def sweep_report(
     result: Annotated[Path, typer.Argument(help="A sweep result (NetCDF) from 'trustuav sweep'.")],
-    out_dir: Annotated[Path, typer.Option("--out", help="Folder for the figures and summary.json.")],
+    out_dir: Annotated[
+        Path,
+        typer.Option("--out", help="Folder for the figures, summary.json, explorer.html and index.html."),
+    ],
     force: Annotated[bool, typer.Option("--force", help="Overwrite files that exist in --out.")] = False,
     as_json: JsonOpt = False,
 ):
     """Figures and summary.json of a sweep: the paper's criterion (eqs. 19-20) against verification.
 
-    Trustable fraction against t_d per pair, the confusion matrix with precision and recall, and
-    2-D slices of the initial conditions coloured by verdict."""
+    Trustable fraction against t_d per pair, the confusion matrix with precision and recall,
+    2-D slices of the initial conditions coloured by verdict, explorer.html (an interactive,
+    offline page: pick parent, child and t_d) and index.html linking them."""
     from ..sweep.reporting import open_result, report
 
-    ds = open_result(result)
-    summ = report(ds, out_dir, force=force)
+    with phases(as_json) as on_phase:
+        if on_phase is not None:
+            on_phase(f"reading {result}", None, None)
+        ds = open_result(result)
+        summ = report(ds, out_dir, force=force, on_phase=on_phase)
     if as_json:
         _emit(summ)
         return
@@ -130,6 +139,10 @@ def sweep_report(
         escape(
             f"precision {f(c['precision'])}, recall {f(c['recall'])} "
             f"({summ['excluded_parent_not_reached']} left out: the parent left the envelope before t_d); "
-            f"wrote {len(summ['figures'])} figures and summary.json to {out_dir}/"
+            f"wrote {len(summ['figures'])} figures, summary.json, explorer.html and index.html to {out_dir}/"
         )
+    )
+    out.print(
+        escape(f"explorer: {out_dir / 'explorer.html'} (one offline page: open it in a browser)"),
+        highlight=False,
     )

@@ -26,6 +26,7 @@ from ._common import (
     app,
     out,
 )
+from ._progress import phases
 
 library_app = typer.Typer(
     help="FCM libraries: build one from a spec, and its trust matrix.",
@@ -141,25 +142,29 @@ def synthesize(
     _finite(gamma, "--gamma")
     if save is not None:
         check_output(save, overwrite=force, arg="--save")
-    ac = _aircraft(aircraft)
-    starts = np.vstack([_x0(x0)[None], _cover_states(cover, ac)])
-    if starts.shape[0] > 8:
-        raise TrustUAVError(
-            f"--cover gives {starts.shape[0] - 1} steady states; at most 7 (with x0) are covered"
+    with phases(as_json) as on_phase:
+        if on_phase is not None:
+            on_phase(f"the steady states of --cover {cover}", None, None)
+        ac = _aircraft(aircraft)
+        starts = np.vstack([_x0(x0)[None], _cover_states(cover, ac)])
+        if starts.shape[0] > 8:
+            raise TrustUAVError(
+                f"--cover gives {starts.shape[0] - 1} steady states; at most 7 (with x0) are covered"
+            )
+        r = synth(
+            ac,
+            gamma,
+            at=at,
+            airspeed=airspeed,
+            poles=poles,
+            pole_region=pole_region,
+            starts=starts,
+            objective=objective,
+            multistart=multistart,
+            seed=seed,
+            name=name,
+            on_phase=on_phase,
         )
-    r = synth(
-        ac,
-        gamma,
-        at=at,
-        airspeed=airspeed,
-        poles=poles,
-        pole_region=pole_region,
-        starts=starts,
-        objective=objective,
-        multistart=multistart,
-        seed=seed,
-        name=name,
-    )
     if save is not None:
         save_controllers([r.controller], save, overwrite=force)
     if as_json:
@@ -215,20 +220,22 @@ def synthesize_child(
     cs = _controllers(controllers, ac)
     p = _pick(cs, parent)
     given = {n: c for n, c in cs.items() if n != parent}
-    r = synth_child(
-        p,
-        gamma,
-        x0=_x0(x0),
-        window=_window(t_d_window),
-        t_d_step=t_d_step,
-        poles=poles,
-        pole_region=pole_region,
-        objective=objective,
-        multistart=multistart,
-        seed=seed,
-        name=name,
-        given=given or None,
-    )
+    with phases(as_json) as on_phase:
+        r = synth_child(
+            p,
+            gamma,
+            x0=_x0(x0),
+            window=_window(t_d_window),
+            t_d_step=t_d_step,
+            poles=poles,
+            pole_region=pole_region,
+            objective=objective,
+            multistart=multistart,
+            seed=seed,
+            name=name,
+            given=given or None,
+            on_phase=on_phase,
+        )
     if save is not None:
         save_controllers([r.synthesis.controller], save, overwrite=force)
     if as_json:
@@ -267,7 +274,8 @@ def library_build(
 
     check_output(out_path, overwrite=force, arg="--out")
     sp = load_spec(spec)
-    lib = build_library(sp, _aircraft(aircraft))
+    with phases(as_json) as on_phase:
+        lib = build_library(sp, _aircraft(aircraft), on_phase=on_phase)
     save_library(lib, out_path, overwrite=force)
     rows = lib.table()
     if as_json:
@@ -347,9 +355,16 @@ def library_matrix(
         check_output(plot, overwrite=force, arg="--plot")
     ac = _aircraft(aircraft)
     cs = _controllers(library, ac)
-    tm = trust_matrix(cs, None, _x0(x0), _grid(t_d), input_policy=input_policy)
-    if plot is not None:
-        tm.plot(plot, overwrite=force)
+    grid = _grid(t_d)
+    with phases(as_json) as on_phase:
+        if on_phase is not None:
+            n = len(cs)
+            on_phase(f"flying {n * (n - 1) * (len(grid) + 1)} switches of {n} controllers", None, None)
+        tm = trust_matrix(cs, None, _x0(x0), grid, input_policy=input_policy)
+        if plot is not None:
+            if on_phase is not None:
+                on_phase("drawing the matrix", None, None)
+            tm.plot(plot, overwrite=force)
     if as_json:
         _emit(tm.to_dict())
         return

@@ -368,13 +368,22 @@ def fly_period(params, gains, y, t0, t1, *, rtol, atol, x_lo, x_hi, saturate, wi
     )
 
 
-def run_mission(mission: Mission | str | Path, *, on_event=None) -> MissionResult:
+def run_mission(mission: Mission | str | Path, *, on_event=None, on_phase=None) -> MissionResult:
     """Fly a mission: :meth:`Supervisor.step` at every control period (and exactly at each
     timed instruction and re-check), each period flown with the active FCM's continuous
-    control law on the nominal aircraft in the declared wind."""
+    control law on the nominal aircraft in the declared wind.
+
+    ``on_event(event)`` is called with each event the supervisor logs; ``on_phase(phase, done,
+    total)`` as the flight moves on: "compiling the flight program" before the first period,
+    then "flying the mission" with ``done`` the simulated time t and ``total`` the mission's
+    duration, in seconds. Neither changes the result."""
     from ..engine._dynamics import control_law
     from ..engine._status import Status
 
+    if on_phase is not None and not callable(on_phase):
+        from .. import _checks as check
+
+        raise check.wrong("on_phase", "a callable on_phase(phase, done, total) or None", on_phase)
     m = mission if isinstance(mission, Mission) else load_mission(mission)
     sup = m.supervisor(on_event=on_event)
     s = m.settings
@@ -390,7 +399,11 @@ def run_mission(mission: Mission | str | Path, *, on_event=None) -> MissionResul
     completed, message = True, f"reached the end of the mission at t = {t_end:g} s"
     prev_active, last_end = None, None
     k = 0
+    if on_phase is not None:
+        on_phase("compiling the flight program (cached for later runs)", None, None)
     while t < t_end - 1e-9:
+        if on_phase is not None and t > 0:
+            on_phase("flying the mission", t, t_end)
         sup.step(t, y)
         name = sup.active
         if prev_active is not None and name != prev_active and last_end is not None:
@@ -433,6 +446,8 @@ def run_mission(mission: Mission | str | Path, *, on_event=None) -> MissionResul
         prev_active = name
         t, y = float(ts[-1]), ys[-1]
     else:
+        if on_phase is not None:
+            on_phase("flying the mission", t_end, t_end)
         sup.step(t, y)  # decisions due at the very end are logged
         T_rows.append(t)
         Y_rows.append(y)

@@ -351,8 +351,13 @@ def run_sweep(
     return SweepResult(out, parts, complete, n_done, p.n_chunks, ran, time.perf_counter() - t0)
 
 
+COMPILING = "compiling the sweep program (first chunk)…"
+"""What the bar says until the first chunk is in: that chunk's time is mostly the compile."""
+
+
 class _progress:
-    """A rich progress bar on stderr counting child flights (trajectories): count, rate, ETA."""
+    """A rich progress bar on stderr counting child flights (trajectories): count, rate, ETA;
+    until the first chunk is in, it says that the sweep program is being compiled."""
 
     def __init__(self, p: SweepPlan, done: set, *, enabled: bool):
         self.p, self.finished, self.enabled = p, done, enabled
@@ -386,10 +391,14 @@ class _progress:
             TimeElapsedColumn(),
             TextColumn("ETA"),
             TimeRemainingColumn(),
+            TextColumn("[yellow]{task.fields[phase]}[/]"),
             console=Console(stderr=True),
         )
         self.done = len(self.finished)
         start = sum(sizes(i) for i in self.finished)
+        compiling = self.done < p.n_chunks
+        if compiling and not self.bar.console.is_terminal:  # a log: the phase as one plain line
+            self.bar.console.print(COMPILING, highlight=False, soft_wrap=True)
         self.bar.start()
         self.t0 = time.perf_counter()
         self.count = 0
@@ -399,6 +408,7 @@ class _progress:
             completed=start,
             rate="-",
             chunks=f"{self.done}/{p.n_chunks}",
+            phase=COMPILING if compiling else "",
         )
 
         def advance(i):
@@ -406,7 +416,9 @@ class _progress:
             n = sizes(i)
             self.count += n
             rate = self.count / max(time.perf_counter() - self.t0, 1e-9)
-            self.bar.update(self.task, advance=n, rate=f"{rate:,.0f}/s", chunks=f"{self.done}/{p.n_chunks}")
+            self.bar.update(
+                self.task, advance=n, rate=f"{rate:,.0f}/s", chunks=f"{self.done}/{p.n_chunks}", phase=""
+            )
 
         return advance
 

@@ -13,7 +13,7 @@ from ..controllers.controller import Controller, controller_arg
 from ..errors import TrustUAVError
 from .fcm import synthesize
 from .result import Synthesis, SynthesisError, transients
-from .search import N_EQ22
+from .search import N_EQ22, phase_arg
 
 __all__ = ["CHILD_POLE_REGION", "ChildSynthesis", "synthesize_child"]
 
@@ -145,6 +145,7 @@ def synthesize_child(
     horizon: float = 30.0,
     name: str = "child",
     given: dict | None = None,
+    on_phase=None,
 ) -> ChildSynthesis:
     """A child LFC for ``parent`` (paper eq. 22) that flies ``gamma``.
 
@@ -157,6 +158,10 @@ def synthesize_child(
     ``given`` (default: the paper's G1..G4) are the gains the fraction is compared with.
     With neither ``poles`` nor ``pole_region`` the poles move in :data:`CHILD_POLE_REGION`,
     starting from the paper's G1/G2 poles.
+
+    ``on_phase(phase, done, total)``, when given, is called as the work moves on (``phase`` in
+    words, ``done`` of ``total`` steps of it or both None), as in
+    :func:`~trustuav.synthesis.synthesize`; it does not change the result.
     """
     from ..controllers.files import paper_controllers
     from ..engine._api import evaluate_blocks
@@ -166,8 +171,11 @@ def synthesize_child(
     controller_arg(parent, "parent")
     x0 = paper_x0() if x0 is None else check.state_arg(x0, "x0")
     t_ds = _td_grid(window, t_d_step)
+    on_phase = phase_arg(on_phase)
+    say = on_phase or (lambda phase, done, total: None)
     if poles is None and pole_region is None:
         pole_region = CHILD_POLE_REGION
+    say(f"flying the parent {parent.name} through the window", None, None)
     X, tw, Xw = _parent_path(parent, x0, window)
     sig_dense = evaluate_blocks(parent.aircraft.params, parent.gains, Xw).sigma_max
     starts = _decision_starts(x0, X, t_ds)
@@ -183,9 +191,10 @@ def synthesize_child(
         seed=seed,
         name=name,
     )
-    kept = _keeping_eq22(parent, gamma, tw, Xw, sig_dense, design)
+    kept = _keeping_eq22(parent, gamma, tw, Xw, sig_dense, design, on_phase)
     best = None
-    for r, q in kept:
+    for k, (r, q) in enumerate(kept):
+        say(f"verifying the candidates' switches from {t_ds.size} decision times", k, len(kept))
         ver = switch_verdicts(parent, r.controller, x0, t_ds, horizon=horizon)
         key = (float(np.mean(ver)), -r.kappa)
         if best is None or key > best[0]:
@@ -195,10 +204,18 @@ def synthesize_child(
     res = Synthesis(**{**res.__dict__, "elapsed": elapsed})
     ratio = ratio if (sig_dense > SIGMA_FLOOR).any() else float("nan")
     plain = synthesize(
-        parent.aircraft, gamma, model=parent.model, poles=poles, pole_region=pole_region, seed=seed
+        parent.aircraft,
+        gamma,
+        model=parent.model,
+        poles=poles,
+        pole_region=pole_region,
+        seed=seed,
+        on_phase=_within_phase(on_phase, "the plain synthesis, for comparison"),
     )
+    say(f"verifying the plain synthesis's switches from {t_ds.size} decision times", None, None)
     frac_before = float(np.mean(switch_verdicts(parent, plain.controller, x0, t_ds, horizon=horizon)))
     givens = paper_controllers(parent.aircraft) if given is None else dict(given)
+    say("verifying the given gains as children", None, None)
     return ChildSynthesis(
         synthesis=res,
         parent=parent.name,
@@ -238,18 +255,32 @@ def _decision_starts(x0, X, t_ds) -> np.ndarray:
     return np.vstack([x0[None], Xd[idx]])
 
 
-def _keeping_eq22(parent: Controller, gamma, tw, Xw, sig_dense, design: dict) -> list:
+def _within_phase(on_phase, what: str):
+    """``on_phase`` for a synthesis inside this one: its phases prefixed with ``what``."""
+    if on_phase is None:
+        return None
+    return lambda phase, done, total: on_phase(f"{what}: {phase}", done, total)
+
+
+def _keeping_eq22(parent: Controller, gamma, tw, Xw, sig_dense, design: dict, on_phase=None) -> list:
     """The syntheses (``design`` their arguments) that keep eq. 22 at :data:`N_EQ22` sampled
     parent states and, checked after, on the whole dense path ``Xw``: ``[(Synthesis, max
     ratio)]``. Where none does, it is imposed again where the best candidate broke it (3 tries)."""
     sig_open = _open_loop_sigma(parent, Xw)
     pick = _eq22_states(tw, sig_dense)
     m = sig_dense > SIGMA_FLOOR
-    for _ in range(3):
+    for attempt in range(3):
         sig_p = np.where(m[pick], sig_dense[pick], 0.0)
         gain_part = np.clip(1.0 - sig_open[pick] / np.where(sig_p > 0, sig_p, 1.0), 0.0, 1.0)
         m22 = np.maximum(EQ22_FLOOR, EQ22_MARGIN * gain_part)
-        results = synthesize(parent.aircraft, gamma, **design, _eq22=(Xw[pick], sig_p, m22))
+        what = "the child with eq. 22" + ("" if attempt == 0 else f" (try {attempt + 1} of 3)")
+        results = synthesize(
+            parent.aircraft,
+            gamma,
+            **design,
+            on_phase=_within_phase(on_phase, what),
+            _eq22=(Xw[pick], sig_p, m22),
+        )
         # eq. 22 between the samples, on the whole dense path
         ratios = [_eq22_ratio(r.controller, Xw, sig_dense) for r in results]
         kept = [(r, float(q.max())) for r, q in zip(results, ratios) if q.max() <= 1.0]

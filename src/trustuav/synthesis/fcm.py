@@ -17,6 +17,7 @@ from .search import (
     Search,
     continuation,
     library_seeds,
+    phase_arg,
     prepare_starts,
     run_search,
     search_summary,
@@ -45,6 +46,7 @@ def synthesize(
     margin: float = CT_MARGIN,
     name: str = "FCM",
     airspeed_target: float | None = None,
+    on_phase=None,
     _eq22=None,
 ) -> Synthesis:
     """The LFC of one pole set whose auxiliary equilibrium flies ``gamma`` within the limits.
@@ -78,6 +80,11 @@ def synthesize(
     airspeed_target : float, optional
         Also pin V_a (then x_a is the trim at (V_a, γ*); a library's later passes use it so
         that the steady states their transients start from do not move).
+    on_phase : callable, optional
+        ``on_phase(phase, done, total)`` is called as the work moves on: ``phase`` in words
+        ("prescreening 256 draws", "local searches at the steady state"), ``done`` of
+        ``total`` steps of it (both None where the phase is not counted). For a progress
+        display; it does not change the result.
 
     Returns
     -------
@@ -104,18 +111,24 @@ def synthesize(
     refine = check.integer(refine, "refine", lo=1, hi=16)
     seed = check.integer(seed, "seed", lo=0)
     margin = check.nonnegative(margin, "margin")
+    on_phase = phase_arg(on_phase)
+    if on_phase is not None:
+        on_phase("checking that steady flight at gamma* exists (a trim sweep)", None, None)
     proven = infeasibility(aircraft if model is None else model.aircraft, g_t)
     if proven is not None:
         raise proven
     sr, S = _problem(aircraft, model, at, airspeed, poles, pole_region, starts, g_t, objective, margin, _eq22)
     if airspeed_target is not None:
         sr.v_target = check.positive(airspeed_target, "airspeed_target")
+    sr.on_phase = on_phase
     keep_all = _eq22 is not None
     found, nearest, stats = _search_with_seeds(sr, seed, multistart, refine, keep_all, initial)
     if not found:
         raise _not_found(sr, nearest, stats, name, S, objective, t_start)
     out = []
-    for _, z, _ in found if keep_all else found[:1]:
+    chosen = found if keep_all else found[:1]
+    for k, (_, z, _) in enumerate(chosen):
+        sr.phase("checking the result with independent 30 s flights", k, len(chosen))
         r = checked(sr, z, name, g_t, S, objective, t_start, stats)
         if r is not None:
             out.append(r)
@@ -181,6 +194,7 @@ def _search_with_seeds(sr: Search, seed: int, multistart: int, refine: int, keep
         # A search that found nothing is no proof of absence: start again from the shipped
         # library's members nearest γ* (their free parameters), as continuation in γ* would;
         # the random draws were tried already (the same seed would draw them again).
+        sr.phase("searching again from the shipped library's members nearest gamma*")
         found, near2, stats2 = run_search(
             sr, seed=seed, multistart=0, refine=refine, keep_all=keep_all, initial=seeds
         )

@@ -582,13 +582,18 @@ def _member_row(m) -> dict:
     }
 
 
-def build_library(spec=None, aircraft: Aircraft | None = None, *, progress=None) -> Library:
+def build_library(spec=None, aircraft: Aircraft | None = None, *, progress=None, on_phase=None) -> Library:
     """Design every FCM of ``spec`` (a path, or :func:`load_spec`'s dict; default the shipped
     spec) with :func:`~trustuav.synthesis.synthesize`.
 
     Pass 1 covers each member's transients from x0; each later pass also from the other
     members' steady states of the pass before, warm-started at the last free parameters, until
     every member's steady state is covered by every other member (or ``passes`` run out).
+
+    ``progress(pass, synthesis)`` is called after each member's design; ``on_phase(phase,
+    done, total)`` as the work moves on (``phase`` in words, "pass 1 of 3: FCM 'climb' (2 of
+    5): prescreening 256 draws", ``done`` of ``total`` steps of it or both None), as in
+    :func:`~trustuav.synthesis.synthesize`. Neither changes the result.
 
     Raises
     ------
@@ -601,6 +606,10 @@ def build_library(spec=None, aircraft: Aircraft | None = None, *, progress=None)
     from ..model.paper_data import paper_x0
     from . import SynthesisError, reference_model, synthesize, transients
 
+    if on_phase is not None and not callable(on_phase):
+        raise check.wrong("on_phase", "a callable on_phase(phase, done, total) or None", on_phase)
+    if progress is not None and not callable(progress):
+        raise check.wrong("progress", "a callable progress(pass, synthesis) or None", progress)
     t_start = time.perf_counter()
     sp = spec if isinstance(spec, dict) else load_spec(spec)
     ac = aircraft or Aircraft.default()
@@ -608,6 +617,15 @@ def build_library(spec=None, aircraft: Aircraft | None = None, *, progress=None)
     model = reference_model(ac, "paper" if ref == "paper" else (ref["x"], ref["u"]))
     x0 = paper_x0() if sp["x0"] is None else np.asarray(sp["x0"], float)
     members = sp["fcm"]
+    at = {"pass": 1}
+
+    def within(m):
+        """``on_phase`` for member ``m``'s synthesis: its phases prefixed with the pass and FCM."""
+        if on_phase is None:
+            return None
+        i = next(k for k, mm in enumerate(members) if mm is m)
+        head = f"pass {at['pass']} of at most {sp['passes']}: FCM {m['name']!r} ({i + 1} of {len(members)})"
+        return lambda phase, done, total: on_phase(f"{head}: {phase}", done, total)
 
     def one(m, starts, initial, multistart, v_pin=None):
         kw = dict(
@@ -621,6 +639,7 @@ def build_library(spec=None, aircraft: Aircraft | None = None, *, progress=None)
             name=m["name"],
             initial=initial,
             airspeed_target=v_pin,
+            on_phase=within(m),
         )
         try:
             return synthesize(ac, m["gamma"], **kw)
@@ -638,6 +657,7 @@ def build_library(spec=None, aircraft: Aircraft | None = None, *, progress=None)
     passes, consistent = 1, len(members) == 1
     while not consistent and passes < sp["passes"]:
         passes += 1
+        at["pass"] = passes
         states = [r.fcm.state for r in res]
         new = []
         for i, m in enumerate(members):
@@ -655,6 +675,10 @@ def build_library(spec=None, aircraft: Aircraft | None = None, *, progress=None)
         # covered: every member's transients from the others' final steady states within limits
         states = [r.fcm.state for r in res]
         consistent = True
+        if on_phase is not None:
+            on_phase(
+                f"pass {passes}: checking that every member covers the others' steady states", None, None
+            )
         for i, r in enumerate(res):
             others = np.vstack([s[None] for j, s in enumerate(states) if j != i])
             _, _, U, _ = transients(r.controller, others)

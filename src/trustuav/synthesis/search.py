@@ -17,6 +17,7 @@ __all__ = [
     "Search",
     "continuation",
     "library_seeds",
+    "phase_arg",
     "prepare_starts",
     "run_search",
     "search_summary",
@@ -109,6 +110,12 @@ class Search:
         self.lo, self.hi = self.ac.u_lower, self.ac.u_upper
         self.calls = {"eq": 0, "full": 0}
         self.v_target = None  # pin V_a too (x_a is then the trim at (V_a, γ*): it cannot move)
+        self.on_phase = None  # on_phase(phase, done, total): where the search is, in words
+
+    def phase(self, phase: str, done=None, total=None) -> None:
+        """Say where the search is (``on_phase``, when one is given)."""
+        if self.on_phase is not None:
+            self.on_phase(phase, done, total)
 
     # free vector -------------------------------------------------------------
     def random(self, rng, n: int) -> np.ndarray:
@@ -337,6 +344,15 @@ def _posdef(H):
     return H
 
 
+def phase_arg(on_phase, arg: str = "on_phase"):
+    """A progress callback ``on_phase(phase, done, total)`` as given (None: none), checked."""
+    if on_phase is not None and not callable(on_phase):
+        from .. import _checks as check
+
+        raise check.wrong(arg, "a callable on_phase(phase, done, total) or None", on_phase)
+    return on_phase
+
+
 def prepare_starts(starts, x0_default) -> np.ndarray:
     if starts is None:
         return np.asarray(x0_default, float)[None]
@@ -352,9 +368,11 @@ def run_search(sr: Search, *, seed: int, multistart: int, refine: int, keep_all:
     feasible ``[(objective, z, v)]`` sorted, and ``(γ nearest, z, v)`` for the nearest-γ search."""
     rng = np.random.default_rng(seed)
     Z = sr.random(rng, N_PRESCREEN)
+    sr.phase(f"prescreening {N_PRESCREEN} draws (the first use compiles the synthesis program)")
     picks = _prescreen_picks(sr, Z, multistart)
     stage1, as_given, within = _from_initial(sr, initial, Z.shape[1])
-    for i in picks:
+    for k, i in enumerate(picks):
+        sr.phase("local searches at the steady state", k, len(picks))
         z, v = sr.run(Z[i], flights=False)
         stage1.append((z, v, sr.warm))
     feas1 = sorted(
@@ -418,9 +436,11 @@ def _from_initial(sr: Search, initial, n: int):
     ``(stage1, as_given, within)``."""
     L = sr.lay
     stage1, as_given, within = [], [], []
-    for z in [] if initial is None else np.atleast_2d(np.asarray(initial, float)):
+    given = [] if initial is None else list(np.atleast_2d(np.asarray(initial, float)))
+    for k, z in enumerate(given):
         if z.size != n:
             raise TrustUAVError(f"initial free parameters must have {n} entries, got {z.size}")
+        sr.phase("local searches from the given starting points", k, len(given))
         v0, _ = sr.vj(z, True)  # a start that already flies γ* within the limits is a result
         if sr.feasible(v0, True):
             as_given.append((float(_value(sr, v0)), z, v0))
@@ -435,7 +455,8 @@ def _refine(sr: Search, distinct, keep_all: bool) -> list:
     """The equilibrium-stage optima with the transients: ``[(objective, z, v)]`` of those
     feasible (the first feasible only, unless ``keep_all``, when it needs no further run)."""
     found = []
-    for _, z, warm in distinct:
+    for k, (_, z, warm) in enumerate(distinct):
+        sr.phase("refining with the transients flown", k, len(distinct))
         z2, (v2, _) = z, sr.vj(z, True)  # often the transients are within the limits already
         if sr.feasible(v2, True):
             # the least objective of the equilibrium-only optima, and feasible: no other refines better
@@ -459,7 +480,8 @@ def _nearest(sr: Search, seeds, within, found: list):
         d = abs(v[L.gamma] - sr.gamma_t)
         if best is None or d < best[0]:
             best = (d, z, v)
-    for z in seeds:
+    for k, z in enumerate(seeds):
+        sr.phase("searching for the nearest reachable gamma", k, len(seeds))
         z1, _ = sr.run(z, flights=False, mode="gamma")  # cheap: into the limits at x_a first
         z2, v2 = sr.run(z1, flights=True, mode="gamma")
         if sr.violation(v2, True) <= 1e-5 and v2[L.residual] < 1e-9:
@@ -533,6 +555,7 @@ def continuation(
             V0 = float(sr.vj(z0, False)[0][L.state.start])
             s0, ds = 0.0, 0.25  # a quarter of the way first: a nearest γ is at the limits' edge
             while tried < steps and ds * abs(target - g0) >= min_step and s0 < 1.0:
+                sr.phase("continuation in gamma*" + ("" if airspeed is None else " and V_a"), tried, steps)
                 tried += 1
                 s = min(1.0, s0 + ds)
                 g = target if s == 1.0 else g0 + s * (target - g0)
