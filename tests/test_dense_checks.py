@@ -140,6 +140,34 @@ def test_a_batched_flight_equals_the_flight_alone(aircraft, controllers):
     assert int(both.status[1]) != 0
 
 
+def test_a_command_that_grazes_its_limit_is_located_and_the_flight_goes_on(aircraft, controllers):
+    """A sweep cell of benchmarks/sweep-1e5.toml (G4 → G3 at t_d = 3 s) where C_T dips just
+    below 0 and turns back: the crossing is located (a root finder that needs a smooth margin
+    fails there, and its failure read as a diverged flight) and the flight reaches its end."""
+    import jax.numpy as jnp
+
+    from trustuav.engine._kernel import _flight as engine_flight
+
+    x0 = np.array([21.0738027, -0.00813563608, 0.00522439259, -0.137088011])
+    parent, child = controllers["G4"], controllers["G3"]
+    y_dp = _flight(aircraft, parent, np.r_[x0, 0.0, 0.0], 0.0, 3.0).y[:, -1]
+    ts = jnp.asarray(3.0 + 10.0 * np.linspace(0.0, 1.0, 51) ** 2)
+    inf = jnp.full(4, jnp.inf)
+    fl = engine_flight(
+        aircraft.params, child.gains, jnp.asarray(y_dp), 3.0, 13.0, ts, 1e-8, 1e-10, -inf, inf, 0.0,
+        jnp.ones(5), solver="tsit5", max_steps=20_000,
+    )  # fmt: skip
+    assert int(fl.status) == 0 and float(fl.t_stop) == 13.0
+    # scipy's flight: where C_T first goes below its lower limit
+    t = np.arange(3.0, 3.3, 1e-5)
+    sol = _flight(aircraft, child, y_dp, 3.0, t[-1], t_eval=t)
+    ct = np.array([child.control(x)[0] for x in sol.y[:4].T])
+    below = t[ct < aircraft.u_lower[0]]
+    assert below.size and below.max() - below.min() < 0.1  # a brief dip
+    assert abs(float(fl.t_first[1]) - below.min()) < 2e-5
+    assert np.isinf(float(fl.t_first[0]))  # A_G(x) stays Hurwitz
+
+
 def test_a_check_failing_at_the_start_is_recorded_there(aircraft, controllers, unstable_interval):
     """A_G(x) not Hurwitz at the flight's first state (no crossing for an event to see): the
     state in the middle of the unstable interval, by scipy."""

@@ -171,7 +171,10 @@ def _checked_flight(p, g, y0, t0, t1, ts, rtol, atol, x_lo, x_hi, saturate, chec
             args=(p, g, saturate, x_lo, x_hi, open_.astype(y_c.dtype)),
             saveat=diffrax.SaveAt(ts=jnp.clip(ts, t_a, t1), t1=True),
             stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol),
-            event=diffrax.Event(_leave_or_fail, root_finder=optx.Newton(rtol=1e-10, atol=1e-12)),
+            # bisection, not Newton: the event is a minimum of margins, with kinks where the
+            # smallest changes and tangencies where a command touches its limit and turns back;
+            # Newton fails on those (a root-find failure would read as a failed flight)
+            event=diffrax.Event(_leave_or_fail, root_finder=optx.Bisection(rtol=1e-10, atol=1e-12)),
             max_steps=max_steps,
             adjoint=diffrax.ForwardMode(),
             throw=False,

@@ -23,7 +23,7 @@ import numpy as np
 
 from ..analysis.trust import STEADY_TOL, eq19, eq20
 
-__all__ = ["STEADY_TOL", "choose_parent", "qualifies", "sstt", "steady", "ttt"]
+__all__ = ["STEADY_TOL", "choose_parent", "confusion", "qualifies", "sstt", "steady", "ttt"]
 
 ttt = eq19
 sstt = eq20
@@ -46,3 +46,22 @@ def steady(parent_distance, tol: float = STEADY_TOL) -> np.ndarray:
 def qualifies(ttt_, sstt_, steady_) -> np.ndarray:
     """The criterion that applies at t_d says yes: SSTT where ``steady_``, else TTT."""
     return np.where(steady_, sstt_, ttt_)
+
+
+def confusion(predicted, verified) -> dict:
+    """Counts, precision, recall and accuracy of boolean ``predicted`` (a criterion) against
+    ``verified`` (trustable): the one definition, read by the report and the explorer."""
+    p = np.asarray(predicted, bool).ravel()
+    v = np.asarray(verified, bool).ravel()
+    tp, fp = int(np.sum(p & v)), int(np.sum(p & ~v))
+    fn, tn = int(np.sum(~p & v)), int(np.sum(~p & ~v))
+    ratio = lambda a, b: None if b == 0 else a / b  # noqa: E731
+    return {
+        "tp": tp,
+        "fp": fp,
+        "fn": fn,
+        "tn": tn,
+        "precision": ratio(tp, tp + fp),
+        "recall": ratio(tp, tp + fn),
+        "accuracy": ratio(tp + tn, tp + fp + fn + tn),
+    }

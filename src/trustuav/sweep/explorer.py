@@ -37,6 +37,7 @@ import numpy as np
 from ..engine._status import Status, Verdict
 from ..errors import TrustUAVError
 from ..model.aircraft import INPUT_NAMES
+from .criterion import confusion
 
 __all__ = ["MAX_CELLS", "MAX_SAMPLES", "VERDICT_COLOURS", "explorer_data", "explorer_html", "index_html"]
 
@@ -89,24 +90,6 @@ def _one(v, sig: int = 6):
 
 def _bits(a) -> str:
     return "".join("1" if b else "0" for b in np.asarray(a, bool).ravel().tolist())
-
-
-def _counts(predicted, verified) -> dict:
-    """tp, fp, fn, tn with precision, recall and accuracy (as the report's ``confusion``)."""
-    p = np.asarray(predicted, bool)
-    v = np.asarray(verified, bool)
-    tp, fp = int(np.sum(p & v)), int(np.sum(p & ~v))
-    fn, tn = int(np.sum(~p & v)), int(np.sum(~p & ~v))
-    ratio = lambda a, b: None if b == 0 else a / b  # noqa: E731
-    return {
-        "tp": tp,
-        "fp": fp,
-        "fn": fn,
-        "tn": tn,
-        "precision": ratio(tp, tp + fp),
-        "recall": ratio(tp, tp + fn),
-        "accuracy": ratio(tp + tn, tp + fp + fn + tn),
-    }
 
 
 def _kept(n: int, cells_per_sample: int, max_cells: int, max_samples: int) -> np.ndarray:
@@ -232,7 +215,7 @@ def explorer_data(ds, *, max_cells: int = MAX_CELLS, max_samples: int = MAX_SAMP
                     "s": _bits(applies[kept, t, k]),
                     "sp": _round(sp[kept, t, k]),
                     "sc": _round(sc[kept, t, k]),
-                    "confusion": _counts(qual[:, t, k][r], trust[:, t, k][r]),
+                    "confusion": confusion(qual[:, t, k][r], trust[:, t, k][r]),
                     "excluded": int(np.sum(~r)),
                     "sstt_applies": int(np.sum(applies[:, t, k] & r)),
                     "reps": reps,

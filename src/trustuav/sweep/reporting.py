@@ -34,6 +34,7 @@ import numpy as np
 from .._io import atomic_write_text
 from ..engine._status import Verdict
 from ..errors import TrustUAVError
+from .criterion import confusion
 from .explorer import AXES, PREFERRED_AXES, VERDICT_COLOURS, explorer_html, index_html
 
 __all__ = ["VERDICT_COLOURS", "confusion", "open_result", "report", "summarize"]
@@ -58,24 +59,6 @@ def open_result(path: str | Path):
     if "verdict" not in ds or "ttt" not in ds:
         raise TrustUAVError(f"{p} is not a trustuav sweep result (no 'verdict' and 'ttt' variables)")
     return ds
-
-
-def confusion(predicted, verified) -> dict:
-    """Counts, precision and recall of boolean ``predicted`` against ``verified`` (trustable)."""
-    p = np.asarray(predicted, bool).ravel()
-    v = np.asarray(verified, bool).ravel()
-    tp, fp = int(np.sum(p & v)), int(np.sum(p & ~v))
-    fn, tn = int(np.sum(~p & v)), int(np.sum(~p & ~v))
-    ratio = lambda a, b: None if b == 0 else a / b  # noqa: E731
-    return {
-        "tp": tp,
-        "fp": fp,
-        "fn": fn,
-        "tn": tn,
-        "precision": ratio(tp, tp + fp),
-        "recall": ratio(tp, tp + fn),
-        "accuracy": ratio(tp + tn, tp + fp + fn + tn),
-    }
 
 
 def summarize(ds) -> dict:
