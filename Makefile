@@ -39,13 +39,15 @@ format: $(STAMP)
 	$(BIN)/ruff format src tests benchmarks
 	$(BIN)/ruff check --fix src tests benchmarks
 
-## Benchmark against scipy, python-control and numba; writes benchmarks/RESULTS.md.
+## Benchmark against scipy, python-control and numba; writes $(OUT)/bench.md (copy it over
+## benchmarks/RESULTS.md, the tracked record, to update that).
 $(VENV)/.installed-bench: $(STAMP)
 	$(BIN)/python -m pip install --quiet -e '.[dev,bench]'
 	touch $@
 
 bench: $(VENV)/.installed-bench
-	$(BIN)/python benchmarks/bench.py --markdown benchmarks/RESULTS.md
+	mkdir -p $(OUT)
+	$(BIN)/python benchmarks/bench.py --markdown $(OUT)/bench.md
 
 clean:
 	rm -rf $(VENV) $(OUT) .pytest_cache .ruff_cache .hypothesis

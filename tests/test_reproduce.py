@@ -391,3 +391,21 @@ def test_trust_matrices(results):
     assert all(lib["sstt"][i][j] for i in range(n) for j in range(n) if i != j)
     assert all(lib["sstt"][i][i] is None and lib["ttt_fraction"][i][i] is None for i in range(n))
     assert lib["ttt_mean"] > m["paper"]["ttt_mean"]
+
+
+def test_the_output_folder_has_the_mode_mkdir_gives(repro):
+    """The reproduction is built in a staging folder and renamed into place: it keeps the mode
+    a folder made by mkdir gets under this umask (tempfile's 0700 would shut others out)."""
+    import os
+
+    from trustuav._io import staging_dir
+
+    out, _ = repro
+    mask = os.umask(0)
+    os.umask(mask)
+    assert out.stat().st_mode & 0o777 == 0o777 & ~mask
+    d = staging_dir(".x-", out.parent)
+    try:
+        assert d.stat().st_mode & 0o777 == 0o777 & ~mask
+    finally:
+        d.rmdir()

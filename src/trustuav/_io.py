@@ -41,6 +41,7 @@ __all__ = [
     "check_output_dir",
     "read_data_file",
     "read_toml",
+    "staging_dir",
 ]
 
 MAX_DATA_FILE_BYTES = 1 << 20
@@ -266,6 +267,17 @@ def _umask() -> int:
     mask = os.umask(0)
     os.umask(mask)
     return mask
+
+
+def staging_dir(prefix: str, parent) -> Path:
+    """A new empty folder in ``parent`` to build an output folder in before it is renamed into
+    place, with the mode a folder made by ``mkdir`` gets (``tempfile.mkdtemp`` makes it 0700,
+    and a renamed output would keep that)."""
+    import tempfile
+
+    d = Path(tempfile.mkdtemp(prefix=prefix, dir=parent))
+    os.chmod(d, 0o777 & ~_umask())
+    return d
 
 
 @contextlib.contextmanager

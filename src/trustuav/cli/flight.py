@@ -370,7 +370,7 @@ def trust(
     out.print(
         escape(
             f"At t_d = {t_d} s the {applies} criterion applies "
-            f"({eq}: ‖x_p(t_d) − x_a‖ = {tr.parent_distance:.2g})."
+            f"({eq}: ‖x_p(t_d) − x_a‖ = {tr.parent_distance:.2g}); ← marks its column below."
         ),
         highlight=False,
         soft_wrap=True,

@@ -15,13 +15,12 @@ from __future__ import annotations
 import json
 import os
 import shutil
-import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
-from .._io import atomic_path
+from .._io import atomic_path, staging_dir
 from .._numerics import json_safe
 from ..analysis.equilibria import auxiliary_equilibrium, classify_fcm
 from ..analysis.monitor import monitor_trajectory
@@ -701,7 +700,7 @@ def _sweep_figures(ds, store: Path | None, dest: Path) -> list[str]:
     drawn = None if store is None else Path(f"{store}.report")
     if drawn is not None and not all((drawn / f).is_file() for f in ("summary.json", "explorer.html")):
         try:
-            tmp = Path(tempfile.mkdtemp(prefix=drawn.name, dir=drawn.parent))
+            tmp = staging_dir(drawn.name, drawn.parent)
             sweep_report(ds, tmp, force=True)
             os.replace(tmp, drawn)
         except OSError:
@@ -773,7 +772,7 @@ def reproduce(
     parent = out.resolve().parent
     try:
         parent.mkdir(parents=True, exist_ok=True)
-        staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.new-", dir=parent))
+        staging = staging_dir(f".{out.name}.new-", parent)
     except OSError as e:
         raise TrustUAVError(
             f"cannot write into {parent}: {e.strerror or e}; choose another output folder"

@@ -77,7 +77,12 @@ def summary(result) -> dict:
     h = result.position[:, 1]
     words = []
     m = result.mission
-    modes = ", ".join(f"{n} {fc[n].mode} γ = {fc[n].gamma:+.4f}" for n in fc)
+
+    def mode(n):  # the mode once when it is the FCM's name ("hold", not "hold hold"); no "-0.0000"
+        g = f"{fc[n].gamma:+.4f}".replace("-0.0000", "+0.0000")
+        return (n if n == fc[n].mode else f"{n} {fc[n].mode}") + f" γ = {g}"
+
+    modes = ", ".join(mode(n) for n in fc)
     n_var = m.fcms.variants.count
     words.append(
         f"Mission '{m.name}': {len(fc)} FCMs ({modes}), "
