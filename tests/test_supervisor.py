@@ -435,6 +435,16 @@ def test_uncertain_schedule_holds_for_every_variant(aircraft):
         ),
         ({"duration": "60"}, "key 'duration': Input should be a valid number (got '60')"),
         ({"instructions": [{"at": 1.0, "do": "gamma"}]}, "gamma.gamma': missing"),
+        # sizes bounded before any flight (stated in the message)
+        ({"control_period": 1e-9}, "key 'control_period': Input should be greater than or equal to 0.001"),
+        (
+            {"duration": 3600.0, "control_period": 0.001},
+            "3.6e+06 control periods, above the limit of 100,000",
+        ),
+        (
+            {"verification": {"recheck": 1e-9}},
+            "key 'verification.recheck': Input should be greater than or equal to 0.01",
+        ),
     ],
 )
 def test_bad_mission_files_are_clear_errors(change, words):

@@ -118,6 +118,10 @@ class _Uncertainty(_Strict):
         return self
 
 
+MAX_PERIODS = 100_000
+"""The most control periods a mission flies (each a compiled call): 3600 s at 0.036 s."""
+
+
 class MissionFile(_Strict):
     """Schema of a mission file (docs/supervisor.md#mission-files)."""
 
@@ -129,7 +133,7 @@ class MissionFile(_Strict):
     x0: list[float] | None = Field(default=None, min_length=4, max_length=4)
     position0: list[float] = Field(default=[0.0, 100.0], min_length=2, max_length=2)
     duration: float = Field(gt=0, le=3600)
-    control_period: float = Field(default=0.1, gt=0, le=10)
+    control_period: float = Field(default=0.1, ge=1e-3, le=10)
     limits: _Limits = _Limits()
     verification: _Verification = _Verification()
     uncertainty: _Uncertainty = _Uncertainty()
@@ -137,6 +141,12 @@ class MissionFile(_Strict):
 
     @model_validator(mode="after")
     def _times(self):
+        periods = self.duration / self.control_period
+        if periods > MAX_PERIODS:
+            raise ValueError(
+                f"duration / control_period = {periods:.3g} control periods, above the limit of "
+                f"{MAX_PERIODS:,}; lengthen control_period or shorten duration"
+            )
         last = -math.inf
         for i, ins in enumerate(self.instructions):
             if ins.at is not None:

@@ -64,7 +64,7 @@ SETTINGS_RANGES = {
     "tolerance": Range(1e-4, gt=0),
     "rtol": Range(1e-7, gt=0, lt=1),
     "atol": Range(1e-9, gt=0, lt=1),
-    "recheck": Range(1.0, "s", gt=0),
+    "recheck": Range(1.0, "s", ge=0.01),
     "timeout": Range(10.0, "s", ge=0),
     "settle": Range(1e-3, gt=0),
     "max_candidates": Range(4, ge=1, le=64, integer=True),
