@@ -36,9 +36,11 @@ def test_the_case_is_unstable_only_between_coarse_samples(unstable_interval):
     _, bad, worst = unstable_interval
     assert bad.size and bad.max() - bad.min() < 0.2  # a short excursion
     assert 0 < worst < 0.01
-    # the sweep's 51 samples over 20 s, quadratic spacing or even, all miss it
-    even = T_D + HORIZON * np.linspace(0.0, 1.0, 51)
-    assert not np.any((even >= bad.min()) & (even <= bad.max()))
+    # the sweep's 51 samples over 20 s, at its quadratic spacing (sweep/config.py) or even, miss it
+    s = np.linspace(0.0, 1.0, 51)
+    for spacing in (s**2, s):
+        t = T_D + HORIZON * spacing
+        assert not np.any((t >= bad.min()) & (t <= bad.max()))
 
 
 @pytest.mark.parametrize("dt", [0.4, 0.01])

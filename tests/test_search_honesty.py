@@ -1,5 +1,5 @@
 """A failed search is no proof (docs/design-for-trust.md#what-a-failure-means): the synthesis
-commands say "proven" only where a trim sweep of the envelope rules γ* out, with the computed
+commands say "ruled out" only where a trim sweep of the envelope rules γ* out, with the computed
 bound, and "not found by the search" otherwise. Results are checked independently of the
 optimiser (numpy eig of a central-difference Jacobian, a scipy solve_ivp flight, scipy's root)."""
 
@@ -113,7 +113,9 @@ def test_cli_synthesize_reports_a_proven_infeasible_gamma_with_the_bound(runner,
     r = runner.invoke(app, ["synthesize", "--gamma", "-0.08", "--aircraft", str(path), "--save", str(save)])
     assert r.exit_code == 2
     msg = " ".join(r.stderr.split())
-    assert "proven: no steady flight at gamma = -0.08 rad exists with C_T in [0, inf]" in msg
+    assert (
+        "ruled out by a trim sweep: no steady flight at gamma = -0.08 rad exists with C_T in [0, inf]" in msg
+    )
     assert "for V in [15, 25] m/s" in msg and "by a trim sweep of 281 airspeeds" in msg
     assert "not interval arithmetic" in msg and "not found by the search" not in msg
     bound = _number(r"steepest descent reachable gamma = (-?[0-9.]+) rad", msg)
@@ -128,7 +130,7 @@ def test_proof_in_python_and_for_a_climb_with_a_thrust_ceiling(tmp_path):
         synthesize(weak, 0.2)
     p = err.value.proof
     assert p is not None and err.value.nearest is None
-    assert "proven: no steady flight at gamma = 0.2 rad" in str(err.value)
+    assert "ruled out by a trim sweep: no steady flight at gamma = 0.2 rad" in str(err.value)
     assert "steepest climb reachable gamma = " in str(err.value)
     assert p.range.V_upper == pytest.approx(40.0, abs=1e-3)
     assert 0.100 < p.range.upper < 0.110
@@ -147,13 +149,13 @@ def test_library_build_and_child_say_proven_too(runner, narrow, tmp_path):
     )
     assert r.exit_code == 2
     msg = " ".join(r.stderr.split())
-    assert "fcm 'dive'" in msg and "proven: no steady flight at gamma = -0.08 rad" in msg
+    assert "fcm 'dive'" in msg and "ruled out by a trim sweep: no steady flight at gamma = -0.08 rad" in msg
     r = runner.invoke(
         app, ["synthesize-child", "--parent", "G3", "--gamma", "-0.08", "--aircraft", str(path)]
     )
     assert r.exit_code == 2
     msg = " ".join(r.stderr.split())
-    assert "proven: no steady flight at gamma = -0.08 rad" in msg
+    assert "ruled out by a trim sweep: no steady flight at gamma = -0.08 rad" in msg
 
 
 # --------------------------------------------------------------------------- not found
@@ -167,7 +169,7 @@ def test_a_failed_search_from_given_seeds_says_not_found(aircraft):
         synthesize(aircraft, -0.06, starts=paper_x0()[None], multistart=0, initial=[z])
     e = err.value
     msg = " ".join(str(e).split())
-    assert e.proof is None and "proven" not in msg
+    assert e.proof is None and "proven" not in msg and "ruled out" not in msg
     assert "was not found by the search" in msg and "no proof that none exists" in msg
     assert "nor does a trim sweep of the envelope's airspeeds rule steady flight at this gamma out" in msg
     assert e.result is not None and e.result.min_CT >= 0.0
@@ -183,7 +185,7 @@ def test_a_failed_search_without_proof_says_not_found(aircraft):
     msg = " ".join(str(e).split())
     assert e.proof is None
     assert "was not found by the search" in msg and "no proof that none exists" in msg
-    assert "proven" not in msg and "cannot be flown" not in msg
+    assert "proven" not in msg and "ruled out" not in msg and "cannot be flown" not in msg
     assert "continuation in gamma*" in msg
     # the nearest γ is a real controller within the limits
     assert e.result is not None and e.result.min_CT >= 0.0

@@ -421,17 +421,18 @@ def limit_side(below) -> str:
     return "below its lower" if below else "above its upper"
 
 
-def hurwitz_text(t_not_hurwitz, max_real_eig, t_max_real_eig) -> str:
+def hurwitz_text(t_not_hurwitz, max_real_eig, t_max_real_eig, subject: str = "A_G(x) was") -> str:
     """Why the Jacobian test failed, in words: when it first failed and, where the monitoring
-    samples missed it, the largest Re λ they saw (the one copy of this sentence)."""
+    samples missed it, the largest Re λ they saw (the one copy of this sentence; the
+    supervisor's reasons pass their ``subject``, "A_G(x) of G2 is")."""
     t = t_not_hurwitz if t_not_hurwitz is not None and np.isfinite(t_not_hurwitz) else t_max_real_eig
     if max_real_eig >= 0:
         return (
-            f"A_G(x) was not Hurwitz along the way, from t = {t:.4g} s "
+            f"{subject} not Hurwitz along the way, from t = {t:.4g} s "
             f"(Re λ = {max_real_eig:.3g} at t = {t_max_real_eig:.4g} s)"
         )
     return (
-        f"A_G(x) was not Hurwitz along the way, from t = {t:.4g} s, between the monitoring samples "
+        f"{subject} not Hurwitz along the way, from t = {t:.4g} s, between the monitoring samples "
         f"(located at the solver's steps; at the samples the largest Re λ is {max_real_eig:.3g}, "
         f"at t = {t_max_real_eig:.4g} s)"
     )

@@ -356,8 +356,9 @@ def no_steady_flight(
             f"delta_e in [{U[:, 1].min():.4g}, {U[:, 1].max():.4g}]"
         )
     msg = (
-        f"proven: no steady flight at gamma = {g:g} rad exists with C_T in [{ct_lo:g}, {ct_hi:g}] "
-        f"and delta_e in [{lo[1]:g}, {hi[1]:g}] for V in [{V[0]:g}, {V[-1]:g}] m/s ({reach}), by a "
+        f"ruled out by a trim sweep: no steady flight at gamma = {g:g} rad exists with C_T in "
+        f"[{ct_lo:g}, {ct_hi:g}] and delta_e in [{lo[1]:g}, {hi[1]:g}] "
+        f"for V in [{V[0]:g}, {V[-1]:g}] m/s ({reach}), by a "
         f"trim sweep of {len(V)} airspeeds: at every one the trim at this gamma needs an input "
         f"outside its limits, by at least {excess.min():.3g} (less {allowance:.2g} allowed between "
         "samples). Every auxiliary equilibrium is a steady flight, so no controller flies it; this "

@@ -385,7 +385,7 @@ class Verifier:
     # ------------------------------------------------------------------ the words
     def reason(self, out, eig, i, j, name, n_bad, vidx) -> str:
         """Why candidate ``i`` verifies, or why its flight ``j`` (the first that fails) does not."""
-        from ..analysis.trust import limit_side
+        from ..analysis.trust import hurwitz_text, limit_side
 
         s, fc = self.settings, self.fcms
         V0, V = fc.variants.count, vidx.size
@@ -431,15 +431,6 @@ class Verifier:
                 f"(distance {float(out.tail_distance[i, j]):.3g} over the last quarter){who}"
             )
         if v == Verdict.NOT_HURWITZ:
-            t_bad = float(out.t_not_hurwitz[i, j])
-            if float(eig[i, j]) >= 0:
-                return (
-                    f"A_G(x) of {name} is not Hurwitz along the way, from t = {t_bad:.4g} s "
-                    f"(Re λ = {float(eig[i, j]):.3g} at a sample){who}"
-                )
-            return (
-                f"A_G(x) of {name} is not Hurwitz along the way, from the solver step at t = {t_bad:.4g} s "
-                "(between the monitoring samples; the largest Re λ at the samples is "
-                f"{float(eig[i, j]):.3g}){who}"
-            )
+            t_bad, t_eig = float(out.t_not_hurwitz[i, j]), float(out.t_max_real_eig[i, j])
+            return hurwitz_text(t_bad, float(eig[i, j]), t_eig, f"A_G(x) of {name} is") + who
         return f"{v.key}{who}"

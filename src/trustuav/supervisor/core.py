@@ -616,6 +616,8 @@ class Supervisor:
         limits: each has a stable equilibrium in the envelope whose steady input is outside a
         limit, and complying means settling there, on that input for ever. None when one of
         them is unusable for another reason."""
+        from ..analysis.trust import limit_side
+
         fc = self.fcms
         lo, hi = np.asarray(fc.u_lower, float), np.asarray(fc.u_upper, float)
         words = []
@@ -629,7 +631,7 @@ class Supervisor:
                 return None
             words += [
                 f"the steady {('CT', 'δe')[j]} of {n} is {u[j]:.4g}, "
-                f"{'below its lower' if below else 'above its upper'} limit {(lo if below else hi)[j]:g}"
+                f"{limit_side(below)} limit {(lo if below else hi)[j]:g}"
                 for j, below in out
             ]
         if not words:

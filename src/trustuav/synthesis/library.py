@@ -599,7 +599,7 @@ def build_library(spec=None, aircraft: Aircraft | None = None, *, progress=None,
     ------
     LibrarySpecError
         When the first pass finds no design for a member, naming it and saying why, as
-        :func:`~trustuav.synthesis.synthesize` does: "proven: no steady flight at γ* ..."
+        :func:`~trustuav.synthesis.synthesize` does: "ruled out by a trim sweep: no steady flight at γ* ..."
         where a trim sweep of the envelope rules γ* out, else "not found by the search" with
         the nearest γ reached (no proof of absence).
     """

@@ -30,7 +30,7 @@ class SynthesisError(TrustUAVError):
     result : Synthesis or None
         The controller that flies ``nearest``.
     proof : trustuav.model.trim.SteadyFlightProof or None
-        Where the failure is proven (:func:`trustuav.model.trim.no_steady_flight`), how; None
+        Where a trim sweep rules γ* out (:func:`trustuav.model.trim.no_steady_flight`), how; None
         where only the search failed (no proof of absence).
     """
 
