@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import re
 from importlib import resources
 
@@ -226,16 +225,16 @@ def test_dynamics_still_differentiate_and_batch_under_jax(aircraft):
 
 
 def test_an_aircraft_built_by_hand_is_checked(aircraft):
-    heavy = dataclasses.replace(aircraft, mass=1, drag_polar=[0.1, 0.02])
+    heavy = aircraft.replace(mass=1, drag_polar=[0.1, 0.02])
     assert heavy.mass == 1.0 and type(heavy.mass) is float and heavy.drag_polar == (0.1, 0.02)
-    assert dataclasses.replace(aircraft, name="other") == aircraft  # the name is prose
+    assert aircraft.replace(name="other") == aircraft  # the name is prose
     with pytest.raises(ArgumentError, match=r"^mass must be positive, got -1"):
-        dataclasses.replace(aircraft, mass=-1.0)
+        aircraft.replace(mass=-1.0)
     with pytest.raises(ArgumentError, match=r"^V_range's lower bound must be positive"):
-        dataclasses.replace(aircraft, V_range=(0.0, 30.0))
+        aircraft.replace(V_range=(0.0, 30.0))
     with pytest.raises(ArgumentError, match=r"^input_lower must be below input_upper"):
-        dataclasses.replace(aircraft, input_lower=(0.0, 0.5))
+        aircraft.replace(input_lower=(0.0, 0.5))
     with pytest.raises(ArgumentError, match=r"^drag_polar must hold 1 to 8 coefficients, got 9"):
-        dataclasses.replace(aircraft, drag_polar=[0.0] * 9)
+        aircraft.replace(drag_polar=[0.0] * 9)
     with pytest.raises(ArgumentError, match=r"^CL_alphadot = .* makes k"):
-        dataclasses.replace(aircraft, CL_alphadot=-1e6)
+        aircraft.replace(CL_alphadot=-1e6)

@@ -18,6 +18,7 @@ import pytest
 
 import trustuav as tu
 from trustuav.errors import TrustUAVError
+from user_structures import user_structure
 
 BAD = {
     "a wrong type": object(),
@@ -42,7 +43,29 @@ def world():
     ac = tu.load_aircraft()
     cs = tu.paper_controllers(ac)
     x_ref, u_ref = tu.paper_reference()
-    return {"ac": ac, "cs": cs, "model": tu.linearize(ac, x_ref, u_ref), "x0": tu.paper_x0()}
+    user = user_structure()
+    args = dict(
+        dynamics=user.dynamics,
+        params=user.PARAMETERS,
+        inputs=("delta_t", "delta_e"),
+        limits={"delta_t": (0.0, 1.0)},
+        envelope={"V": (10.0, 40.0), "alpha": (-0.3, 0.3)},
+        states=("V", "alpha", "theta", "q"),
+        units=user.UNITS,
+        symbols=("δt", "δe"),
+        positive=("mass", "Jy"),
+        trim_guess=(0.05, 0.5, 0.0),
+        name="first-edition",
+        description="a user's structure",
+    )
+    return {
+        "ac": ac,
+        "cs": cs,
+        "model": tu.linearize(ac, x_ref, u_ref),
+        "x0": tu.paper_x0(),
+        "user_model": user.model,
+        "user_model_args": args,
+    }
 
 
 def _valid(w, tmp_path) -> dict:
@@ -180,8 +203,10 @@ def _public_classes() -> list[str]:
 
 
 def _method_params(cls, name: str) -> list[str]:
-    """The parameters a caller passes: ``self`` and ``cls`` left out."""
-    params = list(inspect.signature(getattr(cls, name)).parameters)
+    """The parameters a caller passes: ``self`` and ``cls`` left out, and ``**changes`` (whose
+    names are fields, checked by the constructor's walk)."""
+    sig = inspect.signature(getattr(cls, name)).parameters
+    params = [k for k, p in sig.items() if p.kind is not inspect.Parameter.VAR_KEYWORD]
     return params[1:] if inspect.isfunction(inspect.getattr_static(cls, name)) else params
 
 
@@ -206,6 +231,16 @@ def _valid_methods(w, tmp_path) -> dict:
     mon = tu.monitor(G3, np.array([x0, x0]), np.array([0.0, 1.0]))
     return {
         ("Aircraft", "dynamics"): (ac, dict(x=x0, u=[0.0163, 0.0])),
+        ("Aircraft", "from_model"): (
+            tu.Aircraft,
+            dict(
+                model=w["user_model"],
+                params={"mass": 14.0},
+                limits={"delta_t": (0.0, 0.9)},
+                envelope=None,
+                name="variant",
+            ),
+        ),
         ("Aircraft", "envelope_violation"): (ac, dict(x=x0)),
         ("Aircraft", "input_violation"): (ac, dict(u=[0.0163, 0.0])),
         ("Aircraft", "kinematics"): (tu.Aircraft, dict(x=x0)),
@@ -214,6 +249,7 @@ def _valid_methods(w, tmp_path) -> dict:
             dict(status=5, bound=6, x=x0, x_lo=[-np.inf, -np.inf, -0.01, -np.inf], x_hi=[np.inf] * 4),
         ),
         ("Controller", "control"): (G3, dict(x=x0)),
+        ("Model", "from_function"): (tu.Model, dict(w["user_model_args"])),
         ("Monitor", "at"): (mon, dict(t=1.0)),
         ("Trajectory", "plot"): (traj, dict(fig=None)),
         ("Trajectory", "sample"): (traj, dict(times=[0.25])),
@@ -297,6 +333,7 @@ NOT_WALKED = {
     "FCM": "built by auxiliary_equilibrium()",
     "OperatingPoint": "built by trim()",
     "LinearModel": "built by linearize() (the design functions take it from there)",
+    "Model": "built by Model.from_function() (walked there) or shipped (the built-in structures)",
 }
 """The public classes whose constructors are not walked, and why."""
 
@@ -316,7 +353,7 @@ def test_every_public_class_is_walked_or_excused(world):
     for c, kwargs in valid.items():
         assert sorted(kwargs) == sorted(inspect.signature(getattr(tu, c)).parameters), c
         getattr(tu, c)(**kwargs)  # the valid construction raises nothing
-    assert dataclasses.replace(world["ac"], mass=world["ac"].mass) == world["ac"]
+    assert world["ac"].replace(mass=world["ac"].mass) == world["ac"]
 
 
 @pytest.mark.parametrize(

@@ -369,7 +369,6 @@ def test_uncertain_schedule_holds_for_every_variant(aircraft):
     (tests/test_monitor.py's model with the variant's scaled parameters, plus its wind on V̇
     and α̇): each stays in the envelope, its commands within the
     limits; and the nominal variant's flight is the trajectory the mission recorded."""
-    import dataclasses
 
     from test_monitor import _dynamics as numpy_dynamics
     from trustuav.supervisor import run_mission
@@ -392,9 +391,7 @@ def test_uncertain_schedule_holds_for_every_variant(aircraft):
     assert m.aircraft.V_range == aircraft.V_range and m.aircraft.alpha_range == aircraft.alpha_range
     (V_lo, V_hi), (a_lo, a_hi) = aircraft.V_range, aircraft.alpha_range
     for v in range(var.count):
-        ac = dataclasses.replace(
-            m.aircraft, **{k: getattr(m.aircraft, k) * s[v] for k, s in var.scales.items()}
-        )
+        ac = m.aircraft.replace(**{k: getattr(m.aircraft, k) * s[v] for k, s in var.scales.items()})
         y = np.r_[m.x0, m.spec.position0]
         for (ta, name), (tb, _) in itertools.pairwise(sched):
             c = m.fcms[name].controller

@@ -172,7 +172,7 @@ def test_a_failing_corner_is_caught_where_the_random_variants_pass(hold_decision
     assert float(w[3]) == pytest.approx(1 - BOX["mass"]) and float(w[4]) == pytest.approx(1 - BOX["CL_alpha"])
 
     # scipy: that corner's aircraft and wind, G3's law, from the decision state
-    ac = dataclasses.replace(m.aircraft, **{f: getattr(m.aircraft, f) * var.scales[f][v] for f in var.scales})
+    ac = m.aircraft.replace(**{f: getattr(m.aircraft, f) * var.scales[f][v] for f in var.scales})
     w_ = var.wind
     const, amp = np.asarray(w_.const)[v], np.asarray(w_.amp)[v]
     omega, phase = float(np.asarray(w_.omega)[v]), np.asarray(w_.phase)[v]

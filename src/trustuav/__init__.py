@@ -54,6 +54,7 @@ __getattr__, __dir__, __all__ = _lazy.attach(
             "UnstableDesignWarning",
         ],
         "model.aircraft": ["Aircraft", "INPUT_NAMES", "STATE_NAMES", "load_aircraft"],
+        "model.structures": ["Model"],
         "model.linearize": ["LinearModel", "linearize"],
         "model.paper_data": ["paper_reference", "paper_values", "paper_x0"],
         "model.trim": ["OperatingPoint", "trim"],

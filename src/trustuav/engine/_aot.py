@@ -75,9 +75,10 @@ def register_export_types(*types) -> None:
             _REGISTERED.add(t)
 
 
+from ._aerosonde import AerosondeParams  # noqa: E402
 from ._dynamics import AircraftParams, Gains  # noqa: E402
 
-register_export_types(AircraftParams, Gains)
+register_export_types(AircraftParams, AerosondeParams, Gains)
 
 
 def batch_map(one, *args, sequential: bool = False):
@@ -233,6 +234,8 @@ def _stored_path(name: str, key, origin: str) -> Path | None:
     options_, tree, sig, packed = key
     leaves = tuple((tuple(shape), np.dtype(dt).str) for shape, dt in sig)
     ident = repr((name, options_, str(tree), leaves, packed, _platform()))
+    if "_nocache" in ident:  # a user's structure without a source file (typed at a prompt)
+        return None
     sources = (*_SOURCE_PATHS, origin) if origin is not None else _SOURCE_PATHS
     return d / "aot" / f"{name}-{cache_key(*sources, extra=ident)}.exported"
 

@@ -25,7 +25,9 @@ __all__ = [
     "control_law",
     "dynamics",
     "kinematics",
+    "langelaan_dynamics",
     "margins",
+    "register_structure",
 ]
 
 POLAR_LEN = 8
@@ -82,7 +84,36 @@ def control_law(gains, x):
     return gains.u_ref - (x - gains.x_ref) @ gains.G.T
 
 
-def dynamics(p: AircraftParams, x, u):
+_STRUCTURES: dict = {}
+"""The dynamics of each model structure, keyed by the type of its parameter pytree."""
+
+
+def register_structure(params_type, fn) -> None:
+    """Make ``fn(p, x, u)`` the dynamics of parameter pytrees of type ``params_type``.
+
+    ``params_type`` is a NamedTuple whose last four fields are ``u_lo, u_hi, V_range,
+    alpha_range`` (every structure's limits and envelope). The type is part of every compiled
+    program's input structure, so one program is traced per structure, and a new aircraft of a
+    structure already compiled is new data for it."""
+    if tuple(params_type._fields[-4:]) != ("u_lo", "u_hi", "V_range", "alpha_range"):
+        raise TypeError(f"{params_type.__name__}'s last four fields must be u_lo, u_hi, V_range, alpha_range")
+    _STRUCTURES[params_type] = fn
+
+
+def dynamics(p, x, u):
+    """``ẋ = f(x, u)`` for ``x = [V, α, θ, q]`` and the structure's two inputs: the function
+    registered for ``type(p)`` (:func:`register_structure`), chosen when the program is
+    traced."""
+    try:
+        fn = _STRUCTURES[type(p)]
+    except KeyError:
+        raise TypeError(
+            f"no model structure is registered for parameters of type {type(p).__name__}"
+        ) from None
+    return fn(p, x, u)
+
+
+def langelaan_dynamics(p: AircraftParams, x, u):
     """``ẋ = f(x, u)`` for ``x = [V, α, θ, q]``, ``u = [CT, δe]`` (paper eq. 6).
 
     With ``q̄ = ½ρV²``, ``C_L = C_L0 + C_Lα α``, ``C_D = polyval(drag_polar, C_L)``,
@@ -108,6 +139,9 @@ def dynamics(p: AircraftParams, x, u):
     ) * (CT * jnp.sin(alpha) + p.CL_de * de)
     q_dot = qbar * S * c / p.Iyy * (p.Cm0 + p.Cm_alpha * alpha + c / (2.0 * V) * p.Cm_q * q + p.Cm_de * de)
     return jnp.stack([V_dot, alpha_dot, q, q_dot])
+
+
+register_structure(AircraftParams, langelaan_dynamics)
 
 
 def kinematics(x):
@@ -144,3 +178,14 @@ def params_from_numbers(numbers: dict, drag_polar, u_lo, u_hi, V_range, alpha_ra
         V_range=f(V_range),
         alpha_range=f(alpha_range),
     )
+
+
+def _builtin_structures() -> None:
+    """The structures shipped with trustuav besides the paper's (each in its own module)."""
+    from ._aerosonde import AerosondeParams
+    from ._aerosonde import dynamics as aerosonde_dynamics
+
+    register_structure(AerosondeParams, aerosonde_dynamics)
+
+
+_builtin_structures()

@@ -9,9 +9,11 @@ automatic differentiation. Loading a file does not import JAX.
 
 from __future__ import annotations
 
+import dataclasses
 import difflib
 import math
 import os
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import cached_property
 from importlib import resources
@@ -22,26 +24,22 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 
 from .. import _checks as check
 from ..errors import AircraftFileError, ArgumentError
+from .structures import STATE_NAMES, STATE_UNITS, Model, builtin_structure, structure_from_spec
 
 __all__ = [
     "INPUT_NAMES",
     "STATE_NAMES",
+    "STATE_UNITS",
     "Aircraft",
     "load_aircraft",
 ]
 
-STATE_NAMES = ("V", "alpha", "theta", "q")
 INPUT_NAMES = ("CT", "delta_e")
-STATE_UNITS = ("m/s", "rad", "rad", "rad/s")
+"""The inputs of the ``langelaan`` structure (another structure's: ``aircraft.input_names``)."""
 
 DEFAULT_AIRCRAFT = "langelaan-mav.toml"
 
 _X = "[V, alpha, theta, q] (4 numbers)"
-_U = "[CT, delta_e] (2 numbers)"
-_POSITIVE = ("mass", "wing_area", "chord", "Iyy", "rho", "g")
-_DERIVATIVES = (
-    "CL0", "CL_alpha", "CL_alphadot", "CL_q", "CL_de", "CD_de", "Cm0", "Cm_alpha", "Cm_q", "Cm_de",
-)  # fmt: skip
 
 
 # --------------------------------------------------------------------------- file schema
@@ -192,56 +190,88 @@ def _format_validation_error(path: str, err: ValidationError) -> str:
     return schema_message(f"aircraft file {path!s}", err, SCHEMA_EXAMPLE)
 
 
+# --------------------------------------------------------------------------- generic files
+def _generic_schema(model: Model):
+    """The pydantic schema of an aircraft file of ``model``'s structure: ``[parameters]`` with
+    the structure's parameters, ``[limits]`` with its inputs, ``[envelope]``."""
+    from pydantic import create_model
+
+    fields = {}
+    for prm in model.parameters:
+        default = (
+            ... if model.defaults is None or prm.name not in model.defaults else model.defaults[prm.name]
+        )
+        if prm.kind == "polynomial":
+            fields[prm.name] = (
+                list[float],
+                Field(default, min_length=1, max_length=prm.length, description=prm.unit),
+            )
+        elif prm.kind == "positive":
+            fields[prm.name] = (float, Field(default, gt=0, description=prm.unit))
+        else:
+            fields[prm.name] = (float, Field(default, description=prm.unit))
+    parameters = create_model(f"{model.name}_parameters", __base__=_Strict, **fields)
+
+    def check_limits(self):
+        for k in model.inputs:
+            _interval(getattr(self, k), k)
+        return self
+
+    limits = create_model(
+        f"{model.name}_limits",
+        __base__=_Lenient,
+        __validators__={"_check": model_validator(mode="after")(check_limits)},
+        **{k: (list[float], Field(default=list(lim))) for k, lim in zip(model.inputs, model.limits)},
+    )
+    env_default = ... if model.envelope is None else None
+    top = create_model(
+        f"{model.name}_file",
+        __base__=_Strict,
+        name=(str, ...),
+        structure=(str, ...),
+        description=(str, ""),
+        parameters=(parameters, ... if model.defaults is None else parameters()),
+        limits=(limits, limits()),
+        envelope=(_Envelope | None, env_default),
+    )
+    return top
+
+
+class _Lenient(_Strict):
+    model_config = ConfigDict(allow_inf_nan=True)
+
+
 # --------------------------------------------------------------------------- the model
 @dataclass(frozen=True)
 class Aircraft:
-    """A longitudinal aircraft: parameters, limits, envelope and dynamics.
+    """A longitudinal aircraft: a model structure, its parameter values, limits and envelope.
 
     Two aircraft are equal when their model is: the name, description and source are
     prose and do not take part. The numbers reach compiled code as data
     (:attr:`params`), never as compile-time constants.
-    Build one with :func:`load_aircraft` (or :meth:`Aircraft.default`); one built by hand or as
-    a variant (``dataclasses.replace(ac, mass=...)``) has every field checked, an
-    :class:`~trustuav.errors.ArgumentError` naming the field.
+    Build one with :func:`load_aircraft` (or :meth:`Aircraft.default`, or
+    :meth:`Model.aircraft <trustuav.Model.aircraft>`); a variant (``ac.replace(mass=...)``)
+    has every field checked, an :class:`~trustuav.errors.ArgumentError` naming the field.
+    A parameter reads as an attribute: ``ac.mass``.
 
     Attributes
     ----------
     name : str
-    mass, wing_area, chord, Iyy : float
-        kg, m², m, kg·m².
-    rho, g : float
-        Air density (kg/m³) and gravity (m/s²).
-    CL0, CL_alpha, CL_alphadot, CL_q, CL_de, CD_de, Cm0, Cm_alpha, Cm_q, Cm_de : float
-        Stability and control derivatives (per rad; CL_alphadot, CL_q and Cm_q per
-        non-dimensional rate, as in paper eq. 6).
-    drag_polar : tuple of float
-        ``C_D = polyval(drag_polar, C_L)``.
+    model : Model
+        The structure (``ac.model.name``: ``"langelaan"``, ``"aerosonde"`` or a user's).
+    values : dict
+        The structure's parameters (SI units, radians), by name.
     input_lower, input_upper : tuple of float
-        Bounds on ``[CT, delta_e]``.
+        Bounds on the two inputs (``ac.input_names``).
     V_range, alpha_range : tuple of float
         The envelope where the model is valid.
-    source : str
-        Where the data came from.
+    description, source : str
+        What it is and where the data came from.
     """
 
     name: str = field(compare=False)
-    mass: float
-    wing_area: float
-    chord: float
-    Iyy: float
-    rho: float
-    g: float
-    CL0: float
-    CL_alpha: float
-    CL_alphadot: float
-    CL_q: float
-    CL_de: float
-    CD_de: float
-    Cm0: float
-    Cm_alpha: float
-    Cm_q: float
-    Cm_de: float
-    drag_polar: tuple[float, ...]
+    model: Model
+    values: dict
     input_lower: tuple[float, float]
     input_upper: tuple[float, float]
     V_range: tuple[float, float]
@@ -251,22 +281,18 @@ class Aircraft:
 
     def __post_init__(self) -> None:
         # Every field checked and converted (python floats, tuples of them), each error naming
-        # the field: about 30 us, once per aircraft (load_aircraft, dataclasses.replace).
+        # the field: about 30 us, once per aircraft (load_aircraft, Aircraft.replace).
         set_ = object.__setattr__
         for key in ("name", "description", "source"):
             check.text(getattr(self, key), key)
-        for key in _POSITIVE:
-            set_(self, key, check.positive(getattr(self, key), key))
-        for key in _DERIVATIVES:
-            set_(self, key, check.real(getattr(self, key), key))
-        polar = check.array(self.drag_polar, "drag_polar", (None,), what="1 to 8 coefficients")
-        if not 1 <= polar.size <= 8:
-            raise ArgumentError(
-                f"drag_polar must hold 1 to 8 coefficients, got {polar.size}", check.name("drag_polar")
-            )
-        set_(self, "drag_polar", tuple(polar.tolist()))
-        lo = check.array(self.input_lower, "input_lower", (2,), what="[CT, delta_e] bounds", allow_inf=True)
-        hi = check.array(self.input_upper, "input_upper", (2,), what="[CT, delta_e] bounds", allow_inf=True)
+        if not isinstance(self.model, Model):
+            raise check.wrong("model", "a trustuav.Model (a structure)", self.model)
+        if not isinstance(self.values, Mapping):
+            raise check.wrong("values", "a dict of the structure's parameters", self.values)
+        set_(self, "values", self.model._check_values(self.values))
+        what = f"{self.model.input_text()} bounds"
+        lo = check.array(self.input_lower, "input_lower", (2,), what=what, allow_inf=True)
+        hi = check.array(self.input_upper, "input_upper", (2,), what=what, allow_inf=True)
         if not np.all(lo < hi):
             raise ArgumentError(
                 f"input_lower must be below input_upper, got {lo.tolist()} and {hi.tolist()}",
@@ -284,12 +310,48 @@ class Aircraft:
                 f"V_range's lower bound must be positive (the model divides by V), got {self.V_range[0]}",
                 check.name("V_range"),
             )
-        if not self.k > 0:
-            raise ArgumentError(
-                f"CL_alphadot = {self.CL_alphadot:g} makes k = 1 + rho*S*c/(4m)*CL_alphadot = {self.k:.4g} "
-                "<= 0, and the alpha equation divides by k",
-                check.name("CL_alphadot"),
-            )
+
+    def __getattr__(self, name: str):
+        # A parameter as an attribute (ac.mass). Only called when normal lookup fails.
+        if not name.startswith("_") and name not in ("values", "model"):
+            values = self.__dict__.get("values")
+            if values is not None and name in values:
+                return values[name]
+        raise AttributeError(f"{type(self).__name__!s} has no attribute or parameter {name!r}")
+
+    def __hash__(self) -> int:
+        return hash((self.model, tuple(self.values.items()), self.input_lower, self.input_upper))
+
+    def replace(self, **changes) -> Aircraft:
+        """A copy with fields or parameters changed (``ac.replace(mass=2.0, V_range=(5, 30))``),
+        every one checked."""
+        fields_ = {f.name for f in dataclasses.fields(self)}
+        values = dict(self.values)
+        kw = {}
+        for k, v in changes.items():
+            if k in fields_:
+                kw[k] = v
+            elif k in values:
+                values[k] = v
+            else:
+                raise ArgumentError(
+                    f"{k!r} is neither a field of Aircraft nor a parameter of the "
+                    f"{self.model.name} structure",
+                    check.name(k),
+                )
+        if "values" not in kw:
+            kw["values"] = values
+        return dataclasses.replace(self, **kw)
+
+    @property
+    def input_names(self) -> tuple[str, str]:
+        """The inputs as files and JSON spell them, e.g. ``("CT", "delta_e")``."""
+        return self.model.inputs
+
+    @property
+    def input_symbols(self) -> tuple[str, str]:
+        """The inputs as printed, e.g. ``("C_T", "δe")``."""
+        return self.model.input_symbols
 
     # ---- construction
     @classmethod
@@ -297,26 +359,13 @@ class Aircraft:
         """Build from a validated :class:`AircraftFile` (private: :func:`load_aircraft` is the
         way in)."""
         a = f.aerodynamics
+        values = {**f.geometry.model_dump(), **f.environment.model_dump(), **a.model_dump()}
+        values["drag_polar"] = tuple(a.drag_polar)
         return cls(
             name=f.name,
+            model=builtin_structure("langelaan"),
+            values=values,
             description=f.description,
-            mass=f.geometry.mass,
-            wing_area=f.geometry.wing_area,
-            chord=f.geometry.chord,
-            Iyy=f.geometry.Iyy,
-            rho=f.environment.rho,
-            g=f.environment.g,
-            CL0=a.CL0,
-            CL_alpha=a.CL_alpha,
-            CL_alphadot=a.CL_alphadot,
-            CL_q=a.CL_q,
-            CL_de=a.CL_de,
-            CD_de=a.CD_de,
-            Cm0=a.Cm0,
-            Cm_alpha=a.Cm_alpha,
-            Cm_q=a.Cm_q,
-            Cm_de=a.Cm_de,
-            drag_polar=tuple(a.drag_polar),
             input_lower=(f.limits.CT[0], f.limits.delta_e[0]),
             input_upper=(f.limits.CT[1], f.limits.delta_e[1]),
             V_range=(f.envelope.V[0], f.envelope.V[1]),
@@ -325,35 +374,85 @@ class Aircraft:
         )
 
     @classmethod
+    def from_model(
+        cls, model: Model, params: Mapping | None = None, *, limits=None, envelope=None, name=None
+    ):
+        """An aircraft of ``model``'s structure: its default parameters
+        (:meth:`Model.from_function <trustuav.Model.from_function>`) updated by ``params``.
+
+        Parameters
+        ----------
+        model : Model
+        params : dict, optional
+            Parameter values that replace the model's defaults (all of them for a structure
+            without defaults).
+        limits : dict, optional
+            ``{input name: (lower, upper)}`` replacing the model's default limits.
+        envelope : dict, optional
+            ``{"V": (lo, hi), "alpha": (lo, hi)}``; default the model's.
+        name : str, optional
+        """
+        if not isinstance(model, Model):
+            raise check.wrong("model", "a trustuav.Model (Model.from_function)", model)
+        self = model
+
+        for arg, v in (("params", params), ("limits", limits), ("envelope", envelope)):
+            if v is not None and not isinstance(v, Mapping):
+                raise check.wrong(arg, "a dict", v)
+        if name is not None:
+            check.text(name, "name")
+        if self.defaults is None and params is None:
+            raise ArgumentError(f"the {self.name} structure has no default parameters; pass params", "params")
+        values = {**(self.defaults or {}), **(params or {})}
+        lim = dict(zip(self.inputs, self.limits))
+        for k, b in (limits or {}).items():
+            if k not in lim:
+                raise ArgumentError(f"limits: {k!r} is not an input (inputs: {list(self.inputs)})", "limits")
+            lim[k] = tuple(
+                check.array(b, "limits", (2,), what=f"{k}'s (lower, upper)", allow_inf=True).tolist()
+            )
+        if envelope is None:
+            V, a = self.envelope
+        elif set(envelope) != {"V", "alpha"}:
+            raise ArgumentError('envelope must be {"V": (lo, hi), "alpha": (lo, hi)} (m/s, rad)', "envelope")
+        else:
+            V, a = envelope["V"], envelope["alpha"]
+        return cls(
+            name=name or self.name,
+            model=self,
+            values=values,
+            input_lower=tuple(lim[k][0] for k in self.inputs),
+            input_upper=tuple(lim[k][1] for k in self.inputs),
+            V_range=tuple(V),
+            alpha_range=tuple(a),
+            description=self.description,
+            source=self.source,
+        )
+
+    @classmethod
     def default(cls) -> Aircraft:
         """The shipped default: the reconstructed Langelaan MAV (docs/model.md#parameter-reconstruction)."""
         return load_aircraft(None)
 
     # ---- dynamics
-    @property
-    def k(self) -> float:
-        """The α̇-coupling factor ``k = 1 + (ρ S c / 4m) C_Lα̇`` of paper eq. 6e."""
-        return 1.0 + self.rho * self.wing_area * self.chord / (4.0 * self.mass) * self.CL_alphadot
-
     @cached_property
     def params(self):
-        """The numbers as an :class:`~trustuav.engine.AircraftParams` pytree of arrays."""
-        from ..engine._dynamics import AircraftParams, params_from_numbers
-
-        nums = {k: getattr(self, k) for k in AircraftParams._fields[:16]}
-        return params_from_numbers(
-            nums, self.drag_polar, self.input_lower, self.input_upper, self.V_range, self.alpha_range
+        """The numbers as the structure's parameter pytree of arrays (``model.params_type``:
+        :class:`~trustuav.engine.AircraftParams` for ``langelaan``)."""
+        return self.model._pytree(
+            self.values, self.input_lower, self.input_upper, self.V_range, self.alpha_range
         )
 
     def dynamics(self, x, u):
-        """Time derivative ``ẋ = f(x, u)`` of ``x = [V, α, θ, q]`` (paper eq. 6).
+        """Time derivative ``ẋ = f(x, u)`` of ``x = [V, α, θ, q]`` (the structure's equations;
+        paper eq. 6 for ``langelaan``).
 
         Parameters
         ----------
         x : array, shape (4,)
             ``[V (m/s), alpha (rad), theta (rad), q (rad/s)]``.
         u : array, shape (2,)
-            ``[CT, delta_e (rad)]``.
+            The two inputs, ``ac.input_names`` (``[CT, delta_e (rad)]`` for ``langelaan``).
 
         Returns
         -------
@@ -366,7 +465,7 @@ class Aircraft:
             ``grad`` or ``vmap`` only the shapes are checked.
         """
         x = check.vector(x, "x", 4, what=_X)
-        u = check.vector(u, "u", 2, what=_U)
+        u = check.vector(u, "u", 2, what=f"{self.model.input_text()} (2 numbers)")
         if type(x) is np.ndarray and not x[0] > 0:
             raise ArgumentError(
                 f"x: the airspeed V = {x[0]:g} m/s must be positive (the model divides by V)", check.name("x")
@@ -401,8 +500,9 @@ class Aircraft:
 
     def input_violation(self, u) -> np.ndarray:
         """How far each input is outside its limits (0 inside), same shape as ``u``: 2 finite
-        numbers ``[CT, delta_e]``, or rows of them (shape (N, 2))."""
-        return self._input_violation(check.vector(u, "u", 2, batch=True, what=_U))
+        numbers (``ac.input_names``), or rows of them (shape (N, 2))."""
+        what = f"{self.model.input_text()} (2 numbers)"
+        return self._input_violation(check.vector(u, "u", 2, batch=True, what=what))
 
     def _input_violation(self, u) -> np.ndarray:
         """:meth:`input_violation` unchecked, for arrays trustuav built itself."""
@@ -506,11 +606,48 @@ def load_aircraft(path: str | Path | None = None) -> Aircraft:
         p = Path(path)
         hint = f"pass the path of a TOML file like {SCHEMA_EXAMPLE}"
         raw, source = read_toml(p, "aircraft file", AircraftFileError, hint), str(p)
+    spec = raw.get("structure", "langelaan")
+    if not isinstance(spec, str):
+        raise AircraftFileError(
+            f"aircraft file {source}: key 'structure' must be a string such as "
+            f'"aerosonde", got {_short(spec)}'
+        )
+    if spec == "langelaan" and "parameters" not in raw:
+        raw = {k: v for k, v in raw.items() if k != "structure"}
+        try:
+            model = AircraftFile.model_validate(raw)
+        except ValidationError as e:
+            raise AircraftFileError(_format_validation_error(source, e)) from None
+        return Aircraft._from_file_model(model, source=source)
+    structure = structure_from_spec(spec, where=f"aircraft file {source}: key 'structure'")
     try:
-        model = AircraftFile.model_validate(raw)
+        f = _generic_schema(structure).model_validate(raw)
     except ValidationError as e:
-        raise AircraftFileError(_format_validation_error(source, e)) from None
-    return Aircraft._from_file_model(model, source=source)
+        raise AircraftFileError(schema_message(f"aircraft file {source}", e, _example(structure))) from None
+    env = f.envelope
+    V, alpha = (env.V, env.alpha) if env is not None else structure.envelope
+    lim = f.limits
+    try:
+        return Aircraft(
+            name=f.name,
+            model=structure,
+            values={
+                k: (tuple(v) if isinstance(v, list) else v) for k, v in f.parameters.model_dump().items()
+            },
+            input_lower=tuple(getattr(lim, k)[0] for k in structure.inputs),
+            input_upper=tuple(getattr(lim, k)[1] for k in structure.inputs),
+            V_range=tuple(V),
+            alpha_range=tuple(alpha),
+            description=f.description,
+            source=source,
+        )
+    except ArgumentError as e:
+        raise AircraftFileError(f"aircraft file {source}: {e}") from None
+
+
+def _example(structure: Model) -> str:
+    shipped = {"aerosonde": "trustuav's data/aerosonde.toml", "langelaan": SCHEMA_EXAMPLE}
+    return shipped.get(structure.name, f"the parameters of {structure.source}")
 
 
 def aircraft_arg(value, arg: str = "aircraft") -> Aircraft:

@@ -1,7 +1,8 @@
 """Trim: steady flight at a given airspeed and flight-path angle.
 
 Steady means ``f(x, u) = 0`` with ``x = [V, α, γ + α, 0]``: three equations (V̇, α̇, q̇) in
-three unknowns (α, CT, δe). They are solved with the exact Jacobian of the model.
+three unknowns (α and the two inputs, e.g. CT and δe), on any model structure. They are
+solved with the exact Jacobian of the model, from the structure's first guess.
 """
 
 from __future__ import annotations
@@ -101,7 +102,7 @@ def trim(
     if not abs(gamma) < np.pi / 2:
         raise TrimError(f"flight-path angle must be in (-pi/2, pi/2) rad, got {gamma}")
 
-    z, res, ok = _solve(aircraft, [0.0, 0.02, 0.0], V, gamma, 0.0, 0, tol)
+    z, res, ok = _solve(aircraft, list(aircraft.model.trim_guess), V, gamma, 0.0, 0, tol)
     if not ok:
         raise TrimError(
             f"no trim found at V = {V} m/s, gamma = {gamma} rad (residual {res:.3g}); "
@@ -112,6 +113,7 @@ def trim(
     u = np.array([CT, de])
 
     ct_lo, ct_hi = aircraft.input_lower[0], aircraft.input_upper[0]
+    name0, name1 = aircraft.input_names
     if CT < ct_lo or CT > ct_hi:
         bound = ct_lo if CT < ct_lo else ct_hi
         zg, _, okg = _solve(aircraft, [alpha, gamma, de], V, 0.0, bound, 1, tol)
@@ -119,25 +121,25 @@ def trim(
         if okg:
             nearest = {
                 "gamma": float(zg[1]),
-                "CT": bound,
+                name0: bound,
                 "alpha": float(zg[0]),
-                "delta_e": float(zg[2]),
+                name1: float(zg[2]),
             }
         kind = "descent" if CT < ct_lo else "climb"
         reach = "steepest descent" if CT < ct_lo else "steepest climb"
         msg = (
-            f"no trim at V = {V} m/s, gamma = {gamma} rad within the thrust limits: it needs "
-            f"CT = {CT:.5g}, outside [{ct_lo}, {ct_hi}]. This {kind} is too steep"
+            f"no trim at V = {V} m/s, gamma = {gamma} rad within the {name0} limits: it needs "
+            f"{name0} = {CT:.5g}, outside [{ct_lo}, {ct_hi}]. This {kind} is too steep"
         )
         if nearest is not None:
-            msg += f"; the {reach} reachable at CT = {bound} is gamma = {nearest['gamma']:.5f} rad"
+            msg += f"; the {reach} reachable at {name0} = {bound} is gamma = {nearest['gamma']:.5f} rad"
         raise TrimError(msg, nearest=nearest)
     de_lo, de_hi = aircraft.input_lower[1], aircraft.input_upper[1]
     if not de_lo <= de <= de_hi:
         raise TrimError(
             f"no trim at V = {V} m/s, gamma = {gamma} rad within the elevator limits: it needs "
-            f"delta_e = {de:.5g} rad, outside [{de_lo}, {de_hi}] rad",
-            nearest={"delta_e": float(np.clip(de, de_lo, de_hi))},
+            f"{name1} = {de:.5g} rad, outside [{de_lo}, {de_hi}] rad",
+            nearest={name1: float(np.clip(de, de_lo, de_hi))},
         )
     a_lo, a_hi = aircraft.alpha_range
     if not a_lo <= alpha <= a_hi:
@@ -233,7 +235,8 @@ def steady_gamma_range(aircraft: Aircraft, *, airspeeds: int = TRIM_SWEEP_AIRSPE
         if not np.isfinite(ct):
             out[key] = (-sign * np.inf, float("nan"))
             continue
-        Z, ok = _continued(aircraft, V, ct, 1, [0.02, 0.0, 0.0], tol)
+        guess = aircraft.model.trim_guess
+        Z, ok = _continued(aircraft, V, ct, 1, [max(guess[0], 0.02), 0.0, guess[2]], tol)
         if not ok.all():
             out[key] = (-sign * np.inf, float("nan"))
             continue
@@ -272,7 +275,8 @@ def trim_sweep(
     aircraft_arg(aircraft)
     V = _sweep_speeds(aircraft, airspeeds)
     g = float(check.real(gamma, "gamma"))
-    Z, ok = _continued(aircraft, V, g, 0, [0.02, 0.02, 0.0], check.positive(tol, "tol"))
+    guess = aircraft.model.trim_guess
+    Z, ok = _continued(aircraft, V, g, 0, [max(guess[0], 0.02), *guess[1:]], check.positive(tol, "tol"))
     return V, Z[:, 1:], ok
 
 
@@ -338,26 +342,27 @@ def no_steady_flight(
         return None
     rng = steady_gamma_range(aircraft, airspeeds=airspeeds, tol=tol)
     ct_lo, ct_hi = aircraft.input_lower[0], aircraft.input_upper[0]
+    c0, c1 = aircraft.input_names
     needs = U[:, 0]
     steep = "descent" if needs.max() < ct_lo else "climb" if needs.min() > ct_hi else None
     if steep == "descent" and np.isfinite(rng.lower):
         reach = (
-            f"steepest descent reachable gamma = {rng.lower:.5f} rad, at C_T = {ct_lo:g}, "
+            f"steepest descent reachable gamma = {rng.lower:.5f} rad, at {c0} = {ct_lo:g}, "
             f"V = {rng.V_lower:.3f} m/s"
         )
     elif steep == "climb" and np.isfinite(rng.upper):
         reach = (
-            f"steepest climb reachable gamma = {rng.upper:.5f} rad, at C_T = {ct_hi:g}, "
+            f"steepest climb reachable gamma = {rng.upper:.5f} rad, at {c0} = {ct_hi:g}, "
             f"V = {rng.V_upper:.3f} m/s"
         )
     else:
         reach = (
-            f"C_T needed in [{needs.min():.5g}, {needs.max():.5g}], "
-            f"delta_e in [{U[:, 1].min():.4g}, {U[:, 1].max():.4g}]"
+            f"{c0} needed in [{needs.min():.5g}, {needs.max():.5g}], "
+            f"{c1} in [{U[:, 1].min():.4g}, {U[:, 1].max():.4g}]"
         )
     msg = (
-        f"ruled out by a trim sweep: no steady flight at gamma = {g:g} rad exists with C_T in "
-        f"[{ct_lo:g}, {ct_hi:g}] and delta_e in [{lo[1]:g}, {hi[1]:g}] "
+        f"ruled out by a trim sweep: no steady flight at gamma = {g:g} rad exists with {c0} in "
+        f"[{ct_lo:g}, {ct_hi:g}] and {c1} in [{lo[1]:g}, {hi[1]:g}] "
         f"for V in [{V[0]:g}, {V[-1]:g}] m/s ({reach}), by a "
         f"trim sweep of {len(V)} airspeeds: at every one the trim at this gamma needs an input "
         f"outside its limits, by at least {excess.min():.3g} (less {allowance:.2g} allowed between "

@@ -28,7 +28,7 @@ import jax.numpy as jnp  # noqa: E402
 import optimistix as optx  # noqa: E402
 
 from ..engine._aot import kernel  # noqa: E402
-from ..engine._dynamics import AircraftParams, Gains, closed_loop, control_law  # noqa: E402
+from ..engine._dynamics import Gains, closed_loop, control_law  # noqa: E402
 from ..engine._solvers import SOLVERS  # noqa: E402
 
 __all__ = ["Layout", "Problem", "eq_batch", "eq_vj", "full_vj", "layout", "lfc_gain", "pack"]
@@ -211,7 +211,7 @@ def _full_terms(p, pr, z, *, kinds, free_poles, eq22=True):
     return jnp.concatenate([head, ct.ravel(), de[:, 0], de[:, 1], _eq22(p, g, pr)])
 
 
-def _unpack(pvec, data, pshapes, dims):
+def _unpack(pvec, data, pshapes, dims, ptype):
     """The aircraft's parameters and the :class:`Problem` from two flat vectors: one compiled
     call then takes three arrays, not dozens of leaves (the per-call host overhead)."""
     leaves, i = [], 0
@@ -219,7 +219,7 @@ def _unpack(pvec, data, pshapes, dims):
         n = int(np.prod(shp, dtype=int))
         leaves.append(pvec[i : i + n].reshape(shp))
         i += n
-    p = AircraftParams(*leaves)
+    p = ptype(*leaves)
     S, K, N, R = dims
     fields, i = [], 0
     for shp in ((4, 4), (4, 2), (4,), (2,), (4,), (R,), (R,), (S, 4), (N,), (K, 4), (K,), (), ()):
@@ -239,21 +239,21 @@ def pack(params, pr: Problem):
 
 
 def _with_jacobian(fn):
-    def vj(pvec, data, z, *, pshapes, dims, **static):
-        p, pr = _unpack(pvec, data, pshapes, dims)
+    def vj(pvec, data, z, *, pshapes, dims, ptype, **static):
+        p, pr = _unpack(pvec, data, pshapes, dims, ptype)
         J, v = jax.jacfwd(lambda z: (fn(p, pr, z, **static),) * 2, has_aux=True)(z)
         return v, J
 
     return vj
 
 
-def _eq_batch(pvec, data, Z, *, pshapes, dims, kinds, free_poles, eq22=False):
+def _eq_batch(pvec, data, Z, *, pshapes, dims, ptype, kinds, free_poles, eq22=False):
     """:func:`_eq_terms` for each row of ``Z`` (M, nz): the prescreen of a multistart."""
-    p, pr = _unpack(pvec, data, pshapes, dims)
+    p, pr = _unpack(pvec, data, pshapes, dims, ptype)
     return jax.vmap(lambda z: _eq_terms(p, pr, z, kinds=kinds, free_poles=free_poles, eq22=eq22))(Z)
 
 
-_STATIC = ("kinds", "free_poles", "pshapes", "dims", "eq22")
+_STATIC = ("kinds", "free_poles", "pshapes", "dims", "ptype", "eq22")
 eq_batch = kernel(_eq_batch, "synthesis_eq_batch", static=_STATIC)
 eq_vj = kernel(_with_jacobian(_eq_terms), "synthesis_eq_vj", static=_STATIC)
 full_vj = kernel(_with_jacobian(_full_terms), "synthesis_full_vj", static=_STATIC)

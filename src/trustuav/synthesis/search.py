@@ -103,6 +103,7 @@ class Search:
             "free_poles": self.free_poles,
             "pshapes": pshapes,
             "dims": dims,
+            "ptype": type(self.ac.params),
             "eq22": self.has_eq22,
         }
         # where the eq. 22 terms sit in the equilibrium kernels' values (after the head)
