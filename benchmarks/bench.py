@@ -25,6 +25,29 @@ Rows (the ``engine`` names are a public contract):
     timed warm (one call per batch size first, to compile; up to n = 10^3 a second one sizes a
     sample). Skipped, with a note, when ``trustuav.engine`` is not importable.
 
+The Aerosonde rows (a second structure, against scipy on the same structure): Beard &
+McLain's Aerosonde (``src/trustuav/data/aerosonde.toml``, inputs ``[delta_t, delta_e]``,
+dynamics in ``src/trustuav/engine/_aerosonde.py``) trimmed at 25 m/s level
+(``trustuav.trim``), linearised there (``trustuav.linearize``), two controllers
+``trustuav.lfc_family(model, "-5±5.5j,-2±2.5j", count=2, seed=1)`` (LFC1 the parent, LFC2 the
+child, both about the trim point), ``x0`` = the trim state + [1.0, 0.01, 0.0, 0.05], the same
+t_d, horizon, rtol, atol, batch perturbation and reference (DOP853 at rtol 1e-12, atol 1e-14)
+as above. The design uses trustuav (JAX), once, before any timing; the flown field is a plain
+Python/NumPy re-implementation of the docstrings' equations (the book's sigmoid, eq. 4.10,
+the quadratic root for the propeller speed and the thrust in the advance ratio J), checked at
+start-up against ``trustuav.load_aircraft(aerosonde.toml).dynamics`` to 1e-12 relative
+(absolute 1e-12 near zero).
+
+``scipy-rk45 aerosonde``
+    The Aerosonde's baseline: ``solve_ivp(method="RK45")`` on that field, two solves, n = 1.
+``trustuav aerosonde``
+    ``fly_switches`` on the Aerosonde at n = 1, 10^3, 10^4 (``--quick``: 1, 10^3); its
+    ``ratio_vs_rk45`` and ``rk45_per_traj_ms`` are against ``scipy-rk45 aerosonde``.
+
+Every row carries ``aircraft`` (the aircraft file's name), ``structure`` (its model
+structure) and ``baseline`` (the row its ratio is against); the report's ``problems`` holds
+the problem of each structure (``problem`` stays the langelaan one).
+
 The batch members at n > 1 are member 0 = the paper's x0 and the others x0 perturbed
 (seeded: V ± 0.01 m/s, the other states ± 1e-4), the same set for every engine (each row
 at n uses the first n members). ``max_abs_err`` is the largest absolute difference of the
@@ -36,7 +59,8 @@ machines are shared, so ratios are what to compare, not milliseconds.
 Timing is interleaved, so that a change of load during the run (another process starting)
 cannot distort a ratio: after every row's first call (compile, accuracy), k rounds (3 with
 ``--quick``, 7 otherwise; n = 10^5 joins the first 3) each take, for each row, one
-``scipy-rk45`` sample and then one sample of the row (A B A C A D ...). A sample is one call,
+``scipy-rk45`` sample and then one sample of the row (A B A C A D ...), and then, for each
+Aerosonde row, one ``scipy-rk45 aerosonde`` sample and one of the row. A sample is one call,
 or as many calls as make about 25 ms. ``per_traj_ms`` is the minimum of a row's samples (the
 least disturbed), ``ratio_vs_rk45`` the minimum of the k ``scipy-rk45`` samples paired with
 them (``rk45_per_traj_ms``) over it, k against k; each row adds
@@ -119,6 +143,23 @@ PROBLEM = (
     f"max_abs_err: final state vs scipy DOP853 rtol {REF_RTOL:g} atol {REF_ATOL:g}"
 )
 
+AEROSONDE = DATA / "aerosonde.toml"
+AERO_AIRSPEED = 25.0
+AERO_POLES = "-5±5.5j,-2±2.5j"
+AERO_FAMILY_SEED = 1
+AERO_DX0 = (1.0, 0.01, 0.0, 0.05)
+AERO_PARENT, AERO_CHILD = "LFC1", "LFC2"
+
+AERO_PROBLEM = (
+    f"Aerosonde (aerosonde.toml) trimmed at {AERO_AIRSPEED:g} m/s level (trustuav.trim), linearised there; "
+    f"lfc_family(model, {AERO_POLES!r}, count=2, seed={AERO_FAMILY_SEED}): {AERO_PARENT} from "
+    f"x0 = trim + {list(AERO_DX0)} over [0, {T_D:g}] s, switch to {AERO_CHILD} at t_d = {T_D:g} s, "
+    f"child horizon {HORIZON:g} s (end t = {T_D + HORIZON:g} s), rtol {RTOL:g}, atol {ATOL:g}; "
+    "state [V, alpha, theta, q], u = [delta_t, delta_e] = u_ref - G (x - x_ref) about the trim, "
+    f"no saturation; n > 1: member 0 = x0, others x0 + U(±0.01, ±1e-4, ±1e-4, ±1e-4), seed {SEED}; "
+    f"max_abs_err: final state vs scipy DOP853 rtol {REF_RTOL:g} atol {REF_ATOL:g} on a plain-NumPy field"
+)
+
 
 # --------------------------------------------------------------------------- the problem
 @dataclass(frozen=True)
@@ -132,6 +173,9 @@ class Problem:
     x_ref: np.ndarray  # (4,)
     u_ref: np.ndarray  # (2,)
     x0: np.ndarray  # (4,)
+
+    def field(self, G: np.ndarray) -> Callable[[float, np.ndarray], np.ndarray]:
+        return numpy_field(self, G)
 
 
 PARAM_NAMES = (
@@ -243,6 +287,141 @@ def check_field(prob: Problem) -> None:
                     raise SystemExit(f"bench: numba field differs from Aircraft.dynamics at {x}")
 
 
+# --------------------------------------------------------------------------- the Aerosonde
+@dataclass(frozen=True)
+class AeroProblem:
+    """The Aerosonde's parameters (the ``[parameters]`` table of aerosonde.toml, plain floats),
+    the two gains, the trim point (the controllers' reference point) and x0."""
+
+    params: dict[str, float]
+    G_parent: np.ndarray  # (2, 4)
+    G_child: np.ndarray  # (2, 4)
+    x_ref: np.ndarray  # (4,)
+    u_ref: np.ndarray  # (2,) [delta_t, delta_e]
+    x0: np.ndarray  # (4,)
+
+    def field(self, G: np.ndarray) -> Callable[[float, np.ndarray], np.ndarray]:
+        return aero_numpy_field(self, G)
+
+
+def load_aerosonde() -> tuple[AeroProblem, tuple]:
+    """The Aerosonde problem and ``(aircraft, parent, child)`` for the trustuav row.
+
+    The design (trim, linearisation, the two LFC gains) is trustuav's, done once here, before
+    any timing; the parameters are read from the TOML file as plain floats for the NumPy field.
+    """
+    import trustuav
+
+    ac = trustuav.load_aircraft(AEROSONDE)
+    op = trustuav.trim(ac, AERO_AIRSPEED)
+    model = trustuav.linearize(ac, op.state, op.input)
+    parent, child = trustuav.lfc_family(model, AERO_POLES, count=2, seed=AERO_FAMILY_SEED)
+    if (parent.name, child.name) != (AERO_PARENT, AERO_CHILD):
+        raise SystemExit(f"bench: lfc_family named its members {parent.name}, {child.name}")
+    x_ref, u_ref = np.asarray(parent.x_ref, dtype=float), np.asarray(parent.u_ref, dtype=float)
+    for c in (parent, child):
+        if not (np.array_equal(np.asarray(c.x_ref), x_ref) and np.array_equal(np.asarray(c.u_ref), u_ref)):
+            raise SystemExit(f"bench: the Aerosonde's {c.name} has another reference point")
+    raw = tomllib.loads(AEROSONDE.read_text(encoding="utf-8"))["parameters"]
+    prob = AeroProblem(
+        params={k: float(v) for k, v in raw.items()},
+        G_parent=np.array(parent.gain, dtype=float),
+        G_child=np.array(child.gain, dtype=float),
+        x_ref=x_ref,
+        u_ref=u_ref,
+        x0=x_ref + np.array(AERO_DX0),
+    )
+    return prob, (ac, parent, child)
+
+
+def aero_numpy_field(prob: AeroProblem, G: np.ndarray) -> Callable[[float, np.ndarray], np.ndarray]:
+    """The Aerosonde's closed-loop field ``f(t, x)`` in plain Python floats / NumPy (no JAX).
+
+    Written from the equations of ``trustuav/engine/_aerosonde.py``'s docstrings (Beard &
+    McLain), in their textbook form rather than the engine's rearrangements: the blending
+    sigmoid as eq. 4.10, ``σ = (1 + e^{−M(α−α0)} + e^{M(α+α0)}) / ((1 + e^{−M(α−α0)})(1 +
+    e^{M(α+α0)}))`` (finite for |α| < 14 rad), flat-plate lift ``2 sign(α) sin²α cos α``, the
+    propeller speed as the quadratic formula's positive root ``(−b + √(b² − 4ac)) / (2a)``,
+    thrust ``ρ n² D⁴ C_T(J)`` in the advance ratio ``J = V/(n D)``; then ``V̇ = (T cos α −
+    D)/m − g sin γ``, ``α̇ = q − (L + T sin α)/(m V) + (g/V) cos γ``, ``θ̇ = q``, ``q̇ = M_y/J_y``.
+    """
+    p = prob.params
+    m, Jy, S, c, rho, g = (p[k] for k in ("mass", "Jy", "S_wing", "c", "rho", "gravity"))
+    CL0, CLa, CLq, CLde = (p[k] for k in ("C_L_0", "C_L_alpha", "C_L_q", "C_L_delta_e"))
+    CDp, CDq, CDde = (p[k] for k in ("C_D_p", "C_D_q", "C_D_delta_e"))
+    Cm0, Cma, Cmq, Cmde = (p[k] for k in ("C_m_0", "C_m_alpha", "C_m_q", "C_m_delta_e"))
+    M, alpha0 = p["M"], p["alpha0"]
+    D, KV, KQ, R, i0, V_max = (p[k] for k in ("D_prop", "KV", "KQ", "R_motor", "i0", "V_max"))
+    CQ2, CQ1, CQ0 = p["C_Q2"], p["C_Q1"], p["C_Q0"]
+    CT2, CT1, CT0 = p["C_T2"], p["C_T1"], p["C_T0"]
+    (g00, g01, g02, g03), (g10, g11, g12, g13) = G.tolist()
+    xr0, xr1, xr2, xr3 = prob.x_ref.tolist()
+    ur0, ur1 = prob.u_ref.tolist()
+    induced = 1.0 / (math.pi * p["e"] * p["AR"])  # C_D = C_D_p + C_L,lin² / (π e AR)
+    half_rho_S = 0.5 * rho * S
+    two_pi = 2.0 * math.pi
+    # the motor/propeller balance a Ω² + b Ω + c = 0: a, and b and c as polynomials in V, δt
+    qa = rho * D**5 * CQ0 / two_pi**2
+    qb1, qb0 = rho * D**4 * CQ1 / two_pi, KQ * KV / R
+    qc2, qc_t, qc0 = rho * D**3 * CQ2, KQ * V_max / R, KQ * i0
+    thrust_k = rho * D**4
+    exp, sin, cos, sqrt, copysign, array = math.exp, math.sin, math.cos, math.sqrt, math.copysign, np.array
+
+    def f(t, x):
+        V, alpha, theta, q = x.tolist()
+        e0, e1, e2, e3 = V - xr0, alpha - xr1, theta - xr2, q - xr3
+        dt = ur0 - (g00 * e0 + g01 * e1 + g02 * e2 + g03 * e3)
+        de = ur1 - (g10 * e0 + g11 * e1 + g12 * e2 + g13 * e3)
+        # aerodynamics
+        ea, eb = exp(-M * (alpha - alpha0)), exp(M * (alpha + alpha0))
+        sigma = (1.0 + ea + eb) / ((1.0 + ea) * (1.0 + eb))
+        sa, ca = sin(alpha), cos(alpha)
+        CL_lin = CL0 + CLa * alpha
+        CL = (1.0 - sigma) * CL_lin + sigma * 2.0 * copysign(sa * sa, alpha) * ca
+        CD = CDp + CL_lin * CL_lin * induced
+        qS = half_rho_S * V * V
+        rate = c * q / (2.0 * V)
+        lift = qS * (CL + CLq * rate + CLde * de)
+        drag = qS * (CD + CDq * rate + CDde * de)
+        moment = qS * c * (Cm0 + Cma * alpha + Cmq * rate + Cmde * de)
+        # motor and propeller
+        b = qb1 * V + qb0
+        cc = qc2 * V * V - qc_t * dt + qc0
+        omega = (-b + sqrt(b * b - 4.0 * qa * cc)) / (2.0 * qa)
+        n = omega / two_pi
+        J = V / (n * D)
+        thrust = thrust_k * n * n * ((CT2 * J + CT1) * J + CT0)
+        gamma = theta - alpha
+        V_dot = (thrust * ca - drag) / m - g * sin(gamma)
+        alpha_dot = q - (lift + thrust * sa) / (m * V) + g / V * cos(gamma)
+        return array([V_dot, alpha_dot, q, moment / Jy])
+
+    return f
+
+
+def check_aero_field(prob: AeroProblem, aircraft) -> float:
+    """The Aerosonde's NumPy field against ``aircraft.dynamics`` (trustuav, JAX) at x0, the trim
+    and 4 seeded states about it, both gains: to 1e-12 relative (absolute 1e-12 near zero).
+    Returns the largest ``|got - want| / max(|want|, 1)``."""
+    rng = np.random.default_rng(1)
+    points = [prob.x0, prob.x_ref] + [
+        prob.x_ref + rng.uniform(-1, 1, 4) * np.array([3.0, 0.1, 0.1, 0.5]) for _ in range(4)
+    ]
+    worst = 0.0
+    for G in (prob.G_parent, prob.G_child):
+        f = aero_numpy_field(prob, G)
+        for x in points:
+            u = prob.u_ref - G @ (x - prob.x_ref)
+            want = np.asarray(aircraft.dynamics(x, u), dtype=float)
+            got = f(0.0, x)
+            if not np.allclose(got, want, rtol=1e-12, atol=1e-12):
+                raise SystemExit(
+                    f"bench: Aerosonde NumPy field differs from its dynamics at {x}: {got - want}"
+                )
+            worst = max(worst, float((np.abs(got - want) / np.maximum(np.abs(want), 1.0)).max()))
+    return worst
+
+
 # --------------------------------------------------------------------------- helpers
 SAMPLE_S = 0.025
 """A sample is about this long (``inner`` calls of a fast row), so the timer's resolution and
@@ -297,6 +476,9 @@ class Pending:
     timer: Timer
     err: float
     notes: str
+    aircraft: str = "langelaan-mav"
+    structure: str = "langelaan"
+    baseline: str = "scipy-rk45"  # the engine its ratio is against
 
 
 def interleave(base: Timer, rows: list[Pending], rounds: int, log: Callable[[str], None]) -> None:
@@ -307,26 +489,36 @@ def interleave(base: Timer, rows: list[Pending], rounds: int, log: Callable[[str
     over that (k against k: the baseline's minimum over all its samples would have more
     chances at a quiet moment than any row). A row whose call raises gets ``timer.error`` and
     takes no further part."""
+    interleave_groups([(base, rows)], rounds, log)
+
+
+def interleave_groups(
+    groups: list[tuple[Timer, list[Pending]]], rounds: int, log: Callable[[str], None]
+) -> None:
+    """:func:`interleave` for several baselines, each with its rows (one group per structure):
+    in each round, group after group, each row paired with its own group's baseline."""
     for k in range(rounds):
         t0 = time.perf_counter()
-        if not rows:
-            base.sample()
-        for p in rows:
-            t = p.timer
-            if t.error is not None or (t.rounds is not None and k >= t.rounds):
-                continue
-            b = base.sample()
-            try:
-                t.paired.append(b / t.sample())
-                t.base.append(b)
-            except Exception as e:
-                t.error = f"{p.engine} n={t.n} failed: {type(e).__name__}: {e}"
+        for base, rows in groups:
+            if not rows:
+                base.sample()
+            for p in rows:
+                t = p.timer
+                if t.error is not None or (t.rounds is not None and k >= t.rounds):
+                    continue
+                b = base.sample()
+                try:
+                    t.paired.append(b / t.sample())
+                    t.base.append(b)
+                except Exception as e:
+                    t.error = f"{p.engine} n={t.n} failed: {type(e).__name__}: {e}"
         log(f"round {k + 1}/{rounds}: {time.perf_counter() - t0:.1f} s")
 
 
 TIMING = (
     "{rounds} interleaved rounds; in each, for each row, one scipy-rk45 sample and then one sample of the "
-    "row (A B A C ...), so that a change of load reaches the baseline and the rows alike. per_traj_ms is "
+    "row (A B A C ...; the Aerosonde rows' baseline is scipy-rk45 aerosonde), so that a change of load "
+    "reaches the baseline and the rows alike. per_traj_ms is "
     "the minimum of a row's samples, per_traj_ms_median and per_traj_ms_max the others, spread "
     "(max - min) / min; ratio_vs_rk45 is rk45_per_traj_ms, the minimum of the row's k scipy-rk45 samples, "
     "over the row's minimum (k against k), ratio_vs_rk45_paired the [min, median, max] of the ratios "
@@ -348,10 +540,10 @@ def spread_of(samples: list[float]) -> dict:
 class Reference:
     """Final states from DOP853 at tight tolerances, cached per batch member."""
 
-    def __init__(self, prob: Problem, X0: np.ndarray):
+    def __init__(self, prob: Problem | AeroProblem, X0: np.ndarray):
         self.X0 = X0
-        self.f_parent = numpy_field(prob, prob.G_parent)
-        self.f_child = numpy_field(prob, prob.G_child)
+        self.f_parent = prob.field(prob.G_parent)
+        self.f_child = prob.field(prob.G_child)
         self.cache: dict[int, np.ndarray] = {}
 
     def final(self, i: int) -> np.ndarray:
@@ -577,12 +769,19 @@ def finish(p: Pending) -> dict:
         rk45_per_traj_ms=1e3 * min(t.base if t.paired else t.samples),
         ratio_vs_rk45_paired=[min(q), statistics.median(q), max(q)] if (q := t.paired) else [1.0, 1.0, 1.0],
         notes=f"{p.notes}; min of {len(t.samples)} samples{calls}"
-        + (", interleaved with scipy-rk45" if t.paired else ", one before each of the other rows' samples"),
+        + (
+            f", interleaved with {p.baseline}" if t.paired else ", one before each of the other rows' samples"
+        ),
+        aircraft=p.aircraft,
+        structure=p.structure,
+        baseline=p.baseline,
     )
 
 
-def bench_scipy(prob: Problem, ref: Reference) -> Pending:
-    fp, fc = numpy_field(prob, prob.G_parent), numpy_field(prob, prob.G_child)
+def bench_scipy(prob: Problem | AeroProblem, ref: Reference, engine: str = "scipy-rk45", **tags) -> Pending:
+    """The baseline row of ``prob``'s structure; ``tags`` (aircraft, structure, baseline) go to
+    its :class:`Pending`."""
+    fp, fc = prob.field(prob.G_parent), prob.field(prob.G_child)
     x0 = prob.x0
 
     def run():
@@ -593,11 +792,12 @@ def bench_scipy(prob: Problem, ref: Reference) -> Pending:
     s1 = solve_ivp(fp, (0.0, T_D), x0, method="RK45", rtol=RTOL, atol=ATOL)
     s2 = solve_ivp(fc, (T_D, T_D + HORIZON), s1.y[:, -1], method="RK45", rtol=RTOL, atol=ATOL)
     return Pending(
-        "scipy-rk45",
+        engine,
         Timer(run, 1, inner),
         ref.max_abs_err(xf[None]),
         f"solve_ivp RK45, plain NumPy field; {s1.nfev + s2.nfev} f evaluations, "
         f"{s1.t.size + s2.t.size - 2} steps",
+        **tags,
     )
 
 
@@ -672,18 +872,31 @@ def bench_numba(prob: Problem, ref: Reference, X0: np.ndarray, sizes) -> list[Pe
 
 
 def bench_trustuav(
-    ref: Reference, X0: np.ndarray, sizes, rounds_for, failures: list[str]
+    ref: Reference,
+    X0: np.ndarray,
+    sizes,
+    rounds_for,
+    failures: list[str],
+    flight: tuple | None = None,
+    engine: str = "trustuav",
+    **tags,
 ) -> list[Pending] | str:
-    """trustuav's rows; an engine that raises or answers in the wrong shape goes to ``failures``."""
+    """trustuav's rows; an engine that raises or answers in the wrong shape goes to ``failures``.
+
+    ``flight`` is ``(aircraft, parent, child)``, the paper's MAV with G3 → G1 when None;
+    ``tags`` (aircraft, structure, baseline) go to each :class:`Pending`."""
     import trustuav
 
     try:
         from trustuav.engine import fly_switches
     except ImportError as e:
-        return f"trustuav rows skipped: trustuav.engine.fly_switches is not importable yet ({e})"
-    ac = trustuav.Aircraft.default()
-    ctrl = trustuav.paper_controllers(ac)
-    parent, child = ctrl[PARENT], ctrl[CHILD]
+        return f"{engine} rows skipped: trustuav.engine.fly_switches is not importable yet ({e})"
+    if flight is None:
+        ac = trustuav.Aircraft.default()
+        ctrl = trustuav.paper_controllers(ac)
+        parent, child = ctrl[PARENT], ctrl[CHILD]
+    else:
+        ac, parent, child = flight
     solver = inspect.signature(fly_switches).parameters.get("solver")
     solver = f" (default solver {solver.default!r})" if solver is not None else ""
     rows = []
@@ -703,16 +916,17 @@ def bench_trustuav(
                 raise ValueError(f"x_final {xf.shape}, status {status.shape}; expected ({n}, 4), ({n},)")
             inner = calls_for(timed(run)) if n <= 10**3 else 1  # one warm call sizes a sample
         except Exception as e:
-            failures.append(f"trustuav n={n} failed: {type(e).__name__}: {e}")
+            failures.append(f"{engine} n={n} failed: {type(e).__name__}: {e}")
             continue
         bad = int(np.count_nonzero(status))
         rows.append(
             Pending(
-                "trustuav",
+                engine,
                 Timer(run, n, inner, rounds=rounds_for(n)),
                 ref.max_abs_err(xf),
                 f"trustuav.engine.fly_switches{solver}, warm; first call (compile) {first_s:.1f} s"
                 + (f"; {bad} members with status != 0" if bad else ""),
+                **tags,
             )
         )
     return rows
@@ -752,7 +966,8 @@ def machine_line(info: dict) -> str:
     return f"{info['cpu']}, {info['cores']} cores, {info['os']}; {v}; {info['date']}"
 
 
-def table(report: dict) -> str:
+def table(report: dict, structure: str | None = None) -> str:
+    """The rows of ``structure`` (all when None) as a Markdown table."""
     head = (
         "engine", "n", "per traj (ms)", "x cheaper than rk45", "max abs err",
         "median (ms)", "max (ms)", "spread", "paired ratios",
@@ -762,6 +977,8 @@ def table(report: dict) -> str:
         "|" + "|".join(["---"] + ["--:"] * (len(head) - 1)) + "|",
     ]
     for r in report["results"]:
+        if structure is not None and r.get("structure", "langelaan") != structure:
+            continue
         lo, _, hi = r["ratio_vs_rk45_paired"]
         lines.append(
             f"| {r['engine']} | {r['n']} | {r['per_traj_ms']:.4g} | {r['ratio_vs_rk45']:.3g} "
@@ -787,8 +1004,22 @@ def markdown(report: dict, argv: list[str]) -> str:
         "",
         "Problem: " + report["problem"] + ".",
         "",
-        table(report),
+        table(report, "langelaan"),
         "",
+    ]
+    if any(r.get("structure") == "aerosonde" for r in report["results"]):
+        out += [
+            "## Aerosonde: trustuav against scipy on the same structure",
+            "",
+            "Problem: " + report["problems"]["aerosonde"] + ".",
+            "",
+            table(report, "aerosonde"),
+            "",
+            "Here `x cheaper than rk45` is against the `scipy-rk45 aerosonde` row, sampled in turn with "
+            "each Aerosonde row in the same rounds as above.",
+            "",
+        ]
+    out += [
         "`x cheaper than rk45` is `ratio_vs_rk45`: scipy-rk45's time per trajectory divided by the row's, "
         "both the minimum of the k samples taken in turn in this run (`rk45_per_traj_ms` in the JSON; the "
         "scipy-rk45 row itself is the minimum of all its samples). Compare ratios, not milliseconds: the "
@@ -925,10 +1156,16 @@ def main(argv: list[str] | None = None) -> int:
     quick = args.quick
     sizes_trustuav = [1, 10**3, 10**4] if quick else [1, 10**3, 10**4, 10**5]
     sizes_numba = [1, 10**3] if quick else [1, 10**3, 10**4]
+    sizes_aero = [1, 10**3] if quick else [1, 10**3, 10**4]
     prob = load_problem()
     X0 = batch_x0(prob, max(sizes_trustuav + sizes_numba))
     ref = Reference(prob, X0)
     check_field(prob)
+    log("aerosonde: trim, linearise, lfc_family, field check")
+    aero, aero_flight = load_aerosonde()
+    aero_check = check_aero_field(aero, aero_flight[0])
+    aero_X0 = batch_x0(aero, max(sizes_aero))
+    aero_ref = Reference(aero, aero_X0)
     notes: list[str] = []
     pending: list[Pending] = []
 
@@ -953,18 +1190,33 @@ def main(argv: list[str] | None = None) -> int:
 
     failures: list[str] = []
     collect(bench_trustuav(ref, X0, sizes_trustuav, trustuav_rounds, failures))
+    log("scipy-rk45 aerosonde")
+    tags = {"aircraft": aero_flight[0].name, "structure": "aerosonde", "baseline": "scipy-rk45 aerosonde"}
+    aero_base = bench_scipy(aero, aero_ref, "scipy-rk45 aerosonde", **tags)
+    log("trustuav aerosonde")
+    aero_rows = bench_trustuav(
+        aero_ref, aero_X0, sizes_aero, trustuav_rounds, failures, aero_flight, "trustuav aerosonde", **tags
+    )
+    if isinstance(aero_rows, str):
+        notes.append(aero_rows)
+        aero_rows = []
+    notes.append(
+        f"aerosonde: the NumPy field agrees with trustuav.load_aircraft(aerosonde.toml).dynamics to "
+        f"{aero_check:.1e} (largest |difference| / max(|value|, 1), 12 state-gain pairs; bound 1e-12)"
+    )
     rounds = 3 if quick else 7
     log(f"timing: {rounds} interleaved rounds")
     load_before = list(os.getloadavg())
-    interleave(base.timer, pending, rounds, log)
-    failures += [p.timer.error for p in pending if p.timer.error is not None]
+    interleave_groups([(base.timer, pending), (aero_base.timer, aero_rows)], rounds, log)
+    failures += [p.timer.error for p in pending + aero_rows if p.timer.error is not None]
     notes += failures
-    results = [finish(p) for p in [base, *pending] if p.timer.error is None]
+    results = [finish(p) for p in [base, *pending, aero_base, *aero_rows] if p.timer.error is None]
     info = machine_info()
     notes.append(f"total wall time {time.perf_counter() - t_start:.1f} s" + (" (--quick)" if quick else ""))
     report = {
         "machine": machine_line(info),
         "problem": PROBLEM,
+        "problems": {"langelaan": PROBLEM, "aerosonde": AERO_PROBLEM},
         "results": results,
         "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
         "machine_info": info,
@@ -981,7 +1233,9 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps(report))
     else:
         print("machine: " + report["machine"])
-        print(table(report))
+        print(table(report, "langelaan"))
+        print("aerosonde (ratios against scipy-rk45 aerosonde):")
+        print(table(report, "aerosonde"))
         print(f"peak RSS {report['peak_rss_mb']:.0f} MB")
         for n in notes:
             print("note: " + n)

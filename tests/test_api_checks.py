@@ -244,6 +244,7 @@ def _valid_methods(w, tmp_path) -> dict:
         ("Aircraft", "envelope_violation"): (ac, dict(x=x0)),
         ("Aircraft", "input_violation"): (ac, dict(u=[0.0163, 0.0])),
         ("Aircraft", "kinematics"): (tu.Aircraft, dict(x=x0)),
+        ("Aircraft", "range_text"): (ac, dict(lo=[0.01, -0.1], hi=[0.02, 0.1])),
         ("Aircraft", "stop_reason"): (
             ac,
             dict(status=5, bound=6, x=x0, x_lo=[-np.inf, -np.inf, -0.01, -np.inf], x_hi=[np.inf] * 4),

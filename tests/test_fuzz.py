@@ -21,7 +21,7 @@ from pathlib import Path
 from unittest import mock
 
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
 from trustuav import _checks as _validate
@@ -250,8 +250,23 @@ def _paths(d, prefix=()):
             yield from _paths(v, (*prefix, k))
 
 
+NUDGES = {
+    int: st.one_of(
+        st.integers(-3, 10), st.integers(-(10**7), 10**7), st.sampled_from([10**9, 10**12, 2**63 - 1])
+    ),
+    float: st.one_of(
+        st.floats(-50, 50),
+        st.floats(allow_nan=True, allow_infinity=True),
+        st.sampled_from([0.0, 1e-12, 1e12]),
+    ),
+}
+
+
 @st.composite
-def mutated(draw, base: dict):
+def mutated(draw, base: dict, values=TOML_VALUES, *, nudge: bool = False):
+    """``base`` with 1 to 3 keys set to random values, dropped or added; with ``nudge``, a
+    number may also be set to another number of its type (a huge one, 0, a negative one, NaN),
+    so that more of the files get past the schema to the checks of sizes and ranges."""
     doc = json.loads(json.dumps(base, allow_nan=True))  # a deep copy
     for _ in range(draw(st.integers(1, 3))):
         paths = list(_paths(doc))
@@ -259,13 +274,20 @@ def mutated(draw, base: dict):
         parent = doc
         for k in path[:-1]:
             parent = parent[k]
-        action = draw(st.sampled_from(["set", "set", "set", "delete", "add"]))
-        if action == "delete":
+        action = draw(
+            st.sampled_from(["set", "set", "set", "delete", "add"] + ["nudge"] * (4 if nudge else 0))
+        )
+        kind = type(parent.get(path[-1]))
+        if action == "nudge" and kind in NUDGES:
+            parent[path[-1]] = draw(NUDGES[kind])
+        elif action == "nudge":
+            continue
+        elif action == "delete":
             parent.pop(path[-1], None)
         elif action == "add":
-            parent[draw(st.text(min_size=1, max_size=6))] = draw(TOML_VALUES)
+            parent[draw(st.text(min_size=1, max_size=6))] = draw(values)
         else:
-            parent[path[-1]] = draw(TOML_VALUES)
+            parent[path[-1]] = draw(values)
     return doc
 
 
@@ -324,3 +346,182 @@ def test_fuzz_raw_bytes(runner, data, command):
         p = Path(d) / "data.toml"
         p.write_bytes(data)
         check_outcome(runner, [*command.split(), str(p), "--json"])
+
+
+# --------------------------------------------------------------------------- sweeps, missions, libraries
+# Mutated valid files (keys dropped, added or set to wrong types, huge numbers, NaN) of the three
+# kinds the shell reads besides the aircraft and controller files. Kept cheap: a sweep's chunks
+# are faked (no flight program to compile) and at most 100 switches; a mission flies 0.3 s and
+# draws no pictures; a library has two members.
+HUGE = st.sampled_from([10**12, 2**63 - 1, -(2**63), 10**30, 1e308, -1e308, 1e-320, float("nan")])
+FILE_VALUES = st.one_of(TOML_VALUES, HUGE)
+FILE_FUZZ = settings(FUZZ, max_examples=20)
+
+SWEEP = {
+    "aircraft": "default",
+    "controllers": "paper",
+    "pairs": ["G3>G1", "G3>G4"],
+    "t_d": [1.0, 3.0],
+    "horizon": 10.0,
+    "input_policy": "check",
+    "chunk_size": 4,
+    "samples_per_flight": 5,
+    "sample_spacing": "quadratic",
+    "solver": "tsit5",
+    "max_steps": 20000,
+    "tolerances": {"rtol": 1e-9, "atol": 1e-11, "convergence": 1e-4},
+    "initial_conditions": {
+        "kind": "grid",
+        "V": 21.021,
+        "alpha": {"start": -0.02, "stop": 0.02, "num": 3},
+        "theta": [0.0001],
+        "q": [-0.1, 0.0001],
+    },
+}
+UNIFORM = {"kind": "uniform", "lower": [21.0, 0.0, 0.0, 0.0], "upper": [21.05, 0.01, 0.01, 0.01], "count": 5}
+MISSION = {
+    "name": "fuzz",
+    "controllers": "paper",
+    "initial_fcm": "G3",
+    "x0": [21.021, 0.0002, 0.0001, 0.0001],
+    "position0": [0.0, 100.0],
+    "duration": 0.5,
+    "control_period": 0.1,
+    "limits": {"CT": [0.0, math.inf], "delta_e": [-0.35, 0.35], "policy": "check"},
+    "verification": {"horizon": 2.0, "samples": 5, "recheck": 1.0, "timeout": 6.0},
+    "uncertainty": {"variants": 1, "seed": 0, "wind": {"V": 0.0, "gust_V": 0.0}},
+    "instructions": [],  # none: a request would compile the verification program, minutes cold
+}
+_SHIPPED = tomllib.loads((resources.files("trustuav") / "data" / "fcm-library.toml").read_text("utf-8"))
+LIBRARY = {
+    "reference": _SHIPPED["reference"],
+    "controllers": {k: _SHIPPED["controllers"][k] for k in ("hold", "climb2")},
+}
+
+
+def test_file_bases_round_trip():
+    for doc in (SWEEP, MISSION, LIBRARY):
+        assert tomllib.loads(_toml(doc)) == doc
+
+
+@contextmanager
+def _no_flights():
+    """A sweep's chunks faked and its size capped at 100 switches; a mission flown for 0.3 s at
+    most and drawn without pictures."""
+    import dataclasses
+
+    from fake_sweep import no_flights
+    from trustuav.supervisor import mission as mission_module
+    from trustuav.supervisor import report as report_module
+    from trustuav.sweep import config as config_module
+
+    real = mission_module.run_mission
+
+    def short(m, **kwargs):
+        spec = m.spec.model_copy(update={"duration": min(m.spec.duration, 0.3)})
+        return real(dataclasses.replace(m, spec=spec), **kwargs)
+
+    with (
+        no_flights(),
+        mock.patch.object(config_module, "MAX_SWITCHES", 100),
+        mock.patch.object(mission_module, "run_mission", short),
+        mock.patch.object(report_module, "_png", lambda fig: b""),
+        mock.patch.object(report_module, "flight_path_figure", lambda result: None),
+        mock.patch.object(report_module, "controls_figure", lambda result: None),
+    ):
+        yield
+
+
+def _sweep_args(folder: Path, doc: dict) -> list[str]:
+    p = folder / "sweep.toml"
+    p.write_text(_toml(doc), encoding="utf-8")
+    return ["sweep", str(p), "--out", str(folder / "r.nc"), "--force", "--no-progress", "--json"]
+
+
+def _mission_args(folder: Path, doc: dict) -> list[str]:
+    p = folder / "mission.toml"
+    p.write_text(_toml(doc), encoding="utf-8")
+    return ["mission", str(p), "--out", str(folder / "out"), "--force", "--json"]
+
+
+def _library_args(folder: Path, doc: dict, command: str) -> list[str]:
+    lib = folder / "library.toml"
+    lib.write_text(_toml(doc), encoding="utf-8")
+    if command == "library matrix":
+        return ["library", "matrix", str(lib), "--t-d", "1", "--json"]
+    if command == "aux":
+        return ["aux", "--controllers", str(lib), "--json"]
+    names = list(doc["controllers"]) if isinstance(doc.get("controllers"), dict) else []
+    first = names[0] if names and isinstance(names[0], str) else "hold"
+    return _mission_args(folder, {"controllers": str(lib), "initial_fcm": first, "duration": 0.3})
+
+
+def _base_runs(runner, args) -> None:
+    """The unmutated file is valid: it runs to exit 0 (and compiles, outside the fuzz's time
+    limit, what the valid mutants fly)."""
+    res = runner.invoke(app, args)
+    assert res.exit_code == 0, (args, res.stderr, res.exception)
+    _no_nan(res.stdout)
+
+
+def test_fuzz_sweep_config(runner):
+    with _cheap() as folder, _no_flights():
+        _base_runs(runner, _sweep_args(folder, SWEEP))
+
+        @FILE_FUZZ
+        @given(
+            st.one_of(
+                mutated(SWEEP, FILE_VALUES, nudge=True),
+                mutated({**SWEEP, "initial_conditions": UNIFORM}, FILE_VALUES, nudge=True),
+            )
+        )
+        def run(doc):
+            event(f"exit {check_outcome(runner, _sweep_args(folder, doc)).exit_code}")
+            # merged and removed, or refused before it was made: no part folder is left
+            assert not (folder / "r.nc.parts").exists()
+
+        run()
+
+
+def test_fuzz_mission_file(runner):
+    with _cheap() as folder, _no_flights():
+        _base_runs(runner, _mission_args(folder, MISSION))
+
+        @FILE_FUZZ
+        @given(mutated(MISSION, FILE_VALUES, nudge=True))
+        def run(doc):
+            event(f"exit {check_outcome(runner, _mission_args(folder, doc)).exit_code}")
+            assert not [q.name for q in folder.iterdir() if q.name.startswith(".out.")]  # no staging left
+
+        run()
+
+
+LIBRARY_COMMANDS = ("library matrix", "mission", "aux")
+
+
+def test_fuzz_library_file(runner):
+    with _cheap() as folder, _no_flights():
+        for command in LIBRARY_COMMANDS:
+            _base_runs(runner, _library_args(folder, LIBRARY, command))
+
+        @FILE_FUZZ
+        @given(mutated(LIBRARY, FILE_VALUES, nudge=True), st.sampled_from(LIBRARY_COMMANDS))
+        def run(doc, command):
+            event(f"{command}: exit {check_outcome(runner, _library_args(folder, doc, command)).exit_code}")
+
+        run()
+
+
+@FUZZ
+@given(
+    st.binary(max_size=300),
+    st.sampled_from(["sweep", "mission", "library matrix", "library build", "sweep-report"]),
+)
+def test_fuzz_raw_bytes_into_the_new_files(runner, data, command):
+    with tempfile.TemporaryDirectory() as d:
+        p = Path(d) / "data.toml"
+        p.write_bytes(data)
+        out = {"sweep": "r.nc", "mission": "out", "library build": "lib.toml", "sweep-report": "rep"}
+        args = [*command.split(), str(p)] + (["--out", str(Path(d) / out[command])] if command in out else [])
+        res = check_outcome(runner, [*args, "--json"])
+        assert res.exit_code == 2  # 300 random bytes are no sweep, mission, spec, library or result

@@ -191,14 +191,19 @@ def test_trust_matrix_to_dict_is_the_dict_of_before(matrices):
     paper, _ = matrices
     assert isinstance(paper, TrustMatrix)
     d = paper.to_dict()
-    assert list(d) == list(BEFORE)  # the same keys in the same order: the same JSON
-    assert {k: v for k, v in d.items() if k != "fcm"} == {k: v for k, v in BEFORE.items() if k != "fcm"}
+    # the keys of before in the same order, then the keys added since (a contract adds, never renames)
+    assert list(d)[: len(BEFORE)] == list(BEFORE) and list(d)[len(BEFORE) :] == ["input_names"]
+    assert d["input_names"] == ["CT", "delta_e"]
+    assert {k: v for k, v in d.items() if k not in ("fcm", "input_names")} == {
+        k: v for k, v in BEFORE.items() if k != "fcm"
+    }
     assert list(d["fcm"]) == list(BEFORE["fcm"])
     for n, f in BEFORE["fcm"].items():
         assert list(d["fcm"][n]) == list(f) and d["fcm"][n]["within_limits"] is f["within_limits"]
         assert d["fcm"][n]["gamma"] == pytest.approx(f["gamma"], rel=1e-9, abs=1e-15)
         assert d["fcm"][n]["input"] == pytest.approx(f["input"], rel=1e-9, abs=1e-15)
     assert TrustMatrix.from_dict(json.loads(json.dumps(d))).to_dict() == d
+    assert TrustMatrix.from_dict(BEFORE).input_names == ["CT", "delta_e"]  # a JSON of before reads
     d["names"].append("changed")  # a copy: the result itself is not changed
     assert paper.names == BEFORE["names"]
 

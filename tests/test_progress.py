@@ -204,11 +204,12 @@ def test_mission_command_shows_phases_and_is_quiet_under_json(runner, mission_fi
     res = runner.invoke(app, ["mission", str(mission_file), "--out", str(out)], env=NOW)
     assert res.exit_code == 0, (res.output, res.exception)
     err = res.stderr.splitlines()
-    first = _index(err, "loading the mission")
+    # the mission file is loaded and checked before the first phase line (a bad one is one error line)
+    assert not any("loading the mission" in line for line in err)
     compiling = _index(err, "compiling the flight program")
     flying = _index(err, "flying the mission")
     writing = _index(err, "writing the log")
-    assert first < compiling < flying < writing
+    assert compiling < flying < writing
     assert "compiling" not in res.stdout and "flying the mission" not in res.stdout
 
     res = runner.invoke(app, ["mission", str(mission_file), "--out", str(out), "--force", "--json"], env=NOW)
@@ -242,7 +243,8 @@ def test_sweep_names_the_first_chunks_compile_and_the_report_its_figures(runner,
     res = runner.invoke(app, ["sweep-report", str(nc), "--out", str(tmp_path / "rep")], env=NOW)
     assert res.exit_code == 0, (res.output, res.exception)
     err = res.stderr.splitlines()
-    assert _index(err, "reading") < _index(err, "drawing figures")
+    # the result is read and checked before the first phase line (a bad one is one error line)
+    assert not any(line.startswith("reading") for line in err) and _index(err, "drawing figures") >= 0
 
     res = runner.invoke(app, ["sweep", str(cfg), "--out", str(nc), "--force", "--json"], env=NOW)
     assert res.exit_code == 0, (res.output, res.exception)

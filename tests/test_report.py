@@ -299,11 +299,39 @@ def test_html_has_contents_figures_and_scrolling_tables(run):
     ids = set(re.findall(r'\bid="([\w-]+)"', html))
     links = re.findall(r'href="#([\w-]+)"', html)
     assert links and set(links) <= ids
-    assert html.count("<figure>") == len(r["figures"]) == html.count("<figcaption>")
-    assert html.count("<table>") == html.count('<div class="scroll"><table>')
+    # the paper's figures and the answer's picture, each one picture with its caption
+    assert html.count("<figure>") == len(r["figures"]) + 1 == html.count("<figcaption>")
+    assert html.count("<table>") == html.count('<div class="table-wrap"><table>')
     assert "overflow-x: auto" in html
+    from test_answer import assert_valid_figures_and_tables
+
+    assert_valid_figures_and_tables(html)
     for f in re.findall(r"<figure>.*?</figure>", html, flags=re.S):
         assert 'src="data:image/png;base64,' in f
+
+
+def test_the_answer_comes_first_and_is_computed_again(run, expected):
+    """The answer names the switches of the independent verification (scipy) by their verdicts:
+    the variant's parent is not the paper's, and no trust map is computed for it."""
+    r, md, _ = run
+    e = r["eq23"]
+    assert re.findall(r"^## (.*)$", md, flags=re.M)[:2] == ["Answer", "Checklist against the paper"]
+    ans = _section(md, "Answer")
+    want = {f"{e['parent']} → {n}": v for n, v in expected["verified"]["check"].items()}
+    f11 = r["fig11"]
+    want.setdefault(f"{f11['parent']} → {f11['child']}", f11["verified"])
+    m = re.search(r"^- \*\*Trustable:\*\* (.*)\.$", ans, flags=re.M)
+    said = [] if m[1] == "none" else m[1].replace(" and ", ", ").split(", ")
+    assert sorted(said) == sorted(k for k, v in want.items() if v)
+    why = dict(re.findall(r"^    - (G\d+ → G\d+): (.*)\.$", ans, flags=re.M))
+    assert set(why) == {k for k, v in want.items() if not v}
+    for k, text in why.items():
+        child = k.split(" → ")[1]
+        reason = e["reasons"][child] if k.startswith(f"{e['parent']} →") else f11["reason"]
+        assert text.endswith(f": {reason}"), (k, text)
+    pe = paper_values()["eq23"]
+    assert f"start from its parent {pe['parent']}, ours from {e['parent']}" in ans
+    assert "This run computed no trust map" in ans and "precision" not in ans
 
 
 # --------------------------------------------------------------------------- optional sections

@@ -8,7 +8,9 @@ from __future__ import annotations
 import base64
 import json
 import re
+import shutil
 from importlib import resources
+from pathlib import Path
 
 import jsonschema
 import numpy as np
@@ -22,7 +24,8 @@ from trustuav.paper import reproduce as rp
 
 FIGURES = tuple(f"fig{i:02d}.png" for i in range(7, 13))
 SECTIONS = (
-    "Summary",
+    "Answer",
+    "Checklist against the paper",
     "1. Linear model at the paper's reference point",
     "2. Controllers: the poles they place",
     "3. Auxiliary equilibria and flight control modes (Table 1)",
@@ -68,6 +71,7 @@ def test_output_files(repro):
         "results.json",
         "table1.json",
         "table1.md",
+        "answer.png",
         *FIGURES,
         "report.md",
         "report.html",
@@ -84,6 +88,29 @@ def test_output_files(repro):
         assert (out / f).stat().st_size > 1000, f
     assert (out / rp.SWEEP_DIR / "summary.json").is_file()
     assert res["figures"] == list(FIGURES)
+
+
+def test_readme_lists_every_file_written(repro):
+    """The README's ``out/`` table names every file of the reproduction, and no other: a
+    file's row by its name (``fig07.png`` … ``fig12.png`` a range), a folder's row (``sweep/``)
+    by the names in its second column."""
+    out, _ = repro
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
+    start = readme.index("`make reproduce` writes into")
+    table = readme[start : readme.index("\n\n", readme.index("| file |", start))]
+    rows = re.findall(r"^\| (`.+?) \| (.+) \|$", table, re.M)
+    listed = set()
+    for name_col, content in rows:
+        names = re.findall(r"`([^`]+)`", name_col)
+        if len(names) == 1 and names[0].endswith("/"):
+            listed |= {names[0] + f for f in re.findall(r"`([\w.-]+\.\w+)`", content)}
+        elif "…" in name_col:
+            (a, b) = (int(re.search(r"\d+", n).group()) for n in names)
+            listed |= {re.sub(r"\d+", f"{i:02d}", names[0]) for i in range(a, b + 1)}
+        else:
+            listed |= set(names)
+    written = {p.relative_to(out).as_posix() for p in out.rglob("*") if p.is_file()}
+    assert listed == written, (sorted(written - listed), sorted(listed - written))
 
 
 def test_table1_files(repro, results):
@@ -289,6 +316,7 @@ def test_report_md(repro, results):
     md = (out / "report.md").read_text(encoding="utf-8")
     refs = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", md)
     assert refs == [
+        results["answer_figure"],
         *FIGURES,
         *results["sweep"]["figures"],
         *(m["figure"] for m in results["trust_matrices"].values()),
@@ -312,6 +340,7 @@ def test_report_html_is_self_contained(repro, results):
     html = (out / "report.html").read_text(encoding="utf-8")
     assert html.startswith("<!DOCTYPE html>")
     pictures = [
+        results["answer_figure"],
         *FIGURES,
         *results["sweep"]["figures"],
         *(m["figure"] for m in results["trust_matrices"].values()),
@@ -320,10 +349,12 @@ def test_report_html_is_self_contained(repro, results):
     assert len(srcs) == len(pictures)
     assert all(s.startswith("data:") for s in srcs)
     hrefs = re.findall(r"""\bhref\s*=\s*["']([^"']*)["']""", html)
-    # within the page, or the sweep's interactive explorer written beside it (never the web)
+    # within the page, the sweep's interactive explorer written beside it, or the full-size
+    # picture of a multi-panel figure of the trust map (never the web)
     outside = [h for h in hrefs if not h.startswith(("#", "data:"))]
-    assert outside == [results["sweep"]["explorer"]], hrefs
-    assert (out / outside[0]).is_file()
+    assert outside[0] == results["sweep"]["explorer"], hrefs
+    assert set(outside[1:]) <= set(results["sweep"]["figures"]) and any("regions_" in h for h in outside)
+    assert all((out / h).is_file() for h in outside)
     assert "<link" not in html
     assert "url(" not in html
     assert "<script" not in html
@@ -409,3 +440,128 @@ def test_the_output_folder_has_the_mode_mkdir_gives(repro):
         assert d.stat().st_mode & 0o777 == 0o777 & ~mask
     finally:
         d.rmdir()
+
+
+# --------------------------------------------------------------------------- the answer first
+def _answer_md(md: str) -> str:
+    m = re.search(r"^## Answer\n(.*?)(?=^## )", md, flags=re.M | re.S)
+    assert m
+    return m.group(1)
+
+
+def test_report_opens_with_the_answer(repro, results):
+    """The first section says which switches at t_d are trustable and, for each that is not,
+    why, in the words and numbers of results.json; the criterion's precision and recall are the
+    trust map's (its summary, computed by sweep.criterion.confusion)."""
+    from trustuav.engine import Verdict
+
+    out, _ = repro
+    md = (out / "report.md").read_text(encoding="utf-8")
+    assert re.findall(r"^## (.*)$", md, flags=re.M)[:2] == ["Answer", "Checklist against the paper"]
+    ans = _answer_md(md)
+    e, f11 = results["eq23"], results["fig11"]
+    flown = {
+        f"{e['parent']} → {n}": (e["verified"][n], c["verification"]) for n, c in e["candidates"].items()
+    }
+    flown[f"{f11['parent']} → {f11['child']}"] = (f11["verified"], {"verdict": f11["verdict"]})
+    ok = re.search(r"^- \*\*Trustable:\*\* (.*)\.$", ans, flags=re.M)[1]
+    assert sorted(ok.split(" and ")) == sorted(s for s, (v, _) in flown.items() if v)
+    why = dict(re.findall(r"^    - (G\d+ → G\d+): (.*)\.$", ans, flags=re.M))
+    assert set(why) == {s for s, (v, _) in flown.items() if not v}
+    for s, text in why.items():
+        label = Verdict[flown[s][1]["verdict"].upper()].label
+        child = s.split(" → ")[1]
+        assert text == f"{label}: {e['reasons'][child]}", s
+    # the shipped aircraft: G3 → G2 verifies, the paper's G3 → G1 and G3 → G4 cross C_T ≥ 0
+    assert ok == "G3 → G2" and set(why) == {"G3 → G1", "G3 → G4"}
+    assert all(t.startswith("input limit: the child commands CT below its lower limit") for t in why.values())
+    assert "but not once C_T ≥ 0 is enforced" in ans
+    tm = results["sweep"]
+    head = ans.strip().splitlines()[0]
+    assert f"precision {tm['precision']:.2f} and recall {tm['recall']:.2f}" in head
+    assert f"(precision {tm['precision']:.2f})" in ans and f"(recall {tm['recall']:.2f})" in ans
+    assert re.search(rf"^!\[The answer: [^\]]+\]\({results['answer_figure']}\)$", ans, flags=re.M)
+    img = Image.open(out / results["answer_figure"])
+    assert img.size[0] >= 600 and img.size[1] >= 400
+
+
+def test_report_html_figures_and_tables_are_well_formed(repro):
+    """Every figure one picture and one caption, none inside another's caption; every table in
+    its scroll box; the answer in its own box before the checklist."""
+    from test_answer import assert_valid_figures_and_tables
+
+    out, _ = repro
+    html = (out / "report.html").read_text(encoding="utf-8")
+    assert_valid_figures_and_tables(html)
+    assert html.index('<section class="answer" id="answer">') < html.index('<a id="checklist">')
+    assert re.findall(r"<h2>(.*?)</h2>", html)[0] == "Answer"
+
+
+BROWSER = shutil.which("chromium") or shutil.which("chromium-browser") or shutil.which("google-chrome")
+
+_MEASURE = r"""
+document.getElementById('f').addEventListener('load', function () {
+  var d = this.contentDocument, w = this.contentWindow, root = d.documentElement;
+  var out = {viewport: root.clientWidth, scrollWidth: root.scrollWidth, tables: [], outside: []};
+  d.querySelectorAll('table').forEach(function (t) {
+    var box = t.parentElement, r = box.getBoundingClientRect();
+    out.tables.push({box: box.className, width: t.getBoundingClientRect().width, boxWidth: box.clientWidth,
+                     boxRight: r.right, overflowX: w.getComputedStyle(box).overflowX,
+                     head: t.querySelector('th').textContent});
+  });
+  d.querySelectorAll('body *').forEach(function (e) {
+    if (e.getBoundingClientRect().right > root.clientWidth + 0.5 && !e.closest('.table-wrap'))
+      out.outside.push(e.tagName + '.' + e.className);
+  });
+  out.figures = Array.prototype.map.call(d.querySelectorAll('figure img'), function (i) {
+    return i.getBoundingClientRect().right; });
+  document.getElementById('inner').textContent = JSON.stringify(out);
+});
+"""
+
+
+def _measure(page: Path, width: int, tmp: Path) -> dict:
+    """Load ``page`` in an iframe ``width`` CSS px wide in headless Chromium (its window is at least
+    500 px wide; an iframe is the viewport asked for) and measure its tables."""
+    import html as _html
+    import subprocess
+
+    wrap = page.parent / f".measure-{width}.html"
+    wrap.write_text(
+        "<!DOCTYPE html><html><body style='margin:0'>"
+        f"<iframe id='f' src='{page.name}' style='width:{width}px;height:900px;border:0'></iframe>"
+        f"<pre id='inner'></pre><script>{_MEASURE}</script></body></html>",
+        encoding="utf-8",
+    )
+    cmd = [BROWSER, "--headless", "--disable-gpu", "--no-sandbox", "--allow-file-access-from-files",
+           f"--user-data-dir={tmp / f'profile-{width}'}", f"--window-size={width + 100},900",
+           "--virtual-time-budget=5000", "--dump-dom", wrap.as_uri()]  # fmt: skip
+    try:
+        res = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    finally:
+        wrap.unlink()
+    m = re.search(r'<pre id="inner">(.*?)</pre>', res.stdout, re.S)
+    assert m and m.group(1), res.stderr[-2000:]
+    return json.loads(_html.unescape(m.group(1)))
+
+
+@pytest.mark.skipif(BROWSER is None, reason="no Chromium installed (apt-get install chromium)")
+@pytest.mark.parametrize("width", [1400, 420])
+def test_report_tables_fit_their_column_in_a_browser(repro, tmp_path, width):
+    """At 1400 px no table is wider than its column; at 420 px the page never scrolls sideways
+    (a table wider than the column scrolls inside its box); no picture runs past the page."""
+    out, _ = repro
+    got = _measure(out / "report.html", width, tmp_path)
+    vw = got["viewport"]
+    assert width - 20 <= vw <= width
+    assert got["scrollWidth"] <= vw, got["outside"][:10]
+    assert got["outside"] == []
+    assert len(got["tables"]) >= 10
+    for t in got["tables"]:
+        assert t["box"] == "table-wrap" and t["overflowX"] == "auto", t
+        assert t["boxRight"] <= vw, t
+        if width >= 1400:
+            assert t["width"] <= t["boxWidth"] + 0.5, t
+    assert got["figures"] and max(got["figures"]) <= vw
+    if width >= 1400:  # the checklist's verdict column whole, not cut at '✗ no (see'
+        assert got["tables"][0]["head"] == "check"

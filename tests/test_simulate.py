@@ -303,6 +303,8 @@ def test_to_dict_values(g3_g1, aircraft, controllers, x0):
 def test_plot_draws_the_trajectory(g3_g1):
     """Seven panels draw V, α, θ, q (degrees), C_T, δe (degrees) and γ = θ − α (degrees) against
     time, one line per FCM run in time order; the eighth draws the path h against X."""
+    from trustuav.analysis.figures import fcm_colour
+
     fig = g3_g1.plot()
     try:
         assert isinstance(fig, matplotlib.figure.Figure)
@@ -321,7 +323,8 @@ def test_plot_draws_the_trajectory(g3_g1):
         ]
         for k, (ax, want) in enumerate(zip(fig.axes, panels, strict=False)):
             *lines, switch = ax.get_lines()
-            assert [ln.get_color() for ln in lines] == ["C0", "C1"], k  # G3's run, then G1's
+            # G3's run, then G1's, each in its FCM's one colour (the report's and the mission pages')
+            assert [ln.get_color() for ln in lines] == [fcm_colour("G3"), fcm_colour("G1")], k
             assert_array_equal(switch.get_xdata(), [3.0, 3.0])  # the switch marked
             assert_array_equal(np.concatenate([ln.get_xdata() for ln in lines]), g3_g1.time)
             assert_allclose(np.concatenate([ln.get_ydata() for ln in lines]), want, rtol=1e-15, atol=0)

@@ -11,6 +11,11 @@ failed write never leaves a half-written file or destroys the one that was there
     check, then write a string atomically.
 :func:`read_data_file`
     the UTF-8 text of a small data file, or an error saying what the path is instead.
+:func:`staging_dir`, :func:`publish_dir`, :func:`recover_dir`
+    an output folder built beside its place and moved in as a unit (``reproduce``, ``mission``);
+    what a killed run left is put back or removed by the next run.
+:func:`remove_stale`
+    the temporary files and staging folders of runs that were killed (their process is gone).
 """
 
 from __future__ import annotations
@@ -18,6 +23,8 @@ from __future__ import annotations
 import contextlib
 import errno
 import os
+import re
+import shutil
 import stat
 import sys
 import tempfile
@@ -39,8 +46,11 @@ __all__ = [
     "atomic_write_text",
     "check_output",
     "check_output_dir",
+    "publish_dir",
     "read_data_file",
     "read_toml",
+    "recover_dir",
+    "remove_stale",
     "staging_dir",
 ]
 
@@ -272,16 +282,124 @@ def _umask() -> int:
 def staging_dir(prefix: str, parent) -> Path:
     """A new empty folder in ``parent`` to build an output folder in before it is renamed into
     place, with the mode a folder made by ``mkdir`` gets (``tempfile.mkdtemp`` makes it 0700,
-    and a renamed output would keep that)."""
-    import tempfile
-
-    d = Path(tempfile.mkdtemp(prefix=prefix, dir=parent))
+    and a renamed output would keep that). It is named ``{prefix}{pid}-{random}``: one that a
+    killed run left behind is found, and removed, by :func:`remove_stale`."""
+    d = Path(tempfile.mkdtemp(prefix=f"{prefix}{os.getpid()}-", dir=parent))
     os.chmod(d, 0o777 & ~_umask())
     return d
 
 
+def _alive(pid: int) -> bool:
+    """Whether process ``pid`` runs on this machine (one of another user's counts as running)."""
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:  # another user's process, or no way to tell: keep its files
+        return True
+    return True
+
+
+def _stale(parent: Path, prefix: str, tail: str = "") -> list[Path]:
+    """The entries of ``parent`` named ``{prefix}{pid}-{random}{tail}`` (what
+    :func:`staging_dir` and :func:`atomic_path` create) whose process ``pid`` is gone."""
+    pattern = re.compile(re.escape(prefix) + r"([1-9][0-9]*)-[A-Za-z0-9_]+" + re.escape(tail))
+    try:
+        names = os.listdir(parent)
+    except OSError:
+        return []
+    found = []
+    for n in names:
+        m = pattern.fullmatch(n)
+        if m and not _alive(int(m.group(1))):
+            found.append(Path(parent) / n)
+    return found
+
+
+def _remove(p: Path) -> None:
+    with contextlib.suppress(OSError):
+        if p.is_dir() and not p.is_symlink():
+            shutil.rmtree(p)
+        else:
+            p.unlink()
+
+
+def remove_stale(parent, prefix: str, tail: str = "") -> list[Path]:
+    """Remove what a killed run (``SIGKILL``, a power cut) left in ``parent``: the staging
+    folders and temporary files named ``{prefix}{pid}-{random}{tail}`` whose process is gone
+    (a running one's are kept). Returns what was removed."""
+    gone = _stale(Path(parent), prefix, tail)
+    for p in gone:
+        _remove(p)
+    return gone
+
+
+def _old_prefix(out: Path) -> str:
+    return f".{out.name}.old-"
+
+
+def recover_dir(out) -> None:
+    """Before an output folder ``out`` is built again: put back the earlier set if a killed run
+    had moved it aside and not yet renamed the new one into place (see :func:`publish_dir`),
+    and remove the staging folders and set-aside copies killed runs left beside it."""
+    out = Path(out)
+    parent = out.parent
+    old = sorted(_stale(parent, _old_prefix(out)), key=lambda p: p.stat().st_mtime if p.exists() else 0)
+    if old and not out.exists():
+        with contextlib.suppress(OSError):
+            old.pop().rename(out)
+    for p in old:
+        _remove(p)
+    remove_stale(parent, f".{out.name}.new-")
+
+
+def publish_dir(staging, out, names, *, last: str | None = None) -> None:
+    """Move the finished set in ``staging`` into the folder ``out`` as a unit where possible.
+
+    When ``out`` is missing, or is a folder (not a link, nor the working folder or one holding
+    it) with nothing but ``names`` in it (an earlier run's set), the folders are swapped by two
+    renames: ``out`` is set aside as ``.{out.name}.old-{pid}-…`` and ``staging`` renamed to
+    ``out``, so that an interrupt leaves the old set or the new one (a kill between the two
+    renames leaves the old one aside, and :func:`recover_dir` puts it back on the next run).
+    Otherwise (``out`` holds other files, which are left alone) each entry of ``staging``
+    replaces its namesake atomically, ``last`` last. ``staging`` is gone afterwards."""
+    staging, out = Path(staging), Path(os.path.abspath(out))
+    ours = set(names)
+    try:
+        here = Path(os.getcwd())
+    except OSError:  # the working folder was removed
+        here = Path("/nonexistent")
+    if not out.exists() and not out.is_symlink():
+        out.parent.mkdir(parents=True, exist_ok=True)
+        staging.rename(out)
+        return
+    swap = out.is_dir() and not out.is_symlink() and not (here == out or out in here.parents)
+    if swap and {p.name for p in out.iterdir()} <= ours:
+        import uuid
+
+        old = out.with_name(f"{_old_prefix(out)}{os.getpid()}-{uuid.uuid4().hex[:8]}")
+        out.rename(old)
+        try:
+            staging.rename(out)
+        except BaseException:
+            if not out.exists():
+                old.rename(out)
+            raise
+        shutil.rmtree(old, ignore_errors=True)
+        return
+    out.mkdir(parents=True, exist_ok=True)
+    for p in sorted(staging.iterdir(), key=lambda p: (p.name == last, p.name)):
+        target = out / p.name
+        if p.is_dir():
+            shutil.rmtree(target, ignore_errors=True)
+        os.replace(p, target)
+    shutil.rmtree(staging, ignore_errors=True)
+
+
 @contextlib.contextmanager
-def atomic_path(path, *, overwrite: bool = True, durable: bool = False) -> Iterator[Path]:
+def atomic_path(path, *, overwrite: bool = True, durable: bool = False, clean: bool = True) -> Iterator[Path]:
     """Yield a temporary path in ``path``'s folder; move it onto ``path`` when the block ends
     without an error, remove it otherwise.
 
@@ -291,6 +409,9 @@ def atomic_path(path, *, overwrite: bool = True, durable: bool = False) -> Itera
     is left behind and an existing ``path`` is untouched. With ``durable`` the file's data
     reach the disk (``fsync``) before it is moved into place, so a crash of the machine right
     after leaves the whole file or none of it (a sweep's parts, which a resumed run trusts).
+    The temporary file is named ``.{name}.{pid}-{random}.tmp{suffix}``; with ``clean`` (the
+    default) the ones a killed run left for the same ``path`` are removed first
+    (:func:`remove_stale`).
 
     Example
     -------
@@ -300,7 +421,11 @@ def atomic_path(path, *, overwrite: bool = True, durable: bool = False) -> Itera
     p = Path(path)
     try:
         p.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp_name = tempfile.mkstemp(dir=p.parent, prefix=f".{p.name}.", suffix=".tmp" + p.suffix)
+        if clean:
+            remove_stale(p.parent, f".{p.name}.", ".tmp" + p.suffix)
+        fd, tmp_name = tempfile.mkstemp(
+            dir=p.parent, prefix=f".{p.name}.{os.getpid()}-", suffix=".tmp" + p.suffix
+        )
     except FileExistsError:
         raise OutputError(
             f"cannot write {p}: {_file_ancestor(p) or p.parent} is a file, not a folder"

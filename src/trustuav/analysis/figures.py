@@ -4,8 +4,10 @@ Pictures take results (a :class:`~trustuav.analysis.simulate.Trajectory`, a
 :class:`~trustuav.analysis.monitor.Monitor`) and never compute them, so this module imports
 neither (python-control's ``timeplot`` beside ``timeresp``).
 
-Colours follow the paper: in Figs. 7-10 G1 (or G2, which replaces it in Figs. 9-10) is
-black, G3 blue and G4 red; in Figs. 11-12 the parent is blue and the child black. Legends
+One colour per FCM name in every figure and page (:func:`fcm_colour`, read by the paper's
+figures, the trust map's, the supervisor's mission pictures and ``trustuav fly``'s): G1 black,
+G3 blue and G4 red as in the paper's Figs. 7-10, G2 green (the paper draws it black in place of
+G1; here the two can share a page), any other name a fixed colour of its own. Legends
 list the controllers in name order (the order of :func:`colour_key`, which titles use) and sit
 outside the plotting area; value labels are placed where they cross no curve and touch no
 frame (:class:`_Placer`). Sizes are chosen so that the text stays legible with the picture
@@ -24,18 +26,17 @@ from matplotlib.lines import Line2D
 
 __all__ = [
     "COLOURS",
-    "ROLE_COLOURS",
     "colour_key",
     "colour_name",
     "control_transcription",
+    "fcm_colour",
     "flight_paths",
     "sigma_panels",
     "sigma_plot",
 ]
 
-COLOURS = {"G1": "black", "G2": "black", "G3": "tab:blue", "G4": "tab:red"}
-ROLE_COLOURS = {"parent": "tab:blue", "child": "black"}
-"""Figs. 11-12: the parent blue up to the switch, the child black after."""
+COLOURS = {"G1": "black", "G2": "tab:green", "G3": "tab:blue", "G4": "tab:red"}
+"""The FCMs' colours by name: the paper's G1..G4 (:func:`fcm_colour` for any name)."""
 LIMIT_COLOUR = "tab:orange"
 
 _WIDTH = 5.6  # in; at 130 dpi 728 px, which a phone shows at about half size
@@ -44,8 +45,10 @@ FS = 11  # axis labels and titles
 TICK = 10
 SMALL = 10  # value labels and legends
 
-_WORDS = {"black": "black", "tab:blue": "blue", "tab:red": "red", "tab:orange": "orange"}
-_CYCLE = ["tab:green", "tab:purple", "tab:brown", "tab:pink", "tab:olive", "tab:cyan"]
+_WORDS = {"black": "black", "tab:blue": "blue", "tab:red": "red", "tab:orange": "orange", "tab:gray": "grey"}
+_CYCLE = ["tab:purple", "tab:brown", "tab:pink", "tab:olive", "tab:cyan", "tab:orange", "tab:gray"]
+"""The colours of names other than G1..G4 (chosen from the name alone, so the same on every page;
+the designed library's hold, climb2, climb4, descend2 and descend3 get five different ones)."""
 
 
 def _natural(name: str):
@@ -56,11 +59,20 @@ def _order(names: Iterable[str]) -> list[str]:
     return sorted(names, key=_natural)
 
 
-def _colour(name: str, i: int = 0) -> str:
-    """The controller's colour: the paper's for G1..G4, a fixed one from the name otherwise."""
+def _colour(name: str) -> str:
+    """The controller's colour as matplotlib names it: the paper's for G1..G4, a fixed one from
+    the name otherwise."""
     if name in COLOURS:
         return COLOURS[name]
     return _CYCLE[sum(map(ord, name)) % len(_CYCLE)]
+
+
+def fcm_colour(name: str) -> str:
+    """The one colour of an FCM (a controller) named ``name``, as ``#rrggbb``: every figure and
+    page that colours FCMs reads it (G3 is ``#1f77b4``, blue, everywhere)."""
+    from matplotlib.colors import to_hex
+
+    return to_hex(_colour(str(name)))
 
 
 def colour_name(name: str) -> str:
@@ -380,16 +392,17 @@ def control_transcription(
     ylabel: str,
     scale: float = 1.0,
 ):
-    """One input against time, the parent blue up to the switch and the child black after
-    (paper Figs. 11-12). A finite limit is drawn where it falls near the plotted range; one
-    far outside it is named in the legend instead, so the curve keeps its resolution."""
+    """One input against time, the parent up to the switch and the child after, each in its
+    FCM's colour (paper Figs. 11-12; the paper draws them blue and black). A finite limit is
+    drawn where it falls near the plotted range; one far outside it is named in the legend
+    instead, so the curve keeps its resolution."""
     fig, ax = plt.subplots(figsize=_FIGSIZE, layout="constrained")
     names = list(dict.fromkeys(trajectory.active))
     u = np.asarray(trajectory.inputs[:, input_index], float) * scale
     for i, name in enumerate(names):
         sl = trajectory.segment(name)
         role = "parent" if i == 0 else "child"
-        ax.plot(trajectory.time[sl], u[sl], color=ROLE_COLOURS[role], lw=1.6, label=f"{role} {name}")
+        ax.plot(trajectory.time[sl], u[sl], color=_colour(name), lw=1.6, label=f"{role} {name}")
     _decision_line(ax, t_d)
     lo, hi = float(np.nanmin(u)), float(np.nanmax(u))
     span = max(hi - lo, 1e-9)
@@ -436,7 +449,7 @@ def trajectory_figure(traj, fig=None):
         ("γ (deg)", np.degrees(traj.gamma)),
     ]
     names = list(dict.fromkeys(traj.active))
-    colours = {n: f"C{i}" for i, n in enumerate(names)}
+    colours = {n: fcm_colour(n) for n in names}
     for ax, (lab, y) in zip(axs, labels):
         for n in names:
             sl = traj._runs(n)

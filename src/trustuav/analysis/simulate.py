@@ -27,7 +27,7 @@ from .._numerics import ShortRepr, runs
 from ..controllers.controller import Controller, controller_arg
 from ..engine._limits import apply_limits
 from ..errors import ArgumentError, SimulationError
-from ..model.aircraft import INPUT_NAMES, Aircraft, aircraft_arg
+from ..model.aircraft import Aircraft, aircraft_arg
 from ..options import DEFAULT_SOLVER, SOLVERS, SolverOptions
 
 __all__ = ["InputReport", "Trajectory", "simulate"]
@@ -44,7 +44,7 @@ class InputReport:
     worst_violation : float
         Largest distance outside a limit (0 when within).
     worst_input : str or None
-        ``"CT"`` or ``"delta_e"``.
+        The input's name (``aircraft.input_names``: ``"CT"`` or ``"delta_e"`` on the paper's MAV).
     worst_time : float or None
         When the worst violation happened, s.
     saturated : bool
@@ -217,7 +217,7 @@ class Trajectory(ShortRepr):
         overwrite = check.flag(overwrite, "overwrite")
         p = check_output(path, overwrite=overwrite, arg="path")
         with atomic_path(p, overwrite=overwrite) as tmp:
-            write_csv(tmp, self.time, self.states, self.inputs, self.position, self.active)
+            write_csv(tmp, self.time, self.states, self.inputs, self.position, self.active, self.aircraft)
         return p
 
     def plot(self, fig=None):
@@ -248,14 +248,26 @@ CSV_COLUMNS = (
     "h_m",
     "active",
 )
-"""The trajectory CSV format: one row per sample, SI units in the column names."""
+"""The trajectory CSV format: one row per sample, SI units in the column names (the paper's
+MAV; another structure's inputs take its names: :func:`csv_columns`)."""
 
 
-def write_csv(path: Path, time, states, inputs, position, active) -> None:
-    """Write a flight in the trajectory CSV format (:data:`CSV_COLUMNS`), numbers exact."""
+def csv_columns(aircraft: Aircraft | None = None) -> tuple:
+    """:data:`CSV_COLUMNS` with ``aircraft``'s input names, each with its unit (``delta_t``,
+    ``delta_e_rad`` on the Aerosonde)."""
+    if aircraft is None:
+        return CSV_COLUMNS
+    names = tuple(
+        n if u in ("-", "") else f"{n}_{u}" for n, u in zip(aircraft.input_names, aircraft.model.input_units)
+    )
+    return (*CSV_COLUMNS[:5], *names, *CSV_COLUMNS[7:])
+
+
+def write_csv(path: Path, time, states, inputs, position, active, aircraft: Aircraft | None = None) -> None:
+    """Write a flight in the trajectory CSV format (:func:`csv_columns`), numbers exact."""
     with Path(path).open("w", newline="", encoding="utf-8") as fh:
         w = csv.writer(fh)
-        w.writerow(CSV_COLUMNS)
+        w.writerow(csv_columns(aircraft))
         for i in range(len(time)):
             w.writerow(
                 [repr(float(time[i]))]
@@ -336,7 +348,10 @@ def simulate(
         raise check.as_error(SimulationError, e) from None
     why = aircraft.envelope_violation(x0)
     if why is not None:
-        raise SimulationError(f"initial condition x0 = {x0.tolist()} is outside the envelope: {why}")
+        raise SimulationError(
+            f"initial condition x0 = {x0.tolist()} is outside the envelope: {why}; give an initial state "
+            "inside it"
+        )
     schedule = [(controller, t0)] + [(c, float(t)) for c, t in switches]
     for (_, ta), (c, tb) in itertools.pairwise(schedule):
         if not ta < tb:
@@ -491,7 +506,10 @@ def simulate_many(
             )
         why = aircraft.envelope_violation(x)
         if why is not None:
-            raise SimulationError(f"initial condition {x.tolist()} is outside the envelope: {why}")
+            raise SimulationError(
+                f"initial condition {x.tolist()} is outside the envelope: {why}; give an initial state "
+                "inside it"
+            )
     g = _segment_grid(grid, 0.0, float(t_final))
     opts = dict(options=SolverOptions(solver, rtol, atol, max_steps), saturate=saturate)
     opts.update(x_lo=np.full(4, -np.inf), x_hi=np.full(4, np.inf))
@@ -602,7 +620,7 @@ def assemble(aircraft: Aircraft, pieces, saturate: bool, completed: bool, messag
     worst = float(viol.max()) if viol.size else 0.0
     if worst > 0:
         i, j = np.unravel_index(np.argmax(viol), viol.shape)
-        report = InputReport(False, worst, INPUT_NAMES[j], float(time[i]), bool(saturate))
+        report = InputReport(False, worst, aircraft.input_names[j], float(time[i]), bool(saturate))
     else:
         report = InputReport(True, 0.0, None, None, bool(saturate))
     return Trajectory(

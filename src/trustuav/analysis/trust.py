@@ -77,6 +77,9 @@ class Verification(ShortRepr):
         Trustable.
     reason : str
         ``"trustable"``, or the first reason it is not.
+    verdict : str
+        That reason's :class:`~trustuav.engine.Verdict` key (``"trustable"``, ``"input_limit"``,
+        ``"not_hurwitz"``, ...), for a table or a picture to sort by.
     converged : bool
     final_distance : float
         ‖x(t_d + horizon) − x_a(child)‖₂ (or at the point the run stopped).
@@ -127,11 +130,13 @@ class Verification(ShortRepr):
     trajectory: Trajectory = field(repr=False)
     monitor: Monitor = field(repr=False)
     t_not_hurwitz: float | None = None
+    verdict: str = Verdict.TRUSTABLE.key
 
     def to_dict(self) -> dict:
         return {
             "verified": self.verified,
             "reason": self.reason,
+            "verdict": self.verdict,
             "converged": self.converged,
             "final_distance": self.final_distance,
             "hurwitz": self.hurwitz,
@@ -211,20 +216,32 @@ def verify_switches(
     once (its state at each decision time seeds every child there), and the children fly
     together in one engine call.
 
+    Switch ``i`` is ``parent`` → ``children[i]`` at ``t_d[i]``: ``children`` and ``t_d`` are
+    paired element by element (zipped), not crossed into a grid. ``t_d=[1.0, 6.0]`` with
+    children ``[G1, G4]`` verifies two switches, G1 at 1 s and G4 at 6 s. For every child at
+    every time, list each pair: children ``[G1, G1, G4, G4]`` with ``t_d=[1.0, 6.0, 1.0, 6.0]``.
+    A single number ``t_d`` serves every child.
+
     Parameters
     ----------
     parent : Controller
     children : sequence of Controller
-        Switch ``i`` goes to ``children[i]``.
+        Switch ``i`` goes to ``children[i]``; a child may appear more than once.
     x0 : array_like, shape (4,)
     t_d : float or sequence of float
-        Decision times, s (> 0), one per child (or one for all).
+        Decision times, s (> 0): a sequence as long as ``children``, ``t_d[i]`` the time of
+        switch ``i``; or one number for every switch.
     horizon : float or sequence of float
-        How long each child flies after its switch, s.
+        How long each child flies after its switch, s (paired the same way).
     tol, input_policy, dt, solver_options
         As :func:`verify_switch`.
     child_fcms : sequence of FCM, optional
-        The children's auxiliary equilibria, if already computed.
+        The children's auxiliary equilibria, if already computed (one per entry of ``children``).
+
+    Returns
+    -------
+    list of Verification
+        One per switch, in the order of ``children``.
     """
     from ..engine._verify import child_checks
     from .simulate import assemble, fly_schedule, fly_segments
@@ -350,6 +367,7 @@ def _verification(parent, child, t_d, horizon, tol, input_policy, traj, fcm, t_f
         trajectory=traj,
         monitor=mon,
         t_not_hurwitz=met["t_not_hurwitz"],
+        verdict=verdict.key,
     )
 
 

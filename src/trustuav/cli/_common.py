@@ -53,8 +53,10 @@ FLAGS = {
     "poles": "--poles",
     "Q": "--q",
     "R": "--r",
+    "retries": "--retries",
     "robust_method": "--robust-method",
     "rtol": "--rtol",
+    "scheduler": "--scheduler",
     "seed": "--seed",
     "state_bounds": "--bound",
     "switches": "--switch",
@@ -62,6 +64,7 @@ FLAGS = {
     "t_d": "--t-d",
     "t_final": "--t-final",
     "timepts": "--at",
+    "workers": "--workers",
     "x0": "--x0",
 }
 """Library argument → command-line flag, for messages (see :func:`trustuav._spelling.cli_flags`)."""

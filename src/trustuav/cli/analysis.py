@@ -41,7 +41,8 @@ def trim(
 
     _finite(airspeed, "--airspeed")
     _finite(gamma, "--gamma")
-    op = trim_fn(_aircraft(aircraft), airspeed, gamma)
+    ac = _aircraft(aircraft)
+    op = trim_fn(ac, airspeed, gamma)
     if as_json:
         _emit(
             {
@@ -55,9 +56,9 @@ def trim(
     t.add_column("quantity")
     t.add_column("value", justify="right")
     for name, v, unit in zip(
-        ("V", "alpha", "theta", "q", "CT", "delta_e"),
+        ("V", "alpha", "theta", "q", *ac.input_names),
         [*op.state, *op.input],
-        ("m/s", "rad", "rad", "rad/s", "", "rad"),
+        ("m/s", "rad", "rad", "rad/s", *("" if u == "-" else u for u in ac.model.input_units)),
     ):
         t.add_row(f"{name} ({unit})" if unit else name, f"{v:.7g}")
     t.add_row("residual ‖f‖", f"{op.residual_norm:.2e}")
@@ -69,10 +70,18 @@ def trim(
 @_command
 def linearize(
     at: Annotated[
-        str, typer.Option("--at", help="'paper' (the paper's reference point) or 'trim'.")
-    ] = "paper",
+        str | None,
+        typer.Option(
+            "--at",
+            help="'paper' (the paper's reference point) or 'trim'; default: the paper's point on the "
+            "paper's MAV, the level trim at the envelope's middle airspeed on another aircraft.",
+        ),
+    ] = None,
     airspeed: Annotated[
-        float | None, typer.Option("--airspeed", help="Airspeed for --at trim, m/s (default: 21.021).")
+        float | None,
+        typer.Option(
+            "--airspeed", help="Airspeed for --at trim, m/s (default: 21.021, or the envelope's middle)."
+        ),
     ] = None,
     gamma: Annotated[
         float | None, typer.Option("--gamma", help="Flight-path angle for --at trim, rad (default: 0).")
@@ -82,23 +91,27 @@ def linearize(
 ):
     """Linearise the aircraft (A, B) at the paper's reference point or at a trim."""
     from ..model.linearize import linearize as lin
-    from ..model.paper_data import paper_reference
+    from ..model.paper_data import default_airspeed, default_point, require_paper_structure
     from ..model.trim import trim as trim_fn
 
-    if at not in ("paper", "trim"):
+    if at is not None and at not in ("paper", "trim"):
         raise TrustUAVError(f"--at must be 'paper' or 'trim', got {at!r}")
-    if at == "paper" and (airspeed is not None or gamma is not None):
+    if at != "trim" and (airspeed is not None or gamma is not None):
         raise TrustUAVError(
             "--airspeed and --gamma apply to --at trim only; --at paper is the paper's fixed point"
         )
-    airspeed = 21.021 if airspeed is None else _finite(airspeed, "--airspeed")
+    airspeed = None if airspeed is None else _finite(airspeed, "--airspeed")
     gamma = 0.0 if gamma is None else _finite(gamma, "--gamma")
     ac = _aircraft(aircraft)
-    if at == "paper":
-        x, u = paper_reference()
-    else:
-        op = trim_fn(ac, airspeed, gamma)
+    if at == "trim":
+        op = trim_fn(ac, default_airspeed(ac) if airspeed is None else airspeed, gamma)
         x, u = op.state, op.input
+    else:
+        if at == "paper":
+            require_paper_structure(
+                ac, "--at paper (the paper's reference point)", "use --at trim [--airspeed V]"
+            )
+        x, u, _ = default_point(ac)
     m = lin(ac, x, u)
     if as_json:
         _emit(
@@ -112,7 +125,7 @@ def linearize(
         )
         return
     t = Table(title=f"Linear model at x = {_vec(m.x_ref)}, u = {_vec(m.u_ref)}")
-    for col in ("", "V", "alpha", "theta", "q", "", "CT", "delta_e"):
+    for col in ("", "V", "alpha", "theta", "q", "", *ac.input_names):
         t.add_column(col, justify="right")
     for i, name in enumerate(("V̇", "α̇", "θ̇", "q̇")):
         t.add_row(name, *[f"{v:.4f}" for v in m.A[i]], "", *[f"{v:.4f}" for v in m.B[i]])
@@ -165,11 +178,13 @@ def design(
     ] = None,
     force: Annotated[bool, typer.Option("--force", help="Overwrite --save's file if it exists.")] = False,
     at: Annotated[
-        str,
+        str | None,
         typer.Option(
-            "--at", help="Reference point: 'paper', 'trim' (at --airspeed, --gamma) or a file with x and u."
+            "--at",
+            help="Reference point: 'paper', 'trim' (at --airspeed, --gamma) or a file with x and u; "
+            "default: 'paper' on the paper's MAV, the level trim at the envelope's middle on another.",
         ),
-    ] = "paper",
+    ] = None,
     airspeed: Annotated[
         float | None, typer.Option("--airspeed", help="Airspeed of --at trim, m/s [default: 21.021].")
     ] = None,
@@ -215,7 +230,8 @@ def design(
         _emit({"controllers": [{"name": c.name, **c.summary()} for c in cs]})
         return
     t = Table(title=escape(f"{method} design" + (f", poles {poles}" if poles else "")))
-    for col in ("name", "gain G (rows CT, δe)", "poles placed", "κ(V)", "R/κ"):
+    s0, s1 = cs[0].aircraft.input_symbols if cs else ("CT", "δe")
+    for col in ("name", f"gain G (rows {s0}, {s1})", "poles placed", "κ(V)", "R/κ"):
         t.add_column(col)
     for c in cs:
         g = "\n".join(_vec(row) for row in c.gain)
@@ -243,7 +259,8 @@ def aux(
     _finite(hold_tolerance, "--hold-tol")
     if not hold_tolerance >= 0:
         raise TrustUAVError(f"--hold-tol must be zero or positive, got {hold_tolerance:g} rad")
-    cs = _controllers(controllers, _aircraft(aircraft))
+    ac = _aircraft(aircraft)
+    cs = _controllers(controllers, ac)
     fcms = {n: auxiliary_equilibrium(c, hold_tolerance=hold_tolerance) for n, c in cs.items()}
     if as_json:
         _emit({n: f.to_dict() for n, f in fcms.items()})
@@ -279,7 +296,7 @@ def aux(
         if not f.within_limits:
             bad = ", ".join(
                 f"{k} = {v:.5g} (outside by {d:.3g})"
-                for k, v, d in zip(("CT", "delta_e"), f.input, f.input_violation)
+                for k, v, d in zip(ac.input_names, f.input, f.input_violation)
                 if d > 0
             )
             err.print(

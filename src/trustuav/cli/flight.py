@@ -21,6 +21,7 @@ from ._common import (
     _command,
     _controllers,
     _emit,
+    _finite,
     _floats,
     _pick,
     _positive,
@@ -137,7 +138,7 @@ def simulate(
     from ..analysis.simulate import simulate as sim
     from ..engine._status import Status
     from ..model.aircraft import STATE_NAMES
-    from ..model.paper_data import paper_x0
+    from ..model.paper_data import default_x0
 
     # The output paths and what only the command line has (--at, --switch, --bound) are checked
     # here, before anything flies; the solver's options, --t-final and --dt by simulate itself,
@@ -152,7 +153,7 @@ def simulate(
     lo, hi = np.full(4, -np.inf), np.full(4, np.inf)
     for b in bound or []:
         i, lo[i], hi[i] = _bound(b, STATE_NAMES)
-    x_init = paper_x0() if x0 is None else _floats(x0, 4, "--x0")
+    x_init = None if x0 is None else _floats(x0, 4, "--x0")
     at_times = None if at is None else _floats(at, None, "--at")
     if at_times is not None:
         if at_times.size == 0:
@@ -172,6 +173,7 @@ def simulate(
         switch_specs.append((name.strip(), t_d))
     ac = _aircraft(aircraft)
     cs = _controllers(controllers, ac)
+    x_init = default_x0(ac) if x_init is None else x_init
     parent = _pick(cs, controller)
     switches = [(_pick(cs, name), t_d) for name, t_d in switch_specs]
     traj = sim(
@@ -231,8 +233,8 @@ def simulate(
         "α (rad)",
         "θ (rad)",
         "q (rad/s)",
-        "CT",
-        "δe (rad)",
+        ac.input_symbols[0],
+        f"{ac.input_symbols[1]} (rad)",
         "X (m)",
         "h (m)",
         "active",
@@ -296,7 +298,7 @@ def trust(
 ):
     """Is the switch parent → child at t_d trustable? Criterion (eqs. 19-20) and verification."""
     from ..analysis.trust import transcription
-    from ..model.paper_data import paper_x0
+    from ..model.paper_data import default_x0
 
     if parent is None and not auto:
         raise TrustUAVError(
@@ -322,9 +324,10 @@ def trust(
         raise TrustUAVError(
             f"--children names no controller (got {children!r}); give names like G1,G4, or leave it out"
         )
-    x_init = paper_x0() if x0 is None else _floats(x0, 4, "--x0")
+    x_init = None if x0 is None else _floats(x0, 4, "--x0")
     ac = _aircraft(aircraft)
     cs = _controllers(controllers, ac)
+    x_init = default_x0(ac) if x_init is None else x_init
     for n in ([parent] if parent else []) + (kids or []):
         _pick(cs, n)
     if auto and kids is not None:
@@ -451,5 +454,60 @@ def reproduce(
             f"wrote {sum(1 for p in out_dir.rglob('*') if p.is_file())} files to {out_dir}/ in "
             f"{time.perf_counter() - t_start:.1f} s (computing {res['wall_time_s']:.1f} s); "
             f"open {out_dir / 'report.html'}"
+        )
+    )
+
+
+# --------------------------------------------------------------------------- study
+@app.command()
+@_command
+def study(
+    aircraft: Annotated[Path, typer.Option("--aircraft", help="The aircraft TOML file (any structure).")],
+    airspeed: Annotated[float, typer.Option("--airspeed", help="Airspeed the library is designed at, m/s.")],
+    out_dir: Annotated[Path, typer.Option("--out", help="The study's folder (written as a unit).")],
+    climb: Annotated[
+        float | None,
+        typer.Option(
+            "--climb",
+            help="γ* of the climb FCM, rad (default: 1/4 of the steepest steady climb, at most 0.1).",
+        ),
+    ] = None,
+    descend: Annotated[
+        float | None,
+        typer.Option(
+            "--descend",
+            help="γ* of the descent FCM, rad (default: 1/4 of the steepest steady descent, at least −0.1).",
+        ),
+    ] = None,
+    force: Annotated[bool, typer.Option("--force", help="Replace an existing --out folder.")] = False,
+    as_json: JsonOpt = False,
+):
+    """Study any aircraft: trim, a designed FCM library (hold, climb, descend), its trust matrix,
+    a mission, and one report.html."""
+    from .._io import check_output_dir
+    from ..paper.study import run_study
+    from ._progress import phases
+
+    _finite(airspeed, "--airspeed")
+    check_output_dir(out_dir, arg="--out")
+    if out_dir.exists() and any(out_dir.iterdir()) and not force:
+        raise TrustUAVError(f"--out {out_dir}/ exists and is not empty; pass --force to replace it")
+    _aircraft(aircraft)  # the file checked before anything is designed
+    with phases(as_json) as on_phase:
+        st = run_study(
+            aircraft, airspeed, out_dir, climb=climb, descend=descend, force=force, on_phase=on_phase
+        )
+    if as_json:
+        _emit(st.to_dict())
+        return
+    m = st.matrix
+    n = len(m.names)
+    sstt = sum(bool(m.sstt[i][j]) for i in range(n) for j in range(n) if i != j)
+    out.print(
+        escape(
+            f"{st.aircraft.name} ({st.aircraft.model.name}) at V = {airspeed:g} m/s: "
+            f"{len(st.library.members)} FCMs designed, {sstt} of {n * (n - 1)} switches trustable "
+            f"from steady state; mission {'completed' if st.mission.completed else 'not completed'}. "
+            f"Open {out_dir / 'report.html'}"
         )
     )

@@ -39,10 +39,8 @@ def mission(
         from ..errors import OutputError
 
         raise OutputError(f"{out_dir}/ already holds {', '.join(existing)}; pass --force to replace them")
+    m = load_mission(path)  # every check of the file, before the progress line and the flight
     with phases(json_out, counter=seconds_text) as on_phase:
-        if on_phase is not None:
-            on_phase(f"loading the mission {path}", None, None)
-        m = load_mission(path)
         res = run_mission(m, on_phase=on_phase)
         if on_phase is not None:
             on_phase(f"writing the log, the pictures and the page to {out_dir}/", None, None)

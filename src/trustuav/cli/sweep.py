@@ -39,14 +39,14 @@ def sweep(
     Finished chunks are kept in OUT.parts/ as they complete: an interrupted sweep resumes when the
     same command runs again. A changed config is refused rather than mixed in."""
     from ..sweep.config import plan
-    from ..sweep.run import SweepError, run_sweep
+    from ..sweep.run import check_run, check_store, run_sweep
 
     progress = progress and not as_json
-    if workers is not None and scheduler is not None:
-        raise SweepError("give --workers or --scheduler, not both")
-    if out_file.exists() and not force:
-        raise SweepError(f"{out_file} exists; choose another --out or pass --force to overwrite it")
+    # Every argument, the config and the part folder are checked before the banner: a bad one is
+    # one error line, and nothing has been computed or printed.
+    check_run(out_file, workers=workers, scheduler=scheduler, force=force, retries=retries)
     p = plan(config)
+    check_store(out_file.with_name(out_file.name + ".parts"), p, force=force)
     where = (
         "in-process" if workers is None and scheduler is None else (scheduler or f"{workers} local workers")
     )
@@ -117,12 +117,12 @@ def sweep_report(
     Trustable fraction against t_d per pair, the confusion matrix with precision and recall,
     2-D slices of the initial conditions coloured by verdict, explorer.html (an interactive,
     offline page: pick parent, child and t_d) and index.html linking them."""
+    from .._io import check_output_dir
     from ..sweep.reporting import open_result, report
 
+    check_output_dir(out_dir, arg="--out")
+    ds = open_result(result)  # read and checked whole before the progress line
     with phases(as_json) as on_phase:
-        if on_phase is not None:
-            on_phase(f"reading {result}", None, None)
-        ds = open_result(result)
         summ = report(ds, out_dir, force=force, on_phase=on_phase)
     if as_json:
         _emit(summ)

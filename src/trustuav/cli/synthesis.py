@@ -55,23 +55,29 @@ ObjOpt = Annotated[
 SaveOpt = Annotated[Path | None, typer.Option("--save", help="Write the controller to this TOML file.")]
 ForceOpt = Annotated[bool, typer.Option("--force", help="Overwrite the output file if it exists.")]
 X0Opt = Annotated[
-    str | None, typer.Option("--x0", help="Initial state V,alpha,theta,q [default: the paper's x0].")
+    str | None,
+    typer.Option(
+        "--x0", help="Initial state V,alpha,theta,q [default: the paper's x0, or its offset from the trim]."
+    ),
 ]
 
 
-def _x0(text: str | None) -> np.ndarray:
-    from ..model.paper_data import paper_x0
+def _x0(text: str | None, aircraft) -> np.ndarray:
+    from ..model.paper_data import default_x0
 
-    return paper_x0() if text is None else _floats(text, 4, "--x0")
+    return default_x0(aircraft) if text is None else _floats(text, 4, "--x0")
 
 
 def _cover_states(cover: str, aircraft, exclude_gamma: float | None = None) -> np.ndarray:
     """Steady states of the controllers named by ``--cover``."""
     from ..analysis.equilibria import auxiliary_equilibrium
+    from ..model.paper_data import is_paper_structure
 
-    if cover == "none":
-        return np.zeros((0, 4))
+    if cover == "none" or (cover in ("paper", "library") and not is_paper_structure(aircraft)):
+        return np.zeros((0, 4))  # the shipped FCMs are the paper's MAV's: none to cover on another
     cs = _controllers(cover, aircraft)
+    if len(cs) > 7:  # refused before their steady states are computed
+        raise TrustUAVError(f"--cover gives {len(cs)} steady states; at most 7 (with x0) are covered")
     return np.array([auxiliary_equilibrium(c).state for c in cs.values()])
 
 
@@ -80,19 +86,20 @@ def _result_table(r, title: str) -> Table:
     t = Table(title=escape(title))
     t.add_column("quantity")
     t.add_column("value", justify="right")
+    s0, s1 = c.aircraft.input_symbols
     rows = [
         ("γ* (rad)", f"{r.gamma_target:.6g}"),
         ("γ achieved (rad)", f"{f.gamma:.8f}"),
         ("FCM", f.fcm),
         ("x_a", _vec(f.state)),
-        ("input at x_a [CT, δe]", _vec(f.input)),
+        (f"input at x_a [{s0}, {s1}]", _vec(f.input)),
         ("climb rate (m/s)", f"{f.climb_rate:.4g}"),
         ("κ(V)", f"{c.kappa:.5g}"),
         ("Bauer–Fike radius R/κ", f"{c.bauer_fike_radius:.4g}"),
-        ("worst transient C_T", f"{r.min_CT:.5g} (from start {r.min_CT_start}, t = {r.min_CT_time:.3g} s)"),
+        (f"worst transient {s0}", f"{r.min_CT:.5g} (from start {r.min_CT_start}, t = {r.min_CT_time:.3g} s)"),
         ("starting states covered", str(r.starts.shape[0])),
         ("poles", ", ".join(f"{p.real:.4g}{p.imag:+.4g}j" for p in c.poles)),
-        ("gain G (rows CT, δe)", "\n".join(_vec(row) for row in c.gain)),
+        (f"gain G (rows {s0}, {s1})", "\n".join(_vec(row) for row in c.gain)),
         ("time (s)", f"{r.elapsed:.1f}"),
     ]
     for k, v in rows:
@@ -108,11 +115,13 @@ def synthesize(
     poles: PolesOpt = None,
     pole_region: RegionOpt = None,
     at: Annotated[
-        str,
+        str | None,
         typer.Option(
-            "--at", help="Reference point: 'paper', 'trim' (at --airspeed and γ*) or a file with x, u."
+            "--at",
+            help="Reference point: 'paper', 'trim' (at --airspeed and γ*) or a file with x, u "
+            "[default: 'paper' on the paper's MAV, the level trim at the envelope's middle on another].",
         ),
-    ] = "paper",
+    ] = None,
     airspeed: Annotated[
         float | None, typer.Option("--airspeed", help="Airspeed of --at trim, m/s [default: 21.021].")
     ] = None,
@@ -134,19 +143,23 @@ def synthesize(
     aircraft: AircraftOpt = None,
     as_json: JsonOpt = False,
 ):
-    """Synthesise the LFC that flies γ* with C_T and δe within limits, at x_a and in its transients."""
+    """Synthesise the LFC that flies γ* with both inputs within limits, at x_a and in its transients."""
     from .._io import check_output
     from ..controllers.files import save_controllers
     from ..synthesis import synthesize as synth
+    from ..synthesis.fcm import _read_first
 
     _finite(gamma, "--gamma")
     if save is not None:
         check_output(save, overwrite=force, arg="--save")
+    # What is read or parsed, checked before the progress line and any computation.
+    ac = _aircraft(aircraft)
+    x_start = _x0(x0, ac)
+    _read_first(ac, None, at, poles, pole_region, None)
     with phases(as_json) as on_phase:
         if on_phase is not None:
             on_phase(f"the steady states of --cover {cover}", None, None)
-        ac = _aircraft(aircraft)
-        starts = np.vstack([_x0(x0)[None], _cover_states(cover, ac)])
+        starts = np.vstack([x_start[None], _cover_states(cover, ac)])
         if starts.shape[0] > 8:
             raise TrustUAVError(
                 f"--cover gives {starts.shape[0] - 1} steady states; at most 7 (with x0) are covered"
@@ -224,7 +237,7 @@ def synthesize_child(
         r = synth_child(
             p,
             gamma,
-            x0=_x0(x0),
+            x0=_x0(x0, ac),
             window=_window(t_d_window),
             t_d_step=t_d_step,
             poles=poles,
@@ -282,6 +295,7 @@ def library_build(
         _emit({"members": rows, "passes": lib.passes, "consistent": lib.consistent, "elapsed_s": lib.elapsed})
         return
     t = Table(title=escape(f"FCM library from {spec} ({lib.passes} passes, {lib.elapsed:.0f} s)"))
+    s0, s1 = lib.members[0].controller.aircraft.input_symbols
     for col in (
         "name",
         "γ*",
@@ -289,9 +303,9 @@ def library_build(
         "FCM",
         "V_a (m/s)",
         "climb rate (m/s)",
-        "[CT, δe] at x_a",
+        f"[{s0}, {s1}] at x_a",
         "κ",
-        "worst CT",
+        f"worst {s0}",
     ):
         t.add_column(col, justify="right")
     for r in rows:
@@ -348,19 +362,20 @@ def library_matrix(
     as_json: JsonOpt = False,
 ):
     """Trust matrix: SSTT verdict and TTT fraction for every ordered pair (row parent, column child)."""
-    from .._io import check_output
-    from ..synthesis.library import trust_matrix
+    from .._io import PLOT_SUFFIXES, check_output
+    from ..synthesis.library import matrix_arguments, trust_matrix
 
     if plot is not None:
-        check_output(plot, overwrite=force, arg="--plot")
+        check_output(plot, overwrite=force, arg="--plot", suffixes=PLOT_SUFFIXES)
     ac = _aircraft(aircraft)
     cs = _controllers(library, ac)
-    grid = _grid(t_d)
+    # x0 in the envelope, the decision times and the matrix's size: before the progress line
+    cs, x_init, grid = matrix_arguments(cs, None, _x0(x0, ac), _grid(t_d), input_policy=input_policy)
     with phases(as_json) as on_phase:
         if on_phase is not None:
             n = len(cs)
             on_phase(f"flying {n * (n - 1) * (len(grid) + 1)} switches of {n} controllers", None, None)
-        tm = trust_matrix(cs, None, _x0(x0), grid, input_policy=input_policy)
+        tm = trust_matrix(cs, None, x_init, grid, input_policy=input_policy)
         if plot is not None:
             if on_phase is not None:
                 on_phase("drawing the matrix", None, None)

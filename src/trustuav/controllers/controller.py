@@ -163,7 +163,7 @@ class Controller:
         """
         import control
 
-        from ..model.aircraft import INPUT_NAMES, STATE_NAMES
+        from ..model.aircraft import STATE_NAMES
 
         n, m = self.model.B.shape
         return control.ss(
@@ -172,7 +172,7 @@ class Controller:
             np.eye(n),
             np.zeros((n, m)),
             states=list(STATE_NAMES),
-            inputs=[f"v_{s}" for s in INPUT_NAMES],
+            inputs=[f"v_{s}" for s in self.model.aircraft.input_names],
             outputs=list(STATE_NAMES),
             name=self.name,
         )

@@ -19,7 +19,15 @@ from .controller import Controller, controller_arg
 from .methods import METHODS, given
 from .poles import format_pole
 
-__all__ = ["MAX_CONTROLLERS", "library_path", "load_controllers", "paper_controllers", "save_controllers"]
+__all__ = [
+    "FCM_KEYS",
+    "MAX_CONTROLLERS",
+    "check_fcm_table",
+    "library_path",
+    "load_controllers",
+    "paper_controllers",
+    "save_controllers",
+]
 
 MAX_CONTROLLERS = 1000
 """Most controllers one controller file may hold."""
@@ -35,7 +43,7 @@ class _GainEntry(_Strict):
     poles: list[str | float] | None = Field(default=None, max_length=64)
     method: str = "given"
     # The FCM a library member flies (x_a, gamma, kappa, ...), as `trustuav library build`
-    # writes it; informational here, checked by trustuav.synthesis.library.load_library.
+    # writes it: informational, but checked wherever the file is loaded (check_fcm_table).
     fcm: dict | None = None
 
     @field_validator("gain")
@@ -82,6 +90,64 @@ class _ControllerFile(_Strict):
 
 _CONTROLLER_EXAMPLE = "`trustuav design --save` writes one; see the README"
 
+FCM_KEYS = {
+    "gamma_target": "a number",
+    "gamma": "a number",
+    "mode": "a string",
+    "state": "4 numbers",
+    "input": "2 numbers",
+    "climb_rate": "a number",
+    "kappa": "a number",
+    "bauer_fike_radius": "a number",
+    "min_CT": "a number",
+    "within_limits": "true or false",
+    "poles": "a list of [re, im] pairs",
+    "free_parameters": "a list of numbers",
+}
+"""The keys of a library member's ``[controllers.NAME.fcm]`` table (what ``trustuav library
+build`` writes), and what each holds."""
+
+
+def _number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v)
+
+
+def _numbers(v, n: int | None = None) -> bool:
+    return isinstance(v, list) and (n is None or len(v) == n) and all(_number(x) for x in v)
+
+
+_FCM_CHECKS = {
+    "a number": _number,
+    "a string": lambda v: isinstance(v, str),
+    "4 numbers": lambda v: _numbers(v, 4),
+    "2 numbers": lambda v: _numbers(v, 2),
+    "true or false": lambda v: isinstance(v, bool),
+    "a list of [re, im] pairs": lambda v: (
+        isinstance(v, list) and len(v) <= 64 and all(_numbers(p, 2) for p in v)
+    ),
+    "a list of numbers": lambda v: _numbers(v) and len(v) <= 64,
+}
+
+
+def check_fcm_table(name: str, table: dict, source: str) -> dict:
+    """A library member's ``fcm`` table checked: unknown keys (a typo) and values of the wrong
+    type are a :class:`ControllerFileError` naming the file and the key. Every loader of a
+    controller file applies it (:func:`load_controllers`, hence ``--controllers``, a mission's
+    ``controllers``, ``library matrix`` and :func:`trustuav.synthesis.library.load_library`)."""
+    for k, v in table.items():
+        what = FCM_KEYS.get(k)
+        if what is None:
+            raise ControllerFileError(
+                f"controller file {source}: key 'controllers.{name}.fcm.{k}' is unknown (check its "
+                f"spelling); known: {', '.join(FCM_KEYS)}"
+            )
+        if not _FCM_CHECKS[what](v):
+            shown = repr(v) if len(repr(v)) <= 60 else repr(v)[:57] + "..."
+            raise ControllerFileError(
+                f"controller file {source}: key 'controllers.{name}.fcm.{k}' must be {what}, got {shown}"
+            )
+    return table
+
 
 def load_controllers(
     path: str | Path | None = None,
@@ -120,7 +186,15 @@ def load_controllers(
         aircraft_arg(aircraft)
     check.flag(allow_unstable, "allow_unstable")
     if path is None or str(path) == "paper":
-        from ..model.paper_data import paper_values
+        from ..model.paper_data import paper_values, require_paper_structure
+
+        if aircraft is not None:
+            require_paper_structure(
+                aircraft,
+                "the paper's set of gains G1..G4",
+                "design controllers for it (trustuav design --at trim --save FILE, or trustuav study) "
+                "and pass that file",
+            )
 
         pv = paper_values()
         raw, source = {k: pv[k] for k in ("reference", "controllers")}, "trustuav/data/paper-values.toml"
@@ -129,6 +203,14 @@ def load_controllers(
             raise check.wrong("path", "the path of a controller file, 'paper' or None", path)
         p = Path(path)
         if str(path) == "library" and not p.exists():  # the shipped FCM library
+            if aircraft is not None:
+                from ..model.paper_data import require_paper_structure
+
+                require_paper_structure(
+                    aircraft,
+                    "the shipped FCM library ('library')",
+                    "build one for it (trustuav library build SPEC, or trustuav study) and pass that file",
+                )
             p = library_path()
         hint = "pass 'paper' or the path of a TOML file written by `trustuav design --save`"
         raw, source = read_toml(p, "controller file", ControllerFileError, hint), str(p)
@@ -140,8 +222,13 @@ def load_controllers(
         ) from None
     ac = aircraft or Aircraft.default()
     if f.reference is None:
-        from ..model.paper_data import paper_reference
+        from ..model.paper_data import paper_reference, require_paper_structure
 
+        require_paper_structure(
+            ac,
+            f"controller file {source}: a file without [reference]",
+            "add its [reference] x and u",
+        )
         x_ref, u_ref = paper_reference()
     else:
         x_ref, u_ref = np.asarray(f.reference.x), np.asarray(f.reference.u)
@@ -156,6 +243,9 @@ def load_controllers(
         raise ControllerFileError(
             f"controller file {source}: the aircraft's linearisation at key 'reference' is not finite"
         )
+    for name, entry in f.controllers.items():
+        if entry.fcm is not None:
+            check_fcm_table(name, entry.fcm, source)
     out = {}
     for name, entry in f.controllers.items():
         try:

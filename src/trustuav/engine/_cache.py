@@ -36,6 +36,7 @@ SECTIONS = {
     "aot": "exported kernels (jax.export): loaded instead of traced",
     "results": "trustuav reproduce: trust matrices",
     "sweeps": "trustuav reproduce: the shipped trust map",
+    "roa": "trustuav roa: simulated basins and region-of-attraction certificates",
 }
 """The sections of the cache directory, by name."""
 

@@ -353,6 +353,15 @@ class Aircraft:
         """The inputs as printed, e.g. ``("C_T", "δe")``."""
         return self.model.input_symbols
 
+    def range_text(self, lo, hi) -> str:
+        """``CT in [0.0120, 0.0300], δe in [-0.0100, 0.0200] rad``: each input's range in words,
+        with the structure's names and units (the paper's MAV prints ``CT``)."""
+        what = f"{self.model.input_text()} (2 numbers)"
+        lo, hi = check.vector(lo, "lo", 2, what=what), check.vector(hi, "hi", 2, what=what)
+        names = ("CT", "δe") if self.model.name == "langelaan" else self.input_symbols
+        units = [("" if u in ("-", "") else f" {u}") for u in self.model.input_units]
+        return ", ".join(f"{n} in [{lo[j]:.4f}, {hi[j]:.4f}]{units[j]}" for j, n in enumerate(names))
+
     # ---- construction
     @classmethod
     def _from_file_model(cls, f: AircraftFile, source: str = "") -> Aircraft:

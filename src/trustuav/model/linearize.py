@@ -8,7 +8,7 @@ import numpy as np
 
 from .. import _checks as check
 from .._numerics import ShortRepr
-from .aircraft import INPUT_NAMES, STATE_NAMES, Aircraft, aircraft_arg
+from .aircraft import STATE_NAMES, Aircraft, aircraft_arg
 
 __all__ = ["LinearModel", "linearize"]
 
@@ -47,7 +47,7 @@ class LinearModel(ShortRepr):
             np.eye(n),
             np.zeros((n, m)),
             states=list(STATE_NAMES),
-            inputs=list(INPUT_NAMES),
+            inputs=list(self.aircraft.input_names),
             outputs=list(STATE_NAMES),
             name=f"{self.aircraft.name}-linear",
         )

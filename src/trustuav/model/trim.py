@@ -128,7 +128,7 @@ def trim(
         kind = "descent" if CT < ct_lo else "climb"
         reach = "steepest descent" if CT < ct_lo else "steepest climb"
         msg = (
-            f"no trim at V = {V} m/s, gamma = {gamma} rad within the {name0} limits: it needs "
+            f"no trim at V = {V} m/s, gamma = {gamma} rad within the input limits: it needs "
             f"{name0} = {CT:.5g}, outside [{ct_lo}, {ct_hi}]. This {kind} is too steep"
         )
         if nearest is not None:
@@ -342,7 +342,7 @@ def no_steady_flight(
         return None
     rng = steady_gamma_range(aircraft, airspeeds=airspeeds, tol=tol)
     ct_lo, ct_hi = aircraft.input_lower[0], aircraft.input_upper[0]
-    c0, c1 = aircraft.input_names
+    c0, c1 = aircraft.input_symbols[0], aircraft.input_names[1]  # "C_T", "delta_e" on the paper's MAV
     needs = U[:, 0]
     steep = "descent" if needs.max() < ct_lo else "climb" if needs.min() > ct_hi else None
     if steep == "descent" and np.isfinite(rng.lower):

@@ -18,6 +18,7 @@ import markdown
 from .._version import __version__
 from ..analysis.equilibria import LABEL_NOTE
 from . import text as tx
+from .answer import answer_caption, answer_lines, criterion_rates
 from .text import CAPTIONS, DIFFERENCES
 
 __all__ = ["SECTIONS", "html_report", "markdown_report", "table1_markdown"]
@@ -106,7 +107,18 @@ def table1_markdown(r: dict) -> list[str]:
 
 
 # --------------------------------------------------------------------------- sections
+def _answer(r: dict) -> list[str]:
+    """The answer first, in plain words and one picture (:mod:`.answer`)."""
+    out = answer_lines(r, lambda anchor: _number(r, anchor))
+    if r.get("answer_figure"):
+        title = "The answer: the switches at t_d by verdict, and the criterion over the trust map"
+        out += ["", f"![{title}]({r['answer_figure']})", "", answer_caption(r)]
+    return out
+
+
 def _summary(r: dict) -> list[str]:
+    """The checklist against the paper: one row a check, the verdict cell short; where a check
+    fails, a line below the table says where the report explains it."""
     cmp, tol = r["comparison"], r["tolerances"]
     e, pe = r["eq23"], r["paper"]["eq23"]
     lin = cmp["linearization"]
@@ -123,6 +135,7 @@ def _summary(r: dict) -> list[str]:
             _ok(lin["within"]),
         ]
     ]
+    notes: dict[int, tuple[str, str | None]] = {} if lin["within"] else {0: ("differences", "Aircraft data")}
     if poles_in:
         rows.append(
             [
@@ -138,10 +151,17 @@ def _summary(r: dict) -> list[str]:
                 f"poles of {tx.names(poles_out)} (as printed)",
                 ", ".join(f"{n}: {cmp['poles'][n]['max_abs_diff']:.3f}" for n in poles_out),
                 f"{tol['poles']:g}",
-                _ok(False) + " (see §6)",
+                _ok(False),
             ]
         )
+        notes[len(rows) - 1] = ("differences", "Poles of the printed gains")
     missing = [n for n in pe["sigma_max"] if n not in rel]
+    same_pc = cmp["eq23"]["same_parent"] and cmp["eq23"]["same_children"]
+    for k, (flag, where) in enumerate(
+        [(t1_ok, ("table-1", None)), (eq_ok, ("eq-23", None)), (same_pc, ("eq-23", None))]
+    ):
+        if not flag:
+            notes[len(rows) + k] = where
     rows += [
         [
             "Table 1, auxiliary equilibria",
@@ -160,8 +180,7 @@ def _summary(r: dict) -> list[str]:
             "eq. 23, parent and children",
             f"parent {e['parent']}, children {tx.names(e['children'])}",
             f"paper: parent {pe['parent']}, children {tx.names(pe['children'])}",
-            _ok(cmp["eq23"]["same_parent"] and cmp["eq23"]["same_children"])
-            + ("" if cmp["eq23"]["same_parent"] and cmp["eq23"]["same_children"] else " (differs)"),
+            _ok(same_pc),
         ],
     ]
     same_v = cmp["eq23"]["same_verified"]
@@ -173,10 +192,19 @@ def _summary(r: dict) -> list[str]:
             or "none",
             "paper: "
             + ", ".join(f"{tx.switch(pe['parent'], n)}: {tx.yes_no(v)}" for n, v in pe["verified"].items()),
-            _ok(all_same) + ("" if all_same else " (see §6)"),
+            _ok(all_same),
         ]
     )
-    return [_table(["check", "result", "paper or tolerance", "same or within"], rows)]
+    if not all_same:
+        notes[len(rows) - 1] = ("differences", "Input limits and the eq. 23 verdict")
+    out = [_table(["check", "result", "paper or tolerance", "same or within"], rows)]
+    if notes:
+        out += ["", "Where a check says ✗ no, the report explains why:", ""]
+        for i, (anchor, part) in sorted(notes.items()):
+            k = _number(r, anchor)
+            where = f"§{k}" if k else "below"
+            out.append(f"- {rows[i][0]}: [{where}](#{anchor})" + (f", *{part}*" if part else "") + ".")
+    return out
 
 
 def _linear_model(r: dict) -> list[str]:
@@ -372,8 +400,8 @@ def _sweep(r: dict) -> list[str]:
     c = s.get("confusion", {})
     tp, fp, fn, tn = (int(c.get(k, 0)) for k in ("tp", "fp", "fn", "tn"))
     total = tp + fp + fn + tn
-    prec = s.get("precision", tp / (tp + fp) if tp + fp else None)
-    rec = s.get("recall", tp / (tp + fn) if tp + fn else None)
+    rates = criterion_rates(s)  # sweep.criterion.confusion, the one definition
+    prec, rec = rates["precision"], rates["recall"]
     out = []
     if s.get("description"):
         out += [s["description"], ""]
@@ -410,8 +438,47 @@ def _sweep(r: dict) -> list[str]:
             "prediction, σ of both, the confusion matrix and representative switches.",
         ]
     for f in s.get("figures") or []:
-        out += ["", f"![trust map: {f}]({f})"]
+        out += ["", f"![trust map: {f}]({f})", "", _sweep_caption(f, rates)]
     return out
+
+
+_AXIS_WORDS = {"V": "V", "alpha": "α", "theta": "θ", "q": "q"}
+
+
+def _sweep_caption(f: str, rates: dict) -> str:
+    """A caption for each of the trust map's figures (:mod:`trustuav.sweep.reporting` names them);
+    the multi-panel ones link their full-size picture."""
+    name = f.rsplit("/", 1)[-1]
+    big = f" [Open the picture at full size]({f})."
+    m = re.fullmatch(r"regions_([^_]+)_([^_]+)_td([\dp]+)\.png", name)
+    if m:
+        a, b = (_AXIS_WORDS.get(x, x) for x in m.group(1, 2))
+        td = m.group(3).replace("p", ".")
+        return (
+            f"Initial conditions in the {a}–{b} plane. On the diagonal, each controller's own stability "
+            f"region (it converges flown alone); off it, the verified verdict of switching row → column "
+            f"at t_d = {td} s, coloured by verdict." + big
+        )
+    m = re.fullmatch(r"overlap_([^_]+)_([^_]+)\.png", name)
+    if m:
+        a, b = (_AXIS_WORDS.get(x, x) for x in m.group(1, 2))
+        return (
+            f"Initial conditions in the {a}–{b} plane: how many controllers converge alone from each, "
+            "and how many ordered pairs are trustable at each t_d." + big
+        )
+    if name == "trustable_fraction.png":
+        return (
+            "The share of the initial conditions from which each switch is trustable, against t_d: one "
+            "panel per parent, one line per child in its colour (solid: verified; dashed: the criterion "
+            "says yes)."
+        )
+    if name == "confusion.png":
+        return (
+            "The criterion against the verification: the criterion that applies at t_d (precision "
+            f"{tx.num(rates['precision'], '.3f')}, recall {tx.num(rates['recall'], '.3f')}), and TTT "
+            "and SSTT alone."
+        )
+    return f"Trust map: {name}."
 
 
 def _matrix(name: str, m: dict) -> list[str]:
@@ -434,7 +501,14 @@ def _matrix(name: str, m: dict) -> list[str]:
     out = [f"**{name}** ({len(ns)} controllers; row = parent, column = child)", ""]
     out += [_table(["parent \\ child", *ns], rows)] if ns else ["(no controllers)"]
     if m.get("figure"):
-        out += ["", f"![trust matrix, {name}]({m['figure']})"]
+        out += [
+            "",
+            f"![trust matrix, {name}]({m['figure']})",
+            "",
+            f"Trust matrix of the {name} set (row = parent, column = child): the colour and the number "
+            "are the share of decision times at which the switch verifies; SSTT ✓ or ✗, whether it "
+            "verifies from the parent's steady state.",
+        ]
     return out
 
 
@@ -463,7 +537,8 @@ def _always(r: dict) -> bool:
 
 
 SECTIONS: list[Section] = [
-    ("summary", lambda r: "Summary", _summary, _always),
+    ("answer", lambda r: "Answer", _answer, _always),
+    ("checklist", lambda r: "Checklist against the paper", _summary, _always),
     ("linear-model", lambda r: "Linear model at the paper's reference point", _linear_model, _always),
     ("controllers", lambda r: "Controllers: the poles they place", _controllers, _always),
     ("table-1", lambda r: "Auxiliary equilibria and flight control modes (Table 1)", _table1, _always),
@@ -484,19 +559,36 @@ SECTIONS: list[Section] = [
     ("trust-matrices", lambda r: "Trust matrices", _trust_matrices, lambda r: bool(r.get("trust_matrices"))),
 ]
 """(anchor, title(results), renderer(results) -> Markdown lines, present(results)), in order.
-The summary is unnumbered; the others are numbered in the order they appear."""
+The answer and the checklist are unnumbered; the others are numbered in the order they appear."""
+
+UNNUMBERED = ("answer", "checklist")
+
+
+def _numbers(r: dict) -> dict[str, int | None]:
+    """Each present section's number (None for the unnumbered ones)."""
+    out, k = {}, 0
+    for anchor, _, _, present in SECTIONS:
+        if not present(r):
+            continue
+        if anchor not in UNNUMBERED:
+            k += 1
+        out[anchor] = None if anchor in UNNUMBERED else k
+    return out
+
+
+def _number(r: dict, anchor: str) -> int | None:
+    """The number of section ``anchor`` in this report (None: absent or unnumbered)."""
+    return _numbers(r).get(anchor)
 
 
 def _outline(r: dict) -> list[tuple[str, str, Callable]]:
-    out, k = [], 0
-    for anchor, title, render, present in SECTIONS:
-        if not present(r):
+    nums = _numbers(r)
+    out = []
+    for anchor, title, render, _ in SECTIONS:
+        if anchor not in nums:
             continue
         t = title(r)
-        if anchor != "summary":
-            k += 1
-            t = f"{k}. {t}"
-        out.append((anchor, t, render))
+        out.append((anchor, t if nums[anchor] is None else f"{nums[anchor]}. {t}", render))
     return out
 
 
@@ -528,6 +620,7 @@ def markdown_report(r: dict) -> str:
 _CSS = """
 :root { --ink: #1d2430; --rule: #d0d7de; --accent: #2a6fb0; }
 * { box-sizing: border-box; }
+html { -webkit-text-size-adjust: 100%; }
 body { font-family: system-ui, -apple-system, 'Segoe UI', Roboto, sans-serif; color: var(--ink);
        max-width: 1050px; margin: 2em auto; padding: 0 1.2em; line-height: 1.5;
        overflow-wrap: break-word; }
@@ -538,11 +631,14 @@ a { color: var(--accent); }
 nav.toc { background: #f6f8fa; border: 1px solid var(--rule); border-radius: 6px;
           padding: .6em 1.2em; }
 nav.toc ul { margin: .3em 0; padding-left: 1.2em; }
-.scroll { overflow-x: auto; margin: 1em 0; -webkit-overflow-scrolling: touch; }
+section.answer { background: #f5f9ff; border: 1px solid #c9dbf0; border-radius: 6px;
+                 padding: .2em 1.2em .6em; margin-top: 1.5em; }
+section.answer h2 { margin-top: .6em; }
+.table-wrap { overflow-x: auto; max-width: 100%; margin: 1em 0; -webkit-overflow-scrolling: touch; }
 table { border-collapse: collapse; font-size: 0.9em; }
 th, td { border: 1px solid var(--rule); padding: 4px 9px; text-align: left; vertical-align: top; }
 th { background: #eef3f8; }
-td { white-space: nowrap; }
+td.ok, td.bad { white-space: nowrap; }
 tr:nth-child(even) td { background: #f8fafc; }
 td.ok { color: #116329; font-weight: 600; }
 td.bad { color: #b42318; font-weight: 600; background: #fff1f0 !important; }
@@ -554,15 +650,23 @@ code { background: #f3f4f6; padding: 0 .25em; border-radius: 3px; overflow-wrap:
 @media (max-width: 600px) {
   body { margin: 1em auto; padding: 0 .7em; font-size: 15px; }
   h1 { font-size: 1.5em; }
-  table { font-size: .82em; }
+  section.answer { padding: .1em .7em .4em; }
+  table { font-size: .78em; }
+  th, td { padding: 3px 4px; }
 }
 """
+
+_FIGURE = re.compile(
+    r'<p>(<img alt="[^"]*" src="[^"]+" />)</p>(?:\n<p>((?:(?!<img |</p>).)*)</p>)?', flags=re.S
+)
+"""A picture paragraph and, unless it is another picture, the paragraph after it: its caption."""
 
 
 def html_report(md: str, figure_dir: str | Path) -> str:
     """A self-contained HTML page of the Markdown report, with the PNGs embedded: a table of
-    contents, each figure a ``<figure>`` with its caption, each table scrolling sideways on a
-    narrow screen."""
+    contents, the answer in a box, each figure a ``<figure>`` of one picture and its caption,
+    each table in a ``<div class="table-wrap">`` that scrolls sideways where the table is wider
+    than the column (the page itself never does)."""
     body = markdown.markdown(md, extensions=["tables"])
     fdir = Path(figure_dir)
 
@@ -573,19 +677,28 @@ def html_report(md: str, figure_dir: str | Path) -> str:
         data = base64.b64encode(path.read_bytes()).decode("ascii")
         return f'src="data:image/png;base64,{data}"'
 
-    # a figure: heading, picture paragraph, caption paragraph
-    body = re.sub(
-        r'<p>(<img alt="[^"]*" src="[^"]+" />)</p>\n<p>(.*?)</p>',
-        r"<figure>\1<figcaption>\2</figcaption></figure>",
+    # a figure: one picture, and its caption where a paragraph follows it (never a picture)
+    body = _FIGURE.sub(
+        lambda m: (
+            f"<figure>{m.group(1)}"
+            + (f"<figcaption>{m.group(2)}</figcaption>" if m.group(2) is not None else "")
+            + "</figure>"
+        ),
         body,
-        flags=re.S,
     )
-    body = re.sub(r'<p>(<img alt="[^"]*" src="[^"]+" />)</p>', r"<figure>\1</figure>", body)
     body = re.sub(r'src="([\w./-]+\.png)"', embed, body)
     body = re.sub(
-        r"<table>.*?</table>", lambda m: f'<div class="scroll">{m.group(0)}</div>', body, flags=re.S
+        r"<table>.*?</table>", lambda m: f'<div class="table-wrap">{m.group(0)}</div>', body, flags=re.S
     )
     body = re.sub(r'<p><a id="([\w-]+)"></a></p>', r'<a id="\1"></a>', body)
+    # the answer stands out: its heading to the next section's anchor, in one box
+    body = re.sub(
+        r'<a id="answer"></a>\n(.*?)(?=\n<a id="[\w-]+"></a>|\Z)',
+        r'<section class="answer" id="answer">\n\1\n</section>',
+        body,
+        count=1,
+        flags=re.S,
+    )
     body = re.sub(
         r"<p><strong>Contents</strong></p>\n<ul>(.*?)</ul>",
         r'<nav class="toc" aria-label="Contents"><strong>Contents</strong><ul>\1</ul></nav>',

@@ -6,6 +6,8 @@ Writes into one directory:
 - ``results.json``: linearisation, controllers, Table 1, eq. 23, the paper's printed values
   under ``"paper"``, the comparison, and the list of figures (schema:
   ``data/results.schema.json``);
+- ``answer.png``: the report's first picture, the switches at t_d by verdict and the criterion
+  over the trust map (:mod:`.answer`);
 - ``fig07.png`` ... ``fig12.png``: the paper's Figures 7-12 (docs/model.md#reproduction-tolerances);
 - ``report.md`` and ``report.html`` (self-contained, figures embedded).
 """
@@ -20,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .._io import atomic_path, staging_dir
+from .._io import atomic_path, publish_dir, recover_dir, remove_stale, staging_dir
 from .._numerics import json_safe
 from ..analysis.equilibria import auxiliary_equilibrium, classify_fcm
 from ..analysis.monitor import monitor_trajectory
@@ -79,7 +81,17 @@ CONVERGE_TOL = 1e-4
 FIG11_CHILD = "G2"
 
 FIGURES = ("fig07.png", "fig08.png", "fig09.png", "fig10.png", "fig11.png", "fig12.png")
-OUTPUT_FILES = ("results.json", "table1.json", "table1.md", *FIGURES, "report.md", "report.html")
+ANSWER_FIGURE = "answer.png"
+"""The report's first picture: the switches at t_d by verdict, and the criterion over the trust map."""
+OUTPUT_FILES = (
+    "results.json",
+    "table1.json",
+    "table1.md",
+    ANSWER_FIGURE,
+    *FIGURES,
+    "report.md",
+    "report.html",
+)
 SWEEP_DIR = "sweep"
 """The trust map's figures and summary.json go into this sub-folder of the output."""
 TRUST_DIR = "trust"
@@ -296,7 +308,9 @@ def _step_eq23(run: _Run) -> None:
         "sigma_parent_aux": tr.sigma_parent_aux,
         "windows": {n: c.windows for n, c in tr.candidates.items()},
         "verified_by_policy": {
-            pol: {n: {"verified": v.verified, "reason": v.reason} for n, v in vs.items()}
+            pol: {
+                n: {"verified": v.verified, "reason": v.reason, "verdict": v.verdict} for n, v in vs.items()
+            }
             for pol, vs in by_policy.items()
         },
         "candidates": {n: c.to_dict() for n, c in tr.candidates.items()},
@@ -407,6 +421,7 @@ def _step_fig11(run: _Run) -> None:
         "t_d": T_D,
         "verified": v11.verified,
         "reason": v11.reason,
+        "verdict": v11.verdict,
         "ttt": bool(eq19(s9.get("G3", np.nan), s9.get(FIG11_CHILD, np.nan))),
         "CT_min": float(v11.trajectory.inputs[:, 0].min()),
         "input_range": {
@@ -591,6 +606,10 @@ def render(results: dict, art: dict, out: Path) -> None:
 
     _paper_figures(results, art, figures, save)
     _further_figures(results, art, out)
+    from .answer import answer_figure
+
+    results["answer_figure"] = ANSWER_FIGURE
+    save(answer_figure(results), ANSWER_FIGURE)
     _write_files(results, out)
 
 
@@ -699,12 +718,17 @@ def _sweep_figures(ds, store: Path | None, dest: Path) -> list[str]:
 
     drawn = None if store is None else Path(f"{store}.report")
     if drawn is not None and not all((drawn / f).is_file() for f in ("summary.json", "explorer.html")):
-        try:
-            tmp = staging_dir(drawn.name, drawn.parent)
+        tmp = None
+        try:  # a killed run's half-drawn folder is removed; a failed one's too
+            remove_stale(drawn.parent, f".{drawn.name}.new-")
+            tmp = staging_dir(f".{drawn.name}.new-", drawn.parent)
             sweep_report(ds, tmp, force=True)
             os.replace(tmp, drawn)
         except OSError:
             drawn = None
+        finally:
+            if tmp is not None and tmp.exists():
+                shutil.rmtree(tmp, ignore_errors=True)
     if drawn is None:
         summ = sweep_report(ds, dest)
     else:
@@ -715,25 +739,11 @@ def _sweep_figures(ds, store: Path | None, dest: Path) -> list[str]:
 
 # --------------------------------------------------------------------------- write
 def _publish(staging: Path, out: Path) -> None:
-    """Move the finished set from ``staging`` into ``out`` as a unit where possible: when
-    ``out`` holds nothing but an earlier reproduction, the folders are swapped by two
-    renames, so an interrupt leaves the old set or the new one; otherwise each file is
-    replaced atomically, results.json last."""
-    ours = {*OUTPUT_FILES, *EXTRA_DIRS}
-    if out.is_dir() and {p.name for p in out.iterdir()} <= ours:
-        old = out.with_name(f".{out.name}.old-{os.getpid()}")
-        out.rename(old)
-        staging.rename(out)
-        shutil.rmtree(old, ignore_errors=True)
-        return
-    out.mkdir(parents=True, exist_ok=True)
-    for sub in EXTRA_DIRS:
-        if (staging / sub).is_dir():
-            shutil.rmtree(out / sub, ignore_errors=True)
-            os.replace(staging / sub, out / sub)
-    for name in sorted(OUTPUT_FILES, key=lambda n: n == "results.json"):
-        os.replace(staging / name, out / name)
-    shutil.rmtree(staging, ignore_errors=True)
+    """Move the finished set from ``staging`` into ``out`` as a unit where possible
+    (:func:`trustuav._io.publish_dir`): when ``out`` holds nothing but an earlier reproduction,
+    the folders are swapped by two renames, so an interrupt leaves the old set or the new one;
+    otherwise each file is replaced atomically, results.json last."""
+    publish_dir(staging, out, {*OUTPUT_FILES, *EXTRA_DIRS}, last="results.json")
 
 
 def reproduce(
@@ -769,10 +779,12 @@ def reproduce(
             f"{out}/ already holds {', '.join(existing)}; pass overwrite=True to replace them, "
             "or choose another folder"
         )
-    parent = out.resolve().parent
+    real = out.resolve()  # "." and "a/.." have a name here; a link, its target's folder
+    parent = real.parent
     try:
         parent.mkdir(parents=True, exist_ok=True)
-        staging = staging_dir(f".{out.name}.new-", parent)
+        recover_dir(real)
+        staging = staging_dir(f".{real.name}.new-", parent)
     except OSError as e:
         raise TrustUAVError(
             f"cannot write into {parent}: {e.strerror or e}; choose another output folder"

@@ -420,9 +420,9 @@ def _fig11(r: dict) -> str:
     lo, hi = _bound(lim[0]), _bound(lim[1])
     s9 = r["fig09"]["sigma_max_at_t_d"]
     out = [
-        f"Thrust coefficient for {sw}: parent {f['parent']} (blue) up to t_d, child {f['child']} (black) "
-        f"after; orange dotted lines are the thrust limits ({limit_text('CT', lo, hi)}) that fall in the "
-        "plotted range."
+        f"Thrust coefficient for {sw}: parent {f['parent']} ({_colour(f['parent'])}) up to t_d, child "
+        f"{f['child']} ({_colour(f['child'])}) after; orange dotted lines are the thrust limits "
+        f"({limit_text('CT', lo, hi)}) that fall in the plotted range."
     ]
     cmin = f.get("CT_min")
     if finite(cmin) and lo is not None:
@@ -451,9 +451,9 @@ def _fig12(r: dict) -> str:
     f, sw = _fig11_common(r)
     lim = setup(r).get("input_limits", {}).get("delta_e")
     out = [
-        f"Elevator deflection for the same switch, {sw}, parent {f['parent']} (blue), child "
-        f"{f['child']} (black), in degrees. A switch changes the gain acting on the same state, so "
-        "the command can jump at t_d."
+        f"Elevator deflection for the same switch, {sw}, parent {f['parent']} ({_colour(f['parent'])}), "
+        f"child {f['child']} ({_colour(f['child'])}), in degrees. A switch changes the gain acting on "
+        "the same state, so the command can jump at t_d."
     ]
     ua = _child_equilibrium_input(r, f["child"])
     if ua is not None and f.get("verified"):

@@ -405,7 +405,7 @@ class Verifier:
                 f"converges to its x_a within {s.horizon:g} s (distance {np.max(out.tail_distance[i]):.1e} "
                 f"< {s.tolerance:g}), A_G(x) Hurwitz at every solver step "
                 f"(max Re λ at the samples = {np.max(eig[i]):.3g}), "
-                f"CT in [{lo[0]:.4f}, {hi[0]:.4f}], δe in [{lo[1]:.4f}, {hi[1]:.4f}] rad"
+                f"{fc.aircraft.range_text(lo, hi)}"
                 + ("" if V == 1 else f", all {V0} variants ({V} flights): {fc.variants.guarantee().text}")
             )
         if v == Verdict.INPUT_LIMIT:

@@ -630,13 +630,13 @@ class Supervisor:
             if not out:
                 return None
             words += [
-                f"the steady {('CT', 'δe')[j]} of {n} is {u[j]:.4g}, "
+                f"the steady {_names(fc.aircraft)[j]} of {n} is {u[j]:.4g}, "
                 f"{limit_side(below)} limit {(lo if below else hi)[j]:g}"
                 for j, below in out
             ]
         if not words:
             return None
-        limits = " and ".join(f"{k} within [{lo[j]:g}, {hi[j]:g}]" for j, k in enumerate(("CT", "δe")))
+        limits = " and ".join(f"{k} within [{lo[j]:g}, {hi[j]:g}]" for j, k in enumerate(_names(fc.aircraft)))
         return (
             f"proven impossible with this FCM set: no FCM flies {goal} with {limits}: "
             + "; ".join(words)
@@ -724,3 +724,8 @@ class Supervisor:
             except Exception:
                 pass
         return ev
+
+
+def _names(ac) -> tuple:
+    """The inputs as the supervisor's reasons print them: ``CT``, ``δe`` on the paper's MAV."""
+    return ("CT", "δe") if ac.model.name == "langelaan" else ac.input_symbols

@@ -275,7 +275,7 @@ def _nominal_mode(nm, c, ac, x_a, res, J, lo, hi, hold_tolerance) -> Mode:
     elif not feasible:
         j = int(np.argmax(viol))
         side = "below its lower" if u[j] < lo[j] else "above its upper"
-        problem = f"its steady {('CT', 'delta_e')[j]} = {u[j]:.4g} is {side} limit"
+        problem = f"its steady {c.aircraft.input_names[j]} = {u[j]:.4g} is {side} limit"
     else:
         problem = ""
     return Mode(

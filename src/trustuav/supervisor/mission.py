@@ -7,6 +7,7 @@ period, each period flown with the supervisor's kernel (the engine's dynamics, p
 from __future__ import annotations
 
 import math
+import os
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -17,7 +18,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 from ..errors import TrustUAVError
 from .core import POLICIES, SETTINGS_RANGES, Settings, Supervisor
 from .instructions import Instruction
-from .uncertainty import CORNER_PHASES, DELTA, MAX_CORNER_PHASES
+from .uncertainty import CORNER_PHASES, DELTA, MAX_CORNER_PHASES, MAX_VARIANTS
 
 if sys.version_info >= (3, 11):
     pass
@@ -46,6 +47,7 @@ def _pair(v, what):
 class _Limits(_Strict):
     model_config = ConfigDict(allow_inf_nan=True)
     CT: list[float] | None = None
+    delta_t: list[float] | None = None
     delta_e: list[float] | None = None
     policy: str = Settings.input_policy
     V: list[float] | None = None
@@ -55,7 +57,7 @@ class _Limits(_Strict):
 
     @model_validator(mode="after")
     def _check(self):
-        for k in ("CT", "delta_e", "V", "alpha", "theta", "q"):
+        for k in ("CT", "delta_t", "delta_e", "V", "alpha", "theta", "q"):
             _pair(getattr(self, k), k)
         if self.policy not in POLICIES:
             raise ValueError(f"policy must be {' or '.join(map(repr, POLICIES))}, got {self.policy!r}")
@@ -91,8 +93,8 @@ class _Wind(_Strict):
 
 
 class _Uncertainty(_Strict):
-    variants: int = Field(default=1, ge=1, le=512)  # the nominal one and variants − 1 random draws
-    seed: int = 0
+    variants: int = Field(default=1, ge=1, le=MAX_VARIANTS)  # the nominal one and variants − 1 draws
+    seed: int = Field(default=0, ge=0)
     relative: dict[str, float] = Field(default_factory=dict)
     corners: bool = True  # and every corner of the box relative declares (at most 2^6)
     corner_phases: int = Field(default=CORNER_PHASES, ge=1, le=MAX_CORNER_PHASES)  # gust phases 2πj/n
@@ -101,13 +103,9 @@ class _Uncertainty(_Strict):
 
     @model_validator(mode="after")
     def _fields(self):
-        from .uncertainty import UNCERTAIN_FIELDS, box_corners
+        from .uncertainty import box_corners
 
-        for k, r in self.relative.items():
-            if k not in UNCERTAIN_FIELDS:
-                raise ValueError(
-                    f"relative: {k!r} is not an aircraft parameter; use {', '.join(UNCERTAIN_FIELDS)}"
-                )
+        for k, r in self.relative.items():  # the names are checked against the aircraft's, once loaded
             if not 0 <= r < 1:
                 raise ValueError(f"relative.{k} must be in [0, 1), got {r}")
         if self.corners:
@@ -210,8 +208,11 @@ def load_mission(path) -> Mission:
     in time order and before the end, every FCM named (``initial_fcm``, ``do = "fcm"``) in the
     set, ``x0`` in the envelope, and the initial FCM usable.
     """
+    from .. import _checks as check
     from .._io import read_toml
 
+    if not isinstance(path, (str, os.PathLike)):
+        raise check.wrong("path", "the path of a mission file (TOML)", path)
     p = Path(path)
     raw = read_toml(p, "mission file", MissionError, "pass the path of a mission TOML file (see missions/)")
     source = str(p)
@@ -224,7 +225,7 @@ def mission_from_dict(raw: dict, *, source: str = "<mission>", base=".") -> Miss
     from ..controllers.files import load_controllers
     from ..model.aircraft import load_aircraft, schema_message
     from .fcms import fcm_set
-    from .uncertainty import sample_variants
+    from .uncertainty import sample_variants, uncertain_fields
 
     try:
         spec = MissionFile.model_validate(raw)
@@ -259,10 +260,29 @@ def mission_from_dict(raw: dict, *, source: str = "<mission>", base=".") -> Miss
                     f"the set has {', '.join(names)}"
                 )
     lim = spec.limits
-    lo = np.array([(lim.CT or [ac.input_lower[0]])[0], (lim.delta_e or [ac.input_lower[1]])[0]], float)
-    hi = np.array([(lim.CT or [0, ac.input_upper[0]])[1], (lim.delta_e or [0, ac.input_upper[1]])[1]], float)
+    first = ac.input_names[0]
+    for k in ("CT", "delta_t"):  # the thrust input by the structure's name for it
+        if getattr(lim, k) is not None and k != first:
+            raise MissionError(
+                f"mission file {source}: key 'limits.{k}': aircraft {ac.name!r} has no input {k}; "
+                f"its inputs are {', '.join(ac.input_names)}"
+            )
+    lim_first = getattr(lim, first, None) if first in ("CT", "delta_t") else None
+    pairs = (
+        lim_first or [ac.input_lower[0], ac.input_upper[0]],
+        lim.delta_e or [ac.input_lower[1], ac.input_upper[1]],
+    )
+    lo = np.array([pairs[0][0], pairs[1][0]], float)
+    hi = np.array([pairs[0][1], pairs[1][1]], float)
     params = ac.params._replace(u_lo=lo, u_hi=hi)
     u = spec.uncertainty
+    allowed = uncertain_fields(params)
+    bad = [k for k in u.relative if k not in allowed]
+    if bad:
+        raise MissionError(
+            f"mission file {source}: key 'uncertainty.relative.{bad[0]}': {bad[0]!r} is not a parameter "
+            f"of aircraft {ac.name!r} (structure {ac.model.name}); use {', '.join(allowed)}"
+        )
     variants = sample_variants(
         params,
         u.variants,

@@ -46,8 +46,10 @@ _KIND_COLOUR = {
 
 
 def _colours(names):
-    base = ["#1f77b4", "#000000", "#d62728", "#2ca02c", "#9467bd", "#8c564b", "#e377c2", "#17becf", "#bcbd22"]
-    return {n: base[i % len(base)] for i, n in enumerate(names)}
+    """Each FCM's colour: the one it has in every figure and page (the reproduction report's too)."""
+    from ..analysis.figures import fcm_colour
+
+    return {n: fcm_colour(n) for n in names}
 
 
 def _order(result):
@@ -296,9 +298,17 @@ def controls_figure(result):
     fig, axs = plt.subplots(2, 1, figsize=(11, 6.4), sharex=True, layout="constrained")
     t = result.time
     lo, hi = result.mission.fcms.u_lower, result.mission.fcms.u_upper
+    ac = getattr(result.mission, "aircraft", None)
+    sym = ("C_T", "δe") if ac is None else ac.input_symbols
     series = [
-        (result.commands[:, 0], "C_T", 1.0, 0, 0.004),
-        (np.degrees(result.commands[:, 1]), "δe (deg)", 180 / np.pi, 1, 0.5),
+        (result.commands[:, 0], sym[0], 1.0, 0, 0.004),
+        (
+            np.degrees(result.commands[:, 1]),
+            f"{sym[1]} (deg)",
+            180 / np.pi,
+            1,
+            0.5,
+        ),
     ]
     seen = set()
     for ax, (y, lab, scale, j, floor) in zip(axs, series):
@@ -468,9 +478,16 @@ trajectory.csv the flight. Written by trustuav.</p>
 
 
 def write_outputs(result, out_dir, *, overwrite: bool = False) -> dict:
-    """Write :data:`OUTPUT_FILES` into ``out_dir`` (atomically, each); refuses to replace existing
-    ones without ``overwrite``. Returns the summary."""
-    from .._io import atomic_path, check_output_dir
+    """Write :data:`OUTPUT_FILES` into ``out_dir`` as a unit; refuses to replace existing ones
+    without ``overwrite``. Returns the summary.
+
+    The files are written into a staging folder beside ``out_dir`` and then moved into place
+    together (:func:`trustuav._io.publish_dir`, as ``trustuav reproduce`` does): an interrupt
+    or a failure leaves the earlier run's set as it was, never a mix of old and new files,
+    and no staging folder (one a killed run left is removed by the next run)."""
+    import shutil
+
+    from .._io import check_output_dir, publish_dir, recover_dir, staging_dir
     from ..analysis.simulate import write_csv
     from ..errors import OutputError
 
@@ -478,23 +495,33 @@ def write_outputs(result, out_dir, *, overwrite: bool = False) -> dict:
     existing = [f for f in OUTPUT_FILES if (out / f).exists()]
     if existing and not overwrite:
         raise OutputError(f"{out}/ already holds {', '.join(existing)}; pass overwrite=True to replace them")
-    out.mkdir(parents=True, exist_ok=True)
     summ = summary(result)
-    with atomic_path(out / "events.jsonl") as tmp:
-        with tmp.open("w", encoding="utf-8") as fh:
+    real = out.resolve()  # "." and "a/.." have a name here; a link, its target's folder
+    parent = real.parent
+    staging = None
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+        recover_dir(real)
+        staging = staging_dir(f".{real.name}.new-", parent)
+        with (staging / "events.jsonl").open("w", encoding="utf-8") as fh:
             for ev in result.events:
                 fh.write(json.dumps(json_safe(ev.to_dict()), allow_nan=False) + "\n")
-    with atomic_path(out / "trajectory.csv") as tmp:
-        write_csv(tmp, result.time, result.states, result.inputs, result.position, result.active)
-    p1 = _png(flight_path_figure(result))
-    p2 = _png(controls_figure(result))
-    for name, data in (("flight_path.png", p1), ("controls.png", p2)):
-        with atomic_path(out / name) as tmp:
-            tmp.write_bytes(data)
-    with atomic_path(out / "mission.html") as tmp:
-        tmp.write_text(mission_html(result, summ, p1, p2), encoding="utf-8")
-    with atomic_path(out / "summary.json") as tmp:
-        tmp.write_text(json.dumps(json_safe(summ), indent=2, allow_nan=False) + "\n", encoding="utf-8")
+        r = result
+        write_csv(staging / "trajectory.csv", r.time, r.states, r.inputs, r.position, r.active)
+        p1 = _png(flight_path_figure(result))
+        p2 = _png(controls_figure(result))
+        (staging / "flight_path.png").write_bytes(p1)
+        (staging / "controls.png").write_bytes(p2)
+        (staging / "mission.html").write_text(mission_html(result, summ, p1, p2), encoding="utf-8")
+        (staging / "summary.json").write_text(
+            json.dumps(json_safe(summ), indent=2, allow_nan=False) + "\n", encoding="utf-8"
+        )
+        publish_dir(staging, out, OUTPUT_FILES, last="summary.json")
+    except OSError as e:
+        raise OutputError(f"cannot write the mission's files into {out}: {e.strerror or e}") from None
+    finally:
+        if staging is not None and staging.exists():
+            shutil.rmtree(staging, ignore_errors=True)
     return summ
 
 

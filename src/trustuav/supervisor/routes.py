@@ -213,10 +213,10 @@ def _widest(ok) -> tuple | None:
     return best
 
 
-def _u_text(r1, r2) -> str:
+def _u_text(ac, r1, r2) -> str:
     lo = np.minimum(r1.u_range[0], r2.u_range[0])
     hi = np.maximum(r1.u_range[1], r2.u_range[1])
-    return f"CT in [{lo[0]:.4f}, {hi[0]:.4f}], δe in [{lo[1]:.4f}, {hi[1]:.4f}] rad"
+    return ac.range_text(lo, hi)
 
 
 def _transient(inter, targets, hop1, verifier, t, x, pos, gains) -> dict:
@@ -258,7 +258,15 @@ def _transient(inter, targets, hop1, verifier, t, x, pos, gains) -> dict:
                 continue
             k = (run[0] + run[1]) // 2
             out[(m, c)] = _verified(
-                m, c, grid[k], (grid[run[0]], grid[run[1]]), r1[i][k], r2[j][k], settles, hop1[m]
+                verifier.fcms.aircraft,
+                m,
+                c,
+                grid[k],
+                (grid[run[0]], grid[run[1]]),
+                r1[i][k],
+                r2[j][k],
+                settles,
+                hop1[m],
             )
     first = _first(out, targets, inter)
     if first is not None:
@@ -283,11 +291,19 @@ def _refine(verifier, route, grid, run, hop1, t, x, pos, gains):
     k = (run2[0] + run2[1]) // 2
     m = route.via
     return _verified(
-        m, route.to, fine[k], (fine[run2[0]], fine[run2[1]]), r1[0][k], r2[0][k], hop1[m].verified, hop1[m]
+        verifier.fcms.aircraft,
+        m,
+        route.to,
+        fine[k],
+        (fine[run2[0]], fine[run2[1]]),
+        r1[0][k],
+        r2[0][k],
+        hop1[m].verified,
+        hop1[m],
     )
 
 
-def _verified(m, c, s, window, r1, r2, settles, full) -> Route:
+def _verified(ac, m, c, s, window, r1, r2, settles, full) -> Route:
     """A verified transient route: hop 1 up to ``s`` (``r1``), hop 2 from there (``r2``)."""
     alone = (
         f"on its own {m} verifies in full too (a safe fallback should hop 2 not verify again at {s:.3g} s)"
@@ -297,9 +313,12 @@ def _verified(m, c, s, window, r1, r2, settles, full) -> Route:
     why1 = (
         f"{m} from the decision state up to {s:.3g} s: within the envelope and the limits, A_G(x) Hurwitz "
         f"(max Re λ at the samples = {r1.max_real_eig:.3g}), "
-        f"CT in [{r1.u_range[0][0]:.4f}, {r1.u_range[1][0]:.4f}]; {alone}"
+        f"{ac.range_text(r1.u_range[0], r1.u_range[1]).split(', ')[0]}; {alone}"
     )
-    why2 = f"from {m}'s state {s:.3g} s after entering it: {r2.reason}; the route as flown: {_u_text(r1, r2)}"
+    why2 = (
+        f"from {m}'s state {s:.3g} s after entering it: {r2.reason}; "
+        f"the route as flown: {_u_text(ac, r1, r2)}"
+    )
     return Route(
         m,
         c,

@@ -37,6 +37,7 @@ __all__ = [
     "DELTA",
     "MAX_CORNER_FIELDS",
     "MAX_CORNER_PHASES",
+    "MAX_VARIANTS",
     "UNCERTAIN_FIELDS",
     "Guarantee",
     "Variants",
@@ -63,7 +64,15 @@ UNCERTAIN_FIELDS = (
     "Cm_q",
     "Cm_de",
 )
-"""Aircraft parameters a variant may scale."""
+"""The paper's MAV's parameters a variant may scale (:func:`uncertain_fields` of its structure)."""
+
+
+def uncertain_fields(params) -> tuple:
+    """The parameters of ``params``'s structure a variant may scale: every scalar parameter but
+    gravity (``g`` or ``gravity``); :data:`UNCERTAIN_FIELDS` on the paper's MAV."""
+    skip = {"g", "gravity", "u_lo", "u_hi", "V_range", "alpha_range"}
+    return tuple(k for k, v in params._asdict().items() if k not in skip and np.ndim(v) == 0)
+
 
 MAX_CORNER_FIELDS = 6
 """At most this many uncertain parameters when the corners are flown (2^6 = 64 corners)."""
@@ -73,6 +82,9 @@ CORNER_PHASES = 4
 
 MAX_CORNER_PHASES = 16
 """At most this many gust phases per corner."""
+
+MAX_VARIANTS = 512
+"""At most this many variants (the nominal one and the random draws), corners aside."""
 
 DELTA = 1e-3
 """The default δ of the scenario bound: the guarantee holds at confidence 1 − δ = 0.999."""
@@ -329,15 +341,21 @@ def sample_variants(
     """
     from ..engine._api import stack
 
+    count = check.integer(count, "count", lo=1, hi=MAX_VARIANTS)
+    seed = check.integer(seed, "seed", lo=0)
+    if relative is not None and not isinstance(relative, dict):
+        raise check.wrong("relative", "a dict of parameter name to relative spread", relative)
     relative = dict(relative or {})
-    if count < 1:
-        raise TrustUAVError(f"the number of variants must be at least 1, got {count}")
+    allowed = uncertain_fields(params)
     for k, r in relative.items():
-        if k not in UNCERTAIN_FIELDS:
-            raise TrustUAVError(f"uncertain parameter {k!r} is not one of {', '.join(UNCERTAIN_FIELDS)}")
+        if k not in allowed:
+            raise TrustUAVError(f"uncertain parameter {k!r} is not one of {', '.join(allowed)}")
+        r = check.real(r, f"relative[{k!r}]")
         if not 0 <= r < 1:
             raise TrustUAVError(f"the relative spread of {k} must be in [0, 1), got {r}")
-    if not gust_period > 0:
+    wind_const = check.array(wind_const, "wind_const", (2,))
+    gust = check.array(gust, "gust", (2,))
+    if not check.real(gust_period, "gust_period") > 0:
         raise TrustUAVError(f"the gust period must be positive, got {gust_period}")
     corners = check.flag(corners, "corners")
     corner_phases = check.integer(corner_phases, "corner_phases", lo=1, hi=MAX_CORNER_PHASES)

@@ -40,6 +40,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Annotated, Literal
@@ -47,11 +48,33 @@ from typing import Annotated, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
+from .._checks import MAX_STEPS
 from ..errors import TrustUAVError
 from ..model.aircraft import STATE_NAMES
 from ..options import CHECK_SOLVER
 
-__all__ = ["SweepConfig", "SweepConfigError", "SweepPlan", "load_config", "plan"]
+__all__ = [
+    "MAX_AXIS",
+    "MAX_CHUNK_VALUES",
+    "MAX_HORIZON",
+    "MAX_SWITCHES",
+    "SweepConfig",
+    "SweepConfigError",
+    "SweepPlan",
+    "load_config",
+    "plan",
+]
+
+MAX_SWITCHES = 10_000_000
+"""Most child flights (initial conditions × decision times × pairs) one sweep runs: the paper's
+sweep is 11 340, a day of a large machine some millions."""
+MAX_AXIS = 100_000
+"""Most values on one axis of an initial-condition grid."""
+MAX_CHUNK_VALUES = 10_000_000
+"""Most monitoring samples one chunk holds at once (chunk_size × decision times × pairs ×
+samples_per_flight, each a 6-number state in memory): the default chunk holds 117 504."""
+MAX_HORIZON = 3600.0
+"""Longest horizon of a sweep, s (a mission flies at most an hour too)."""
 
 
 class SweepConfigError(TrustUAVError):
@@ -65,10 +88,14 @@ class _Strict(BaseModel):
 class _Linspace(_Strict):
     start: float
     stop: float
-    num: int = Field(ge=0)
+    num: int = Field(ge=0, le=MAX_AXIS)
 
 
-Axis = float | list[float] | _Linspace
+Axis = float | Annotated[list[float], Field(max_length=MAX_AXIS)] | _Linspace
+
+
+def _axis_size(a) -> int:
+    return a.num if isinstance(a, _Linspace) else len(a) if isinstance(a, list) else 1
 
 
 class GridIC(_Strict):
@@ -77,6 +104,11 @@ class GridIC(_Strict):
     alpha: Axis
     theta: Axis
     q: Axis
+
+    @property
+    def size(self) -> int:
+        """How many initial conditions the grid holds (computed, not built)."""
+        return math.prod(_axis_size(getattr(self, name)) for name in STATE_NAMES)
 
     def axes(self) -> list[np.ndarray]:
         out = []
@@ -98,8 +130,12 @@ class UniformIC(_Strict):
     kind: Literal["uniform"]
     lower: list[float] = Field(min_length=4, max_length=4)
     upper: list[float] = Field(min_length=4, max_length=4)
-    count: int = Field(ge=0)
-    seed: int = 0
+    count: int = Field(ge=0, le=MAX_SWITCHES)
+    seed: int = Field(default=0, ge=0)
+
+    @property
+    def size(self) -> int:
+        return self.count
 
     def samples(self) -> np.ndarray:
         rng = np.random.default_rng(self.seed)
@@ -111,8 +147,12 @@ class NormalIC(_Strict):
     kind: Literal["normal"]
     mean: list[float] = Field(min_length=4, max_length=4)
     std: list[float] = Field(min_length=4, max_length=4)
-    count: int = Field(ge=0)
-    seed: int = 0
+    count: int = Field(ge=0, le=MAX_SWITCHES)
+    seed: int = Field(default=0, ge=0)
+
+    @property
+    def size(self) -> int:
+        return self.count
 
     def samples(self) -> np.ndarray:
         rng = np.random.default_rng(self.seed)
@@ -132,34 +172,61 @@ class SweepConfig(_Strict):
     controllers: str = "paper"
     pairs: Literal["all"] | list[str] = "all"
     t_d: list[float]
-    horizon: float = Field(default=20.0, gt=0)
+    horizon: float = Field(default=20.0, gt=0, le=MAX_HORIZON)
     input_policy: Literal["check", "saturate", "ignore"] = "check"
     chunk_size: int = Field(default=64, ge=1, le=100_000)
     samples_per_flight: int = Field(default=51, ge=2, le=100_000)
     sample_spacing: Literal["quadratic", "linear"] = "quadratic"
     solver: Literal["tsit5", "dopri5", "dopri8"] = CHECK_SOLVER.solver
-    max_steps: int = Field(default=CHECK_SOLVER.max_steps, ge=1)
+    max_steps: int = Field(default=CHECK_SOLVER.max_steps, ge=1, le=MAX_STEPS)
     tolerances: _Tolerances = _Tolerances()
     initial_conditions: Annotated[GridIC | UniformIC | NormalIC, Field(discriminator="kind")]
 
 
+_BRANCHES = ("float", "int", "grid", "uniform", "normal")
+
+
+def _branch(p: str) -> bool:
+    """Whether a pydantic location part names a union's branch, not a key."""
+    return p == _Linspace.__name__ or "[" in p or p in _BRANCHES
+
+
 def _format(source: str, err: ValidationError) -> str:
-    parts = []
+    found = {}  # the key a union's branches share -> [(type, text)]
     for e in err.errors():
         loc = [str(p) for p in e["loc"]]
-        # Drop pydantic's union branch names ("list[float]", "_Linspace", "grid", ...).
-        loc = [p for p in loc if not (p[:1].isupper() or "[" in p or p in ("grid", "uniform", "normal"))]
-        key = ".".join(loc) or "(top level)"
+        key = ".".join(p for p in loc if not _branch(p)) or "(top level)"
+        kinds = ("grid", "uniform", "normal")
+        at = next((i for i, p in enumerate(loc) if _branch(p) and p not in kinds), None)
+        group = ".".join(p for p in loc[:at] if not _branch(p)) if at is not None else key
         if e["type"] == "missing":
-            parts.append(f"key '{key}' is missing")
+            text = f"key '{key}' is missing"
         elif e["type"] == "extra_forbidden":
-            parts.append(f"key '{key}' is not a known key (check its spelling)")
+            text = f"key '{key}' is not a known key (check its spelling)"
         elif e["type"] == "union_tag_invalid":
-            parts.append(f"key '{key}.kind' must be 'grid', 'uniform' or 'normal', got {e.get('input')!r}")
+            tag = (e.get("ctx") or {}).get("tag", e.get("input"))
+            text = f"key '{key}.kind' must be 'grid', 'uniform' or 'normal', got {tag!r}"
         elif e["type"] == "union_tag_not_found":
-            parts.append(f"key '{key}.kind' is missing ('grid', 'uniform' or 'normal')")
+            text = f"key '{key}.kind' is missing ('grid', 'uniform' or 'normal')"
         else:
-            parts.append(f"key '{key}': {e['msg']} (got {e.get('input')!r})")
+            got = repr(e.get("input"))
+            got = got if len(got) <= 60 else got[:57] + "..."
+            text = f"key '{key}': {e['msg']} (got {got})"
+        found.setdefault(group, []).append((e["type"], text, e.get("input")))
+    parts = []
+    for key, errs in found.items():
+        specific = [t for kind, t, _ in errs if not kind.endswith("_type")]
+        if len(errs) > 1 and specific:
+            # a value of one branch's type that breaks a bound of it: say the bound
+            parts += specific
+        elif len(errs) > 1 and key.startswith("initial_conditions."):
+            got = repr(errs[0][2])
+            got = got if len(got) <= 60 else got[:57] + "..."
+            parts.append(
+                f"key '{key}' must be a number, a list of numbers or a table {{start, stop, num}} (got {got})"
+            )
+        else:
+            parts += [t for _, t, _ in errs]
     parts = list(dict.fromkeys(parts))
     if len(parts) > 3:
         parts = [*parts[:3], f"and {len(parts) - 3} more"]
@@ -273,6 +340,15 @@ def _pairs(cfg: SweepConfig, names: list[str], source: str) -> list[tuple[int, i
     return out
 
 
+def _bounded(pre: str, switches: int, what: str) -> None:
+    """Refuse a sweep of more than :data:`MAX_SWITCHES` child flights, before it allocates."""
+    if switches > MAX_SWITCHES:
+        raise SweepConfigError(
+            f"{pre} {what} = {switches:,} switches, more than the {MAX_SWITCHES:,} one sweep may fly; "
+            "use fewer initial conditions or decision times, or split the sweep into several configs"
+        )
+
+
 def _digest(obj) -> str:
     return hashlib.sha256(json.dumps(obj, sort_keys=True).encode()).hexdigest()
 
@@ -291,13 +367,17 @@ def plan(config: SweepConfig | str | Path, *, base: str | Path | None = None) ->
         The folder relative paths in the config are taken from (the config file's folder, or
         the working directory for a :class:`SweepConfig`).
     """
-    if isinstance(config, (str, Path)):
+    if isinstance(config, (str, os.PathLike)):
         source = str(config)
         base = Path(config).resolve().parent if base is None else Path(base)
         config = load_config(config)
-    else:
+    elif isinstance(config, SweepConfig):
         source = "(config)"
         base = Path.cwd() if base is None else Path(base)
+    else:
+        from .. import _checks as check
+
+        raise check.wrong("config", "a SweepConfig or the path of a sweep config (TOML)", config)
     cfg = config
     pre = f"sweep config {source}:"
     # Decision times.
@@ -313,8 +393,11 @@ def plan(config: SweepConfig | str | Path, *, base: str | Path | None = None) ->
     if np.unique(td).size != td.size:
         raise SweepConfigError(f"{pre} 't_d' lists a decision time twice: {cfg.t_d}")
     td = np.sort(td)
-    # Initial conditions.
+    # Initial conditions: counted first, drawn only once the sweep is known to be of a size
+    # that is allowed (a grid of 10^6 x 10^6 is refused, not built).
     ic = cfg.initial_conditions
+    n = ic.size
+    _bounded(pre, n * td.size, f"{n:,} initial conditions x {td.size} decision times")
     if isinstance(ic, GridIC):
         for name, ax in zip(STATE_NAMES, ic.axes()):
             if ax.size == 0:
@@ -327,13 +410,25 @@ def plan(config: SweepConfig | str | Path, *, base: str | Path | None = None) ->
         raise SweepConfigError(f"{pre} 'initial_conditions.lower' must not exceed 'upper' on any axis")
     if isinstance(ic, NormalIC) and min(ic.std) < 0:
         raise SweepConfigError(f"{pre} 'initial_conditions.std' must not be negative")
-    x0 = ic.samples()
     # Aircraft and controllers (their own loaders give file errors).
     from ..analysis.equilibria import auxiliary_equilibrium
     from ..controllers.files import load_controllers
     from ..model.aircraft import load_aircraft
 
     ac = load_aircraft(None if cfg.aircraft == "default" else _resolve(cfg.aircraft, base))
+    cs = load_controllers(None if cfg.controllers == "paper" else _resolve(cfg.controllers, base), ac)
+    names = list(cs)
+    pairs = _pairs(cfg, names, source)
+    P = len(pairs)
+    _bounded(pre, n * td.size * P, f"{n:,} initial conditions x {td.size} decision times x {P} pairs")
+    per_chunk = min(cfg.chunk_size, n) * td.size * P * cfg.samples_per_flight
+    if per_chunk > MAX_CHUNK_VALUES:
+        raise SweepConfigError(
+            f"{pre} a chunk holds {per_chunk:,} monitoring samples at once (chunk_size {cfg.chunk_size} x "
+            f"{td.size} decision times x {P} pairs x samples_per_flight {cfg.samples_per_flight}), more "
+            f"than the {MAX_CHUNK_VALUES:,} allowed; lower chunk_size or samples_per_flight"
+        )
+    x0 = ic.samples()
     V_lo, V_hi = ac.V_range
     a_lo, a_hi = ac.alpha_range
     inside = np.isfinite(x0).all(axis=1) & (x0[:, 0] >= V_lo) & (x0[:, 0] <= V_hi)
@@ -342,11 +437,9 @@ def plan(config: SweepConfig | str | Path, *, base: str | Path | None = None) ->
         i = int(np.argmin(inside))
         why = ac.envelope_violation(x0[i])
         raise SweepConfigError(
-            f"{pre} initial condition {i} = {x0[i].tolist()} is outside the envelope: {why}"
+            f"{pre} initial condition {i} = {x0[i].tolist()} is outside the envelope: {why}; move the "
+            "initial conditions inside it"
         )
-    cs = load_controllers(None if cfg.controllers == "paper" else _resolve(cfg.controllers, base), ac)
-    names = list(cs)
-    pairs = _pairs(cfg, names, source)
     x_a = np.stack([auxiliary_equilibrium(cs[n]).state for n in names])
     from ..analysis.monitor import monitor
 

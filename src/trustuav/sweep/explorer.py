@@ -149,6 +149,11 @@ def explorer_data(ds, *, max_cells: int = MAX_CELLS, max_samples: int = MAX_SAMP
     and ``reps`` the representative switches.
     """
     names = [str(s) for s in ds["state"].values.tolist()]
+    # the inputs' names as the sweep wrote them (the structure's: "CT delta_e" on the paper's MAV)
+    meanings = (
+        str(ds["worst_input"].attrs.get("flag_meanings", "none CT delta_e")) if "worst_input" in ds else ""
+    )
+    inputs = meanings.split()[1:] or list(INPUT_NAMES)
     x0 = np.asarray(ds["x0"].values, float)
     S, T, P = ds.sizes["sample"], ds.sizes["t_d"], ds.sizes["pair"]
     kept = _kept(S, T * P, max_cells, max_samples)
@@ -203,7 +208,7 @@ def explorer_data(ds, *, max_cells: int = MAX_CELLS, max_samples: int = MAX_SAMP
                     if name == "child_status":
                         rep[name] = Status(int(val)).key
                     elif name == "worst_input":
-                        rep[name] = INPUT_NAMES[int(val)] if 0 <= int(val) < len(INPUT_NAMES) else None
+                        rep[name] = inputs[int(val)] if 0 <= int(val) < len(inputs) else None
                     else:
                         rep[name] = _one(val)
                 reps.append(rep)

@@ -27,37 +27,133 @@ counted as ``excluded_parent_not_reached``.
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import numpy as np
 
-from .._io import atomic_write_text
+from .._io import atomic_path, atomic_write_text
 from ..engine._status import Verdict
 from ..errors import TrustUAVError
 from .criterion import confusion
 from .explorer import AXES, PREFERRED_AXES, VERDICT_COLOURS, explorer_html, index_html
 
-__all__ = ["VERDICT_COLOURS", "confusion", "open_result", "report", "summarize"]
+__all__ = [
+    "RESULT_LAYOUT",
+    "VERDICT_COLOURS",
+    "check_result",
+    "confusion",
+    "open_result",
+    "report",
+    "summarize",
+]
 
 # One colour table and one axis table for the figures and the explorer page (.explorer).
 _AXES = AXES
 _PREFERRED = PREFERRED_AXES
 
 
+_S, _T, _P, _K, _X = "sample", "t_d", "pair", "controller", "state"
+RESULT_LAYOUT = {
+    # controllers flown alone
+    "x0": ((_S, _X), "f"),
+    "x_a": ((_K, _X), "f"),
+    "sigma_aux": ((_K,), "f"),
+    "x_solo": ((_S, _T, _K, _X), "f"),
+    "sigma_max": ((_S, _T, _K), "f"),
+    "solo_status": ((_S, _K), "iu"),
+    "solo_final_distance": ((_S, _K), "f"),
+    "in_region": ((_S, _K), "b"),
+    "chosen_parent": ((_S, _T), "iu"),
+    # the criterion, per pair
+    **{k: ((_S, _T, _P), "f") for k in ("sigma_parent", "sigma_child", "parent_distance")},
+    **{k: ((_S, _T, _P), "b") for k in ("ttt", "sstt", "sstt_applies", "qualifies", "parent_is_choice")},
+    # the verified switch
+    **{k: ((_S, _T, _P), "iu") for k in ("verdict", "child_status", "worst_input")},
+    "trustable": ((_S, _T, _P), "b"),
+    **{
+        k: ((_S, _T, _P), "f")
+        for k in (
+            "final_distance",
+            "max_real_eig",
+            "t_max_real_eig",
+            "t_not_hurwitz",
+            "worst_violation",
+            "worst_time",
+            "max_V_K_dot",
+        )
+    },
+    # coordinates
+    "sample": ((_S,), "iu"),
+    "t_d": ((_T,), "f"),
+    "pair": ((_P,), "UO"),
+    "parent": ((_P,), "UO"),
+    "child": ((_P,), "UO"),
+    "controller": ((_K,), "UO"),
+    "state": ((_X,), "UO"),
+}
+"""Every variable and coordinate of a sweep result (:func:`trustuav.sweep.run.build_dataset`)
+that the report reads: its dims and its dtype kinds."""
+
+
+def check_result(ds, source: str = "the sweep result") -> None:
+    """Refuse a dataset that is not a whole sweep result, as ``trustuav sweep`` wrote it: a
+    variable missing or of other dims or type, an empty dimension, pairs that name controllers
+    the result does not hold, verdict codes that are not :class:`~trustuav.engine._status.Verdict`'s.
+    One cut with xarray (``ds.isel(...)``, ``drop_vars``) is such a dataset."""
+    from ..model.aircraft import STATE_NAMES
+
+    fix = "give sweep-report the result as 'trustuav sweep' wrote it (not a selection of it)"
+    bad = lambda why: TrustUAVError(f"{source} is not a whole trustuav sweep result: {why}; {fix}")  # noqa: E731
+    for k, (dims, kinds) in RESULT_LAYOUT.items():
+        if k not in ds.variables:
+            raise bad(f"it has no variable '{k}'")
+        v = ds.variables[k]
+        if tuple(v.dims) != dims:
+            raise bad(f"'{k}' has dims {tuple(v.dims)}, not {dims}")
+        if v.dtype.kind not in kinds:
+            raise bad(f"'{k}' holds {v.dtype} values")
+    empty = [d for d in (_S, _T, _P, _K) if ds.sizes[d] == 0]
+    if empty:
+        raise bad(f"its dimension '{empty[0]}' is empty")
+    if [str(s) for s in ds["state"].values] != list(STATE_NAMES):
+        raise bad(f"its states are {[str(s) for s in ds['state'].values]}, not {list(STATE_NAMES)}")
+    names = [str(c) for c in ds["controller"].values]
+    for label, a, b in zip(ds["pair"].values, ds["parent"].values, ds["child"].values):
+        if str(a) not in names or str(b) not in names or str(label) != f"{a}>{b}":
+            raise bad(f"pair {str(label)!r} does not name two of its controllers ({', '.join(names)})")
+    codes = {int(e) for e in Verdict}
+    seen = set(np.unique(ds["verdict"].values).tolist())
+    if not seen <= codes:
+        raise bad(f"'verdict' holds codes {sorted(seen - codes)} that are no verdict")
+    chosen = ds["chosen_parent"].values
+    if chosen.size and (chosen.min() < -1 or chosen.max() >= len(names)):
+        raise bad("'chosen_parent' indexes a controller it does not hold")
+
+
 def open_result(path: str | Path):
-    """Open a sweep result (NetCDF) into memory as an xarray Dataset."""
+    """Open a sweep result (NetCDF) into memory as an xarray Dataset, checked
+    (:func:`check_result`)."""
     import xarray as xr
 
+    if not isinstance(path, (str, os.PathLike)):
+        from .. import _checks as check
+
+        raise check.wrong("path", "the path of a sweep result (NetCDF)", path)
     p = Path(path)
     if not p.is_file():
         raise TrustUAVError(f"sweep result {p} does not exist; run 'trustuav sweep CONFIG --out {p}' first")
     try:
         with xr.open_dataset(p, engine="h5netcdf") as ds:
             ds = ds.load()
-    except (OSError, ValueError) as e:
-        raise TrustUAVError(f"{p} is not a NetCDF file trustuav can read: {e}") from None
+    except Exception as e:  # h5py and xarray raise many kinds for a damaged file
+        raise TrustUAVError(
+            f"{p} is not a NetCDF file trustuav can read: {type(e).__name__}: {e}; give a result of "
+            "'trustuav sweep'"
+        ) from None
     if "verdict" not in ds or "ttt" not in ds:
         raise TrustUAVError(f"{p} is not a trustuav sweep result (no 'verdict' and 'ttt' variables)")
+    check_result(ds, str(p))
     return ds
 
 
@@ -114,7 +210,9 @@ def _fig_fraction(ds, summ, plt):
     cols = min(n, 2)
     rows = int(np.ceil(n / cols))
     fig, axs = plt.subplots(rows, cols, figsize=(5.2 * cols, 3.8 * rows), squeeze=False, layout="constrained")
-    colours = {c: f"C{i}" for i, c in enumerate(children)}
+    from ..analysis.figures import fcm_colour
+
+    colours = {c: fcm_colour(c) for c in children}
     for ax, par in zip(axs.ravel(), parents):
         for d in summ["pairs"].values():
             if d["parent"] != par:
@@ -221,6 +319,11 @@ def _draw(ax, x, y, values, colours, is_grid):
         )
 
 
+_GRID_FS = 13
+"""Text size of the region grids: the K x K panels are shrunk to the report's column (about 0.6x),
+where 13 pt still reads as about 12 px; the report links the full-size picture."""
+
+
 def _fig_regions(ds, a, b, ti, plt):
     from matplotlib.patches import Patch
 
@@ -235,7 +338,7 @@ def _fig_regions(ds, a, b, ti, plt):
     fig, axs = plt.subplots(
         K,
         K,
-        figsize=(2.9 * K + 1.5, 2.6 * K + 0.8),
+        figsize=(3.3 * K + 1.2, 2.9 * K + 1.4),
         squeeze=False,
         sharex=True,
         sharey=True,
@@ -249,29 +352,30 @@ def _fig_regions(ds, a, b, ti, plt):
             if r == c:
                 ir = ds["in_region"].values[idx, r].astype(int)
                 _draw(ax, x, y, ir, ["#f2c6c6", "#2ca02c"], is_grid)
-                ax.set_title(f"S_{par}: {par} alone", fontsize=9)
+                ax.set_title(f"S_{par}: {par} alone", fontsize=_GRID_FS)
             elif (par, chi) in pairs:
                 v = ds["verdict"].values[idx, ti, pairs[(par, chi)]]
                 _draw(ax, x, y, v, vcol, is_grid)
-                ax.set_title(f"{par} → {chi}", fontsize=9)
+                ax.set_title(f"{par} → {chi}", fontsize=_GRID_FS)
             else:
                 ax.set_axis_off()
+            ax.tick_params(labelsize=_GRID_FS - 2)
             if r == K - 1:
-                ax.set_xlabel(la)
+                ax.set_xlabel(la, fontsize=_GRID_FS)
             if c == 0:
-                ax.set_ylabel(lb)
+                ax.set_ylabel(lb, fontsize=_GRID_FS)
     handles = [
         Patch(color="#2ca02c", label=f"converges alone / {Verdict.TRUSTABLE.label}"),
         Patch(color="#f2c6c6", label="does not converge alone"),
     ]
     handles += [Patch(color=VERDICT_COLOURS[e], label=e.label) for e in Verdict if e != Verdict.TRUSTABLE]
-    fig.legend(handles=handles, loc="outside lower center", ncol=4, fontsize=9)
+    fig.legend(handles=handles, loc="outside lower center", ncol=3, fontsize=_GRID_FS - 1)
     td = float(ds["t_d"].values[ti])
     how = "slice, other axes at their middle value" if is_grid else "projection of all samples"
     fig.suptitle(
         f"Initial conditions ({how}): stability regions (diagonal) and switch verdicts "
         f"at t_d = {td:g} s (row → column)",
-        fontsize=10,
+        fontsize=_GRID_FS,
     )
     return fig
 
@@ -336,8 +440,15 @@ def report(ds, out_dir: str | Path, *, force: bool = False, on_phase=None) -> di
         matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from .. import _checks as check
+
     if not hasattr(ds, "data_vars"):
         ds = open_result(ds)
+    else:
+        check_result(ds)
+    if not isinstance(out_dir, (str, os.PathLike)):
+        raise check.wrong("out_dir", "the path of a folder", out_dir)
+    check.flag(force, "force")
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise TrustUAVError(f"{out} is a file; --out must name a folder")
@@ -367,12 +478,16 @@ def report(ds, out_dir: str | Path, *, force: bool = False, on_phase=None) -> di
         if on_phase is not None:
             on_phase("drawing figures", k, len(figs))
         fig = figs[name]()
-        fig.savefig(out / name, dpi=110)
-        plt.close(fig)
+        try:
+            with atomic_path(out / name) as tmp:  # a kill mid-write leaves no half a picture
+                fig.savefig(tmp, dpi=110, format="png")
+        finally:
+            plt.close(fig)
         written.append(name)
     summ["figures"] = written
     summ["pages"] = pages
-    (out / "summary.json").write_text(json.dumps(summ, indent=1, allow_nan=False) + "\n", encoding="utf-8")
+    text = json.dumps(summ, indent=1, allow_nan=False) + "\n"
+    atomic_write_text(out / "summary.json", text, overwrite=True)
     atomic_write_text(out / "explorer.html", page, overwrite=True)
     atomic_write_text(out / "index.html", index_html(summ, written), overwrite=True)
     return summ

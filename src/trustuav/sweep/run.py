@@ -15,6 +15,8 @@ from __future__ import annotations
 import contextlib
 import json
 import logging
+import os
+import re
 import shutil
 import time
 from collections.abc import Callable
@@ -23,17 +25,36 @@ from pathlib import Path
 
 import numpy as np
 
-from .._io import atomic_path
+from .._io import atomic_path, check_output, remove_stale
 from ..engine._status import Status, Verdict
 from ..errors import TrustUAVError
-from ..model.aircraft import INPUT_NAMES, STATE_NAMES, STATE_UNITS
+from ..model.aircraft import STATE_NAMES, STATE_UNITS
 from . import criterion
 from .config import SweepConfig, SweepPlan, plan
 
-__all__ = ["SweepError", "SweepResult", "build_dataset", "problem_arrays", "run_sweep"]
+__all__ = [
+    "MAX_RETRIES",
+    "MAX_WORKERS",
+    "RESULT_SUFFIXES",
+    "SweepError",
+    "SweepResult",
+    "build_dataset",
+    "check_run",
+    "problem_arrays",
+    "run_sweep",
+    "scheduler_address",
+]
 
 PART_FORMAT = 1
 MANIFEST = "sweep.json"
+MAX_WORKERS = 256
+"""Most worker processes of a local Dask cluster (``--workers``)."""
+MAX_RETRIES = 100
+"""Most retries of a failed chunk (``--retries``)."""
+RESULT_SUFFIXES = (".nc", ".nc4", ".netcdf")
+"""The suffixes a sweep result may have (NetCDF)."""
+SCHEDULER_SCHEMES = ("tcp", "tls", "ws", "wss", "ucx")
+"""Dask's network protocols a scheduler address may name."""
 
 
 class SweepError(TrustUAVError):
@@ -73,6 +94,83 @@ class SweepResult:
 
         with xr.open_dataset(self.out, engine="h5netcdf") as ds:
             return ds.load()
+
+
+# --------------------------------------------------------------------------- arguments
+def scheduler_address(text) -> str:
+    """``text`` checked as a Dask scheduler address, ``[PROTOCOL://]HOST[:PORT]`` (an IPv6 host
+    in brackets); a malformed one is a :class:`SweepError` before anything starts."""
+    from .. import _checks as check
+
+    hint = "give one like tcp://host:8786 (an IPv6 host in brackets: tcp://[::1]:8786)"
+    if not isinstance(text, str):
+        raise check.wrong("scheduler", "a Dask scheduler address such as 'tcp://host:8786'", text)
+    flag = check.name("scheduler")
+
+    def bad(why: str) -> SweepError:
+        return SweepError(f"{flag} {text!r} is not a Dask scheduler address: {why}; {hint}")
+
+    if not text or any(c.isspace() or not c.isprintable() for c in text):
+        raise bad("it is empty or holds spaces" if text.strip() == text else "it holds spaces")
+    scheme, sep, rest = text.partition("://")
+    if not sep:
+        scheme, rest = "tcp", text
+    if scheme.lower() not in SCHEDULER_SCHEMES:
+        raise bad(f"unknown protocol {scheme!r} (known: {', '.join(SCHEDULER_SCHEMES)})")
+    if rest.startswith("["):
+        host, close, port = rest[1:].partition("]")
+        if not close or not host or (port and not port.startswith(":")):
+            raise bad("an IPv6 host needs its closing bracket, then :PORT or nothing")
+        port = port[1:]
+    else:
+        if rest.count(":") > 1:
+            raise bad("an IPv6 host needs brackets")
+        host, _, port = rest.partition(":")
+    if not host or "/" in host or "@" in host:
+        raise bad("no host name" if not host else f"{host!r} is not a host name")
+    if port and not (port.isdigit() and port.isascii() and 1 <= int(port) <= 65535):
+        raise bad(f"the port {port!r} is not a number from 1 to 65535")
+    return text
+
+
+def check_run(
+    out,
+    *,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    force: bool = False,
+    retries: int = 3,
+) -> Path:
+    """Check a sweep's run arguments before anything is computed or printed: the result file
+    (a NetCDF path that can be written, not an existing one without ``force``, its part folder
+    not a file), ``workers`` (1 to :data:`MAX_WORKERS`), ``scheduler`` (an address) and
+    ``retries`` (0 to :data:`MAX_RETRIES`); only one of ``workers`` and ``scheduler``. Returns
+    the result path."""
+    from .. import _checks as check
+    from ..errors import OutputError
+
+    if not isinstance(out, (str, os.PathLike)):
+        raise check.wrong("out", "the path of the result file (.nc)", out)
+    if workers is not None and scheduler is not None:
+        raise SweepError("give --workers or --scheduler, not both")
+    if workers is not None:
+        check.integer(workers, "workers", lo=1, hi=MAX_WORKERS)
+    if scheduler is not None:
+        scheduler_address(scheduler)
+    check.integer(retries, "retries", lo=0, hi=MAX_RETRIES)
+    check.flag(force, "force")
+    try:
+        p = check_output(out, overwrite=True, arg="out", suffixes=RESULT_SUFFIXES)
+    except OutputError as e:
+        raise SweepError(str(e)) from None
+    if p.exists() and not force:
+        raise SweepError(f"{p} exists; choose another --out or pass --force to overwrite it")
+    parts = p.with_name(p.name + ".parts")
+    if parts.exists() and not parts.is_dir():
+        raise SweepError(
+            f"{parts} is a file, not the sweep's part folder; move it away or choose another --out"
+        )
+    return p
 
 
 # --------------------------------------------------------------------------- the task
@@ -116,59 +214,137 @@ def chunk_task(problem: dict, x0: np.ndarray, size: int, index: int, hook: Calla
 
 
 # --------------------------------------------------------------------------- part store
+def _manifest(p: SweepPlan) -> dict:
+    return {
+        "format": PART_FORMAT,
+        "config_hash": p.config_hash,
+        "n_samples": int(p.x0.shape[0]),
+        "chunk_size": p.config.chunk_size,
+        "n_chunks": p.n_chunks,
+        "config": p.normalised,
+    }
+
+
+def check_store(folder: Path, p: SweepPlan, *, force: bool) -> bool:
+    """Whether the part folder ``folder`` is to be discarded (it holds another sweep's parts, or
+    files without a manifest, and ``force`` says so); without ``force`` that is a
+    :class:`SweepError` saying what to do. Reads only: a check before anything runs."""
+    folder = Path(folder)
+    if folder.exists() and not folder.is_dir():
+        raise SweepError(
+            f"{folder} is a file, not a sweep's part folder; move it away or choose another --out"
+        )
+    manifest = folder / MANIFEST
+    if manifest.is_file():
+        try:
+            have = json.loads(manifest.read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            have = {}
+        if not isinstance(have, dict):
+            have = {}
+        if have.get("config_hash") != p.config_hash or have.get("format") != PART_FORMAT:
+            if not force:
+                raise SweepError(
+                    f"{folder} holds the parts of a sweep with another configuration "
+                    f"(hash {str(have.get('config_hash'))[:12]}, this one {p.config_hash[:12]}); "
+                    "run that configuration to finish it, delete the folder, "
+                    "or pass --force to discard it"
+                )
+            return True
+        return False
+    if folder.exists() and any(n for n in os.listdir(folder) if not _temporary(n)):
+        if not force:
+            raise SweepError(
+                f"{folder} exists without a sweep manifest; delete it or pass --force to discard it"
+            )
+        return True
+    return False
+
+
+def _temporary(name: str) -> bool:
+    """A name :func:`~trustuav._io.atomic_path` gives its temporary files in the part folder."""
+    return name.startswith(".") and ".tmp" in name
+
+
 class PartStore:
-    """``RESULT.nc.parts/``: a manifest and one ``.npz`` per finished chunk."""
+    """``RESULT.nc.parts/``: a manifest and one ``.npz`` per finished chunk.
+
+    A part that cannot be read back (cut short by a crash of the machine, emptied by a full
+    disk) is not counted as finished: it is removed, with a warning, and computed again;
+    temporary files that a killed run left are removed when the store is opened."""
 
     def __init__(self, folder: Path, p: SweepPlan, *, force: bool):
         self.folder = folder
         self.plan = p
         manifest = folder / MANIFEST
-        want = {
-            "format": PART_FORMAT,
-            "config_hash": p.config_hash,
-            "n_samples": int(p.x0.shape[0]),
-            "chunk_size": p.config.chunk_size,
-            "n_chunks": p.n_chunks,
-            "config": p.normalised,
-        }
-        if manifest.is_file():
-            try:
-                have = json.loads(manifest.read_text(encoding="utf-8"))
-            except (OSError, ValueError):
-                have = {}
-            if have.get("config_hash") != p.config_hash or have.get("format") != PART_FORMAT:
-                if not force:
-                    raise SweepError(
-                        f"{folder} holds the parts of a sweep with another configuration "
-                        f"(hash {str(have.get('config_hash'))[:12]}, this one {p.config_hash[:12]}); "
-                        "run that configuration to finish it, delete the folder, "
-                        "or pass --force to discard it"
-                    )
-                shutil.rmtree(folder)
-        elif folder.exists() and any(folder.iterdir()):
-            if not force:
-                raise SweepError(
-                    f"{folder} exists without a sweep manifest; delete it or pass --force to discard it"
-                )
+        if check_store(folder, p, force=force):
             shutil.rmtree(folder)
         folder.mkdir(parents=True, exist_ok=True)
+        for n in os.listdir(folder):  # what a killed run was writing
+            m = re.fullmatch(r"(\.(?:chunk-[0-9]+\.npz|sweep\.json)\.)[0-9]+-[A-Za-z0-9_]+(\.tmp\.[a-z]+)", n)
+            if m:
+                remove_stale(folder, m.group(1), m.group(2))
         if not manifest.is_file():
             with atomic_path(manifest, durable=True) as tmp:
-                tmp.write_text(json.dumps(want, indent=1), encoding="utf-8")
+                tmp.write_text(json.dumps(_manifest(p), indent=1), encoding="utf-8")
 
     def path(self, i: int) -> Path:
         return self.folder / f"chunk-{i:05d}.npz"
 
     def done(self) -> list[int]:
-        return [i for i in range(self.plan.n_chunks) if self.path(i).is_file()]
+        """The chunks whose part is there and reads back as this sweep's chunk."""
+        out = []
+        for i in range(self.plan.n_chunks):
+            path = self.path(i)
+            if not path.is_file():
+                continue
+            why = self._unreadable(i)
+            if why is None:
+                out.append(i)
+                continue
+            import warnings
+
+            warnings.warn(
+                f"{path} {why}; it is removed and chunk {i} computed again", UserWarning, stacklevel=2
+            )
+            with contextlib.suppress(OSError):
+                path.unlink()
+        return out
+
+    def _unreadable(self, i: int) -> str | None:
+        """Why part ``i`` cannot be used (it is empty, not an npz, or another chunk's), or None."""
+        from ._kernel import OUTPUTS
+
+        path = self.path(i)
+        try:
+            if path.stat().st_size == 0:
+                return "is empty (0 bytes)"
+            with np.load(path) as z:
+                missing = [k for k in (*OUTPUTS, "x0") if k not in z.files]
+                if missing:
+                    return f"lacks the arrays {', '.join(missing)}"
+                x0 = z["x0"]
+        except Exception as e:  # a damaged file raises anything numpy's zipfile does
+            return f"cannot be read ({type(e).__name__}: {e})"
+        if x0.shape != _chunk_x0(self.plan, i).shape or not np.array_equal(x0, _chunk_x0(self.plan, i)):
+            return "holds another chunk's initial conditions"
+        return None
 
     def write(self, i: int, arrays: dict) -> None:
-        with atomic_path(self.path(i), durable=True) as tmp:
+        with atomic_path(self.path(i), durable=True, clean=False) as tmp:
             np.savez(tmp, **arrays)
 
     def read(self, i: int) -> dict:
-        with np.load(self.path(i)) as z:
-            return {k: z[k] for k in z.files}
+        try:
+            with np.load(self.path(i)) as z:
+                return {k: z[k] for k in z.files}
+        except Exception as e:  # damaged inside: removed, so that a re-run computes it
+            with contextlib.suppress(OSError):
+                self.path(i).unlink()
+            raise SweepError(
+                f"{self.path(i)} cannot be read ({type(e).__name__}: {e}); it is removed: run the same "
+                f"command again to compute chunk {i} again"
+            ) from None
 
 
 # --------------------------------------------------------------------------- executors
@@ -227,8 +403,11 @@ def _dask(p, problem, todo, hook, retries, *, workers, scheduler):
     if scheduler is not None:
         try:
             client = Client(scheduler, timeout="20s")
-        except (OSError, TimeoutError) as e:
-            raise SweepError(f"cannot reach the Dask scheduler at {scheduler}: {e}") from None
+        except (OSError, TimeoutError, ValueError) as e:
+            raise SweepError(
+                f"cannot reach the Dask scheduler at {scheduler}: {e}; check --scheduler and that the "
+                "scheduler runs"
+            ) from None
     else:
         cluster = LocalCluster(
             n_workers=int(workers),
@@ -309,17 +488,16 @@ def run_sweep(
     hook : callable, optional
         ``hook(chunk_index)`` runs before each chunk, on the worker (tests).
     """
+    from .. import _checks as check
+
     t0 = time.perf_counter()
+    out = check_run(out, workers=workers, scheduler=scheduler, force=force, retries=retries)
+    check.flag(progress, "progress")
+    if max_chunks is not None:
+        check.integer(max_chunks, "max_chunks", lo=0)
+    if hook is not None and not callable(hook):
+        raise check.wrong("hook", "a callable hook(chunk_index) or None", hook)
     p = config if isinstance(config, SweepPlan) else plan(config)
-    out = Path(out)
-    if workers is not None and scheduler is not None:
-        raise SweepError("give --workers or --scheduler, not both")
-    if workers is not None and workers < 1:
-        raise SweepError(f"--workers must be at least 1, got {workers}")
-    if out.exists() and not force:
-        raise SweepError(f"{out} exists; choose another --out or pass --force to overwrite it")
-    if out.suffix not in (".nc", ".nc4", ".netcdf"):
-        raise SweepError(f"--out must name a NetCDF file ending in .nc, got {out}")
     out.parent.mkdir(parents=True, exist_ok=True)
     parts = out.with_name(out.name + ".parts")
     store = PartStore(parts, p, force=force)
@@ -458,7 +636,7 @@ def build_dataset(p: SweepPlan, a: dict):
     data = {
         **_controller_variables(p, a, sigma, x_solo, chosen),
         **_criterion_variables(p, sigma, x_solo, chosen, par, chi),
-        **_verification_variables(a),
+        **_verification_variables(a, p.aircraft.input_names),
     }
     return xr.Dataset(data_vars=data, coords=_coordinates(p, par, chi), attrs=_attributes(p))
 
@@ -582,7 +760,7 @@ def _criterion_variables(p: SweepPlan, sigma, x_solo, chosen, par, chi) -> dict:
     }
 
 
-def _verification_variables(a: dict) -> dict:
+def _verification_variables(a: dict, input_names=("CT", "delta_e")) -> dict:
     """The verified switch: its verdict code and the child's metrics, undefined (NaN, −1, not
     started) where the parent did not reach t_d and the child never flew (as in
     :func:`trustuav.verify_switch`)."""
@@ -669,7 +847,7 @@ def _verification_variables(a: dict) -> dict:
             {
                 "long_name": "the input of worst_violation",
                 "flag_values": np.array([-1, 0, 1], np.int8),
-                "flag_meanings": "none " + " ".join(INPUT_NAMES),
+                "flag_meanings": "none " + " ".join(input_names),
             },
         ),
         "worst_time": (dims3, a["worst_time"], {"long_name": "when worst_violation occurred", "units": "s"}),

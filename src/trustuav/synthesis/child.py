@@ -15,7 +15,7 @@ from .fcm import synthesize
 from .result import Synthesis, SynthesisError, transients
 from .search import N_EQ22, phase_arg
 
-__all__ = ["CHILD_POLE_REGION", "ChildSynthesis", "synthesize_child"]
+__all__ = ["CHILD_POLE_REGION", "MAX_DECISION_TIMES", "ChildSynthesis", "synthesize_child"]
 
 EQ22_MARGIN = 0.02
 """Eq. 22 is imposed at the sampled parent states as σmax(E_child) ≤ σmax(E_parent) − this ×
@@ -117,15 +117,38 @@ def _open_loop_sigma(controller: Controller, X) -> np.ndarray:
     return evaluate_blocks(controller.aircraft.params, open_loop, X).sigma_max
 
 
+MAX_DECISION_TIMES = 400
+"""Most decision times of a child's window (each a verified switch per candidate)."""
+PATH_DT = 0.01
+"""The parent's path through the window is sampled every this many seconds."""
+
+
 def _td_grid(window, step) -> np.ndarray:
-    t0, t1 = (float(v) for v in window)
-    if not (np.isfinite(t0) and np.isfinite(t1) and 0 <= t0 < t1):
+    if isinstance(window, (str, bytes)) or np.ndim(window) != 1 or np.size(window) != 2:
+        raise check.wrong("window", "(LO, HI) in seconds", window)
+    t0, t1 = (check.real(v, "window") for v in window)
+    if not (0 <= t0 < t1):
         raise TrustUAVError(f"--t-d-window must be LO:HI with 0 <= LO < HI, got {t0:g}:{t1:g}")
     step = check.positive(step, "t_d_step")
+    # counted before the grid is built: a step of 1e-9 s is refused, not allocated
+    n = (t1 - t0 + 1e-9) / step + 1  # a float: 20 s / 1e-320 s is inf, not an overflow
+    if not n <= MAX_DECISION_TIMES + 2:
+        raise TrustUAVError(
+            f"the window {t0:g}:{t1:g} s at a step of {step:g} s gives {n:.3g} decision times, more than the "
+            f"{MAX_DECISION_TIMES} allowed; widen --t-d-step or narrow --t-d-window"
+        )
+    check.samples(
+        t1 / PATH_DT + 1,
+        f"the parent's path to the end of the window, {t1:g} s every {PATH_DT:g} s,",
+        "narrow --t-d-window",
+    )
     grid = np.arange(t0, t1 + 1e-9, step)
     grid = grid[grid > 0]
-    if grid.size == 0 or grid.size > 400:
-        raise TrustUAVError(f"the window {t0:g}:{t1:g} at step {step:g} s gives {grid.size} decision times")
+    if grid.size == 0 or grid.size > MAX_DECISION_TIMES:
+        raise TrustUAVError(
+            f"the window {t0:g}:{t1:g} s at a step of {step:g} s gives {grid.size} decision times; "
+            f"give 1 to {MAX_DECISION_TIMES} (widen --t-d-step or the window)"
+        )
     return grid
 
 
@@ -165,11 +188,11 @@ def synthesize_child(
     """
     from ..controllers.files import paper_controllers
     from ..engine._api import evaluate_blocks
-    from ..model.paper_data import paper_x0
+    from ..model.paper_data import default_x0, is_paper_structure
     from .library import switch_verdicts
 
     controller_arg(parent, "parent")
-    x0 = paper_x0() if x0 is None else check.state_arg(x0, "x0")
+    x0 = default_x0(parent.aircraft) if x0 is None else check.state_arg(x0, "x0")
     t_ds = _td_grid(window, t_d_step)
     on_phase = phase_arg(on_phase)
     say = on_phase or (lambda phase, done, total: None)
@@ -214,7 +237,10 @@ def synthesize_child(
     )
     say(f"verifying the plain synthesis's switches from {t_ds.size} decision times", None, None)
     frac_before = float(np.mean(switch_verdicts(parent, plain.controller, x0, t_ds, horizon=horizon)))
-    givens = paper_controllers(parent.aircraft) if given is None else dict(given)
+    if given is None:  # the paper's gains, where they belong to the aircraft
+        givens = paper_controllers(parent.aircraft) if is_paper_structure(parent.aircraft) else {}
+    else:
+        givens = dict(given)
     say("verifying the given gains as children", None, None)
     return ChildSynthesis(
         synthesis=res,
@@ -234,7 +260,7 @@ def _parent_path(parent: Controller, x0, window):
     0.001 s over the first second, where the fast modes turn the ratio of eq. 22 within a few
     milliseconds."""
     t0, t1 = float(window[0]), float(window[1])
-    t, X, _, status = transients(parent, x0[None], horizon=t1, dt=0.01)
+    t, X, _, status = transients(parent, x0[None], horizon=t1, dt=PATH_DT)
     if int(status[0]) != 0:
         raise TrustUAVError(f"the parent {parent.name} flown from x0 leaves the envelope before t = {t1:g} s")
     t_f, X_f, _, _ = transients(parent, x0[None], horizon=min(1.0, t1), dt=0.001)

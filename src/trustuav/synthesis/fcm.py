@@ -33,7 +33,7 @@ def synthesize(
     gamma: float = 0.0,
     *,
     model: LinearModel | None = None,
-    at="paper",
+    at=None,
     airspeed: float | None = None,
     poles=None,
     pole_region=None,
@@ -112,6 +112,7 @@ def synthesize(
     seed = check.integer(seed, "seed", lo=0)
     margin = check.nonnegative(margin, "margin")
     on_phase = phase_arg(on_phase)
+    _read_first(aircraft, model, at, poles, pole_region, starts)
     if on_phase is not None:
         on_phase("checking that steady flight at gamma* exists (a trim sweep)", None, None)
     proven = infeasibility(aircraft if model is None else model.aircraft, g_t)
@@ -134,17 +135,35 @@ def synthesize(
             out.append(r)
     if not out:
         raise SynthesisError(
-            f"gamma = {g_t:g} rad: the optimum keeps C_T >= {sr.lo[0]:g} at its samples but not along the "
+            f"gamma = {g_t:g} rad: the optimum keeps {sr.ac.input_symbols[0]} >= {sr.lo[0]:g} at its samples "
+            "but not along the "
             "independently flown transients; try another --seed"
         )
     return out if keep_all else out[0]
+
+
+def _read_first(aircraft, model, at, poles, pole_region, starts) -> None:
+    """What is read or parsed without a computation, checked before the trim sweep: the
+    reference-point file (``at``), the poles, the pole region and the starting states; a bad
+    one is an error before any work (the search's setup checks them all again)."""
+    from ..controllers.poles import parse_poles
+    from .reference import parse_pole_region, reference_point
+
+    if model is None and not (isinstance(at, str) and at in ("paper", "trim")):
+        reference_point(aircraft or Aircraft.default(), at)
+    if poles is not None:
+        parse_poles(poles)
+    if pole_region is not None:
+        parse_pole_region(pole_region)
+    if starts is not None:
+        prepare_starts(starts, None)
 
 
 def _problem(aircraft, model, at, airspeed, poles, pole_region, starts, g_t, objective, margin, eq22):
     """The search's problem: the reference point's model, the poles (and their region), the
     starting states of the transients (default: the paper's x0) and eq. 22's parent states.
     Returns ``(search, starts)``."""
-    from ..model.paper_data import paper_x0
+    from ..model.paper_data import default_x0
 
     model, P, region = design_setup(
         aircraft,
@@ -155,7 +174,7 @@ def _problem(aircraft, model, at, airspeed, poles, pole_region, starts, g_t, obj
         poles,
         pole_region,
     )
-    S = prepare_starts(starts, paper_x0())
+    S = prepare_starts(starts, default_x0(model.aircraft))
     Xp, sig_p, m22 = (None, None, None) if eq22 is None else eq22
     return Search(model, P, region is not None, region, g_t, S, Xp, sig_p, objective, margin, m22), S
 
@@ -188,7 +207,11 @@ def _search_with_seeds(sr: Search, seed: int, multistart: int, refine: int, keep
     found, nearest, stats = run_search(
         sr, seed=seed, multistart=multistart, refine=refine, keep_all=keep_all, initial=initial
     )
-    seeds = library_seeds(g_t, sr) if not found and initial is None else None
+    from ..model.paper_data import is_paper_structure
+
+    # the shipped library's members are designs for the paper's MAV: seeds on its structure only
+    paper = is_paper_structure(sr.ac)
+    seeds = library_seeds(g_t, sr) if not found and initial is None and paper else None
     lib_within = []
     if seeds is not None:
         # A search that found nothing is no proof of absence: start again from the shipped
@@ -244,7 +267,8 @@ def _not_found(sr: Search, nearest, stats, name, S, objective, t_start) -> Synth
         )
     res = result_of(sr, nearest[1], name, g_t, S, objective, t_start, stats)
     return SynthesisError(
-        f"gamma = {g_t:g} rad with the inputs within the limits (C_T >= {sr.lo[0]:g} at x_a and "
+        f"gamma = {g_t:g} rad with the inputs within the limits "
+        f"({sr.ac.input_symbols[0]} >= {sr.lo[0]:g} at x_a and "
         f"along the transients from {S.shape[0]} starting state(s)){eq22} was not found by the search from "
         f"{where} ({summary}); the nearest gamma reached is {res.gamma:.5f} rad (kappa "
         f"{res.kappa:.4g}). This is no proof that none exists (nor does a trim sweep of the envelope's "

@@ -17,9 +17,10 @@ Every flight goes through the engine's batched kernels (``switch_batch``, ``chil
 
 from __future__ import annotations
 
+import os
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import MISSING, asdict, dataclass, field, fields
 from importlib import resources
 from pathlib import Path
 
@@ -27,15 +28,16 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from .. import _checks as check
-from ..controllers.controller import Controller
+from ..controllers.controller import Controller, controller_arg
 from ..controllers.files import library_path
 from ..controllers.poles import format_pole
-from ..errors import ControllerFileError, TrustUAVError
+from ..errors import ArgumentError, ControllerFileError, TrustUAVError
 from ..model.aircraft import Aircraft, aircraft_arg, schema_message
 from ..options import CHECK_SOLVER
 
 __all__ = [
     "DEFAULT_TD_GRID",
+    "MAX_MATRIX_SWITCHES",
     "Library",
     "LibrarySpecError",
     "TrustMatrix",
@@ -43,6 +45,7 @@ __all__ = [
     "library_path",
     "load_library",
     "load_spec",
+    "matrix_arguments",
     "plot_trust_matrix",
     "save_library",
     "spec_path",
@@ -59,6 +62,11 @@ N_SAMPLES = 3001
 MAX_MEMBERS = 8
 """Most FCMs one library holds (each member's transients from the others' steady states are
 covered: at most 8 starting states, x0 among them)."""
+
+
+MAX_MATRIX_SWITCHES = 100_000
+"""Most switches one trust matrix flies (n (n − 1) ordered pairs × (decision times + 1)): the
+shipped library's is 420."""
 
 
 class LibrarySpecError(TrustUAVError):
@@ -179,11 +187,27 @@ def switch_verdicts(
 ) -> np.ndarray:
     """Whether the switch parent → child verifies at each decision time ``t_d`` (the parent
     flown from ``x0``), as :func:`trustuav.analysis.trust.verify_switch` decides it, batched."""
-    t = np.atleast_1d(np.asarray(t_d, float))
-    if not np.all(t > 0):
-        raise TrustUAVError("decision times t_d must be positive")
+    controller_arg(parent, "parent")
+    controller_arg(child, "child")
+    x0 = check.state_arg(x0, "x0")
+    t = _times(t_d, "t_d")
+    _policy(input_policy)
+    horizon, tol = check.positive(horizon, "horizon", " s"), check.positive(tol, "tol")
     x_as = {parent.name: _x_a(parent), child.name: _x_a(child)}
     return _switches([(parent, child)], x0, t, horizon, tol, input_policy, x_as)[0]
+
+
+def _times(value, arg: str) -> np.ndarray:
+    """Decision times: one or more positive finite numbers, as a flat float array."""
+    if isinstance(value, (str, bytes)):
+        raise check.wrong(arg, "decision times (numbers, s)", value)
+    try:
+        t = np.asarray(value, float).reshape(-1)
+    except (TypeError, ValueError):
+        raise check.wrong(arg, "decision times (numbers, s)", value) from None
+    if t.size == 0 or not np.all(np.isfinite(t)) or not np.all(t > 0):
+        raise TrustUAVError("the decision times must be positive finite numbers")
+    return t
 
 
 @dataclass(frozen=True, eq=False)
@@ -215,6 +239,9 @@ class TrustMatrix:
         The mean TTT fraction over the pairs.
     fcm : dict
         Per controller: ``{"gamma", "input", "within_limits"}`` of its auxiliary equilibrium.
+    input_names : list of str
+        The aircraft's inputs, the order of each ``input`` (``["CT", "delta_e"]`` on the
+        paper's MAV).
     """
 
     names: list
@@ -227,6 +254,7 @@ class TrustMatrix:
     sstt_pairs: int
     ttt_mean: float
     fcm: dict
+    input_names: list = field(default_factory=lambda: ["CT", "delta_e"])
 
     def to_dict(self) -> dict:
         """The JSON-ready dict (``trustuav library matrix --json``), a deep copy."""
@@ -235,10 +263,12 @@ class TrustMatrix:
     @classmethod
     def from_dict(cls, d: Mapping) -> TrustMatrix:
         """The inverse of :meth:`to_dict` (e.g. a cached or saved JSON result)."""
-        missing = [f.name for f in fields(cls) if f.name not in d]
+        if not isinstance(d, Mapping):
+            raise check.wrong("d", "a dict (TrustMatrix.to_dict())", d)
+        missing = [f.name for f in fields(cls) if f.name not in d and f.default_factory is MISSING]
         if missing:
             raise TrustUAVError(f"a trust matrix needs the keys {', '.join(missing)}")
-        return cls(**{f.name: d[f.name] for f in fields(cls)})
+        return cls(**{f.name: d[f.name] for f in fields(cls) if f.name in d})
 
     def to_xarray(self):
         """An ``xarray.Dataset`` with dims ``parent`` and ``child`` (both ``names``):
@@ -248,7 +278,7 @@ class TrustMatrix:
         ``input_policy`` and the counts as attributes."""
         import xarray as xr
 
-        from ..model.aircraft import INPUT_NAMES, STATE_NAMES
+        from ..model.aircraft import STATE_NAMES
 
         def grid(rows):
             return np.array([[np.nan if v is None else float(v) for v in row] for row in rows], float)
@@ -275,7 +305,7 @@ class TrustMatrix:
                 "child": names,
                 "controller": names,
                 "state": list(STATE_NAMES),
-                "input": list(INPUT_NAMES),
+                "input": list(self.input_names),
             },
             attrs={
                 "input_policy": self.input_policy,
@@ -290,6 +320,57 @@ class TrustMatrix:
         matplotlib ``Axes`` (returned), or written to a file path (PNG, or any suffix
         matplotlib writes; the path returned), as :func:`plot_trust_matrix`."""
         return plot_trust_matrix(self, path_or_ax, title=title, overwrite=overwrite)
+
+
+def matrix_arguments(controllers, aircraft=None, x0=None, t_d_grid=None, *, input_policy: str = "check"):
+    """:func:`trust_matrix`'s arguments checked, before any flight: ``(controllers, x0, t_d)``,
+    the controllers on ``aircraft``'s model where one is given. At least two controllers, x0 in
+    the envelope (outside it every flight stops at once: a matrix of zeros that says nothing),
+    positive decision times, and at most :data:`MAX_MATRIX_SWITCHES` switches."""
+    from ..model.paper_data import default_x0
+
+    _policy(input_policy)
+    if isinstance(controllers, Mapping):
+        cs = dict(controllers)
+    elif isinstance(controllers, Sequence) and not isinstance(controllers, (str, bytes)):
+        cs = {controller_arg(c, f"controllers[{i}]").name: c for i, c in enumerate(controllers)}
+    else:
+        raise check.wrong("controllers", "a dict of name to Controller, or a list of them", controllers)
+    for n, c in cs.items():
+        controller_arg(c, f"controllers[{n!r}]")
+    if len(cs) < 2:
+        raise TrustUAVError("a trust matrix needs at least two controllers")
+    names = list(cs)
+    if aircraft is not None:
+        aircraft_arg(aircraft)
+        from ..model.linearize import linearize
+
+        cs = {
+            n: c
+            if c.aircraft is aircraft
+            else Controller(
+                n, c.gain, linearize(aircraft, c.x_ref, c.u_ref), c.method, c.requested_poles, c.info
+            )
+            for n, c in cs.items()
+        }
+    ac = next(iter(cs.values())).aircraft
+    x0 = default_x0(ac) if x0 is None else check.state_arg(x0, "x0")
+    why = ac.envelope_violation(x0)
+    if why is not None:
+        raise ArgumentError(
+            f"{check.name('x0')} = {np.asarray(x0).tolist()} is outside the envelope of aircraft "
+            f"{ac.name!r}: {why}; give an initial state inside it",
+            check.name("x0"),
+        )
+    t_ds = _times(DEFAULT_TD_GRID if t_d_grid is None else t_d_grid, "t_d_grid")
+    n_switches = len(names) * (len(names) - 1) * (t_ds.size + 1)
+    if n_switches > MAX_MATRIX_SWITCHES:
+        raise TrustUAVError(
+            f"a trust matrix of {len(names)} controllers at {t_ds.size} decision times flies "
+            f"{n_switches:,} switches, more than the {MAX_MATRIX_SWITCHES:,} allowed; give fewer "
+            "controllers or decision times"
+        )
+    return cs, x0, t_ds
 
 
 def trust_matrix(
@@ -320,28 +401,9 @@ def trust_matrix(
         ``trustuav library matrix --json``.
     """
     from ..analysis.equilibria import auxiliary_equilibrium
-    from ..model.paper_data import paper_x0
 
-    cs = dict(controllers) if isinstance(controllers, Mapping) else {c.name: c for c in controllers}
-    if len(cs) < 2:
-        raise TrustUAVError("a trust matrix needs at least two controllers")
+    cs, x0, t_ds = matrix_arguments(controllers, aircraft, x0, t_d_grid, input_policy=input_policy)
     names = list(cs)
-    if aircraft is not None:
-        aircraft_arg(aircraft)
-        from ..model.linearize import linearize
-
-        cs = {
-            n: c
-            if c.aircraft is aircraft
-            else Controller(
-                n, c.gain, linearize(aircraft, c.x_ref, c.u_ref), c.method, c.requested_poles, c.info
-            )
-            for n, c in cs.items()
-        }
-    x0 = paper_x0() if x0 is None else check.state_arg(x0, "x0")
-    t_ds = np.asarray(DEFAULT_TD_GRID if t_d_grid is None else t_d_grid, float).reshape(-1)
-    if t_ds.size == 0 or not np.all(np.isfinite(t_ds)) or not np.all(t_ds > 0):
-        raise TrustUAVError("the decision times must be positive finite numbers")
     fcms = {n: auxiliary_equilibrium(c) for n, c in cs.items()}
     x_as = {n: f.state for n, f in fcms.items()}
     pairs = [(cs[a], cs[b]) for a in names for b in names if a != b]
@@ -370,6 +432,7 @@ def trust_matrix(
             nm: {"gamma": f.gamma, "input": f.input.tolist(), "within_limits": _within(f)}
             for nm, f in fcms.items()
         },
+        input_names=list(cs[names[0]].aircraft.input_names),
     )
 
 
@@ -395,12 +458,14 @@ def plot_trust_matrix(
     from matplotlib.axes import Axes
 
     m = matrix.to_dict() if isinstance(matrix, TrustMatrix) else matrix
+    if not isinstance(m, Mapping) or not {"names", "sstt", "ttt_fraction"} <= set(m):
+        raise check.wrong("matrix", "a TrustMatrix or its dict (names, sstt, ttt_fraction)", matrix)
     if isinstance(path, Axes):
         _draw(path, m, title)
         return path
-    from .._io import atomic_path, check_output
+    from .._io import PLOT_SUFFIXES, atomic_path, check_output
 
-    p = check_output(path, overwrite=overwrite, arg="--plot")
+    p = check_output(path, overwrite=overwrite, arg="--plot", suffixes=PLOT_SUFFIXES)
     n = len(m["names"])
     fig, ax = plt.subplots(figsize=(1.2 * n + 2.5, 1.0 * n + 1.8))
     _draw(ax, m, title)
@@ -508,7 +573,7 @@ class _Spec(_Strict):
         return ms
 
 
-_SPEC_EXAMPLE = "see src/trustuav/data/fcm-library-spec.toml"
+_SPEC_EXAMPLE = "src/trustuav/data/fcm-library-spec.toml"
 
 
 def load_spec(path=None) -> dict:
@@ -519,6 +584,8 @@ def load_spec(path=None) -> dict:
     """
     from .._io import read_toml
 
+    if path is not None and not isinstance(path, (str, os.PathLike)):
+        raise check.wrong("path", "the path of a library spec (TOML), 'shipped' or None", path)
     p = spec_path() if path is None or str(path) == "shipped" else Path(path)
     raw = read_toml(p, "library spec", LibrarySpecError, "pass a TOML file like " + _SPEC_EXAMPLE)
     try:
@@ -603,7 +670,7 @@ def build_library(spec=None, aircraft: Aircraft | None = None, *, progress=None,
         where a trim sweep of the envelope rules γ* out, else "not found by the search" with
         the nearest γ reached (no proof of absence).
     """
-    from ..model.paper_data import paper_x0
+    from ..model.paper_data import default_x0
     from . import SynthesisError, reference_model, synthesize, transients
 
     if on_phase is not None and not callable(on_phase):
@@ -611,11 +678,13 @@ def build_library(spec=None, aircraft: Aircraft | None = None, *, progress=None,
     if progress is not None and not callable(progress):
         raise check.wrong("progress", "a callable progress(pass, synthesis) or None", progress)
     t_start = time.perf_counter()
+    if spec is not None and not isinstance(spec, (dict, str, os.PathLike)):
+        raise check.wrong("spec", "a spec (load_spec's dict), its path or None", spec)
     sp = spec if isinstance(spec, dict) else load_spec(spec)
     ac = aircraft or Aircraft.default()
     ref = sp["reference"]
     model = reference_model(ac, "paper" if ref == "paper" else (ref["x"], ref["u"]))
-    x0 = paper_x0() if sp["x0"] is None else np.asarray(sp["x0"], float)
+    x0 = default_x0(ac) if sp["x0"] is None else np.asarray(sp["x0"], float)
     members = sp["fcm"]
     at = {"pass": 1}
 
@@ -701,7 +770,7 @@ def library_text(lib: Library) -> str:
     c0 = ms[0].controller
     header = [
         "# trustuav FCM library: u = u_ref - G (x - x_ref)",
-        "# states [V, alpha, theta, q], inputs [CT, delta_e]",
+        f"# states [V, alpha, theta, q], inputs [{', '.join(c0.aircraft.input_names)}]",
         f"# built by `trustuav library build` from {Path(lib.spec.get('source', 'a spec')).name}",
     ]
     data: dict = {"reference": {"x": _floats(c0.x_ref), "u": _floats(c0.u_ref)}, "controllers": {}}
@@ -740,49 +809,19 @@ def save_library(lib: Library, path, *, overwrite: bool = False) -> Path:
     return atomic_write_text(p, library_text(lib), overwrite=overwrite, arg="--out")
 
 
-_FCM_KEYS = {
-    "gamma_target": float,
-    "gamma": float,
-    "mode": str,
-    "state": list,
-    "input": list,
-    "climb_rate": float,
-    "kappa": float,
-    "bauer_fike_radius": float,
-    "min_CT": float,
-    "within_limits": bool,
-    "poles": list,
-    "free_parameters": list,
-}
-
-
 def load_library(path=None, aircraft: Aircraft | None = None) -> tuple[dict, dict]:
-    """``(controllers, fcm tables)`` of a library file (default the shipped one). The
-    controllers come from :func:`trustuav.controllers.files.load_controllers`; each ``fcm`` table is
-    checked for unknown keys and types."""
+    """``(controllers, fcm tables)`` of a library file (default the shipped one). Both come
+    from :func:`trustuav.controllers.files.load_controllers`, which checks each ``fcm`` table
+    for unknown keys and types (:func:`~trustuav.controllers.files.check_fcm_table`): the same
+    checks wherever a library file is loaded."""
     from ..controllers.files import load_controllers
 
+    if path is not None and not isinstance(path, (str, os.PathLike)):
+        raise check.wrong("path", "the path of a library file, 'library' or None", path)
     p = library_path() if path is None or str(path) == "library" else Path(path)
     from .._io import read_toml
 
     cs = load_controllers(p, aircraft)  # has read and checked the file: the read below succeeds
     raw = read_toml(p, "library file", ControllerFileError, "pass 'library' or a library TOML file")
-    fcms = {}
-    for name, entry in raw.get("controllers", {}).items():
-        f = entry.get("fcm")
-        if f is None:
-            continue
-        for k, v in f.items():
-            t = _FCM_KEYS.get(k)
-            if t is None:
-                raise ControllerFileError(
-                    f"library {p}: key 'controllers.{name}.fcm.{k}' is unknown; known: {', '.join(_FCM_KEYS)}"
-                )
-            ok = isinstance(v, t) and not (t is float and isinstance(v, bool))
-            ok = ok or (t is float and isinstance(v, int) and not isinstance(v, bool))
-            if not ok:
-                raise ControllerFileError(
-                    f"library {p}: key 'controllers.{name}.fcm.{k}' must be {t.__name__}, got {v!r}"
-                )
-        fcms[name] = f
+    fcms = {name: e["fcm"] for name, e in raw.get("controllers", {}).items() if e.get("fcm") is not None}
     return cs, fcms

@@ -54,7 +54,7 @@ def _read_point(path: Path) -> tuple[np.ndarray, np.ndarray]:
 
 def reference_point(
     aircraft: Aircraft,
-    at="paper",
+    at=None,
     *,
     airspeed: float | None = None,
     gamma: float | None = None,
@@ -64,9 +64,12 @@ def reference_point(
     Parameters
     ----------
     aircraft : Aircraft
-    at : "paper", "trim", a path, or a pair (x, u)
-        ``"paper"``: the paper's x_e, u_e (not an equilibrium: each gain flies its own FCM).
-        ``"trim"``: the exact trim at ``airspeed`` (default 21.021 m/s) and ``gamma``
+    at : None, "paper", "trim", a path, or a pair (x, u)
+        ``None``: the aircraft's default point (:func:`~trustuav.model.paper_data.default_point`:
+        the paper's on its structure, else the level trim at the middle of the envelope).
+        ``"paper"``: the paper's x_e, u_e (not an equilibrium: each gain flies its own FCM);
+        the paper's structure only. ``"trim"``: the exact trim at ``airspeed`` (default
+        21.021 m/s on the paper's structure, the envelope's middle on another) and ``gamma``
         (default 0): every gain's auxiliary equilibrium is then that trim. A path: a TOML or
         JSON file holding ``x`` and ``u`` (top level or under ``[reference]``), or
         ``state`` and ``input`` (what ``trustuav trim --json`` prints).
@@ -75,13 +78,17 @@ def reference_point(
 
     if (airspeed is not None or gamma is not None) and not (isinstance(at, str) and at == "trim"):
         raise TrustUAVError("--airspeed and --gamma choose a trim: they apply to --at trim only")
-    if isinstance(at, str) and at == "paper":
-        from ..model.paper_data import paper_reference
+    from ..model.paper_data import default_airspeed, default_point, require_paper_structure
 
-        x, u = paper_reference()
-        label = "paper"
+    if at is None:
+        x, u, label = default_point(aircraft)
+    elif isinstance(at, str) and at == "paper":
+        require_paper_structure(
+            aircraft, "--at paper (the paper's reference point)", "use --at trim [--airspeed V]"
+        )
+        x, u, label = default_point(aircraft)
     elif isinstance(at, str) and at == "trim":
-        V = 21.021 if airspeed is None else check.real(airspeed, "airspeed")
+        V = default_airspeed(aircraft) if airspeed is None else check.real(airspeed, "airspeed")
         g = 0.0 if gamma is None else check.real(gamma, "gamma")
         op = trim(aircraft, V, g)
         x, u = op.state, op.input
@@ -108,7 +115,7 @@ def reference_point(
     return np.asarray(x, float), np.asarray(u, float), label
 
 
-def reference_model(aircraft: Aircraft, at="paper", *, airspeed=None, gamma=None) -> LinearModel:
+def reference_model(aircraft: Aircraft, at=None, *, airspeed=None, gamma=None) -> LinearModel:
     """The linear model at :func:`reference_point`'s point."""
     x, u, _ = reference_point(aircraft, at, airspeed=airspeed, gamma=gamma)
     return linearize(aircraft, x, u)

@@ -120,9 +120,10 @@ def transients(controller: Controller, starts, *, horizon: float = 30.0, dt: flo
     from ..engine._api import broadcast, capacity, run_chunked
     from ..engine._kernel import flight_batch
 
-    X0 = np.atleast_2d(np.asarray(starts, float))
+    X0 = np.atleast_2d(check.vector(starts, "starts", 4, batch=True, what="[V, alpha, theta, q]"))
     S = X0.shape[0]
     horizon, dt = check.positive(horizon, "horizon"), check.positive(dt, "dt")
+    check.samples(horizon / dt + 1, f"a flight of {horizon:g} s every {dt:g} s", "lengthen dt or shorten it")
     n = round(horizon / dt) + 1
     t = np.linspace(0.0, horizon, n)
     pad = np.full(capacity(n), horizon)

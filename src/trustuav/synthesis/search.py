@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .. import _checks as check
 from .._numerics import sort_poles
 from ..controllers.poles import representatives
 from ..errors import TrustUAVError
@@ -357,7 +358,7 @@ def phase_arg(on_phase, arg: str = "on_phase"):
 def prepare_starts(starts, x0_default) -> np.ndarray:
     if starts is None:
         return np.asarray(x0_default, float)[None]
-    S = np.atleast_2d(np.asarray(starts, float))
+    S = np.atleast_2d(check.vector(starts, "starts", 4, batch=True, what="[V, alpha, theta, q]"))
     if S.ndim != 2 or S.shape[1] != 4 or S.shape[0] < 1 or not np.all(np.isfinite(S)):
         raise TrustUAVError(f"starting states must be rows of 4 finite numbers, got shape {S.shape}")
     return S
