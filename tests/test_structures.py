@@ -42,6 +42,7 @@ def _everyday(ac, cs, x0, t_d):
     tu.trim(ac, 24.0, 0.01)
 
 
+@pytest.mark.slow  # compiles every everyday kernel for the Aerosonde first: about 30 s cold
 def test_the_aerosonde_is_compiled_once_and_new_data_compiles_nothing(aerosonde):
     op, cs = _design(aerosonde)
     x0 = op.state + np.array([0.0, 2e-4, 1e-4, 1e-4])
@@ -186,6 +187,7 @@ def test_a_users_structure_end_to_end_design_and_a_verified_switch():
     assert abs(v.final_distance - np.linalg.norm(y[:4] - x_a)) < 1e-6
 
 
+@pytest.mark.slow  # the mission's FCM set over its variants: about 10 s cold
 def test_an_aerosonde_mission_takes_its_own_parameters_as_uncertain(tmp_path):
     from trustuav.supervisor.mission import MissionError, load_mission
 

@@ -254,7 +254,7 @@ def run_study(
                     "input_upper": list(ac.input_upper),
                     "V_range": list(ac.V_range),
                     "alpha_range": list(ac.alpha_range),
-                    "source": str(src),
+                    "source": os.path.relpath(src, out.resolve()),
                 },
                 allow_nan=True,
                 indent=1,
@@ -347,7 +347,7 @@ img{{max-width:100%;height:auto}}</style></head><body>
 <p><strong>Answer.</strong> {html.escape(answer)}</p>
 <h2>Trim</h2>
 <p>Level flight at V = {op.airspeed:g} m/s: α = {op.state[1]:.5f} rad, {html.escape(n0)} = {op.input[0]:.5f},
-{html.escape(n1)} = {op.input[1]:+.5f} rad (residual {op.residual_norm:.1e}). {html.escape(reach)}.
+{html.escape(n1)} = {op.input[1]:+.5f} rad (residual {op.residual_norm:.1e}). {html.escape(reach[:1].upper() + reach[1:])}.
 The library flies γ* = {g_climb:+.4f} and {g_descend:+.4f} rad
 ({html.escape(picked)}).</p>
 <h2>FCM library</h2>
