@@ -91,6 +91,20 @@ def _valid(w, tmp_path) -> dict:
         "monitor_trajectory": dict(trajectory=tu.simulate(ac, G3, x0, 0.5)),
         "paper_controllers": dict(aircraft=ac),
         "parse_poles": dict(text=poles),
+        "region_of_attraction": dict(
+            aircraft=ac,
+            controller=G3,
+            method="quadratic",
+            input_policy="check",
+            box=[5.0, 0.25, 0.5, 2.0],
+            samples=1000,
+            epsilon=1e-3,
+            delta=1e-3,
+            seed=0,
+            budget=10.0,
+            basin=None,
+            cache=False,
+        ),
         "robust": dict(model=model, poles=poles, method="YT", name="R", allow_unstable=False),
         "save_controllers": dict(controllers=[G3], path=tmp_path / "c.toml", overwrite=False),
         "simulate": dict(
@@ -223,6 +237,21 @@ METHODS = sorted(
 ``to_control`` and ``Aircraft.default`` take none)."""
 
 
+def _certificate(controller):
+    """A certificate built by hand (no computation): a small ellipsoid about x_a."""
+    xa = tu.auxiliary_equilibrium(controller).state
+    return tu.Certificate(
+        fcm=controller.name,
+        center=xa,
+        method="quadratic",
+        guarantee="proof",
+        input_policy="check",
+        V_spec={"kind": "quadratic", "P": np.diag([4.0, 100.0, 25.0, 1.0]).tolist()},
+        level=0.01,
+        box=np.array([5.0, 0.25, 0.5, 2.0]),
+    )
+
+
 def _valid_methods(w, tmp_path) -> dict:
     """A valid call of each public method: (class, method) -> (object, keyword arguments)."""
     ac, cs, x0 = w["ac"], w["cs"], w["x0"]
@@ -249,6 +278,10 @@ def _valid_methods(w, tmp_path) -> dict:
             ac,
             dict(status=5, bound=6, x=x0, x_lo=[-np.inf, -np.inf, -0.01, -np.inf], x_hi=[np.inf] * 4),
         ),
+        ("Certificate", "V"): (_certificate(G3), dict(x=x0)),
+        ("Certificate", "contains"): (_certificate(G3), dict(x=x0)),
+        ("Certificate", "from_dict"): (tu.Certificate, dict(d=_certificate(G3).to_dict(), controller=G3)),
+        ("Certificate", "plot"): (_certificate(G3), dict(fig=None, slices=None)),
         ("Controller", "control"): (G3, dict(x=x0)),
         ("Model", "from_function"): (tu.Model, dict(w["user_model_args"])),
         ("Monitor", "at"): (mon, dict(t=1.0)),
@@ -332,6 +365,7 @@ NOT_WALKED = {
     "Verification": "built by verify_switch() and verify_switches()",
     "Candidate": "built by transcription(), one per child",
     "FCM": "built by auxiliary_equilibrium()",
+    "Certificate": "built by region_of_attraction() (or Certificate.from_dict, walked as a method)",
     "OperatingPoint": "built by trim()",
     "LinearModel": "built by linearize() (the design functions take it from there)",
     "Model": "built by Model.from_function() (walked there) or shipped (the built-in structures)",

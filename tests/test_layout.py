@@ -18,6 +18,7 @@ LAYERS = [
     {"model"},
     {"controllers"},
     {"analysis"},
+    {"certify"},
     {"synthesis"},
     {"sweep"},
     {"supervisor"},

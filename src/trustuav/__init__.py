@@ -37,6 +37,8 @@ __getattr__, __dir__, __all__ = _lazy.attach(
             "verify_switch",
             "verify_switches",
         ],
+        "certify.certificate": ["Certificate"],
+        "certify.roa": ["region_of_attraction"],
         "controllers.controller": ["Controller"],
         "controllers.files": ["load_controllers", "paper_controllers", "save_controllers"],
         "controllers.methods": ["given", "lfc", "lfc_family", "lqr", "robust"],

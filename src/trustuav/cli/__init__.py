@@ -8,7 +8,7 @@ One module per command group: :mod:`.analysis` (trim, linearize, design, aux),
 
 from __future__ import annotations
 
-from . import analysis, cache, flight, mission, sweep, synthesis  # noqa: F401  (registers the commands)
+from . import analysis, cache, certify, flight, mission, sweep, synthesis  # noqa: F401  (registers the commands)
 from ._common import app
 
 __all__ = ["app", "main"]

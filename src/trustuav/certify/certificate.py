@@ -1,0 +1,227 @@
+"""The :class:`Certificate`: a region of attraction about x_a and what vouches for it.
+
+The set is ``{x : V(x − center) ≤ level}``, x in SI units and radians, states
+``[V, alpha, theta, q]``; a statistical certificate's set is further restricted to its
+``domain`` (a box about x_a, a slab across the basin's thin direction, and under ``check`` the
+states whose commands are within the limits), where it was fitted and tested. ``to_dict`` gives
+the JSON contract of
+``trustuav roa --json`` (docs/certificates.md): keys may be added, never renamed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .. import _checks as check
+from .._numerics import ShortRepr, json_safe
+from . import _poly
+
+__all__ = ["GUARANTEES", "METHODS", "Certificate"]
+
+METHODS = ("quadratic", "sos", "statistical")
+"""The methods of the contract; ``sos`` is not built in this version (docs/certificates.md)."""
+
+GUARANTEES = {"quadratic": "proof", "sos": "proof", "statistical": "statistical"}
+
+CONTRACT_KEYS = (
+    "fcm",
+    "center",
+    "method",
+    "guarantee",
+    "input_policy",
+    "V",
+    "level",
+    "box",
+    "basin_fraction",
+    "box_fraction",
+    "epsilon",
+    "delta",
+    "samples",
+    "failures",
+    "seconds",
+)
+"""The keys of every certificate's JSON object (more may follow them)."""
+
+
+@dataclass(frozen=True, eq=False, repr=False)
+class Certificate(ShortRepr):
+    """A region of attraction about the auxiliary equilibrium ``center`` of controller ``fcm``.
+
+    Attributes
+    ----------
+    fcm : str
+    center : ndarray, shape (4,)
+        x_a.
+    method : {"quadratic", "statistical"}
+    guarantee : {"proof", "statistical"}
+        ``proof``: every state of the set converges to x_a (on the model, up to floating-point
+        rounding); ``statistical``: a state drawn uniformly from the set fails with probability
+        at most ``epsilon``, at confidence ``1 − delta``.
+    input_policy : {"check", "ignore"}
+    V_spec : dict
+        ``{"kind": "quadratic", "P": 4×4}`` or ``{"kind": "polynomial", "exponents": [[i, j, k,
+        l], ...], "coefficients": [...]}``, a function of ``x − center``.
+    level : float
+    box : ndarray, shape (4,)
+        The sampling box's half-widths.
+    basin_fraction : float or None
+        Of the simulated basin's states, the share inside the set.
+    box_fraction : float or None
+        The set's share of the box's volume (Monte Carlo).
+    epsilon, delta : float or None
+        The statistical guarantee (None for a proof).
+    samples, failures : int
+        States drawn inside the set and flown, and how many did not converge: the scenario
+        test (statistical), or the basin's states that fell inside the set (proof: any failure
+        there would contradict the proof, and is reported, never hidden).
+    seconds : float
+        Time to compute the certificate (the basin's flights not included).
+    domain : dict or None
+        Where a statistical set holds: ``{"box": half-widths about x_a, "slab": {"normal": n,
+        "range": [lo, hi]} (lo ≤ n·(x − center) ≤ hi), "input_limits": bool}``.
+    info : dict
+        More: the proof's search, the basin, the test.
+    """
+
+    fcm: str
+    center: np.ndarray
+    method: str
+    guarantee: str
+    input_policy: str
+    V_spec: dict
+    level: float
+    box: np.ndarray
+    basin_fraction: float | None = None
+    box_fraction: float | None = None
+    epsilon: float | None = None
+    delta: float | None = None
+    samples: int = 0
+    failures: int = 0
+    seconds: float = 0.0
+    domain: dict | None = None
+    info: dict = field(default_factory=dict)
+    _limits: tuple | None = field(default=None, repr=False)
+
+    # ---- the set
+    def V(self, x):
+        """``V(x − center)`` for ``x`` of shape (4,) (a float) or (N, 4) (an array)."""
+        X = check.vector(x, "x", 4, batch=True, what="[V, alpha, theta, q] (4 numbers)")
+        E = np.atleast_2d(X) - self.center
+        if self.V_spec["kind"] == "quadratic":
+            P = np.asarray(self.V_spec["P"], float)
+            v = np.einsum("ni,ij,nj->n", E, P, E)
+        else:
+            v = _poly.evaluate(self.V_spec["exponents"], self.V_spec["coefficients"], E)
+        return float(v[0]) if np.ndim(X) == 1 else v
+
+    def contains(self, x):
+        """Whether each state is in the set: a bool for ``x`` of shape (4,), an array for (N, 4)."""
+        X = check.vector(x, "x", 4, batch=True, what="[V, alpha, theta, q] (4 numbers)")
+        X2 = np.atleast_2d(X)
+        inside = np.atleast_1d(self.V(X2)) <= self.level
+        if self.domain is not None:
+            box = np.asarray(self.domain["box"], float)
+            inside &= np.all(np.abs(X2 - self.center) <= box, axis=1)
+            slab = self.domain.get("slab")
+            if slab is not None:
+                t = (X2 - self.center) @ np.asarray(slab["normal"], float)
+                inside &= (t >= slab["range"][0]) & (t <= slab["range"][1])
+            if self.domain.get("input_limits") and self._limits is not None:
+                G, x_ref, u_ref, lo, hi = self._limits
+                u = u_ref - (X2 - x_ref) @ G.T
+                inside &= np.all((u >= lo) & (u <= hi), axis=1)
+        return bool(inside[0]) if np.ndim(X) == 1 else inside
+
+    # ---- output
+    def to_dict(self) -> dict:
+        """The JSON contract (module docstring), then ``domain`` and ``info``."""
+        d = {
+            "fcm": self.fcm,
+            "center": np.asarray(self.center).tolist(),
+            "method": self.method,
+            "guarantee": self.guarantee,
+            "input_policy": self.input_policy,
+            "V": self.V_spec,
+            "level": self.level,
+            "box": np.asarray(self.box).tolist(),
+            "basin_fraction": self.basin_fraction,
+            "box_fraction": self.box_fraction,
+            "epsilon": self.epsilon,
+            "delta": self.delta,
+            "samples": int(self.samples),
+            "failures": int(self.failures),
+            "seconds": self.seconds,
+            "domain": self.domain,
+        }
+        d.update(self.info)
+        return json_safe(d)
+
+    @classmethod
+    def from_dict(cls, d: dict, controller=None) -> Certificate:
+        """A certificate from :meth:`to_dict`'s output (``controller`` restores a domain's input
+        limits)."""
+        from collections.abc import Mapping
+
+        if not isinstance(d, Mapping) or any(
+            k not in d for k in ("fcm", "center", "method", "V", "level", "box")
+        ):
+            raise check.wrong("d", "a certificate's dict (Certificate.to_dict())", d)
+        if controller is not None:
+            from ..controllers.controller import controller_arg
+
+            controller_arg(controller)
+        info = {k: v for k, v in d.items() if k not in (*CONTRACT_KEYS, "domain")}
+        return cls(
+            fcm=d["fcm"],
+            center=np.asarray(d["center"], float),
+            method=d["method"],
+            guarantee=d["guarantee"],
+            input_policy=d["input_policy"],
+            V_spec=d["V"],
+            level=float(d["level"]),
+            box=np.asarray(d["box"], float),
+            basin_fraction=d.get("basin_fraction"),
+            box_fraction=d.get("box_fraction"),
+            epsilon=d.get("epsilon"),
+            delta=d.get("delta"),
+            samples=int(d.get("samples") or 0),
+            failures=int(d.get("failures") or 0),
+            seconds=float(d.get("seconds") or 0.0),
+            domain=d.get("domain"),
+            info=info,
+            _limits=None if controller is None else limits_of(controller),
+        )
+
+    def plot(self, fig=None, *, slices=None):
+        """The V–α and θ–q slices through x_a with this set's boundary (and the basin shaded, when
+        ``slices``, from :func:`trustuav.certify.figures.slice_basins`, are given), into ``fig``
+        (a matplotlib Figure) or a new one. Returns the Figure."""
+        from .figures import SliceBasin, roa_figure
+
+        if fig is not None:
+            from matplotlib.figure import FigureBase
+
+            check.instance(fig, "fig", FigureBase, "None or a matplotlib Figure")
+        if slices is not None and (
+            not isinstance(slices, (list, tuple))
+            or len(slices) != 2
+            or not all(isinstance(s, SliceBasin) for s in slices)
+        ):
+            raise check.wrong(
+                "slices", "None or the two SliceBasins of trustuav.certify.figures.slice_basins()", slices
+            )
+        return roa_figure([self], slices=slices, fig=fig)
+
+
+def limits_of(controller) -> tuple:
+    """``(G, x_ref, u_ref, u_lo, u_hi)``: what a domain's input-limit test needs."""
+    ac = controller.aircraft
+    return (
+        controller.gain,
+        controller.x_ref,
+        controller.u_ref,
+        np.asarray(ac.u_lower, float),
+        np.asarray(ac.u_upper, float),
+    )
