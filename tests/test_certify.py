@@ -24,6 +24,10 @@ from trustuav.engine._interval import RULES, Interval, interval_eval
 jax = jax_module()
 import jax.numpy as jnp  # noqa: E402
 
+# Cold, the interval programs of two structures take minutes to compile on 2 cores: the whole
+# module runs under `make test-slow` (and CI), not `make test`.
+pytestmark = pytest.mark.slow
+
 BOX = np.array([5.0, 0.25, 0.5, 2.0])
 
 
