@@ -76,6 +76,34 @@ def main(argv=None) -> int:
     methods = args.method or ["quadratic", "statistical"]
     rows = []
     t_all = time.perf_counter()
+
+    def result():
+        return {
+            "benchmark": "roa",
+            "date": datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
+            "machine": {
+                "cpus": os.cpu_count(),
+                "platform": platform.platform(),
+                "python": platform.python_version(),
+            },
+            "samples": args.samples,
+            "budget": args.budget,
+            "goals": {
+                "proof_basin_fraction": 0.10,
+                "statistical_basin_fraction": 0.90,
+                "epsilon": 1e-3,
+                "delta": 1e-3,
+                "proof_seconds_per_fcm": 120.0,
+            },
+            "rows": rows,
+            "total_seconds": time.perf_counter() - t_all,
+        }
+
+    def save():  # after every row, so that a run cut short keeps what it measured
+        if args.out:
+            with open(args.out, "w", encoding="utf-8") as fh:
+                fh.write(json.dumps(result(), indent=1) + "\n")
+
     for policy in policies:
         for name in names:
             c = cs[name]
@@ -101,6 +129,7 @@ def main(argv=None) -> int:
                     )
                 except tu.TrustUAVError as e:
                     rows.append({"fcm": name, "input_policy": policy, "method": m, "error": str(e)})
+                    save()
                     print(f"  {m}: {e}", file=sys.stderr)
                     continue
                 wall = time.perf_counter() - t1
@@ -139,36 +168,15 @@ def main(argv=None) -> int:
                 else:
                     row["test"] = cert.info.get("test")
                 rows.append(row)
+                save()
                 print(
                     f"  {m}: basin {100 * (cert.basin_fraction or 0):.2f} %, "
                     f"box {100 * cert.box_fraction:.4f} %, "
                     f"{cert.seconds:.1f} s, failures {cert.failures}/{cert.samples}",
                     file=sys.stderr,
                 )
-    result = {
-        "benchmark": "roa",
-        "date": datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
-        "machine": {
-            "cpus": os.cpu_count(),
-            "platform": platform.platform(),
-            "python": platform.python_version(),
-        },
-        "samples": args.samples,
-        "budget": args.budget,
-        "goals": {
-            "proof_basin_fraction": 0.10,
-            "statistical_basin_fraction": 0.90,
-            "epsilon": 1e-3,
-            "delta": 1e-3,
-            "proof_seconds_per_fcm": 120.0,
-        },
-        "rows": rows,
-        "total_seconds": time.perf_counter() - t_all,
-    }
-    text = json.dumps(result, indent=1)
-    if args.out:
-        with open(args.out, "w", encoding="utf-8") as fh:
-            fh.write(text + "\n")
+    text = json.dumps(result(), indent=1)
+    save()
     if args.json:
         print(text)
     return 0

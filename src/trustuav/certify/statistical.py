@@ -345,7 +345,7 @@ def _draw_inside(exps, coefs, level, xa, box, N, rng, aircraft, controller, chec
         k = int(np.argmax(np.abs(nrm * box)))
         rest = [i for i in range(4) if i != k]
         t_lo, t_hi = slab["range"]
-    while kept < N and drawn < 20000 * N:
+    while kept < N and drawn < 2000 * N:
         m = 200_000
         if slab is None:
             E = (2.0 * rng.random((m, 4)) - 1.0) * box
