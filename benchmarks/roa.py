@@ -5,7 +5,9 @@ For each of the paper's FCMs G1..G4 and each input policy (``ignore``, ``check``
 - the simulated basin: ``--samples`` states (default 10^5) uniform in the box about x_a
   (V ± 5 m/s, α ± 0.25 rad, θ ± 0.5 rad, q ± 2 rad/s; under ``check``, in the part of it where
   the commands are within their limits), each flown 60 s by the batched engine;
-- the quadratic certificate (a proof; default budget 120 s), and the statistical one
+- the quadratic certificate (a proof; default budget 120 s), the sos one (a proof: a quartic V
+  from SOS programming on a Taylor model, re-proved on the full model; same budget; only when
+  asked with ``--method sos``), and the statistical one
   (ε = δ = 10^-3, N = 8007 draws inside the set, each flown 60 s);
 - for each: ``basin_fraction`` (share of the basin's states inside the set), ``box_fraction``
   (the set's share of the box, Monte Carlo over 4·10^5 states), ``seconds`` (the certificate's
@@ -22,6 +24,7 @@ are reused.
     python benchmarks/roa.py --json                # all, JSON on stdout
     python benchmarks/roa.py --out roa.json        # and to a file
     python benchmarks/roa.py --fcm G3 --policy ignore --samples 20000
+    python benchmarks/roa.py --method sos --out roa-sos.json
 """
 
 from __future__ import annotations
@@ -38,18 +41,34 @@ import numpy as np
 
 
 def _interior_check(cert, controller, n=200, seed=12):
-    """Fly n states uniform inside a quadratic proof set; how many converge (and keep their
-    commands within the limits under check)."""
+    """Fly n states uniform inside a proof set (quadratic: inside the ellipsoid; sos: by rejection
+    from a box about the set in the coordinates of its quadratic start); how many converge (and
+    keep their commands within the limits under check)."""
     from trustuav.certify.basin import fly_states
 
-    P = np.asarray(cert.V_spec["P"], float)
     if not cert.level > 0:
         return {"flown": 0, "converged": 0}
-    L = np.linalg.cholesky(P / cert.level)
     rng = np.random.default_rng(seed)
-    g = rng.normal(size=(n, 4))
-    g *= (rng.random((n, 1)) ** 0.25) / np.linalg.norm(g, axis=1, keepdims=True)
-    X = cert.center + np.linalg.solve(L.T, g.T).T
+    if cert.V_spec["kind"] == "quadratic":
+        P = np.asarray(cert.V_spec["P"], float)
+        L = np.linalg.cholesky(P / cert.level)
+        g = rng.normal(size=(n, 4))
+        g *= (rng.random((n, 1)) ** 0.25) / np.linalg.norm(g, axis=1, keepdims=True)
+        X = cert.center + np.linalg.solve(L.T, g.T).T
+    else:
+        L = np.linalg.cholesky(np.asarray(cert.info["proof"]["quadratic_start"]["P"], float))
+        R = np.sqrt(cert.level / cert.info["proof"]["v_lower_bound"])
+        found = []
+        for _ in range(50):
+            Z = (2.0 * rng.random((200_000, 4)) - 1.0) * R
+            Xc = cert.center + np.linalg.solve(L.T, Z.T).T
+            found.append(Xc[cert.contains(Xc)])
+            if sum(len(f) for f in found) >= n:
+                break
+        X = np.concatenate(found)[:n]
+        n = len(X)
+        if n == 0:
+            return {"flown": 0, "converged": 0}
     conv, within, _ = fly_states(controller.aircraft, controller, X, 60.0)
     ok = within if cert.input_policy == "check" else conv
     return {"flown": n, "converged": int(ok.sum())}
@@ -59,7 +78,9 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--fcm", action="append", help="FCM name (repeat; default G1..G4)")
     ap.add_argument("--policy", action="append", choices=("ignore", "check"), help="input policy (repeat)")
-    ap.add_argument("--method", action="append", choices=("quadratic", "statistical"), help="method (repeat)")
+    ap.add_argument(
+        "--method", action="append", choices=("quadratic", "sos", "statistical"), help="method (repeat)"
+    )
     ap.add_argument("--samples", type=int, default=100_000)
     ap.add_argument("--budget", type=float, default=120.0, help="seconds for a proof")
     ap.add_argument("--json", action="store_true", help="print the results as JSON")
@@ -161,6 +182,24 @@ def main(argv=None) -> int:
                             "budget_hit",
                             "local_radius",
                             "shape_seconds",
+                            "proof_seconds",
+                        )
+                    }
+                    row["interior_check"] = _interior_check(cert, c)
+                elif m == "sos":
+                    pr = cert.info["proof"]
+                    row["proof"] = {
+                        k: pr[k]
+                        for k in (
+                            "boxes",
+                            "counterexamples",
+                            "budget_hit",
+                            "local_radius",
+                            "taylor_level",
+                            "over_claim",
+                            "sos_iterations",
+                            "quadratic_seconds",
+                            "sos_seconds",
                             "proof_seconds",
                         )
                     }

@@ -279,12 +279,6 @@ def test_region_of_attraction_proves_a_quadratic_set_whose_states_converge(contr
     _check_proof_certificate(cert, c)
 
 
-def test_sos_is_refused_in_one_line(controllers):
-    c = controllers["G3"]
-    with pytest.raises(tu.ArgumentError, match=r"'sos'.*not built"):
-        tu.region_of_attraction(c.aircraft, c, method="sos")
-
-
 def test_the_local_bound_tells_a_definite_hessian():
     from trustuav.certify._bnb import local_margin
 
@@ -305,7 +299,6 @@ def test_the_scenario_bound_sample_count():
 @pytest.mark.parametrize(
     ("args", "words"),
     [
-        (["--method", "sos"], "--method sos"),
         (["--method", "lyapunov"], "--method must be one of"),
         (["--input-policy", "saturate"], "--input-policy must be check or ignore"),
         (["--samples", "10"], "--samples must be at least 100"),
@@ -372,7 +365,7 @@ def test_roa_json_is_the_contract_and_the_slices_are_drawn(runner, tmp_path, fak
     assert res.exit_code == 0, (res.output, res.exception)
     got = json.loads(res.stdout)
     assert [(c["fcm"], c["method"]) for c in got] == [
-        (g, m) for g in ("G1", "G2", "G3", "G4") for m in ("quadratic", "statistical")
+        (g, m) for g in ("G1", "G2", "G3", "G4") for m in ("quadratic", "sos", "statistical")
     ]
     for c in got:
         assert list(c)[: len(CONTRACT_KEYS)] == list(CONTRACT_KEYS)

@@ -357,6 +357,8 @@ def prove(
     max_boxes: int = 2_000_000,
     min_width: float = 1e-6,
     max_seconds: float | None = None,
+    start: tuple | None = None,
+    v_floor: float = 0.0,
 ) -> Proof:
     """Prove V̇ < 0 on ``{V ≤ c}`` but x_a for the largest level ``c ≤ c0`` this search reaches
     (see the module's docstring).
@@ -383,13 +385,22 @@ def prove(
     max_seconds : float, optional
         A time budget, treated like the box budget (counted from the first bounds, so that a
         first compilation does not eat it).
+    start : (ndarray (M, 4), ndarray (M, 4)), optional
+        The first boxes ``[lo, hi]`` (they must cover the outer box, e.g. a grid over it), in
+        place of the outer box alone: the first calls then bound full batches.
+    v_floor : float
+        A known bound ``V(z) ≥ v_floor · |z|²`` (kind ``"poly"``): it tightens V's lower bound
+        on boxes, so that boxes left open by a budget lower the level less.
     """
     t0 = time.perf_counter()
     c = float(c0)
     R = np.full(4, np.sqrt(c0)) if outer is None else np.asarray(outer, float)
-    lo, hi = (-R)[None].copy(), R[None].copy()
-    prio = np.zeros(1)
-    depths = np.zeros(1, int)
+    if start is None:
+        lo, hi = (-R)[None].copy(), R[None].copy()
+    else:
+        lo, hi = (np.array(a, float).reshape(-1, 4) for a in start)
+    prio = np.zeros(lo.shape[0])
+    depths = np.zeros(lo.shape[0], int)
     w_min = min_width * float(R.max())
     boxes = proven = n_local = cex = depth = 0
     local_r = 0.0
@@ -414,6 +425,8 @@ def prove(
         phi = np.concatenate([bhi, np.repeat(bhi[-1:], pad, 0)]) if pad else bhi
         b = bounds_batch(d, plo, phi, kind=kind, exponents=exponents)
         b = Bounds(*(np.asarray(a)[:n] for a in b))
+        if v_floor > 0:
+            b = b._replace(v_lo=np.maximum(b.v_lo, v_floor * _ball_vlo(blo, bhi)))
         if t_run is None:
             t_run = time.perf_counter()
         boxes += n

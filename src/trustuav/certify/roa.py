@@ -4,7 +4,9 @@
   the level proven by interval branch-and-bound on the full model. Guarantee ``proof``.
 - ``statistical`` (:mod:`.statistical`): a polynomial set fitted to the simulated basin and
   tested by the scenario bound. Guarantee ``statistical``.
-- ``sos`` is part of the contract but not built in this version: asking for it is an error.
+- ``sos`` (:mod:`.sos`): a quartic V found by SOS programming on a degree-3 Taylor model of
+  the closed loop, its level re-proved on the full model by the same branch-and-bound.
+  Guarantee ``proof``.
 
 Each certificate is measured against the simulated basin of the same input policy
 (:func:`~trustuav.certify.basin.simulate_basin`): ``basin_fraction`` is the share of the
@@ -28,12 +30,7 @@ from ..model.aircraft import aircraft_arg
 from .basin import Basin, box_arg, simulate_basin
 from .certificate import GUARANTEES, METHODS, Certificate, limits_of
 
-__all__ = ["METHODS", "SOS_MISSING", "region_of_attraction"]
-
-SOS_MISSING = (
-    "method 'sos' (a polynomial V by SOS programming, its level re-proved on the full model) is not "
-    "built in this version of trustuav; use 'quadratic' (a proof) or 'statistical'"
-)
+__all__ = ["METHODS", "region_of_attraction"]
 
 BOX_SAMPLES = 400_000
 """Uniform states in the box for a certificate's ``box_fraction`` (only its set is evaluated)."""
@@ -88,8 +85,7 @@ def region_of_attraction(
     ----------
     aircraft : Aircraft
     controller : Controller
-    method : {"quadratic", "statistical"}
-        ``"sos"`` is part of the contract but not built in this version (an ArgumentError).
+    method : {"quadratic", "sos", "statistical"}
     input_policy : {"check", "ignore"}
         ``check``: the commands must stay within their limits too (proven on the whole set for
         a proof).
@@ -105,7 +101,9 @@ def region_of_attraction(
         Seed of the basin's draws (the test's is derived from it).
     budget : float
         Seconds a proof may take (the quadratic method gives 40 % to shaping P and 60 % to the
-        branch-and-bound; a smaller budget gives a smaller, still proven, set).
+        branch-and-bound; sos about 12 % to the quadratic P it starts from, 22 % to the SOS
+        program and 40 % to the branch-and-bound; a smaller budget gives a smaller, still
+        proven, set).
     basin : Basin, optional
         A basin already flown (same controller, policy and box), to share between methods.
     cache : bool
@@ -118,8 +116,6 @@ def region_of_attraction(
     aircraft_arg(aircraft)
     controller_arg(controller)
     method = check.choice(method, "method", METHODS)
-    if method == "sos":
-        raise ArgumentError(SOS_MISSING, check.name("method"))
     input_policy = check.choice(input_policy, "input_policy", ("check", "ignore"))
     box = box_arg(box)
     samples = check.integer(samples, "samples", lo=1, hi=10_000_000)
@@ -194,6 +190,40 @@ def _compute(
             "rounding": "float64, round-to-nearest: not outward-rounded",
         }
         eps = dlt = None
+    elif method == "sos":
+        from .sos import sos_certificate
+
+        try:
+            r = sos_certificate(
+                aircraft,
+                controller,
+                xa,
+                check_inputs=check_inputs,
+                seed=seed,
+                budget=budget,
+                targets=basin.states[basin.inside],
+            )
+        except np.linalg.LinAlgError as e:
+            raise ArgumentError(f"no sos certificate for {controller.name}: {e}", "method") from None
+        V_spec = {"kind": "polynomial", "exponents": r.exponents, "coefficients": r.coefficients}
+        level = r.level
+        info["proof"] = {
+            **r.proof.to_dict(),
+            "taylor_level": r.taylor_level,
+            "over_claim": (r.taylor_level / r.level) if r.level > 0 else None,
+            "taylor_degree": 3,
+            "sos_iterations": r.iterations,
+            "sos_levels": r.levels,
+            "proof_passes": [p.to_dict() for p in r.proofs],
+            "quadratic_start": {"P": r.P.tolist(), "proven_level": r.quadratic_level},
+            "v_lower_bound": r.min_eig,
+            "quadratic_seconds": r.quadratic_seconds,
+            "sos_seconds": r.sos_seconds,
+            "proof_seconds": r.proof_seconds,
+            "notes": r.notes,
+            "rounding": "float64, round-to-nearest: not outward-rounded",
+        }
+        eps = dlt = None
     else:
         from .statistical import statistical_certificate
 
@@ -210,6 +240,14 @@ def _compute(
             "epsilon_target": epsilon,
             "seconds": r.seconds,
         }
+    if GUARANTEES[method] == "proof" and not level > 0:
+        # an empty set is no certificate: said, and never cached as one
+        raise ArgumentError(
+            f"no {method} certificate for {controller.name}: the branch-and-bound proved no level "
+            f"within the budget of {budget:g} s. A search that found no set is not a proof that none "
+            "exists: a larger budget (or a less loaded machine: the budget is wall-clock time) may find one",
+            "budget",
+        )
     seconds = time.perf_counter() - t0
     cert = Certificate(
         fcm=controller.name,

@@ -25,8 +25,8 @@ from ._common import (
 from ._progress import phases
 
 ROA_METHODS = ("quadratic", "sos", "statistical", "all")
-ALL = ("quadratic", "statistical")
-"""What ``--method all`` computes: every method built in this version (``sos`` is not)."""
+ALL = ("quadratic", "sos", "statistical")
+"""What ``--method all`` computes: every method."""
 
 
 def _files(names, policy) -> list[str]:
@@ -52,8 +52,8 @@ def roa(
         typer.Option(
             "--method",
             help="quadratic (a proof: V = eᵀPe, level proven by interval branch-and-bound on the full "
-            "model), "
-            "statistical (a fitted set, scenario bound), or all (both). sos is not built in this version.",
+            "model), sos (a proof: a quartic V by SOS programming on a Taylor model, its level re-proved "
+            "on the full model), statistical (a fitted set, scenario bound), or all (the three).",
         ),
     ] = "all",
     input_policy: Annotated[
@@ -70,16 +70,12 @@ def roa(
     force: Annotated[bool, typer.Option("--force", help="Overwrite earlier results in --out.")] = False,
     as_json: JsonOpt = False,
 ):
-    """Regions of attraction about each FCM's x_a: proven (quadratic) or statistical sets, measured
+    """Regions of attraction about each FCM's x_a: proven (quadratic, sos) or statistical sets, measured
     against the simulated basin; certificates.json and the V–α / θ–q slices go to --out."""
     from .._io import check_output_dir
 
     if method not in ROA_METHODS:
         raise TrustUAVError(f"--method must be one of {', '.join(ROA_METHODS)}, got {method!r}")
-    if method == "sos":
-        from ..certify.roa import SOS_MISSING
-
-        raise TrustUAVError(SOS_MISSING.replace("method 'sos'", "--method sos"))
     if input_policy not in ("check", "ignore"):
         raise TrustUAVError(f"--input-policy must be check or ignore, got {input_policy!r}")
     if samples < 100:
@@ -127,7 +123,7 @@ def roa(
                         )
                     )
                 except TrustUAVError as e:
-                    if m != "statistical" or method != "all":
+                    if m not in ("statistical", "sos") or method != "all":
                         raise
                     missing.append(str(e))  # a basin too small to fit: said, and the others go on
             say(f"{name} ({k + 1}/{len(cs)}): the slices")

@@ -1,0 +1,508 @@
+"""An SOS certificate: a quartic ``V`` found by sum-of-squares programming on a Taylor model of the
+closed loop, its level then re-proved on the true model by interval branch-and-bound.
+
+1. **Coordinates.** ``z = Lᵀ(x − x_a)`` with ``LLᵀ = P``, the quadratic method's shaped P
+   (:func:`trustuav.certify.quadratic.quadratic_certificate`, given about an eighth of the budget),
+   scaled so that its estimated level is 1: the quadratic set is the unit ball in z, and every
+   coordinate of z is of order 1 on it, which keeps the SDPs well conditioned.
+2. **Taylor model.** ``ż = Lᵀ f_G(x_a + L⁻ᵀz)`` expanded to degree 3 about z = 0; its
+   coefficients are the exact derivatives of the engine's own closed loop
+   (:func:`trustuav.engine._dynamics.closed_loop`) by ``jax.jacfwd``: ``∂^α ż_i(0) / α!``.
+3. **SOS program** (cvxpy, Clarabel). ``V(z) = m(z)ᵀ Q m(z)`` with ``m = [z, z_i z_j]`` (14
+   monomials, V of degrees 2–4), ``Q ⪰ ε E`` (E the identity on the linear monomials), so that
+   ``V ≥ ε|z|²`` everywhere. On the set ``{V ≤ γ}`` the program asks, by the S-procedure,
+   ``−(V̇_T + ε₂|z|²) − s₂ (γ − V) ∈ Σ`` (V̇_T = ∇V·ż on the Taylor model; ``s₂ = zᵀSz``,
+   S ⪰ 0) and, for each envelope margin (and under ``check`` each input margin) ``a + bᵀz``,
+   ``(a + bᵀz) − s₃ (γ − V) ∈ Σ`` (s₃ ≥ 0). The products of unknowns are handled by the
+   standard alternation, starting from ``V = |z|²``:
+
+   - **s-step** (V fixed): the largest γ for which the multipliers exist, by bisection (each
+     try an SDP in S and the s₃); V is then divided by γ, so the Taylor-model level is 1;
+   - **V-step** (multipliers fixed, level 1): the V that minimises the mean of V over target
+     states (the simulated basin's converging states when given, else the unit ball of z):
+     the set is pulled over the basin, whose thin curved shape a quadratic cannot follow.
+
+   Each step keeps the previous V when its SDP fails; the loop ends on its time share.
+4. **Re-proof.** The Taylor model is only a model: its level over-claims. The level is proved
+   again on the full nonlinear model by :func:`trustuav.certify._bnb.prove` (kind ``"poly"``: V̇
+   = ∇V·f_G over boxes by the interval interpreter, the envelope and, under ``check``, the
+   input limits on the whole set, the boxes about x_a by the local Hessian bound), from level
+   :data:`START_LEVEL` (the Taylor model over-claims); a pass that runs out of time starts again
+   from half its level, and a proven level is raised by bisection towards the lowest level
+   refuted (or 1) while time is left. The outer box is ``|z_i| ≤ √(c/ε')``
+   with ``V ≥ ε'|z|²``: Q is projected onto the PSD cone and ε' is the least eigenvalue of its
+   Schur complement on the linear monomials (the minimum of ``m(z)ᵀQm(z)`` over the quadratic
+   monomials left free), which holds for the V written in the certificate. The search starts
+   from a grid of :data:`GRID`⁴ boxes over that box.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..engine._config import jax_module
+
+jax = jax_module()
+import jax.numpy as jnp  # noqa: E402
+
+from ..engine._dynamics import closed_loop  # noqa: E402
+from . import _poly  # noqa: E402
+from ._bnb import Data, Proof, prove  # noqa: E402
+
+__all__ = ["SOSResult", "sos_certificate", "taylor_model"]
+
+N = 4
+DEG_F = 3
+"""Degree of the Taylor model of ż."""
+V_BASIS = [e for e in _poly.exponents(N, 2) if 1 <= sum(e) <= 2]
+"""The Gram basis of V: V = m(z)ᵀ Q m(z) has every monomial of degree 2 to 4."""
+V_EXPONENTS = tuple(tuple(e) for e in _poly.exponents(N, 4) if 2 <= sum(e) <= 4)
+"""V's monomials in z (fixed, so that the branch-and-bound is compiled once)."""
+ALL6 = _poly.exponents(N, 6)
+IDX = {e: k for k, e in enumerate(ALL6)}
+EPS_V = 0.1
+"""``Q ⪰ EPS_V · E`` at level 1: V ≥ EPS_V |z|² (z in the units where the quadratic set is the
+unit ball), so the set lies in the ball of radius √(1/EPS_V) and the proof's outer box is small."""
+TARGET_RADIUS = 0.8
+"""Targets farther than this share of the set's largest radius 1/√EPS_V (in z) are left out."""
+START_LEVEL = 0.35
+"""The level of V (1 on the Taylor model) the re-proof starts from."""
+GRID = 6
+"""The branch-and-bound starts from a GRID⁴ grid of boxes over its outer box."""
+EPS_VDOT = 1e-4
+"""The margin ``−V̇_T ≥ EPS_VDOT |z|²`` asked on the Taylor model."""
+
+
+def _basis(lo: int, hi: int) -> list[tuple[int, ...]]:
+    return [e for e in _poly.exponents(N, hi) if lo <= sum(e) <= hi]
+
+
+def _add(a, b):
+    return tuple(i + j for i, j in zip(a, b))
+
+
+def _gram_map(basis) -> np.ndarray:
+    """The (210, n²) matrix taking vec(Q) to the coefficients of ``m(z)ᵀ Q m(z)``."""
+    n = len(basis)
+    G = np.zeros((len(ALL6), n * n))
+    for i, a in enumerate(basis):
+        for j, b in enumerate(basis):
+            G[IDX[_add(a, b)], i * n + j] += 1.0
+    return G
+
+
+def _mul_map(s: dict) -> np.ndarray:
+    """The (210, 210) matrix of multiplication by the fixed polynomial ``s`` (degrees ≤ 6)."""
+    M = np.zeros((len(ALL6), len(ALL6)))
+    for k, a in enumerate(ALL6):
+        for b, c in s.items():
+            e = _add(a, b)
+            if e in IDX:
+                M[IDX[e], k] += c
+    return M
+
+
+def _vec(p: dict) -> np.ndarray:
+    v = np.zeros(len(ALL6))
+    for e, c in p.items():
+        v[IDX[e]] += c
+    return v
+
+
+def _dict(v) -> dict:
+    return {e: float(c) for e, c in zip(ALL6, v) if c != 0.0}
+
+
+def taylor_model(aircraft, controller, xa, T, Tinv, degree: int = DEG_F) -> list[dict]:
+    """The Taylor polynomial to ``degree`` of ``ż = Tinv f_G(x_a + T z)`` about z = 0, one
+    ``{exponents: coefficient}`` per component: ``∂^α ż_i(0) / α!`` from ``jax.jacfwd`` of the
+    engine's closed loop."""
+    p, g = aircraft.params, controller.gains
+    xa_j, T_j, Ti_j = jnp.asarray(xa), jnp.asarray(T), jnp.asarray(Tinv)
+
+    def zdot(z):
+        return Ti_j @ closed_loop(p, g, xa_j + T_j @ z)
+
+    out = [dict() for _ in range(N)]
+    d = zdot
+    z0 = jnp.zeros(N)
+    for k in range(degree + 1):
+        D = np.asarray(d(z0))  # (N, N, ..., N): k derivative indices
+        for e in _poly.exponents(N, degree):
+            if sum(e) != k:
+                continue
+            idx = tuple(i for i in range(N) for _ in range(e[i]))
+            fact = math.prod(math.factorial(a) for a in e)
+            for i in range(N):
+                c = float(D[(i, *idx)]) / fact
+                if c != 0.0:
+                    out[i][e] = c
+        d = jax.jacfwd(d)
+    return out
+
+
+def _deriv_map(f: list[dict]) -> np.ndarray:
+    """The (210, 210) matrix taking V's coefficients to those of ``∇V · f``."""
+    M = np.zeros((len(ALL6), len(ALL6)))
+    for k, a in enumerate(ALL6):
+        if not 2 <= sum(a) <= 4:
+            continue
+        for i in range(N):
+            if a[i] == 0:
+                continue
+            da = tuple(a[j] - (j == i) for j in range(N))
+            for b, c in f[i].items():
+                e = _add(da, b)
+                if e in IDX:
+                    M[IDX[e], k] += a[i] * c
+    return M
+
+
+def _monomial_values(E, exps) -> np.ndarray:
+    """(len(E), len(exps)): each monomial at each row of E."""
+    return np.stack([np.prod(E ** np.asarray(e), axis=1) for e in exps], axis=1)
+
+
+@dataclass(frozen=True)
+class SOSResult:
+    """The certificate's V as a polynomial in ``e = x − x_a`` (``exponents``, ``coefficients``)
+    and in z (``z_coefficients`` over :data:`V_EXPONENTS`, with ``x = x_a + T z``), its proven
+    ``level``, the Taylor-model level (``taylor_level``: 1 by construction, V being scaled to
+    it) and the proofs; the SOS loop's record (``iterations``, ``levels``: γ of each s-step)
+    and the time of each step."""
+
+    exponents: list
+    coefficients: list
+    z_coefficients: np.ndarray
+    T: np.ndarray
+    level: float
+    taylor_level: float
+    proof: Proof
+    proofs: list
+    P: np.ndarray
+    quadratic_level: float
+    iterations: int
+    levels: list
+    min_eig: float
+    quadratic_seconds: float
+    sos_seconds: float
+    proof_seconds: float
+    notes: list = field(default_factory=list)
+
+
+def _solve(prob, cp):
+    try:
+        prob.solve(solver=cp.CLARABEL)
+    except (cp.error.SolverError, ValueError, ArithmeticError):
+        return False
+    return prob.status in ("optimal", "optimal_inaccurate")
+
+
+def _margins(aircraft, controller, xa, T, check_inputs):
+    """The affine margins ``a + bᵀz`` (envelope; inputs under check) that must stay positive."""
+    p = aircraft.params
+    rows = []
+    Vr, ar = np.asarray(p.V_range, float), np.asarray(p.alpha_range, float)
+    rows += [(xa[0] - Vr[0], T[0]), (Vr[1] - xa[0], -T[0]), (xa[1] - ar[0], T[1]), (ar[1] - xa[1], -T[1])]
+    if check_inputs:
+        G = np.asarray(controller.gain, float)
+        ua = np.asarray(controller.u_ref, float) - G @ (xa - np.asarray(controller.x_ref, float))
+        lo, hi = np.asarray(aircraft.u_lower, float), np.asarray(aircraft.u_upper, float)
+        GT = G @ T
+        for j in range(len(ua)):
+            rows += [(ua[j] - lo[j], -GT[j]), (hi[j] - ua[j], GT[j])]
+    # a limit at ±inf (e.g. no upper limit on the thrust) asks nothing
+    return [(float(a), np.asarray(b, float)) for a, b in rows if np.isfinite(a)]
+
+
+def sos_certificate(
+    aircraft,
+    controller,
+    xa,
+    *,
+    check_inputs: bool,
+    seed: int = 0,
+    budget: float = 120.0,
+    targets=None,
+    n_targets: int = 2000,
+) -> SOSResult:
+    """Find a quartic V by SOS programming on a Taylor model and re-prove its level on the true
+    model (module docstring).
+
+    Parameters
+    ----------
+    aircraft, controller
+    xa : ndarray (4,)
+        The auxiliary equilibrium.
+    check_inputs : bool
+        The commands must be within their limits on the set too (asked in the SOS program and
+        proven by the branch-and-bound).
+    seed : int
+    budget : float
+        Seconds in all: about 12 % for the quadratic P, 22 % for the SOS loop, 40 % for the
+        branch-and-bound (its compilation, once per machine, not counted).
+    targets : ndarray (M, 4), optional
+        States (x, not e) the set should cover, e.g. the simulated basin's converging states;
+        the V-step minimises the mean of V over (at most ``n_targets`` of) them.
+    n_targets : int
+    """
+    import cvxpy as cp
+
+    from .quadratic import quadratic_certificate
+
+    xa = np.asarray(xa, float)
+    rng = np.random.default_rng(seed + 11)
+    notes: list = []
+    t0 = time.perf_counter()
+    q = quadratic_certificate(
+        aircraft,
+        controller,
+        xa,
+        check_inputs=check_inputs,
+        seed=seed,
+        shape_budget=0.1 * budget,
+        proof_budget=0.02 * budget,
+    )
+    t_q = time.perf_counter() - t0
+    P = np.asarray(q.P, float)  # the estimated level of P is 1
+    L = np.linalg.cholesky(P)
+    Tinv = L.T.copy()  # z = Lᵀ e
+    T = np.linalg.inv(Tinv)
+
+    t1 = time.perf_counter()
+    f = taylor_model(aircraft, controller, xa, T, Tinv)
+    Dm = _deriv_map(f)
+    nV = len(V_BASIS)
+    GV = _gram_map(V_BASIS)
+    B3 = _basis(1, 3)
+    G3 = _gram_map(B3)
+    B2 = _basis(0, 2)
+    G2 = _gram_map(B2)
+    B1 = _basis(1, 1)
+    G1 = _gram_map(B1)
+    zz = _vec({tuple(2 * int(i == j) for i in range(N)): 1.0 for j in range(N)})  # |z|²
+    one = _vec({(0,) * N: 1.0})
+    E = np.zeros((nV, nV))
+    E[:N, :N] = np.eye(N)
+    margins = _margins(aircraft, controller, xa, T, check_inputs)
+    m_vecs = [_vec(_poly.affine(b, a)) for a, b in margins]
+    # the targets, in z
+    if targets is not None and len(targets):
+        Zt = (np.asarray(targets, float) - xa) @ Tinv.T
+        # only those the set can reach (V ≥ EPS_V |z|² puts it inside |z| ≤ 1/√EPS_V): the far
+        # ones, where the Taylor model says little, would only pull V out of shape
+        rz = np.linalg.norm(Zt, axis=1)
+        near = rz <= TARGET_RADIUS / math.sqrt(EPS_V)
+        Zt = Zt[near] if near.sum() >= 50 else Zt[np.argsort(rz)[:500]]
+        if Zt.shape[0] > n_targets:
+            Zt = Zt[rng.choice(Zt.shape[0], n_targets, replace=False)]
+    else:
+        g_ = rng.normal(size=(n_targets, N))
+        Zt = g_ * (rng.random((n_targets, 1)) ** 0.25) / np.linalg.norm(g_, axis=1, keepdims=True)
+    # mean of V over the targets, as a linear functional of V's coefficients
+    wt = np.zeros(len(ALL6))
+    mv = _monomial_values(Zt, ALL6).mean(axis=0)
+    for k, e in enumerate(ALL6):
+        if 2 <= sum(e) <= 4:
+            wt[k] = mv[k]
+    rows_all = np.arange(len(ALL6))
+
+    def nz_rows(*mats):
+        keep = np.zeros(len(ALL6), bool)
+        for M in mats:
+            keep |= np.abs(M).sum(axis=1) > 0 if M.ndim == 2 else M != 0
+        return rows_all[keep]
+
+    # ---- s-step: V fixed (cV numeric), γ a parameter
+    def s_step_problem(cV):
+        gam = cp.Parameter(nonneg=True)
+        S = cp.Variable((N, N), symmetric=True)
+        Q3 = cp.Variable((len(B3), len(B3)), symmetric=True)
+        MV = _mul_map(_dict(cV))  # multiplication by V
+        cs2 = G1 @ cp.vec(S, order="F")
+        vdot = Dm @ cV
+        # −(V̇ + ε|z|²) − s₂(γ − V) = Gram
+        lhs = -(vdot + EPS_VDOT * zz) - (gam * cs2 - MV @ cs2)
+        r = nz_rows(G3, Dm, MV @ G1, zz)
+        cons = [S >> 0, Q3 >> 0, G3[r] @ cp.vec(Q3, order="F") == lhs[r]]
+        s3 = cp.Variable(len(m_vecs), nonneg=True)
+        for k, m in enumerate(m_vecs):
+            Qk = cp.Variable((len(B2), len(B2)), symmetric=True)
+            lhs_k = m - gam * s3[k] * one + s3[k] * cV
+            rk = nz_rows(G2, m, cV, one)
+            cons += [Qk >> 0, G2[rk] @ cp.vec(Qk, order="F") == lhs_k[rk]]
+        return cp.Problem(cp.Minimize(0), cons), gam, S, s3
+
+    def s_step(cV, deadline):
+        prob, gam, S, s3 = s_step_problem(cV)
+
+        def feasible(g_):
+            gam.value = g_
+            ok = _solve(prob, cp)
+            return (ok, (np.array(S.value), np.array(s3.value))) if ok else (False, None)
+
+        lo, sol_lo, hi = 0.0, None, None
+        g_ = 1.0
+        for _ in range(12):  # bracket
+            ok, sol = feasible(g_)
+            if ok:
+                lo, sol_lo = g_, sol
+                g_ *= 2.0
+            else:
+                hi = g_
+                if sol_lo is not None:
+                    break
+                g_ *= 0.25
+            if time.perf_counter() > deadline:
+                break
+        if sol_lo is None:
+            return 0.0, None
+        for _ in range(7):
+            if hi is None or time.perf_counter() > deadline or hi / lo < 1.1:
+                break
+            mid = math.sqrt(lo * hi)
+            ok, sol = feasible(mid)
+            if ok:
+                lo, sol_lo = mid, sol
+            else:
+                hi = mid
+        return lo, sol_lo
+
+    # ---- V-step: multipliers fixed, level 1
+    def v_step(S, s3):
+        Qv = cp.Variable((nV, nV), symmetric=True)
+        cV = GV @ cp.vec(Qv, order="F")
+        s2 = _dict(G1 @ S.reshape(-1, order="F"))
+        M2 = _mul_map(s2)
+        cs2 = _vec(s2)
+        Q3 = cp.Variable((len(B3), len(B3)), symmetric=True)
+        lhs = -(Dm @ cV + EPS_VDOT * zz) - (cs2 - M2 @ cV)
+        r = nz_rows(G3, Dm @ GV, M2 @ GV, zz, cs2)
+        cons = [Qv - EPS_V * E >> 0, Q3 >> 0, G3[r] @ cp.vec(Q3, order="F") == lhs[r]]
+        for k, m in enumerate(m_vecs):
+            Qk = cp.Variable((len(B2), len(B2)), symmetric=True)
+            lhs_k = m - s3[k] * one + s3[k] * cV
+            rk = nz_rows(G2, m, GV, one)
+            cons += [Qk >> 0, G2[rk] @ cp.vec(Qk, order="F") == lhs_k[rk]]
+        prob = cp.Problem(cp.Minimize(wt @ cV), cons)
+        if not _solve(prob, cp):
+            return None
+        return np.array(Qv.value)
+
+    Qv = E.copy()  # V = |z|²: the quadratic method's P
+    cV = GV @ Qv.reshape(-1, order="F")
+    deadline = t1 + 0.22 * budget
+    levels: list = []
+    best = None  # (score, Qv)
+    it = 0
+    while time.perf_counter() < deadline:
+        gam, sol = s_step(cV, deadline)
+        levels.append(float(gam))
+        if sol is None or not gam > 0:
+            notes.append(f"s-step {it}: no multipliers at any level")
+            break
+        Qv = Qv / gam
+        cV = cV / gam
+        S, s3 = sol
+        s3 = s3 * gam
+        score = float(wt @ cV)  # lower is a larger set over the targets
+        if best is None or score < best[0]:
+            best = (score, Qv.copy())
+        it += 1
+        if time.perf_counter() > deadline:
+            break
+        Qn = v_step(S, s3)
+        if Qn is None:
+            notes.append(f"V-step {it}: the SDP failed; the last V is kept")
+            break
+        Qv = Qn
+        cV = GV @ Qv.reshape(-1, order="F")
+    if best is None:
+        raise np.linalg.LinAlgError("the SOS program found no V on the Taylor model")
+    Qv = best[1]
+    # V ≥ ε'|z|² for the V written down: Q projected onto the PSD cone, then ε' the smallest
+    # eigenvalue of the Schur complement A − B C⁻¹ Bᵀ (Q = [[A, B], [Bᵀ, C]], A on the linear
+    # monomials): min over the quadratic monomials w of m(z)ᵀQm(z) with m = [z, w] free
+    w, U = np.linalg.eigh(0.5 * (Qv + Qv.T))
+    w = np.maximum(w, 1e-9 * max(w.max(), 1e-300))
+    Qv = (U * w) @ U.T
+    A, Bq, C = Qv[:N, :N], Qv[:N, N:], Qv[N:, N:]
+    min_eig = 0.99 * float(np.linalg.eigvalsh(A - Bq @ np.linalg.solve(C, Bq.T)).min())
+    if not min_eig > 0:
+        min_eig = float(np.linalg.eigvalsh(Qv).min())
+    cV = GV @ Qv.reshape(-1, order="F")
+    t_sos = time.perf_counter() - t1
+
+    # ---- the re-proof on the true model
+    coef = np.array([cV[IDX[e]] for e in V_EXPONENTS])
+    d = Data(aircraft.params, controller.gains, xa, T, Tinv, coef)
+    t2 = time.perf_counter()
+    proof_deadline = t2 + 0.4 * budget
+    proofs = []
+
+    def run(c0, seconds):
+        R = np.full(N, math.sqrt(c0 / min_eig))
+        edges = np.linspace(-1.0, 1.0, GRID + 1)
+        cells = np.stack(np.meshgrid(*[np.arange(GRID)] * N, indexing="ij"), -1).reshape(-1, N)
+        start = (edges[cells] * R, edges[cells + 1] * R)
+        pr = prove(
+            d,
+            c0,
+            kind="poly",
+            exponents=V_EXPONENTS,
+            outer=R,
+            check_inputs=check_inputs,
+            max_seconds=seconds,
+            start=start,
+            v_floor=min_eig,
+        )
+        proofs.append(pr)
+        return pr
+
+    # the Taylor model over-claims (2.5–3× in level, measured on an independent model of this
+    # aircraft), and a pass must settle every box of its set: the first pass starts at
+    # START_LEVEL; a pass that runs out of time starts again from half its level, one that ends
+    # proves its level, and the levels between the best proven and the lowest refuted (or the
+    # Taylor-model level 1) are tried by bisection while time is left
+    best_pr, hi, c_try = None, 1.0, START_LEVEL
+    for _ in range(8):
+        left = proof_deadline - time.perf_counter()
+        if left < 2.0:
+            break
+        pr = run(c_try, left if best_pr is None else 0.6 * left)
+        if best_pr is None or pr.level > best_pr.level:
+            best_pr = pr
+        if pr.budget_hit or pr.level < c_try * (1 - 1e-9):
+            hi = min(hi, c_try)
+        if pr.budget_hit and best_pr.level < 0.5 * c_try:
+            c_try = 0.5 * min(c_try, pr.counterexample_level)
+            continue
+        if hi / max(best_pr.level, 1e-300) < 1.15:
+            break
+        c_try = math.sqrt(best_pr.level * hi)
+    t_p = time.perf_counter() - t2
+    Ve = _poly.compose(list(V_EXPONENTS), coef, Tinv, np.zeros(N))  # V in e = x − x_a
+    exps, coefs = _poly.to_arrays(Ve)
+    return SOSResult(
+        exps,
+        coefs,
+        coef,
+        T,
+        float(best_pr.level),
+        1.0,
+        best_pr,
+        proofs,
+        P,
+        float(q.level),
+        it,
+        levels,
+        min_eig,
+        t_q,
+        t_sos,
+        t_p,
+        notes,
+    )

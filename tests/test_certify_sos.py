@@ -1,0 +1,115 @@
+"""The ``sos`` certificate: a quartic V by SOS programming on a Taylor model, its level re-proved
+on the full model by interval branch-and-bound.
+
+Checked against independent computations: the polynomial written in the certificate (in
+``e = x − x_a``, evaluated by numpy) is positive at sampled states and decreases along the
+engine's closed loop at states sampled inside the set; states drawn uniformly inside the set and
+flown 60 s converge to x_a; the Taylor model matches the closed loop near x_a to third order.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import trustuav as tu
+from trustuav.certify import _poly
+from trustuav.certify.basin import fly_states
+from trustuav.engine._config import jax_module
+
+jax = jax_module()
+import jax.numpy as jnp  # noqa: E402
+
+# a proof by branch and bound of up to four minutes, its program compiled (minutes, cold)
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def sos_cert(controllers):
+    # a generous budget: the proof is time-budgeted and the test machine is shared
+    c = controllers["G1"]
+    cert = tu.region_of_attraction(
+        c.aircraft, c, method="sos", input_policy="ignore", samples=3000, budget=240.0, cache=False
+    )
+    return c, cert
+
+
+def _inside_states(cert, n, rng):
+    """States uniform inside the set, by rejection from a box in the coordinates z = Lᵀe of the
+    quadratic start (where the set is of order 1)."""
+    P = np.asarray(cert.info["proof"]["quadratic_start"]["P"], float)
+    L = np.linalg.cholesky(P)
+    R = np.sqrt(cert.level / cert.info["proof"]["v_lower_bound"])
+    out = []
+    for _ in range(40):
+        Z = (2.0 * rng.random((200_000, 4)) - 1.0) * R
+        X = cert.center + np.linalg.solve(L.T, Z.T).T
+        out.append(X[cert.contains(X)])
+        if sum(len(o) for o in out) >= n:
+            break
+    X = np.concatenate(out)
+    return X[:n]
+
+
+def test_the_sos_certificate_is_a_proof_in_the_contract(sos_cert):
+    _, cert = sos_cert
+    d = cert.to_dict()
+    assert d["method"] == "sos" and d["guarantee"] == "proof" and d["V"]["kind"] == "polynomial"
+    assert all(len(e) == 4 and 2 <= sum(e) <= 4 for e in d["V"]["exponents"])
+    assert cert.level > 0 and cert.failures == 0
+    proof = d["proof"]
+    # the level re-proved on the true model is at most the Taylor model's
+    assert 0 < proof["level"] <= proof["taylor_level"]
+    assert proof["over_claim"] >= 1.0
+
+
+def test_the_polynomial_is_positive_definite_at_sampled_states(sos_cert):
+    _, cert = sos_cert
+    rng = np.random.default_rng(3)
+    box = np.array([5.0, 0.25, 0.5, 2.0])
+    E = np.concatenate([(2 * rng.random((20000, 4)) - 1) * box * s for s in (1e-3, 1e-2, 0.1, 1.0)])
+    v = _poly.evaluate(cert.V_spec["exponents"], cert.V_spec["coefficients"], E)
+    assert np.all(v > 0)
+    assert cert.V(cert.center) == pytest.approx(0.0, abs=1e-15)
+
+
+def test_v_decreases_and_states_inside_converge_when_flown(sos_cert):
+    from trustuav.engine._dynamics import closed_loop
+
+    c, cert = sos_cert
+    X = _inside_states(cert, 2000, np.random.default_rng(5))
+    assert len(X) >= 200
+    exps = np.asarray(cert.V_spec["exponents"])
+    coefs = jnp.asarray(cert.V_spec["coefficients"])
+
+    def V(e):
+        return coefs @ jnp.prod(e[None, :] ** exps, axis=1)
+
+    vdot = jax.jit(
+        jax.vmap(lambda x: jax.grad(V)(x - cert.center) @ closed_loop(c.aircraft.params, c.gains, x))
+    )
+    assert np.all(np.asarray(vdot(jnp.asarray(X))) < 0)
+    converged, _, x_end = fly_states(c.aircraft, c, X[:200], 60.0)
+    assert converged.all()
+    assert np.abs(x_end - cert.center).max() < 1e-3
+
+
+def test_the_taylor_model_matches_the_closed_loop_to_third_order(controllers):
+    from trustuav.certify.sos import taylor_model
+    from trustuav.engine._dynamics import closed_loop
+
+    c = controllers["G2"]
+    xa = tu.auxiliary_equilibrium(c).state
+    T = np.diag([1.0, 0.05, 0.1, 0.4])
+    f = taylor_model(c.aircraft, c, xa, T, np.linalg.inv(T))
+    rng = np.random.default_rng(1)
+    errs = []
+    for h in (1e-1, 5e-2):
+        Z = rng.normal(size=(50, 4)) * h
+        true = np.asarray(
+            jax.vmap(lambda z: jnp.linalg.inv(T) @ closed_loop(c.aircraft.params, c.gains, xa + T @ z))(Z)
+        )
+        model = np.stack([_poly.evaluate(*_poly.to_arrays(f[i]), Z) for i in range(4)], axis=1)
+        errs.append(np.abs(true - model).max())
+    # the remainder is of fourth order: halving the step divides it by about 16
+    assert errs[1] < errs[0] / 8
