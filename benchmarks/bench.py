@@ -1082,6 +1082,7 @@ def bench_supervisor(repeats: int = 31) -> dict:
             t.append(1e3 * (time.perf_counter() - t0))
     ms, ms_u, ms_c, ms_p = (statistics.median(t) for t in ts)
     verified = [c["name"] for c in d.candidates if c["verified"]]
+    certified = _bench_certified_decision(ac, cs, nominal, settings, ins, repeats)
     return {
         "decision_ms": ms,
         "decision_uncertain_ms": ms_u,
@@ -1116,6 +1117,43 @@ def bench_supervisor(repeats: int = 31) -> dict:
         "timing": "decision_ms and decision_uncertain_ms are medians of warm calls, the two supervisors "
         "called alternately (interleaved); spread is (max - min) / min, uncertain_over_nominal the "
         "ratio of the minima (corners_over_uncertain and corner_phases_over_uncertain likewise)",
+    } | certified
+
+
+def _bench_certified_decision(ac, cs, nominal, settings, ins, repeats: int) -> dict:
+    """Warm median latency of a decision that a proof certificate settles (docs/supervisor.md,
+    *Certificates first*): the same four candidates, the state half way from G4's x_a to the
+    boundary of G4's quadratic proof certificate (G1 and G2 have none), so G4 is switched to
+    without a flight or a σmax(E) call."""
+    import numpy as np
+
+    import trustuav as tu
+    from trustuav.supervisor import Supervisor
+
+    cert = tu.proof_certificates(ac, {"G4": cs["G4"]}, budget=30, samples=2000)["G4"]
+    if isinstance(cert, str) or cert.level <= 0:
+        why = cert if isinstance(cert, str) else "the proof found an empty set (level 0) within its budget"
+        return {"decision_certified_us": None, "decision_certified_note": why}
+    P = np.asarray(cert.V_spec["P"], float)
+    v = np.array([1.0, 0.0, 0.0, 0.0])
+    x = cert.center + 0.5 * v / np.sqrt(v @ P @ v / cert.level)
+    sup = Supervisor(nominal, "G3", settings=settings, certificates={"G4": cert})
+    d = sup.decide(ins, T_D, x)
+    if not d.certified or d.flown:
+        return {"decision_certified_us": None, "decision_certified_note": f"not certified: {d.reason}"}
+    n = max(10 * repeats, 101)
+    t: list[float] = []
+    for _ in range(n):
+        t0 = time.perf_counter()
+        sup.decide(ins, T_D, x)
+        t.append(1e6 * (time.perf_counter() - t0))
+    return {
+        "decision_certified_us": statistics.median(t),
+        "decision_certified_us_min": min(t),
+        "decision_certified_us_max": max(t),
+        "decision_certified_repeats": n,
+        "decision_certified_to": d.to,
+        "decision_certified_level": cert.level,
     }
 
 
@@ -1146,6 +1184,14 @@ def main(argv: list[str] | None = None) -> int:
                 f"({rep['variants_corner_phases']}); medians of {rep['repeats']}, interleaved; "
                 f"{rep['machine']}; load {rep['load_average'][0]:.1f}"
             )
+            if rep["decision_certified_us"] is None:
+                print(f"certified decision: not measured ({rep['decision_certified_note']})")
+            else:
+                print(
+                    f"certified decision (a proof certificate settles it, no flight): "
+                    f"{rep['decision_certified_us']:.1f} µs (min {rep['decision_certified_us_min']:.1f}, "
+                    f"median of {rep['decision_certified_repeats']}; goal ≤ 50 µs)"
+                )
         return 0
 
     t_start = time.perf_counter()

@@ -36,6 +36,9 @@ def fake_chunk(problem: dict, x0, size: int, index: int, hook=None) -> dict:
         "worst_input": per_pair(-1, np.int32),
         "worst_time": per_pair(np.nan),
         "max_V_K_dot": per_pair(-1.0),
+        "x_stop": np.broadcast_to(
+            np.asarray(problem["x_a"])[np.asarray(problem["child"])][None, None], (S, T, P, 4)
+        ).copy(),
         "x0": x0,
     }
 

@@ -65,7 +65,19 @@ def world():
         "x0": tu.paper_x0(),
         "user_model": user.model,
         "user_model_args": args,
+        "transcription": tu.transcription(
+            cs, tu.paper_x0(), 1.0, parent="G3", children=["G1"], t_final=2.0, horizon=1.0, dt=0.1
+        ),
+        "verification": tu.verify_switch(cs["G3"], cs["G1"], tu.paper_x0(), 1.0, horizon=1.0, dt=0.1),
     }
+
+
+def _certificates_file(tmp_path, controller):
+    import json
+
+    path = tmp_path / "certificates.json"
+    path.write_text(json.dumps([_certificate(controller).to_dict()]))
+    return path
 
 
 def _valid(w, tmp_path) -> dict:
@@ -75,6 +87,20 @@ def _valid(w, tmp_path) -> dict:
     poles = "-5±5.5j,-2±2.5j"
     return {
         "auxiliary_equilibrium": dict(controller=G3, hold_tolerance=1e-3, tol=1e-10),
+        "certify_transcription": dict(
+            transcription=w["transcription"],
+            controllers=cs,
+            certificates=[_certificate(cs["G1"])],
+            solver_options=None,
+            x_box=None,
+        ),
+        "certify_verifications": dict(
+            verifications=[w["verification"]],
+            children=[cs["G1"]],
+            certificates={"G1": _certificate(cs["G1"])},
+            solver_options=tu.DEFAULT_SOLVER,
+            x_box=None,
+        ),
         "choose_parent": dict(sigma_max={"G1": 0.9, "G3": 0.16}),
         "classify_fcm": dict(gamma=0.01, tol=1e-3),
         "error_matrix": dict(controller=G3, x=x0),
@@ -85,6 +111,7 @@ def _valid(w, tmp_path) -> dict:
         ),
         "linearize": dict(aircraft=ac, x=x0, u=[0.0163, 0.0]),
         "load_aircraft": dict(path=None),
+        "load_certificates": dict(path=_certificates_file(tmp_path, G3), controllers=None),
         "load_controllers": dict(path="paper", aircraft=ac, allow_unstable=False),
         "lqr": dict(model=model, Q=np.eye(4), R=np.eye(2), name="LQR"),
         "monitor": dict(controller=G3, states=np.array([x0, x0]), time=np.array([0.0, 1.0])),
@@ -104,6 +131,15 @@ def _valid(w, tmp_path) -> dict:
             budget=10.0,
             basin=None,
             cache=False,
+        ),
+        "proof_certificates": dict(
+            aircraft=ac,
+            controllers={"G3": G3},
+            input_policy="check",
+            budget=10.0,
+            samples=1000,
+            cache=False,
+            on_progress=None,
         ),
         "robust": dict(model=model, poles=poles, method="YT", name="R", allow_unstable=False),
         "save_controllers": dict(controllers=[G3], path=tmp_path / "c.toml", overwrite=False),
@@ -366,6 +402,7 @@ NOT_WALKED = {
     "Candidate": "built by transcription(), one per child",
     "FCM": "built by auxiliary_equilibrium()",
     "Certificate": "built by region_of_attraction() (or Certificate.from_dict, walked as a method)",
+    "Certification": "built by certify_verifications() and certify_transcription()",
     "OperatingPoint": "built by trim()",
     "LinearModel": "built by linearize() (the design functions take it from there)",
     "Model": "built by Model.from_function() (walked there) or shipped (the built-in structures)",

@@ -192,9 +192,12 @@ def test_trust_matrix_to_dict_is_the_dict_of_before(matrices):
     assert isinstance(paper, TrustMatrix)
     d = paper.to_dict()
     # the keys of before in the same order, then the keys added since (a contract adds, never renames)
-    assert list(d)[: len(BEFORE)] == list(BEFORE) and list(d)[len(BEFORE) :] == ["input_names"]
+    added = ["input_names", "sstt_certified", "sstt_certified_code", "ttt_certified_fraction"]
+    added += ["sstt_certified_count", "certificates"]
+    assert list(d)[: len(BEFORE)] == list(BEFORE) and list(d)[len(BEFORE) :] == added
     assert d["input_names"] == ["CT", "delta_e"]
-    assert {k: v for k, v in d.items() if k not in ("fcm", "input_names")} == {
+    assert all(d[k] is None for k in added[1:])  # no certificates asked for: not asked
+    assert {k: v for k, v in d.items() if k not in ("fcm", *added)} == {
         k: v for k, v in BEFORE.items() if k != "fcm"
     }
     assert list(d["fcm"]) == list(BEFORE["fcm"])
@@ -229,6 +232,7 @@ def test_trust_matrix_to_xarray_holds_the_same_numbers(matrices):
         "sstt_verified": paper.sstt_verified,
         "sstt_pairs": paper.sstt_pairs,
         "ttt_mean": paper.ttt_mean,
+        "sstt_certified_count": "not asked",
     }
     assert float(ds.ttt_fraction.mean()) == pytest.approx(paper.ttt_mean, rel=1e-12)
 

@@ -311,6 +311,12 @@ def test_comparison_flags_follow_the_numbers(results):
 
 
 # --------------------------------------------------------------------------- report
+def _roa_figures(results) -> list:
+    """The regions of attraction's slices, in the report's order."""
+    sets = results["regions_of_attraction"]["sets"]
+    return [e["figure"] for es in sets.values() for e in es.values() if e["figure"]]
+
+
 def test_report_md(repro, results):
     out, _ = repro
     md = (out / "report.md").read_text(encoding="utf-8")
@@ -320,6 +326,7 @@ def test_report_md(repro, results):
         *FIGURES,
         *results["sweep"]["figures"],
         *(m["figure"] for m in results["trust_matrices"].values()),
+        *_roa_figures(results),
     ]
     for f in refs:
         assert (out / f).is_file()
@@ -344,6 +351,7 @@ def test_report_html_is_self_contained(repro, results):
         *FIGURES,
         *results["sweep"]["figures"],
         *(m["figure"] for m in results["trust_matrices"].values()),
+        *_roa_figures(results),
     ]
     srcs = re.findall(r"""\bsrc\s*=\s*["']([^"']*)["']""", html)
     assert len(srcs) == len(pictures)

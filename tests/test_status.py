@@ -49,4 +49,6 @@ def test_a_member_without_words_cannot_be_declared():
 
 def test_the_docs_table_is_the_members_words():
     rows = re.findall(r"^\| (\d+) \| (\w+) \| (.+) \|$", DOCS.read_text(encoding="utf-8"), re.M)
-    assert rows == [(str(int(e)), e.key, e.text) for e in Verdict]
+    from trustuav.certify.switch import CertCode
+
+    assert rows == [(str(int(e)), e.key, e.text) for e in (*Verdict, *CertCode)]

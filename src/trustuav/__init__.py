@@ -39,6 +39,13 @@ __getattr__, __dir__, __all__ = _lazy.attach(
         ],
         "certify.certificate": ["Certificate"],
         "certify.roa": ["region_of_attraction"],
+        "certify.switch": [
+            "Certification",
+            "certify_transcription",
+            "certify_verifications",
+            "load_certificates",
+            "proof_certificates",
+        ],
         "controllers.controller": ["Controller"],
         "controllers.files": ["load_controllers", "paper_controllers", "save_controllers"],
         "controllers.methods": ["given", "lfc", "lfc_family", "lqr", "robust"],

@@ -106,6 +106,12 @@ class Verification(ShortRepr):
         Parent from x0 to t_d, then the child to t_d + horizon.
     monitor : Monitor
         Along ``trajectory``.
+    certified : bool
+        A proof certificate of the child covers the switch (``trustuav.certify.switch``): the
+        flight verified and entered the certificate, which proves convergence for all time.
+        False until certified by :func:`trustuav.certify_verifications`.
+    certification : Certification or None
+        Why it is or is not certified; None when no certificates were asked for.
     """
 
     parent: str
@@ -131,6 +137,8 @@ class Verification(ShortRepr):
     monitor: Monitor = field(repr=False)
     t_not_hurwitz: float | None = None
     verdict: str = Verdict.TRUSTABLE.key
+    certified: bool = False
+    certification: object = field(default=None, repr=False)
 
     def to_dict(self) -> dict:
         return {
@@ -152,6 +160,8 @@ class Verification(ShortRepr):
             "horizon": self.horizon,
             "x_dp": self.x_dp.tolist(),
             "t_not_hurwitz": self.t_not_hurwitz,
+            "certified": self.certified,
+            "certification": None if self.certification is None else self.certification.to_dict(),
         }
 
 
@@ -552,6 +562,7 @@ class Candidate(ShortRepr):
             "ttt": self.ttt,
             "sstt": self.sstt,
             "verified": v.verified,
+            "certified": v.certified,
             "reason": v.reason,
             "final_distance": v.final_distance,
             "max_real_eig": v.max_real_eig,

@@ -18,12 +18,17 @@ from .. import _checks as check
 from .._numerics import ShortRepr, json_safe
 from . import _poly
 
-__all__ = ["GUARANTEES", "METHODS", "Certificate"]
+__all__ = ["GUARANTEES", "MARGIN_FACTOR", "METHODS", "Certificate", "inside_box", "solver_margin"]
 
 METHODS = ("quadratic", "sos", "statistical")
-"""The methods of the contract; ``sos`` is not built in this version (docs/certificates.md)."""
+"""The methods of the contract (docs/certificates.md): ``quadratic`` and ``sos`` give proofs,
+``statistical`` a scenario bound."""
 
 GUARANTEES = {"quadratic": "proof", "sos": "proof", "statistical": "statistical"}
+
+MARGIN_FACTOR = 100.0
+"""A state counts as inside a certificate, for a certified switch, when the box
+``x ± MARGIN_FACTOR·(atol + rtol·|x|)`` is: 100 times the solver's local error tolerance."""
 
 CONTRACT_KEYS = (
     "fcm",
@@ -54,7 +59,7 @@ class Certificate(ShortRepr):
     fcm : str
     center : ndarray, shape (4,)
         x_a.
-    method : {"quadratic", "statistical"}
+    method : {"quadratic", "sos", "statistical"}
     guarantee : {"proof", "statistical"}
         ``proof``: every state of the set converges to x_a (on the model, up to floating-point
         rounding); ``statistical``: a state drawn uniformly from the set fails with probability
@@ -213,6 +218,66 @@ class Certificate(ShortRepr):
                 "slices", "None or the two SliceBasins of trustuav.certify.figures.slice_basins()", slices
             )
         return roa_figure([self], slices=slices, fig=fig)
+
+
+def solver_margin(X, rtol: float, atol: float) -> np.ndarray:
+    """``MARGIN_FACTOR · (atol + rtol·|x|)`` per state component, shape of ``X``."""
+    return MARGIN_FACTOR * (float(atol) + float(rtol) * np.abs(np.asarray(X, float)))
+
+
+def _interval_poly(exps, coefs, lo, hi) -> tuple[np.ndarray, np.ndarray]:
+    """An enclosure of the polynomial over the boxes ``[lo, hi]`` (N, n): monomial by monomial."""
+    exps = np.asarray(exps, int).reshape(-1, lo.shape[1])
+    out_lo = np.zeros(lo.shape[0])
+    out_hi = np.zeros(lo.shape[0])
+    for e, c in zip(exps, np.asarray(coefs, float)):
+        m_lo = np.ones(lo.shape[0])
+        m_hi = np.ones(lo.shape[0])
+        for i, k in enumerate(e):
+            if k == 0:
+                continue
+            a, b = lo[:, i] ** k, hi[:, i] ** k
+            p_lo, p_hi = np.minimum(a, b), np.maximum(a, b)
+            if k % 2 == 0:
+                p_lo = np.where((lo[:, i] <= 0) & (hi[:, i] >= 0), 0.0, p_lo)
+            cand = np.stack([m_lo * p_lo, m_lo * p_hi, m_hi * p_lo, m_hi * p_hi])
+            m_lo, m_hi = cand.min(axis=0), cand.max(axis=0)
+        t = np.stack([c * m_lo, c * m_hi])
+        out_lo += t.min(axis=0)
+        out_hi += t.max(axis=0)
+    return out_lo, out_hi
+
+
+def inside_box(cert: Certificate, X, half_width) -> np.ndarray:
+    """Whether each box ``X ± half_width`` ((N, 4) or (4,), SI units) lies wholly inside the
+    certificate's set: for a quadratic V, ``√V(x) + Σᵢ δᵢ √Pᵢᵢ ≤ √level`` (the triangle
+    inequality of the P-norm); for a polynomial, an interval enclosure of V on the box; a
+    statistical certificate's domain is tested on the box too."""
+    X = np.atleast_2d(np.asarray(X, float))
+    D = np.broadcast_to(np.abs(np.asarray(half_width, float)), X.shape)
+    E = X - cert.center
+    if cert.V_spec["kind"] == "quadratic":
+        P = np.asarray(cert.V_spec["P"], float)
+        v = np.einsum("ni,ij,nj->n", E, P, E)
+        r = np.sqrt(np.maximum(v, 0.0)) + D @ np.sqrt(np.maximum(np.diag(P), 0.0))
+        ok = r * r <= cert.level
+    else:
+        _, v_hi = _interval_poly(cert.V_spec["exponents"], cert.V_spec["coefficients"], E - D, E + D)
+        ok = v_hi <= cert.level
+    dom = cert.domain
+    if dom is not None:
+        box = np.asarray(dom["box"], float)
+        ok &= np.all(np.abs(E) + D <= box, axis=1)
+        slab = dom.get("slab")
+        if slab is not None:
+            n = np.asarray(slab["normal"], float)
+            t, w = E @ n, D @ np.abs(n)
+            ok &= (t - w >= slab["range"][0]) & (t + w <= slab["range"][1])
+        if dom.get("input_limits") and cert._limits is not None:
+            G, x_ref, u_ref, lo, hi = cert._limits
+            u, w = u_ref - (X - x_ref) @ G.T, D @ np.abs(G).T
+            ok &= np.all((u - w >= lo) & (u + w <= hi), axis=1)
+    return ok
 
 
 def limits_of(controller) -> tuple:

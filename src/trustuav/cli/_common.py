@@ -203,6 +203,31 @@ JsonOpt = Annotated[bool, typer.Option("--json", help="Print JSON instead of a t
 ControllersOpt = Annotated[
     str, typer.Option("--controllers", help="'paper' (G1..G4) or a controller TOML file.")
 ]
+CertifyOpt = Annotated[
+    bool,
+    typer.Option(
+        "--certify",
+        help="Also certify each verified switch by a quadratic proof certificate of its child "
+        "(trustuav roa's method; computed, or read from the cache: about a minute per controller "
+        "the first time).",
+    ),
+]
+CertificatesOpt = Annotated[
+    Path | None,
+    typer.Option(
+        "--certificates",
+        help="Certify by the certificates in this certificates.json of trustuav roa (or its folder) "
+        "instead of computing them.",
+    ),
+]
+XBoxOpt = Annotated[
+    str | None,
+    typer.Option(
+        "--x-box",
+        help="dV,dalpha,dtheta,dq (m/s, rad, rad, rad/s): certify from a measurement box about the "
+        "switch state, by the child's reachable tube (needs --certify or --certificates).",
+    ),
+]
 
 
 # --------------------------------------------------------------------------- parsing
@@ -315,6 +340,39 @@ def _controllers(spec: str, aircraft):
     from ..controllers.files import load_controllers
 
     return load_controllers(None if spec == "paper" else Path(spec), aircraft)
+
+
+def _certificates(certify: bool, path: Path | None, x_box: str | None, aircraft, controllers: dict,
+                  input_policy: str, on_phase=None):  # fmt: skip
+    """``(certificates, x_box)`` for ``--certify`` / ``--certificates`` / ``--x-box``: None when
+    neither flag was given; the reasons of controllers without a proof are printed as notes."""
+    box = None
+    if x_box is not None:
+        box = _floats(x_box, 4, "--x-box")
+        if np.any(box < 0):
+            raise TrustUAVError(f"--x-box takes 4 half-widths >= 0 (dV,dalpha,dtheta,dq), got {x_box!r}")
+    if certify and path is not None:
+        raise TrustUAVError("--certify and --certificates exclude each other: compute them, or read them")
+    if not certify and path is None:
+        if box is not None:
+            raise TrustUAVError(
+                "--x-box certifies by the children's certificates: add --certify or --certificates"
+            )
+        return None, None
+    from ..certify.switch import load_certificates, proof_certificates
+
+    if path is not None:
+        return load_certificates(path, controllers), box
+
+    def progress(name, k, n):
+        if on_phase is not None:
+            on_phase(f"proof certificate of {name} ({k + 1}/{n})", None, None)
+
+    got = proof_certificates(aircraft, controllers, input_policy=input_policy, on_progress=progress)
+    for name, v in got.items():
+        if isinstance(v, str):
+            err.print("[yellow]note:[/] " + escape(f"{name}: no proof certificate ({v})"), highlight=False)
+    return got, box  # the reasons ride along: certificate_for takes Certificates only
 
 
 def _pick(controllers: dict, name: str):

@@ -14,10 +14,14 @@ from ..errors import TrustUAVError
 from ..options import DEFAULT_SOLVER
 from ._common import (
     AircraftOpt,
+    CertificatesOpt,
+    CertifyOpt,
     ControllersOpt,
     JsonOpt,
     Table,
+    XBoxOpt,
     _aircraft,
+    _certificates,
     _command,
     _controllers,
     _emit,
@@ -294,9 +298,13 @@ def trust(
     ] = "check",
     controllers: ControllersOpt = "paper",
     aircraft: AircraftOpt = None,
+    certify: CertifyOpt = False,
+    certificates: CertificatesOpt = None,
+    x_box: XBoxOpt = None,
     as_json: JsonOpt = False,
 ):
-    """Is the switch parent → child at t_d trustable? Criterion (eqs. 19-20) and verification."""
+    """Is the switch parent → child at t_d trustable? Criterion (eqs. 19-20), verification, and
+    (--certify) certification by the child's proof certificate."""
     from ..analysis.trust import transcription
     from ..model.paper_data import default_x0
 
@@ -340,16 +348,26 @@ def trust(
         pool, kids = {n: cs[n] for n in kids}, None
     else:
         pool = cs if kids is None else {n: cs[n] for n in [parent, *kids]}
-    tr = transcription(
-        pool,
-        x_init,
-        t_d,
-        parent=parent,
-        children=kids,
-        horizon=horizon,
-        t_final=t_final,
-        input_policy=input_policy,
-    )
+    from ._progress import phases
+
+    with phases(as_json) as on_phase:
+        certs, box = _certificates(certify, certificates, x_box, ac, pool, input_policy, on_phase)
+        tr = transcription(
+            pool,
+            x_init,
+            t_d,
+            parent=parent,
+            children=kids,
+            horizon=horizon,
+            t_final=t_final,
+            input_policy=input_policy,
+        )
+        if certs is not None:
+            from ..certify.switch import certify_transcription
+
+            if on_phase is not None:
+                on_phase("certifying the switches", None, None)
+            tr = certify_transcription(tr, pool, certs, x_box=box)
     if as_json:
         _emit(tr.to_dict())
         return
@@ -385,6 +403,7 @@ def trust(
         f"TTT eq.19{mark['TTT']}",
         f"SSTT eq.20{mark['SSTT']}",
         "verified",
+        "certified",
         "max Re λ(A_G) at the samples",
         "final distance",
     ):
@@ -397,12 +416,15 @@ def trust(
             yes(c.ttt),
             yes(c.sstt),
             yes(v.verified),
+            "-" if v.certification is None else yes(v.certified),
             f"{v.max_real_eig:.3g}",
             f"{v.final_distance:.2e}",
         )
     out.print(t)
     for n, c in tr.candidates.items():
         out.print(escape(f"{n}: {c.verification.reason}"), highlight=False, soft_wrap=True)
+        if c.verification.certification is not None:
+            out.print(escape(f"{n}: {c.verification.certification.reason}"), highlight=False, soft_wrap=True)
     for n, c in tr.candidates.items():
         if not c.agree:
             out.print(

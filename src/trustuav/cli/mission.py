@@ -25,9 +25,19 @@ def mission(
     force: Annotated[
         bool, typer.Option("--force", help="Replace the files of an earlier run in --out.")
     ] = False,
+    certificates: Annotated[
+        Path | None,
+        typer.Option(
+            "--certificates",
+            help="A certificates.json of trustuav roa (or its folder): a decision whose state is inside a "
+            "candidate's proof certificate switches without flying. Replaces the file's [certificates].",
+            show_default=False,
+        ),
+    ] = None,
     json_out: JsonOpt = False,
 ) -> None:
-    """Fly a mission: the supervisor switches FCMs only where the switch verifies, and logs why."""
+    """Fly a mission: the supervisor switches FCMs only where the switch verifies (or a proof
+    certificate settles it), and logs why."""
     from .._io import check_output_dir
     from ..supervisor.mission import load_mission, run_mission
     from ..supervisor.outcomes import outcome_cells
@@ -39,7 +49,8 @@ def mission(
         from ..errors import OutputError
 
         raise OutputError(f"{out_dir}/ already holds {', '.join(existing)}; pass --force to replace them")
-    m = load_mission(path)  # every check of the file, before the progress line and the flight
+    # every check of the file, before the progress line and the flight
+    m = load_mission(path, certificates=certificates)
     with phases(json_out, counter=seconds_text) as on_phase:
         res = run_mission(m, on_phase=on_phase)
         if on_phase is not None:
@@ -52,14 +63,16 @@ def mission(
         )
         return
     t = Table(title=f"mission {m.name}", show_lines=False)
-    for c in ("t (s)", "event", "from", "to", "verified", "reason"):
+    for c in ("t (s)", "event", "from", "to", "verified", "certified", "reason"):
         t.add_column(c, overflow="fold")
     for e in res.events:
         if e["kind"] == "check" and e["verified"]:
             continue  # the switch line that follows says it
         v = "" if e["verified"] is None else ("yes" if e["verified"] else "no")
+        cz = e.get("certified")
+        c = "" if cz is None else ("yes" if cz else "no")
         t.add_row(
-            f"{e['t']:.4g}", e["kind"], str(e["from"]), str(e["to"] or ""), v, escape(e["reason"][:220])
+            f"{e['t']:.4g}", e["kind"], str(e["from"]), str(e["to"] or ""), v, c, escape(e["reason"][:220])
         )
     out.print(t)
     outcomes = summ.get("instruction_outcomes", [])

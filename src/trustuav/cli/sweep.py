@@ -8,7 +8,19 @@ from typing import Annotated
 import typer
 from rich.markup import escape
 
-from ._common import JsonOpt, Table, _command, _emit, app, err, out
+from ._common import (
+    CertificatesOpt,
+    CertifyOpt,
+    JsonOpt,
+    Table,
+    XBoxOpt,
+    _certificates,
+    _command,
+    _emit,
+    app,
+    err,
+    out,
+)
 from ._progress import phases
 
 
@@ -32,6 +44,9 @@ def sweep(
     progress: Annotated[
         bool, typer.Option("--progress/--no-progress", help="Progress bar on stderr (none under --json).")
     ] = True,
+    certify: CertifyOpt = False,
+    certificates: CertificatesOpt = None,
+    x_box: XBoxOpt = None,
     as_json: JsonOpt = False,
 ):
     """Fly every switch from every initial condition at every t_d: eqs. 19-20 beside the verdict (NetCDF).
@@ -47,6 +62,10 @@ def sweep(
     check_run(out_file, workers=workers, scheduler=scheduler, force=force, retries=retries)
     p = plan(config)
     check_store(out_file.with_name(out_file.name + ".parts"), p, force=force)
+    with phases(not progress) as on_phase:
+        certs, box = _certificates(
+            certify, certificates, x_box, p.aircraft, p.controllers, p.config.input_policy, on_phase
+        )
     where = (
         "in-process" if workers is None and scheduler is None else (scheduler or f"{workers} local workers")
     )
@@ -60,7 +79,15 @@ def sweep(
         )
     try:
         res = run_sweep(
-            p, out_file, workers=workers, scheduler=scheduler, force=force, progress=progress, retries=retries
+            p,
+            out_file,
+            workers=workers,
+            scheduler=scheduler,
+            force=force,
+            progress=progress,
+            retries=retries,
+            certificates=certs,
+            x_box=box,
         )
     except KeyboardInterrupt:
         err.print(
@@ -72,6 +99,8 @@ def sweep(
         raise typer.Exit(130) from None
     ds = res.dataset()
     frac = ds["trustable"].mean("sample")
+    n_ver, n_cert = int(ds["trustable"].sum()), int(ds["certified"].sum()) if "certified" in ds else 0
+    asked = certs is not None
     if as_json:
         _emit(
             {
@@ -82,6 +111,10 @@ def sweep(
                 "n_samples": int(ds.sizes["sample"]),
                 "t_d": ds["t_d"].values.tolist(),
                 "trustable_fraction": {str(k): frac.sel(pair=k).values.tolist() for k in ds["pair"].values},
+                "verified": n_ver,
+                "certified": n_cert if asked else None,
+                "certified_of_verified": (n_cert / n_ver if n_ver else None) if asked else None,
+                "x_box": None if box is None else box.tolist(),
             }
         )
         return
@@ -92,6 +125,15 @@ def sweep(
     for k in ds["pair"].values:
         t.add_row(str(k), *(f"{v:.3f}" for v in frac.sel(pair=k).values))
     out.print(t)
+    if asked:
+        where = "" if box is None else f" from the box ±[{', '.join(f'{b:g}' for b in box)}]"
+        share = f" ({100 * n_cert / n_ver:.1f} %)" if n_ver else ""
+        out.print(
+            escape(
+                f"certified{where}: {n_cert} of the {n_ver} verified switches{share} (proof certificates)"
+            ),
+            highlight=False,
+        )
     resumed = res.n_chunks - res.ran
     out.print(
         escape(

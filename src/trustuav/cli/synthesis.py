@@ -12,10 +12,13 @@ from rich.markup import escape
 from ..errors import TrustUAVError
 from ._common import (
     AircraftOpt,
+    CertificatesOpt,
+    CertifyOpt,
     ControllersOpt,
     JsonOpt,
     Table,
     _aircraft,
+    _certificates,
     _command,
     _controllers,
     _emit,
@@ -357,11 +360,14 @@ def library_matrix(
     ] = None,
     input_policy: Annotated[str, typer.Option("--input-policy", help="check, saturate or ignore.")] = "check",
     plot: Annotated[Path | None, typer.Option("--plot", help="Draw the matrix as a heat map (PNG).")] = None,
+    certify: CertifyOpt = False,
+    certificates: CertificatesOpt = None,
     force: ForceOpt = False,
     aircraft: AircraftOpt = None,
     as_json: JsonOpt = False,
 ):
-    """Trust matrix: SSTT verdict and TTT fraction for every ordered pair (row parent, column child)."""
+    """Trust matrix: SSTT verdict and TTT fraction for every ordered pair (row parent, column child);
+    with --certify or --certificates, which switches are certified by the child's proof certificate."""
     from .._io import PLOT_SUFFIXES, check_output
     from ..synthesis.library import matrix_arguments, trust_matrix
 
@@ -372,10 +378,11 @@ def library_matrix(
     # x0 in the envelope, the decision times and the matrix's size: before the progress line
     cs, x_init, grid = matrix_arguments(cs, None, _x0(x0, ac), _grid(t_d), input_policy=input_policy)
     with phases(as_json) as on_phase:
+        certs, _ = _certificates(certify, certificates, None, ac, cs, input_policy, on_phase)
         if on_phase is not None:
             n = len(cs)
             on_phase(f"flying {n * (n - 1) * (len(grid) + 1)} switches of {n} controllers", None, None)
-        tm = trust_matrix(cs, None, x_init, grid, input_policy=input_policy)
+        tm = trust_matrix(cs, None, x_init, grid, input_policy=input_policy, certificates=certs)
         if plot is not None:
             if on_phase is not None:
                 on_phase("drawing the matrix", None, None)
@@ -384,7 +391,8 @@ def library_matrix(
         _emit(tm.to_dict())
         return
     names = tm.names
-    t = Table(title=escape(f"Trust matrix of {library}: SSTT / TTT fraction (row parent, column child)"))
+    head = "SSTT (cert: certified) / TTT fraction" if tm.sstt_certified is not None else "SSTT / TTT fraction"
+    t = Table(title=escape(f"Trust matrix of {library}: {head} (row parent, column child)"))
     t.add_column("parent \\ child")
     for n in names:
         t.add_column(escape(n), justify="center")
@@ -394,14 +402,27 @@ def library_matrix(
             if i == j:
                 cells.append("—")
             else:
-                cells.append(f"{'✓' if tm.sstt[i][j] else '✗'} {tm.ttt_fraction[i][j]:.2f}")
+                mark = "✓" if tm.sstt[i][j] else "✗"
+                if tm.sstt_certified is not None and tm.sstt_certified[i][j]:
+                    mark += " cert"
+                cells.append(f"{mark} {tm.ttt_fraction[i][j]:.2f}")
         t.add_row(escape(n), *cells)
     out.print(t)
+    if tm.sstt_certified_count is None:
+        cert_text = "certified: not asked (--certify or --certificates)"
+    else:
+        cert_text = (
+            f"SSTT certified {tm.sstt_certified_count} of {tm.sstt_verified} verified "
+            "(the flight ended inside the child's proof certificate)"
+        )
     out.print(
         f"SSTT verified {tm.sstt_verified} of {tm.sstt_pairs}; "
         f"mean TTT fraction {tm.ttt_mean:.3f} over "
-        f"{len(tm.t_d)} decision times ({input_policy})"
+        f"{len(tm.t_d)} decision times ({input_policy}); " + cert_text
     )
+    for n, c in (tm.certificates or {}).items():
+        if "reason" in c:
+            out.print(escape(f"{n}: {c['reason']}"), highlight=False, soft_wrap=True)
     bad = [n for n, f in tm.fcm.items() if not f["within_limits"]]
     if bad:
         out.print(escape(f"warning: the steady inputs of {', '.join(bad)} are outside the limits"))

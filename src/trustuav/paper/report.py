@@ -21,7 +21,7 @@ from . import text as tx
 from .answer import answer_caption, answer_lines, criterion_rates
 from .text import CAPTIONS, DIFFERENCES
 
-__all__ = ["SECTIONS", "html_report", "markdown_report", "table1_markdown"]
+__all__ = ["SECTIONS", "html_report", "markdown_report", "roa_lines", "table1_markdown"]
 
 
 def _ok(flag: bool) -> str:
@@ -529,6 +529,106 @@ def _trust_matrices(r: dict) -> list[str]:
     return out
 
 
+def _frac(x, digits: int = 2) -> str:
+    """A share as a percentage with enough digits for a small set (``< 0.0001 %`` rather than 0)."""
+    if not tx.finite(x):
+        return "n/a"
+    if x == 0:
+        return "0 %"
+    if 100 * x < 10 ** (-4):
+        return "< 0.0001 %"
+    return f"{100 * x:.{digits}g} %" if 100 * x < 1 else f"{100 * x:.1f} %"
+
+
+_ROA_METHOD_WORDS = {
+    "quadratic": "*quadratic*, a proof (V = eᵀPe, its level proven by interval branch-and-bound on "
+    "the full model, at most {budget:g} s each)",
+    "sos": "*sos*, a proof (a polynomial V by SOS programming on a Taylor model, its level re-proved "
+    "by interval branch-and-bound on the full model)",
+    "statistical": "*statistical*, a set fitted to the basin and tested by the scenario bound (a state "
+    "drawn from it fails with probability at most ε, at confidence 1 − δ)",
+}
+
+
+def roa_lines(roa: dict) -> list[str]:
+    """The regions of attraction as Markdown lines: per set and FCM a table (method, guarantee,
+    basin_fraction, box_fraction, seconds) and the V–α / θ–q picture. Expected shape of
+    ``roa`` (``results["regions_of_attraction"]``)::
+
+        {"input_policy": str, "samples": int, "budget_s": float, "methods": [str],
+         "sets": {set: {fcm: {"certificates": [{"method", "guarantee", "basin_fraction",
+                  "box_fraction", "samples", "failures", "epsilon", "delta", "seconds"}],
+                  "missing": {method: reason}, "figure": file or None}}}}
+    """
+    n_fcm = sum(len(e) for e in roa["sets"].values())
+    proofs = [
+        (s, n, c) for s, es in roa["sets"].items() for n, e in es.items() for c in e["certificates"]
+        if c["guarantee"] == "proof"
+    ]  # fmt: skip
+    failures = sum(int(c["failures"]) for _, _, c in proofs)
+    out = [
+        f"For each of the {n_fcm} FCMs, regions of attraction about its auxiliary equilibrium x_a with "
+        f"the input limits enforced (input policy '{roa['input_policy']}'), measured against a modest "
+        f"simulated basin of {roa['samples']:,} states drawn about x_a and flown (`trustuav roa` flies "
+        "100,000 by default): "
+        + "; ".join(_ROA_METHOD_WORDS[m].format(budget=roa["budget_s"]) for m in roa["methods"])
+        + ". basin_fraction: the share of the basin's converging states that lie in the set; "
+        "box_fraction: the set's share of the sampling box (a proof set about x_a is small: "
+        "`trustuav trust --certify` uses such sets to certify switches whose flights enter them).",
+        "",
+        (f"{len(proofs)} proof sets were found" if len(proofs) != 1 else "1 proof set was found")
+        + f"; of the basin's states that fell inside them, {failures} "
+        "failed in flight"
+        + (" (none contradicts a proof)." if failures == 0 else ": a proof is contradicted."),
+    ]
+    for set_name, entries in roa["sets"].items():
+        for name, e in entries.items():
+            rows = [
+                [
+                    c["method"],
+                    c["guarantee"]
+                    + (
+                        f" (ε = {c['epsilon']:g}, δ = {c['delta']:g})"
+                        if c["guarantee"] == "statistical" and tx.finite(c.get("epsilon"))
+                        else ""
+                    ),
+                    _frac(c["basin_fraction"]),
+                    _frac(c["box_fraction"]),
+                    f"{c['seconds']:.1f}",
+                ]
+                for c in e["certificates"]
+            ]
+            out += ["", f"**{name}** ({set_name})", ""]
+            if rows:
+                out.append(_table(["method", "guarantee", "basin_fraction", "box_fraction", "seconds"], rows))
+            for m, why in (e.get("missing") or {}).items():
+                out += ["", f"No {m} certificate: {why}"]
+            if e.get("figure"):
+                best = max(
+                    (c for c in e["certificates"] if c["guarantee"] == "proof"),
+                    key=lambda c: c["basin_fraction"] or 0.0,
+                    default=None,
+                )
+                proven = (
+                    f"the proof set holds {_frac(best['basin_fraction'])} of the basin's converging states"
+                    if best is not None
+                    else "no proof set was found"
+                )
+                out += [
+                    "",
+                    f"![regions of attraction, {name}]({e['figure']})",
+                    "",
+                    f"{name}: V–α and θ–q slices through x_a (the other two states at x_a). Shaded: the "
+                    "states of the slice that converge flown (the basin on the slice); lines: each "
+                    f"certificate's boundary V = level on the slice; {proven}.",
+                ]
+    return out
+
+
+def _roa(r: dict) -> list[str]:
+    return roa_lines(r["regions_of_attraction"])
+
+
 Section = tuple[str, Callable[[dict], str], Callable[[dict], list[str]], Callable[[dict], bool]]
 
 
@@ -557,6 +657,12 @@ SECTIONS: list[Section] = [
         lambda r: bool(r.get("sweep")),
     ),
     ("trust-matrices", lambda r: "Trust matrices", _trust_matrices, lambda r: bool(r.get("trust_matrices"))),
+    (
+        "regions-of-attraction",
+        lambda r: "Regions of attraction",
+        _roa,
+        lambda r: bool((r.get("regions_of_attraction") or {}).get("sets")),
+    ),
 ]
 """(anchor, title(results), renderer(results) -> Markdown lines, present(results)), in order.
 The answer and the checklist are unnumbered; the others are numbered in the order they appear."""

@@ -9,6 +9,8 @@ Writes into one directory:
 - ``answer.png``: the report's first picture, the switches at t_d by verdict and the criterion
   over the trust map (:mod:`.answer`);
 - ``fig07.png`` ... ``fig12.png``: the paper's Figures 7-12 (docs/model.md#reproduction-tolerances);
+- ``roa/roa_SET_NAME.png``: each FCM's region of attraction, V–α and θ–q slices through x_a
+  with the simulated basin shaded and each certificate's boundary (:func:`roa_entries`);
 - ``report.md`` and ``report.html`` (self-contained, figures embedded).
 """
 
@@ -51,6 +53,7 @@ __all__ = [
     "compute",
     "render",
     "reproduce",
+    "roa_entries",
 ]
 
 TOLERANCES = {
@@ -96,7 +99,16 @@ SWEEP_DIR = "sweep"
 """The trust map's figures and summary.json go into this sub-folder of the output."""
 TRUST_DIR = "trust"
 """The trust matrices' heat maps go into this sub-folder of the output."""
-EXTRA_DIRS = (SWEEP_DIR, TRUST_DIR)
+ROA_DIR = "roa"
+"""The regions of attraction's V–α / θ–q slices go into this sub-folder of the output."""
+EXTRA_DIRS = (SWEEP_DIR, TRUST_DIR, ROA_DIR)
+ROA_SAMPLES = 20_000
+"""States flown for each FCM's simulated basin in the report (a modest basin: ``trustuav roa``
+flies 100,000 by default)."""
+ROA_BUDGET = 30.0
+"""Seconds each quadratic proof may take in the report."""
+ROA_METHODS = ("quadratic",)
+"""The report's methods: the proof (a statistical set too is `trustuav roa --method all`)."""
 
 
 def _poles(ps) -> list[list[float]]:
@@ -548,6 +560,90 @@ def _step_trust_matrices(run: _Run) -> None:
     run.results["trust_matrices"] = out
 
 
+def roa_entries(
+    aircraft: Aircraft, controllers: dict, *, samples: int = ROA_SAMPLES, budget: float = ROA_BUDGET
+):
+    """Regions of attraction of each controller about its x_a, input limits enforced
+    (``check``): a quadratic proof certificate and a statistical one, measured against a basin
+    of ``samples`` flown states, and the V–α / θ–q slices through x_a
+    (:func:`~trustuav.certify.figures.slice_basins`). Everything is cached
+    (:func:`~trustuav.certify.region_of_attraction`, the basin, the slices).
+
+    Returns ``(entries, artefacts)``: per controller ``{"certificates": [{method, guarantee,
+    level, basin_fraction, box_fraction, samples, failures, epsilon, delta, seconds}],
+    "missing": {method: reason}}``, and per controller ``(certificates, slices)`` to draw."""
+    from ..certify.basin import simulate_basin
+    from ..certify.figures import slice_basins
+    from ..certify.roa import region_of_attraction
+
+    entries, art = {}, {}
+    for name, c in controllers.items():
+        certs, missing = [], {}
+        basin = None
+        try:
+            basin = simulate_basin(aircraft, c, samples=samples, input_policy="check")
+        except TrustUAVError as e:
+            missing = {m: f"the basin could not be flown: {e}" for m in ROA_METHODS}
+        for m in ROA_METHODS if basin is not None else ():
+            try:
+                certs.append(
+                    region_of_attraction(
+                        aircraft,
+                        c,
+                        method=m,
+                        input_policy="check",
+                        samples=samples,
+                        budget=budget,
+                        basin=basin,
+                    )
+                )
+            except TrustUAVError as e:
+                missing[m] = str(e)
+        slices = None
+        if basin is not None:
+            slices = slice_basins(aircraft, c, basin.center, basin.box, "check")
+        entries[name] = {
+            "x_a": None if basin is None else np.asarray(basin.center, float).tolist(),
+            "certificates": [
+                {
+                    "method": k.method,
+                    "guarantee": k.guarantee,
+                    "level": float(k.level),
+                    "basin_fraction": k.basin_fraction,
+                    "box_fraction": k.box_fraction,
+                    "samples": int(k.samples),
+                    "failures": int(k.failures),
+                    "epsilon": k.epsilon,
+                    "delta": k.delta,
+                    "seconds": float(k.seconds),
+                }
+                for k in certs
+            ],
+            "missing": missing,
+        }
+        art[name] = (certs, slices)
+    return entries, art
+
+
+def _step_roa(run: _Run) -> None:
+    """Regions of attraction of the paper's G1..G4 (:func:`roa_entries`)."""
+    sets = {"paper": run.cs}  # the library's: trustuav roa --controllers library (minutes more)
+    out, art = {}, {}
+    for set_name, cs in sets.items():
+        entries, pics = roa_entries(run.ac, cs)
+        for name, e in entries.items():
+            e["figure"] = f"{ROA_DIR}/roa_{set_name}_{name}.png" if pics[name][1] is not None else None
+        out[set_name], art[set_name] = entries, pics
+    run.results["regions_of_attraction"] = {
+        "input_policy": "check",
+        "samples": ROA_SAMPLES,
+        "budget_s": ROA_BUDGET,
+        "methods": list(ROA_METHODS),
+        "sets": out,
+    }
+    run.art["roa"] = art
+
+
 def _step_compare(run: _Run) -> None:
     r = run.results
     r["paper"] = _paper_section(run.pv)
@@ -568,6 +664,7 @@ STEPS = (
     ("Figs. 11-12", _step_fig11),
     ("trust map (sweeps/paper.toml)", _step_sweep),
     ("trust matrices (paper's gains, FCM library)", _step_trust_matrices),
+    ("regions of attraction (G1..G4)", _step_roa),
     ("comparison with the paper", _step_compare),
 )
 """The reproduction as a list of pure computing steps, in order."""
@@ -692,6 +789,26 @@ def _further_figures(results: dict, art: dict, out: Path) -> None:
             plot_trust_matrix(
                 m, out / m["figure"], title=f"Trust matrix: {name} (row = parent, column = child)"
             )
+    roa = results.get("regions_of_attraction")
+    if roa and art.get("roa"):
+        import matplotlib.pyplot as plt
+
+        from ..certify.figures import roa_figure
+
+        (out / ROA_DIR).mkdir(exist_ok=True)
+        for set_name, entries in roa["sets"].items():
+            for name, e in entries.items():
+                certs, slices = art["roa"][set_name][name]
+                if e.get("figure") is None:
+                    continue
+                fig = roa_figure(
+                    certs,
+                    slices=slices,
+                    title=f"{name} ({set_name}): basin ({roa['samples']} states) and certificates, "
+                    f"input policy '{roa['input_policy']}'",
+                )
+                fig.savefig(out / e["figure"], dpi=110)
+                plt.close(fig)
 
 
 def _write_files(results: dict, out: Path) -> None:

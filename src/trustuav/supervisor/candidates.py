@@ -41,6 +41,14 @@ class Verification(Record):
     finds holding it). ``variants``, ``variants_failed``, ``flights``, ``corners_failed`` (the
     failed variants that are corners of the box) and, when verified, ``guarantee`` (its words in
     numbers, :meth:`~trustuav.supervisor.uncertainty.Variants.guarantee`): under uncertainty only.
+
+    ``certified``: the switch is certified by the candidate's proof certificate (docs/supervisor.md,
+    *Certificates first*): the decision state lies inside it (then nothing was flown: ``verdict``
+    is ``"certified"``, the distances and ``max_real_eig`` are None, and ``u_range`` is the
+    commands' range over the whole set), or the flight verified and ended inside it. A switch
+    that a flight refutes is never certified. ``certification``: the
+    :class:`~trustuav.certify.switch.Certification`'s dict (why, or why not), when certificates
+    were given.
     """
 
     verified: bool
@@ -55,10 +63,13 @@ class Verification(Record):
     flights: int | None = None
     corners_failed: int | None = None
     guarantee: str | None = None
+    certified: bool = False
+    certification: dict | None = None
 
     def to_dict(self) -> dict:
         d = {
             "verified": self.verified,
+            "certified": self.certified,
             "verdict": self.verdict,
             "reason": self.reason,
             "final_distance": self.final_distance,
@@ -69,6 +80,8 @@ class Verification(Record):
         if self.variants is not None:
             d.update(variants=self.variants, variants_failed=self.variants_failed, flights=self.flights)
             d.update(corners_failed=self.corners_failed, guarantee=self.guarantee)
+        if self.certification is not None:
+            d["certification"] = self.certification
         return d
 
 
@@ -76,14 +89,18 @@ class Verification(Record):
 class Candidate(Record):
     """One FCM that satisfies the instruction, with the criterion at the decision state, its
     rank and, for the best ``max_candidates``, its :class:`Verification` (``check``; None
-    beyond them, with ``skipped`` the reason)."""
+    beyond them, with ``skipped`` the reason).
+
+    In a decision that a certificate settles (docs/supervisor.md, *Certificates first*) the
+    criterion is not evaluated: ``sigma``, ``criterion`` and ``criterion_holds`` are None and
+    ``rank`` is the instruction's order of preference."""
 
     name: str
     gamma: float
     mode: str
-    sigma: float
-    criterion: str
-    criterion_holds: bool
+    sigma: float | None
+    criterion: str | None
+    criterion_holds: bool | None
     rank: int = 0
     check: Verification | None = None
     skipped: str = ""
@@ -91,6 +108,10 @@ class Candidate(Record):
     @property
     def verified(self) -> bool | None:
         return None if self.check is None else self.check.verified
+
+    @property
+    def certified(self) -> bool:
+        return self.check is not None and self.check.certified
 
     @property
     def reason(self) -> str:
@@ -107,7 +128,7 @@ class Candidate(Record):
             "rank": self.rank,
         }
         if self.check is None:
-            return d | {"verified": None, "reason": self.skipped}
+            return d | {"verified": None, "certified": False, "reason": self.skipped}
         return d | self.check.to_dict()
 
 

@@ -8,10 +8,13 @@ verifies. Without one it looks for a route through intermediate FCMs; without th
 it defers, re-checks every ``recheck`` seconds, and rejects after ``timeout``. It never
 switches to an unverified FCM, logs every step, and never raises out of :meth:`step`.
 
+Given proof certificates it checks them first: a state inside a candidate's proof certificate
+(by the margin) switches to it without flying (docs/supervisor.md, *Certificates first*).
+
 This module is the state machine; the candidates' ranking and verification are
 :mod:`~trustuav.supervisor.candidates`, the two-hop routes :mod:`~trustuav.supervisor.routes`,
-the event records :mod:`~trustuav.supervisor.events`, the settings
-:mod:`~trustuav.supervisor.settings`.
+the certificates :mod:`~trustuav.supervisor.certified`, the event records
+:mod:`~trustuav.supervisor.events`, the settings :mod:`~trustuav.supervisor.settings`.
 """
 
 from __future__ import annotations
@@ -22,7 +25,16 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from ..errors import TrustUAVError
-from .candidates import SEQUENTIAL_MAX, Verifier, as_list, rank
+from .candidates import SEQUENTIAL_MAX, Candidate, Verifier, as_list, rank
+from .certified import (
+    Certificates,
+    Usable,
+    certificates_arg,
+    certified_check,
+    flight_certifications,
+    inside_box,
+    solver_margin,
+)
 from .events import Event
 from .instructions import Altitude, Hold, Switch, describe, parse_instruction
 from .routes import failure_text, find_route
@@ -78,6 +90,15 @@ class Decision:
     plan : Route or None
         The route found, for ``"route"`` (``plan.hop2_at``: hop 2 that long after entering
         the intermediate, for a route through its transient).
+    certified : bool
+        The switch is certified by the candidate's proof certificate.
+    flown : bool
+        False for a switch a certificate settled without a flight (then ``transcription`` and
+        ``sigma_active`` are None: the criterion was not evaluated).
+    certification : dict or None
+        The switched-to candidate's certification (certificates given).
+    certificates_note : str or None
+        Why the certificates given could not be used at all (an uncertain FCM set).
     """
 
     outcome: str
@@ -91,6 +112,10 @@ class Decision:
     goal: str = ""
     route: tuple | None = None
     plan: object = None  # the Route found (its hop-2 time, for a route through a transient)
+    certified: bool = False
+    flown: bool = True
+    certification: dict | None = None
+    certificates_note: str | None = None
 
 
 class Supervisor:
@@ -111,6 +136,13 @@ class Supervisor:
     on_event : callable, optional
         Called with each :class:`~trustuav.supervisor.events.Event` as it is logged (it reads
         as the JSON object, ``event["kind"]``; ``event.to_dict()`` is that object).
+    certificates : mapping, sequence or path, optional
+        Proof certificates of the FCMs, checked first at every decision (docs/supervisor.md,
+        *Certificates first*): a mapping of names to a Certificate or a list of them (as
+        :func:`trustuav.proof_certificates` returns, reasons included), a sequence of
+        Certificates, or the path of a ``certificates.json`` of ``trustuav roa``. Only a
+        proof certificate that holds under the input policy counts
+        (:func:`~trustuav.certify.switch.certificate_for`), and only on a nominal FCM set.
 
     Use inside any loop, one control period at a time::
 
@@ -127,6 +159,7 @@ class Supervisor:
         t0: float = 0.0,
         position0=(0.0, 0.0),
         on_event=None,
+        certificates=None,
     ):
         from .fcms import FCMSet, fcm_set
 
@@ -138,6 +171,8 @@ class Supervisor:
             raise TrustUAVError(f"initial FCM {initial} cannot be flown: {fcms[initial].problem}")
         self.fcms = fcms
         self._verifier = Verifier(fcms, settings or Settings())
+        given = certificates_arg(certificates, {n: fcms[n].controller for n in fcms})
+        self.certificates = None if given is None else Certificates(given, fcms)
         self.active = initial
         self.t = float(t0)
         self.position = np.asarray(position0, float).copy()
@@ -406,6 +441,7 @@ class Supervisor:
             return
         extra = dict(
             id=req.id,
+            certified=d.certified,
             goal=d.goal,
             transcription=d.transcription,
             sigma_active=d.sigma_active,
@@ -414,7 +450,10 @@ class Supervisor:
         )
         if d.routes:
             extra["routes"] = d.routes
+        if d.certificates_note:
+            extra["certificates"] = f"certificates not used: {d.certificates_note}"
         if d.outcome == "reject":
+            extra.pop("certified")
             self._log("reject", None, False, d.reason, x=x, **extra)
             self._clear(req)
             return
@@ -481,10 +520,22 @@ class Supervisor:
             extra["route"] = list(d.route)
             if d.plan is not None and d.plan.hop2_at is not None:
                 extra.update(hop2_at=d.plan.hop2_at, window=list(d.plan.window))
-        why = f"verified from the current state: {self._reason_for(d, name)}"
+        if not d.flown:
+            why = f"certified: x is inside {self._cert_words(name)}; switched without flying: "
+            why += self._reason_for(d, name)
+        else:
+            why = f"verified from the current state: {self._reason_for(d, name)}"
+            if d.certified:
+                why += "; " + d.certification["reason"]
         if d.outcome == "route":
             route = d.plan.describe(old) if d.plan else "route " + " → ".join((old, *d.route))
             why = f"first hop of the {route}; " + why
+        if d.certified:
+            extra["guarantee"] = "proof"
+        else:
+            extra["guarantee"] = "statistical" if self.fcms.variants.count > 1 else "simulated"
+        if d.certification is not None and d.outcome == "switch":
+            extra["certification"] = d.certification
         self._log(
             "switch",
             name,
@@ -492,12 +543,17 @@ class Supervisor:
             why,
             x=x,
             from_=old,
+            certified=d.certified,
             id=req.id,
             gain=c.gain.tolist(),
             reference={"x": as_list(c.x_ref), "u": as_list(c.u_ref)},
             fcm={"state": as_list(m.state), "input": as_list(m.input), "gamma": m.gamma, "mode": m.mode},
             **extra,
         )
+
+    def _cert_words(self, name) -> str:
+        u = self.certificates.table(self.settings).get(name)
+        return u.words if isinstance(u, Usable) else f"{name}'s proof certificate"
 
     @staticmethod
     def _reason_for(d, name) -> str:
@@ -580,9 +636,70 @@ class Supervisor:
         if not cands:
             why = self._nothing_complies(ins, goal, names, excluded)
             return Decision("reject", None, prefix + why, excluded=excluded, goal=goal)
+        d = self._certified_first(cands, pref, t, x, prefix, excluded, goal)
+        if d is not None:
+            return d
         rows, base = self._rank_and_verify(cands, pref, t, x, pos)
         base.update(excluded=excluded, goal=goal)
+        if self.certificates is not None:
+            base["certificates_note"] = self.certificates.uncovered
         return self._choose(rows, base, t, x, pos, prefix, stay_text if complies else None)
+
+    def _certified_first(self, cands, pref, t, x, prefix, excluded, goal) -> Decision | None:
+        """The decision a proof certificate settles, before any flight: the candidates in the
+        instruction's order of preference (the σmax ranking is a compiled call, not evaluated
+        here), the first whose certificate holds x by the margin; None when none does."""
+        certs = self.certificates
+        if certs is None or certs.uncovered is not None:
+            return None
+        s = self.settings
+        table = certs.table(s)
+        order = sorted(cands, key=lambda n: pref.get(n, 0.0)) if pref else list(cands)
+        margin = solver_margin(x, s.rtol, s.atol)
+        k, hit = -1, None
+        for i, n in enumerate(order):
+            u = table.get(n)
+            if isinstance(u, Usable) and inside_box(u.certificate, x, margin)[0]:
+                k, hit = i, u
+                break
+        if hit is None:
+            return None
+        fc = self.fcms
+        check = certified_check(hit, x, t, fc)
+        rows = []
+        for i, n in enumerate(order):
+            u = table.get(n)
+            if i < k:
+                why = u if isinstance(u, str) else f"x is not inside {u.words} by the margin"
+                skipped = f"not verified: not certified ({why}); {hit.name}'s certificate decided"
+            else:
+                skipped = f"not verified: {hit.name}, preferred to it, is certified"
+            m = fc[n]
+            rows.append(
+                Candidate(
+                    name=n,
+                    gamma=m.gamma,
+                    mode=m.mode,
+                    sigma=None,
+                    criterion=None,
+                    criterion_holds=None,
+                    rank=i + 1,
+                    check=check if i == k else None,
+                    skipped="" if i == k else skipped,
+                )
+            )
+        why = prefix + f"certified: x is inside {hit.words}; switched without flying"
+        return Decision(
+            "switch",
+            hit.name,
+            why,
+            candidates=rows,
+            excluded=excluded,
+            goal=goal,
+            certified=True,
+            flown=False,
+            certification=check.certification,
+        )
 
     def _excluded(self, names) -> dict:
         """The FCMs of ``names`` that cannot be used, and why."""
@@ -655,7 +772,9 @@ class Supervisor:
         s_active = float(sig[1] if settled else sig[0])
         rows = rank(fc, cands, sig[2:], s_active, trans, pref)
         k = s.max_candidates
-        res = ver.verify([r.name for r in rows[:k]], t, x, pos, [None] * len(rows[:k]), self.controller.gains)
+        names = [r.name for r in rows[:k]]
+        res, x_stop = ver.verify_states(names, t, x, pos, [None] * len(names), self.controller.gains)
+        res = flight_certifications(self.certificates, s, names, res, x_stop)
         rows = [replace(r, check=v) for r, v in zip(rows, res)] + [
             replace(r, skipped=f"not verified: ranked {r.rank}, beyond max_candidates") for r in rows[k:]
         ]
@@ -673,7 +792,10 @@ class Supervisor:
                 f"{r.name} verified ({trans}: σ_active = {s_active:.4g} "
                 f"{'<' if r.criterion_holds else '≥'} σ_{r.name} = {r.sigma:.4g})"
             )
-            return Decision("switch", r.name, why, **base)
+            cz = r.check.certification
+            if r.certified:
+                why += "; " + cz["reason"]
+            return Decision("switch", r.name, why, certified=r.certified, certification=cz, **base)
         fails = "; ".join(f"{r.name}: {r.reason}" for r in top)
         if stay_text is not None:
             why = prefix + f"faster FCMs do not verify ({fails}); {stay_text}"
@@ -703,7 +825,9 @@ class Supervisor:
         u = self.mode.input
         return np.clip(u, self.fcms.u_lower, self.fcms.u_upper)
 
-    def _log(self, kind, to, verified, reason, *, x=None, state="x", from_=None, **extra) -> Event:
+    def _log(
+        self, kind, to, verified, reason, *, x=None, state="x", from_=None, certified=None, **extra
+    ) -> Event:
         st = x if x is not None else self._x_prev
         st = None if state is None or st is None else as_list(st)
         ev = Event(
@@ -716,6 +840,7 @@ class Supervisor:
             reason=reason,
             position=as_list(self.position),
             extra={k: v for k, v in extra.items() if v is not None},
+            certified=certified,
         )
         self.events.append(ev)
         if self.on_event is not None:

@@ -30,6 +30,10 @@ class Event(Record):
         The FCM switched or about to be switched to.
     verified : bool or None
         None for an instruction.
+    certified : bool or None
+        On a ``check`` and a ``switch``: whether the switch is certified by a proof certificate
+        (docs/supervisor.md, *Certificates first*); written right after ``verified``. None (not
+        written) on the other kinds.
     reason : str
     position : list of 2 floats
         [X, h], m.
@@ -39,7 +43,10 @@ class Event(Record):
         :class:`~trustuav.supervisor.candidates.Candidate`), ``excluded``, ``routes`` (each a
         :class:`~trustuav.supervisor.routes.Route`), ``deadline``, ``gain``, ``reference``,
         ``fcm``, ``route`` (the FCMs after the active one), and for the first hop of a route
-        through the intermediate's transient ``hop2_at`` and ``window`` (s after entering it).
+        through the intermediate's transient ``hop2_at`` and ``window`` (s after entering it);
+        on a ``switch`` also ``guarantee`` (``"proof"`` when certified, ``"statistical"`` over
+        aircraft variants, else ``"simulated"``) and ``certification`` (when certificates were
+        given); on a ``check`` ``certificates`` when they were given but could not be used.
     """
 
     t: float
@@ -51,19 +58,22 @@ class Event(Record):
     reason: str
     position: list
     extra: MappingProxyType = field(default_factory=lambda: MappingProxyType({}))
+    certified: bool | None = None
 
     def __post_init__(self):
         if not isinstance(self.extra, MappingProxyType):
             object.__setattr__(self, "extra", MappingProxyType(dict(self.extra)))
 
     def to_dict(self) -> dict:
-        return {
+        d = {
             "t": self.t,
             "kind": self.kind,
             "state": plain(self.state),
             "from": self.from_,
             "to": self.to,
             "verified": self.verified,
-            "reason": self.reason,
-            "position": plain(self.position),
-        } | {k: plain(v) for k, v in self.extra.items()}
+        }
+        if self.certified is not None:
+            d["certified"] = self.certified
+        d |= {"reason": self.reason, "position": plain(self.position)}
+        return d | {k: plain(v) for k, v in self.extra.items()}

@@ -116,6 +116,28 @@ class _Uncertainty(_Strict):
         return self
 
 
+class _Certificates(_Strict):
+    """``[certificates]``: the FCMs' proof certificates, checked first at every decision
+    (docs/supervisor.md, *Certificates first*): ``path`` (a ``certificates.json`` of ``trustuav
+    roa``, or its folder; relative to the mission file) or ``compute = true``
+    (:func:`trustuav.proof_certificates` for every usable FCM, cached on disk; ``budget`` s and
+    ``samples`` basin states each), not both."""
+
+    path: str | None = None
+    compute: bool = False
+    budget: float = Field(default=60.0, gt=0, le=3600)
+    samples: int = Field(default=10_000, ge=100, le=1_000_000)
+
+    @model_validator(mode="after")
+    def _one(self):
+        if (self.path is not None) == self.compute:
+            raise ValueError(
+                'give either path = "DIR/certificates.json" (of trustuav roa) or compute = true, not '
+                + ("both" if self.compute else "neither")
+            )
+        return self
+
+
 MAX_PERIODS = 100_000
 """The most control periods a mission flies (each a compiled call): 3600 s at 0.036 s."""
 
@@ -135,6 +157,7 @@ class MissionFile(_Strict):
     limits: _Limits = _Limits()
     verification: _Verification = _Verification()
     uncertainty: _Uncertainty = _Uncertainty()
+    certificates: _Certificates | None = None
     instructions: list[Instruction] = Field(default_factory=list, max_length=1000)
 
     @model_validator(mode="after")
@@ -171,6 +194,9 @@ class Mission:
     fcms: object = field(repr=False)
     settings: Settings
     x0: np.ndarray
+    certificates: object = field(default=None, repr=False)
+    """The FCMs' certificates (a list or mapping, as
+    :func:`~trustuav.certify.switch.certificate_for` takes them), or None."""
 
     @property
     def name(self) -> str:
@@ -178,6 +204,7 @@ class Mission:
 
     def supervisor(self, **kwargs) -> Supervisor:
         """A fresh supervisor for this mission, its instructions queued."""
+        kwargs.setdefault("certificates", self.certificates)
         sup = Supervisor(
             self.fcms, self.spec.initial_fcm, settings=self.settings, position0=self.spec.position0, **kwargs
         )
@@ -201,12 +228,16 @@ def _resolve(spec: str, base: Path, what: str) -> Path:
     return p
 
 
-def load_mission(path) -> Mission:
+def load_mission(path, *, certificates=None) -> Mission:
     """Read and check a mission file; every problem is a :class:`MissionError` before anything flies.
 
     Checks: TOML and the schema (unknown keys, wrong types, strict numbers), timed instructions
     in time order and before the end, every FCM named (``initial_fcm``, ``do = "fcm"``) in the
     set, ``x0`` in the envelope, and the initial FCM usable.
+
+    ``certificates``: proof certificates in place of the file's ``[certificates]`` table (the
+    path of a ``certificates.json`` of ``trustuav roa`` or its folder, relative to the working
+    directory, or a mapping or list of Certificates).
     """
     from .. import _checks as check
     from .._io import read_toml
@@ -216,12 +247,12 @@ def load_mission(path) -> Mission:
     p = Path(path)
     raw = read_toml(p, "mission file", MissionError, "pass the path of a mission TOML file (see missions/)")
     source = str(p)
-    return mission_from_dict(raw, source=source, base=p.resolve().parent)
+    return mission_from_dict(raw, source=source, base=p.resolve().parent, certificates=certificates)
 
 
-def mission_from_dict(raw: dict, *, source: str = "<mission>", base=".") -> Mission:
+def mission_from_dict(raw: dict, *, source: str = "<mission>", base=".", certificates=None) -> Mission:
     """A mission from the parsed content of a mission file (relative paths start at ``base``);
-    the same checks as :func:`load_mission`."""
+    the same checks as :func:`load_mission` (``certificates`` as there)."""
     from ..controllers.files import load_controllers
     from ..model.aircraft import load_aircraft, schema_message
     from .fcms import fcm_set
@@ -317,7 +348,30 @@ def mission_from_dict(raw: dict, *, source: str = "<mission>", base=".") -> Miss
         x_lower=tuple(xl),
         x_upper=tuple(xu),
     )
-    return Mission(spec, source, ac, fcms, settings, x0)
+    certs = _certificates(spec, source, base, ac, cs, fcms, lim.policy, certificates)
+    return Mission(spec, source, ac, fcms, settings, x0, certs)
+
+
+def _certificates(spec, source, base, ac, cs, fcms, policy, given):
+    """The mission's certificates: ``given`` (the caller's), else the file's ``[certificates]``."""
+    from .certified import certificates_arg
+
+    try:
+        if given is not None:
+            return certificates_arg(given, cs)
+        t = spec.certificates
+        if t is None:
+            return None
+        if t.path is not None:
+            return certificates_arg(_resolve(t.path, base, "certificates"), cs)
+        from ..certify.switch import proof_certificates
+
+        usable = {n: cs[n] for n in cs if not fcms[n].problem}
+        return proof_certificates(ac, usable, input_policy=policy, budget=t.budget, samples=t.samples)
+    except MissionError:
+        raise
+    except TrustUAVError as e:
+        raise MissionError(f"mission file {source}: key 'certificates': {e}") from None
 
 
 # --------------------------------------------------------------------------- flying it

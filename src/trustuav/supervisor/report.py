@@ -2,7 +2,8 @@
 
 ``events.jsonl``    one JSON object a line: every instruction, check, switch, deferral and
                     rejection (keys ``t, kind, state, from, to, verified, reason`` always; a
-                    ``switch`` also carries ``gain`` and ``reference`` ``{"x", "u"}``)
+                    ``check`` and a ``switch`` ``certified`` too; a ``switch`` also carries
+                    ``gain`` and ``reference`` ``{"x", "u"}``)
 ``trajectory.csv``  t, states, applied inputs, X, h, active FCM
 ``flight_path.png`` altitude against downrange, coloured by the active FCM, decisions marked
 ``controls.png``    C_T and δe against time (the paper's Figs. 11 and 12)
@@ -102,6 +103,15 @@ def summary(result) -> dict:
         sent += ": " + ", ".join(f"{e['from']} → {e['to']} at {e['t']:.4g} s" for e in sw)
         sent += ". Every switch was verified from the state it happened in before it happened"
         sent += "." if n_var == 1 else f", {m.fcms.variants.guarantee().text}."
+        cert = [e for e in sw if e.get("certified")]
+        if cert:
+            free = sum(1 for e in cert if str(e["reason"]).startswith("certified:"))
+            sent += (
+                f" {len(cert)} of the {len(sw)} switch{'es were' if len(sw) != 1 else ' was'} certified by "
+                f"a proof certificate (convergence for all time, a proof)"
+                + (f", {free} of them without a flight" if free else "")
+                + "."
+            )
     else:
         sent += f": the UAV stayed on {m.spec.initial_fcm} throughout."
     words.append(sent)
@@ -152,7 +162,10 @@ def summary(result) -> dict:
         "instructions": len(ins),
         "supervisor_decisions": len(own),
         "checks": len(checks),
-        "switches": [{"t": e["t"], "from": e["from"], "to": e["to"]} for e in sw],
+        "switches": [
+            {"t": e["t"], "from": e["from"], "to": e["to"], "certified": bool(e.get("certified"))} for e in sw
+        ],
+        "certified_switches": sum(bool(e.get("certified")) for e in sw),
         "deferred": [{"t": e["t"], "id": e.get("id"), "reason": e["reason"]} for e in deferred],
         "rejected": [{"t": e["t"], "id": e.get("id"), "reason": e["reason"]} for e in rejected],
         "altitude": {"start": float(h[0]), "end": float(h[-1]), "min": float(h.min()), "max": float(h.max())},
@@ -415,6 +428,8 @@ def mission_html(result, summ: dict, png_path: bytes, png_controls: bytes) -> st
     for ev in result.events:
         v = ev["verified"]
         vtxt = "" if v is None else ('<span class="yes">yes</span>' if v else '<span class="no">no</span>')
+        cz = ev.get("certified")
+        ctxt = "" if cz is None else ('<span class="yes">yes</span>' if cz else "no")
         col = _KIND_COLOUR.get(ev["kind"], "#333")
         h = ev["position"][1] if ev.get("position") else None
         cells = [
@@ -424,6 +439,7 @@ def mission_html(result, summ: dict, png_path: bytes, png_controls: bytes) -> st
             ("from", e(str(ev["from"])), ""),
             ("to", e(str(ev["to"] or "")), ""),
             ("verified", vtxt, ""),
+            ("certified", ctxt, ""),
             ("h (m)", "" if h is None else f"{h:.2f}", ""),
             ("reason", e(ev["reason"]), "reason"),
         ]
@@ -468,7 +484,7 @@ def mission_html(result, summ: dict, png_path: bytes, png_controls: bytes) -> st
 <img alt="thrust coefficient and elevator against time" src="data:image/png;base64,{b64(png_controls)}">
 <h2>Event timeline</h2>
 <div class="wrap"><table><thead><tr><th>t (s)</th><th>kind</th><th>#</th><th>from</th><th>to</th>
-<th>verified</th><th>h (m)</th><th>reason</th></tr></thead><tbody>
+<th>verified</th><th>certified</th><th>h (m)</th><th>reason</th></tr></thead><tbody>
 {"".join(rows)}
 </tbody></table></div>
 <p class="sub">events.jsonl holds every event with its state, candidates and criterion values;

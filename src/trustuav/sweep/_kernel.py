@@ -44,6 +44,7 @@ OUTPUTS = (
     "worst_input",
     "worst_time",
     "max_V_K_dot",
+    "x_stop",
 )
 """Arrays :func:`run_chunk` returns, by name (shapes in its docstring)."""
 
@@ -129,6 +130,7 @@ def _chunk_program(
         "worst_input": per_pair(m.worst_input),
         "worst_time": per_pair(m.worst_time),
         "max_V_K_dot": per_pair(m.max_V_K_dot),
+        "x_stop": m.x_stop.reshape(S, T, P, 4),  # where each child's flight ended
     }
 
 

@@ -180,6 +180,8 @@ def summarize(ds) -> dict:
             "qualifies": qual[:, :, k].mean(axis=0).tolist(),
             "verdicts": {e.key: np.sum(v == e, axis=0).tolist() for e in Verdict},
         }
+        if "certified" in ds:
+            pairs[lab]["certified"] = ds["certified"].values[:, :, k].astype(bool).mean(axis=0).tolist()
     regions = {
         str(c): float(ds["in_region"].values[:, i].mean()) for i, c in enumerate(ds["controller"].values)
     }
@@ -199,6 +201,28 @@ def summarize(ds) -> dict:
         "trustable_fraction": float(trust.mean()),
         "region_fraction": regions,
         "pairs": pairs,
+        "certification": _certification(ds, trust),
+    }
+
+
+def _certification(ds, trust) -> dict | None:
+    """How many verified switches a proof certificate of the child also certifies (None for a
+    result written before certification was kept)."""
+    if "certification" not in ds:
+        return None
+    from ..certify.switch import CertCode
+
+    code = ds["certification"].values
+    asked = not str(ds.attrs.get("certificates", "none")).startswith("none")
+    n_ver, n_cert = int(trust.sum()), int(np.sum(code == int(CertCode.CERTIFIED)))
+    return {
+        "asked": asked,
+        "verified": n_ver,
+        "certified": n_cert,
+        "certified_of_verified": n_cert / n_ver if n_ver else None,
+        "codes": {e.key: int(np.sum(code == int(e))) for e in CertCode},
+        "x_box": ds.attrs.get("x_box"),
+        "certificates": ds.attrs.get("certificates"),
     }
 
 

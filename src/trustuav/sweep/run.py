@@ -27,7 +27,7 @@ import numpy as np
 
 from .._io import atomic_path, check_output, remove_stale
 from ..engine._status import Status, Verdict
-from ..errors import TrustUAVError
+from ..errors import ArgumentError, TrustUAVError
 from ..model.aircraft import STATE_NAMES, STATE_UNITS
 from . import criterion
 from .config import SweepConfig, SweepPlan, plan
@@ -463,6 +463,8 @@ def run_sweep(
     retries: int = 3,
     max_chunks: int | None = None,
     hook: Callable | None = None,
+    certificates=None,
+    x_box=None,
 ) -> SweepResult:
     """Run a sweep and write its result (an xarray Dataset) to ``out`` as NetCDF.
 
@@ -487,6 +489,14 @@ def run_sweep(
         the next call).
     hook : callable, optional
         ``hook(chunk_index)`` runs before each chunk, on the worker (tests).
+    certificates : mapping or sequence of Certificate, optional
+        Proof certificates of the children (:func:`trustuav.proof_certificates`,
+        :func:`trustuav.load_certificates`): each verified switch whose child's flight ended
+        inside its certificate by the margin is ``certified`` (docs/certificates.md). Without
+        them the ``certification`` variable says ``not_asked``.
+    x_box : array_like, shape (4,), optional
+        Half-widths of a measurement box about each switch state: a switch is certified only
+        when the child's reachable tube from the whole box enters its certificate.
     """
     from .. import _checks as check
 
@@ -497,6 +507,13 @@ def run_sweep(
         check.integer(max_chunks, "max_chunks", lo=0)
     if hook is not None and not callable(hook):
         raise check.wrong("hook", "a callable hook(chunk_index) or None", hook)
+    from ..certify.switch import x_box_arg
+
+    x_box = x_box_arg(x_box)
+    if certificates is None and x_box is not None:
+        raise ArgumentError(
+            "x_box certifies switches by their children's certificates: give certificates too", "x_box"
+        )
     p = config if isinstance(config, SweepPlan) else plan(config)
     out.parent.mkdir(parents=True, exist_ok=True)
     parts = out.with_name(out.name + ".parts")
@@ -522,7 +539,7 @@ def run_sweep(
     complete = n_done == p.n_chunks
     if complete:
         merged = _merge(store)
-        ds = build_dataset(p, merged)
+        ds = build_dataset(p, merged, certificates=certificates, x_box=x_box)
         with atomic_path(out, durable=True) as tmp:
             ds.to_netcdf(tmp, engine="h5netcdf")
         shutil.rmtree(parts)
@@ -623,9 +640,10 @@ def _flags(enum) -> dict:
     }
 
 
-def build_dataset(p: SweepPlan, a: dict):
+def build_dataset(p: SweepPlan, a: dict, *, certificates=None, x_box=None):
     """The merged chunk arrays as an xarray Dataset: dims sample × t_d × pair (and controller,
-    state), coordinates and units as attributes, codes explained in the attributes."""
+    state), coordinates and units as attributes, codes explained in the attributes; each
+    switch's certification by the children's ``certificates`` (``x_box``: from a box)."""
     import xarray as xr
 
     par = np.array([i for i, _ in p.pairs])
@@ -637,8 +655,118 @@ def build_dataset(p: SweepPlan, a: dict):
         **_controller_variables(p, a, sigma, x_solo, chosen),
         **_criterion_variables(p, sigma, x_solo, chosen, par, chi),
         **_verification_variables(a, p.aircraft.input_names),
+        **_certification_variables(p, a, x_solo, par, chi, certificates, x_box),
     }
-    return xr.Dataset(data_vars=data, coords=_coordinates(p, par, chi), attrs=_attributes(p))
+    attrs = _attributes(p)
+    attrs.update(_certification_attributes(p, certificates, x_box))
+    return xr.Dataset(data_vars=data, coords=_coordinates(p, par, chi), attrs=attrs)
+
+
+def _child_certificates(p: SweepPlan, certificates) -> list:
+    """Per controller (the sweep's order), its proof certificate valid under the sweep's input
+    policy, or None."""
+    from ..certify.switch import certificate_for
+
+    return [certificate_for(certificates, n, p.config.input_policy) for n in p.names]
+
+
+def _certification_variables(p: SweepPlan, a: dict, x_solo, par, chi, certificates, x_box) -> dict:
+    """``x_stop``, ``certification`` (a :class:`~trustuav.certify.switch.CertCode`) and
+    ``certified``: a verified switch whose child's flight ended inside the child's proof
+    certificate by the margin (with ``x_box``: whose reachable tube from the box entered it)."""
+    from ..certify.switch import CertCode, certify_final_states
+
+    dims3 = ("sample", "t_d", "pair")
+    verified = a["verdict"] == Verdict.TRUSTABLE
+    S, T, P = verified.shape
+    x_stop = a.get("x_stop")
+    if x_stop is None:  # parts written before x_stop was kept
+        x_stop = np.full((S, T, P, 4), np.nan)
+    x_stop = np.where((a["verdict"] == Verdict.PARENT_NOT_REACHED)[..., None], np.nan, x_stop)
+    tol = p.config.tolerances
+    if certificates is None:
+        code = np.where(verified, int(CertCode.NOT_ASKED), int(CertCode.REFUTED)).astype(np.int8)
+    else:
+        certs = _child_certificates(p, certificates)
+        code = certify_final_states(
+            verified, x_stop, np.broadcast_to(chi, (S, T, P)), certs, tol.rtol, tol.atol
+        )
+        if x_box is not None:
+            code = _tube_codes(p, code, x_solo, par, chi, certs, x_box)
+    flags = {
+        "flag_values": np.array([int(e) for e in CertCode], np.int8),
+        "flag_meanings": " ".join(e.key for e in CertCode),
+        "flag_descriptions": "; ".join(f"{int(k)} {k.key}: {k.text}" for k in CertCode),
+    }
+    return {
+        "x_stop": (
+            ("sample", "t_d", "pair", "state"),
+            x_stop,
+            {
+                "long_name": "where the child's flight ended (t_d + horizon, or where it stopped)",
+                "units": ", ".join(STATE_UNITS),
+            },
+        ),
+        "certification": (
+            dims3,
+            code,
+            {"long_name": "why the switch is or is not certified by the child's proof certificate", **flags},
+        ),
+        "certified": (
+            dims3,
+            code == int(CertCode.CERTIFIED),
+            {
+                "long_name": "certified: verified, and the child's flight entered its proof certificate by "
+                "the margin (convergence proven for all time)",
+                "guarantee": "proof (on the model, up to floating-point rounding)",
+            },
+        ),
+    }
+
+
+def _tube_codes(p: SweepPlan, code, x_solo, par, chi, certs, x_box):
+    """The codes of the point-state certification, narrowed to the switches whose child's
+    reachable tube from the box about the switch state enters the child's certificate."""
+    from ..certify.reach import tubes_enter
+    from ..certify.switch import CertCode
+
+    code = code.copy()
+    _, T, P = code.shape
+    policy = p.config.input_policy
+    tol = p.config.tolerances
+    for j in range(P):
+        c = p.controllers[p.names[chi[j]]]
+        cert = certs[chi[j]]
+        for t in range(T):
+            sel = code[:, t, j] == int(CertCode.CERTIFIED)
+            if not sel.any():
+                continue
+            X = x_solo[sel, t, par[j]]
+            ok, _ = tubes_enter(
+                p.aircraft, c, cert, X, x_box, t0=float(p.t_d[t]), horizon=float(p.config.horizon),
+                input_policy=policy, rtol=tol.rtol, atol=tol.atol,
+            )  # fmt: skip
+            col = code[:, t, j]
+            col[sel] = np.where(np.asarray(ok, bool), int(CertCode.CERTIFIED), int(CertCode.TUBE_NOT_INSIDE))
+            code[:, t, j] = col
+    return code
+
+
+def _certification_attributes(p: SweepPlan, certificates, x_box) -> dict:
+    from ..certify.switch import MARGIN_FACTOR
+
+    if certificates is None:
+        return {"certificates": "none given (the certification variable says not_asked)"}
+    certs = _child_certificates(p, certificates)
+    summary = {
+        n: None if c is None else {"method": c.method, "input_policy": c.input_policy, "level": c.level}
+        for n, c in zip(p.names, certs)
+    }
+    return {
+        "certificates": json.dumps(summary, sort_keys=True),
+        "certification_margin": f"{MARGIN_FACTOR:g} x (atol + rtol |x|) per state, inside the set",
+        "x_box": "none (point states)" if x_box is None else json.dumps(np.asarray(x_box).tolist()),
+    }
 
 
 def _controller_variables(p: SweepPlan, a: dict, sigma, x_solo, chosen) -> dict:

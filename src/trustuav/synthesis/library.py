@@ -10,7 +10,8 @@ the trust matrix between them (docs/design-for-trust.md).
 - :func:`trust_matrix`: for every ordered pair (parent, child), whether the switch verifies
   from the parent's steady state (SSTT) and the fraction of decision times from x0 for which
   it verifies (TTT), input limits enforced, as a :class:`TrustMatrix` (``to_dict`` for JSON,
-  ``to_xarray``, ``plot``; :func:`plot_trust_matrix` draws its dict too).
+  ``to_xarray``, ``plot``; :func:`plot_trust_matrix` draws its dict too); with proof
+  certificates, which switches are also *certified* (:mod:`trustuav.certify.switch`).
 
 Every flight goes through the engine's batched kernels (``switch_batch``, ``child_batch``).
 """
@@ -118,9 +119,10 @@ def _run(kernel, args, B: int):
     )
 
 
-def _switches(pairs, x0, t_ds, horizon, tol, input_policy, x_as):
+def _switches(pairs, x0, t_ds, horizon, tol, input_policy, x_as, *, with_stop=False):
     """Verdicts of parent → child switched at each ``t_d`` after flying the parent from ``x0``:
-    ``pairs`` [(parent, child)], one batch for all of them. Returns (P, T) booleans."""
+    ``pairs`` [(parent, child)], one batch for all of them. Returns (P, T) booleans, and with
+    ``with_stop`` also (P, T, 4) the states where the children's flights ended."""
     from ..engine._api import broadcast, stack
     from ..engine._status import Verdict
     from ..engine._verify import switch_batch
@@ -129,7 +131,8 @@ def _switches(pairs, x0, t_ds, horizon, tol, input_policy, x_as):
     T = t_ds.size
     B = len(pairs) * T
     if B == 0:
-        return np.zeros((len(pairs), T), bool)
+        ok = np.zeros((len(pairs), T), bool)
+        return (ok, np.zeros((len(pairs), T, 4))) if with_stop else ok
     ac = pairs[0][0].aircraft
     gp = stack([p.gains for p, _ in pairs for _ in range(T)])
     gc = stack([c.gains for _, c in pairs for _ in range(T)])
@@ -146,18 +149,22 @@ def _switches(pairs, x0, t_ds, horizon, tol, input_policy, x_as):
         *_settings(B, tol, input_policy),
     )
     _, m = _run(switch_batch, args, B)
-    return (np.asarray(m.verdict) == Verdict.TRUSTABLE).reshape(len(pairs), T)
+    ok = (np.asarray(m.verdict) == Verdict.TRUSTABLE).reshape(len(pairs), T)
+    if with_stop:
+        return ok, np.asarray(m.x_stop, float).reshape(len(pairs), T, 4)
+    return ok
 
 
 def _steady(pairs, horizon, tol, input_policy, x_as):
-    """Verdicts of each child flown from its parent's auxiliary equilibrium (SSTT)."""
+    """Verdicts of each child flown from its parent's auxiliary equilibrium (SSTT), and (B, 4)
+    the states where the flights ended."""
     from ..engine._api import broadcast, stack
     from ..engine._status import Verdict
     from ..engine._verify import child_batch
 
     B = len(pairs)
     if B == 0:
-        return np.zeros(0, bool)
+        return np.zeros(0, bool), np.zeros((0, 4))
     ac = pairs[0][0].aircraft
     full = lambda v: np.full(B, float(v))  # noqa: E731
     y = np.stack([np.r_[x_as[p.name], 0.0, 0.0] for p, _ in pairs])
@@ -172,7 +179,7 @@ def _steady(pairs, horizon, tol, input_policy, x_as):
         np.ones(B, bool),
     )
     m = _run(child_batch, args, B)
-    return np.asarray(m.verdict) == Verdict.TRUSTABLE
+    return np.asarray(m.verdict) == Verdict.TRUSTABLE, np.asarray(m.x_stop, float)
 
 
 def switch_verdicts(
@@ -242,6 +249,24 @@ class TrustMatrix:
     input_names : list of str
         The aircraft's inputs, the order of each ``input`` (``["CT", "delta_e"]`` on the
         paper's MAV).
+    sstt_certified : list of list of bool or None, or None
+        ``sstt_certified[i][j]``: the switch i → j is *certified* from i's auxiliary
+        equilibrium: its flight verified and ended inside j's proof certificate by the margin
+        (:mod:`trustuav.certify.switch`), so j converges for all time, not only until the
+        horizon. None (the whole key) when no certificates were asked for ("not asked").
+    sstt_certified_code : list of list of str or None, or None
+        Why each SSTT switch is or is not certified: a
+        :class:`~trustuav.certify.switch.CertCode` key (``"certified"``, ``"refuted"``,
+        ``"no_certificate"``, ``"not_entered"``); None when not asked.
+    ttt_certified_fraction : list of list of float or None, or None
+        Like ``ttt_fraction``, the fraction of ``t_d`` for which the switch is certified; None
+        when not asked.
+    sstt_certified_count : int or None
+        How many of the ordered pairs are certified from the steady state (of
+        ``sstt_pairs``); None when not asked.
+    certificates : dict or None
+        Per controller, the proof certificate used: ``{"method", "guarantee", "input_policy",
+        "level", "box_fraction"}``, or ``{"reason"}`` why there is none; None when not asked.
     """
 
     names: list
@@ -255,6 +280,16 @@ class TrustMatrix:
     ttt_mean: float
     fcm: dict
     input_names: list = field(default_factory=lambda: ["CT", "delta_e"])
+    sstt_certified: list | None = None
+    sstt_certified_code: list | None = None
+    ttt_certified_fraction: list | None = None
+    sstt_certified_count: int | None = None
+    certificates: dict | None = None
+
+    @property
+    def certified_asked(self) -> bool:
+        """Whether certificates were asked for (the ``*certified*`` keys then hold values)."""
+        return self.sstt_certified is not None
 
     def to_dict(self) -> dict:
         """The JSON-ready dict (``trustuav library matrix --json``), a deep copy."""
@@ -265,7 +300,11 @@ class TrustMatrix:
         """The inverse of :meth:`to_dict` (e.g. a cached or saved JSON result)."""
         if not isinstance(d, Mapping):
             raise check.wrong("d", "a dict (TrustMatrix.to_dict())", d)
-        missing = [f.name for f in fields(cls) if f.name not in d and f.default_factory is MISSING]
+        missing = [
+            f.name
+            for f in fields(cls)
+            if f.name not in d and f.default is MISSING and f.default_factory is MISSING
+        ]
         if missing:
             raise TrustUAVError(f"a trust matrix needs the keys {', '.join(missing)}")
         return cls(**{f.name: d[f.name] for f in fields(cls) if f.name in d})
@@ -286,6 +325,19 @@ class TrustMatrix:
         names = list(self.names)
         pc = ("parent", "child")
         f = [self.fcm[n] for n in names]
+        certified = {}
+        if self.sstt_certified is not None:
+            certified["sstt_certified"] = (
+                pc,
+                grid(self.sstt_certified),
+                {"long_name": "certified from the parent's x_a (flight verified, ended in a proof set)"},
+            )
+        if self.ttt_certified_fraction is not None:
+            certified["ttt_certified_fraction"] = (
+                pc,
+                grid(self.ttt_certified_fraction),
+                {"long_name": "fraction of t_d certified"},
+            )
         return xr.Dataset(
             {
                 "sstt": (pc, grid(self.sstt), {"long_name": "verified from the parent's x_a (SSTT)"}),
@@ -299,6 +351,7 @@ class TrustMatrix:
                     {"long_name": "the input at x_a"},
                 ),
                 "within_limits": ("controller", np.array([v["within_limits"] for v in f], bool)),
+                **certified,
             },
             coords={
                 "parent": names,
@@ -312,6 +365,9 @@ class TrustMatrix:
                 "sstt_verified": self.sstt_verified,
                 "sstt_pairs": self.sstt_pairs,
                 "ttt_mean": self.ttt_mean,
+                "sstt_certified_count": "not asked"
+                if self.sstt_certified_count is None
+                else self.sstt_certified_count,
             },
         )
 
@@ -382,6 +438,7 @@ def trust_matrix(
     horizon: float = HORIZON,
     tol: float = 1e-4,
     input_policy: str = "check",
+    certificates=None,
 ) -> TrustMatrix:
     """The trust matrix of a set of controllers, row = parent, column = child.
 
@@ -392,12 +449,25 @@ def trust_matrix(
     child converges to its own x_a within ``horizon``, A_G(x) is Hurwitz at every monitoring
     sample, and the inputs stay within the limits under ``input_policy``.
 
+    With ``certificates`` (a mapping of names to a :class:`~trustuav.certify.Certificate`, a
+    list of them, or a reason text where there is none, as
+    :func:`~trustuav.certify.switch.proof_certificates` returns; or a sequence of
+    Certificates, e.g. :func:`~trustuav.certify.switch.load_certificates`), each switch is
+    also *certified* or not by the child's proof certificate valid under ``input_policy``
+    (:func:`~trustuav.certify.switch.certificate_for`): certified when its flight verified
+    and ended inside the certificate by the margin, 100 × the flights' solver tolerance
+    (:func:`~trustuav.certify.switch.certify_final_states`). A switch that a flight refutes
+    is never certified. A certificate about another x_a than the controller's (another
+    library's FCM of the same name) is not used.
+
     Returns
     -------
     TrustMatrix
         With ``names``, ``sstt``, ``ttt_fraction``, ``t_d``, ``x0``, ``input_policy``,
         ``sstt_verified``, ``sstt_pairs``, ``ttt_mean`` and ``fcm`` (γ, the input at x_a and
-        whether it is within the limits, per controller); ``to_dict()`` is the JSON of
+        whether it is within the limits, per controller), and ``sstt_certified``,
+        ``sstt_certified_code``, ``ttt_certified_fraction``, ``sstt_certified_count`` and
+        ``certificates`` (None without ``certificates``); ``to_dict()`` is the JSON of
         ``trustuav library matrix --json``.
     """
     from ..analysis.equilibria import auxiliary_equilibrium
@@ -406,9 +476,11 @@ def trust_matrix(
     names = list(cs)
     fcms = {n: auxiliary_equilibrium(c) for n, c in cs.items()}
     x_as = {n: f.state for n, f in fcms.items()}
+    chosen = None if certificates is None else _chosen_certificates(certificates, names, x_as, input_policy)
     pairs = [(cs[a], cs[b]) for a in names for b in names if a != b]
-    ss = _steady(pairs, horizon, tol, input_policy, x_as)
-    tt = _switches(pairs, x0, t_ds, horizon, tol, input_policy, x_as).mean(axis=1)
+    ss, ss_stop = _steady(pairs, horizon, tol, input_policy, x_as)
+    tt_ok, tt_stop = _switches(pairs, x0, t_ds, horizon, tol, input_policy, x_as, with_stop=True)
+    tt = tt_ok.mean(axis=1)
     n = len(names)
     sstt = [[None] * n for _ in range(n)]
     ttt = [[None] * n for _ in range(n)]
@@ -418,6 +490,35 @@ def trust_matrix(
             if i != j:
                 sstt[i][j], ttt[i][j] = bool(ss[k]), float(tt[k])
                 k += 1
+    cert_keys: dict = {}
+    if chosen is not None:
+        from ..certify.switch import CertCode, certify_final_states
+
+        certs, summaries = chosen
+        rtol, atol = CHECK_SOLVER.rtol, CHECK_SOLVER.atol  # the flights' tolerances (_settings)
+        child = np.array([names.index(c.name) for _, c in pairs], int)
+        ss_code = certify_final_states(ss, ss_stop, child, certs, rtol, atol)
+        tt_code = certify_final_states(tt_ok, tt_stop, child[:, None], certs, rtol, atol)
+        tt_cert = (tt_code == int(CertCode.CERTIFIED)).mean(axis=1)
+        key = {int(c): c.key for c in CertCode}
+        sc = [[None] * n for _ in range(n)]
+        scode = [[None] * n for _ in range(n)]
+        tc = [[None] * n for _ in range(n)]
+        k = 0
+        for i in range(n):
+            for j in range(n):
+                if i != j:
+                    sc[i][j] = bool(ss_code[k] == int(CertCode.CERTIFIED))
+                    scode[i][j] = key[int(ss_code[k])]
+                    tc[i][j] = float(tt_cert[k])
+                    k += 1
+        cert_keys = {
+            "sstt_certified": sc,
+            "sstt_certified_code": scode,
+            "ttt_certified_fraction": tc,
+            "sstt_certified_count": int(np.sum(ss_code == int(CertCode.CERTIFIED))),
+            "certificates": summaries,
+        }
     return TrustMatrix(
         names=names,
         sstt=sstt,
@@ -433,7 +534,67 @@ def trust_matrix(
             for nm, f in fcms.items()
         },
         input_names=list(cs[names[0]].aircraft.input_names),
+        **cert_keys,
     )
+
+
+def _chosen_certificates(certificates, names, x_as, input_policy) -> tuple[list, dict]:
+    """Per controller (in ``names``' order) the proof certificate that holds under
+    ``input_policy`` about its own x_a, or None; and the ``certificates`` entry of the
+    :class:`TrustMatrix` (the certificate's summary, or the reason there is none)."""
+    from ..certify.certificate import Certificate
+    from ..certify.switch import certificate_for
+
+    if isinstance(certificates, (str, bytes)) or not isinstance(certificates, (Mapping, Sequence)):
+        raise check.wrong(
+            "certificates",
+            "a dict of names to Certificates (trustuav.certify.switch.proof_certificates()) or a list "
+            "of Certificates (load_certificates())",
+            certificates,
+        )
+    pool = certificates
+    if isinstance(certificates, Mapping):
+        pool = {}
+        for name, v in certificates.items():
+            vs = list(v) if isinstance(v, (list, tuple)) else [v]
+            bad = [c for c in vs if not isinstance(c, (Certificate, str))]
+            if bad:
+                what = "a Certificate, a list of them or a reason text"
+                raise check.wrong(f"certificates[{name!r}]", what, v)
+            pool[name] = [c for c in vs if isinstance(c, Certificate)]
+    else:
+        bad = [c for c in certificates if not isinstance(c, Certificate)]
+        if bad:
+            raise check.wrong("certificates", "a list of Certificates", bad[0])
+    certs, summaries = [], {}
+    for nm in names:
+        c = certificate_for(pool, nm, input_policy)
+        why = None
+        if c is not None and not np.allclose(np.asarray(c.center, float), x_as[nm], rtol=1e-9, atol=1e-9):
+            why = (
+                f"the proof certificate named {nm!r} is about x_a = {np.asarray(c.center).tolist()}, not "
+                f"this controller's {np.asarray(x_as[nm]).tolist()} (another controller of the same name)"
+            )
+            c = None
+        if c is None and why is None:
+            given = certificates.get(nm) if isinstance(certificates, Mapping) else None
+            if isinstance(given, str):
+                why = f"no proof certificate: {given}"
+            else:
+                why = f"no proof certificate that holds under input policy '{input_policy}' was given"
+        certs.append(c)
+        summaries[nm] = (
+            {"reason": why}
+            if c is None
+            else {
+                "method": c.method,
+                "guarantee": c.guarantee,
+                "input_policy": c.input_policy,
+                "level": float(c.level),
+                "box_fraction": None if c.box_fraction is None else float(c.box_fraction),
+            }
+        )
+    return certs, summaries
 
 
 def _within(fcm) -> bool:
@@ -446,7 +607,9 @@ def plot_trust_matrix(
 ):
     """Draw a :class:`TrustMatrix` (or its dict; the keys ``names``, ``sstt``,
     ``ttt_fraction`` and, without ``title``, ``t_d``, ``sstt_verified``, ``sstt_pairs``) as a
-    heat map of the TTT fraction, with a mark for each SSTT verdict.
+    heat map of the TTT fraction, with a mark for each SSTT verdict; where the matrix holds
+    ``sstt_certified`` (certificates were asked for), each cell also says "certified" or "not
+    certified" and a certified cell is framed in crimson.
 
     ``path`` is a matplotlib ``Axes`` to draw into (returned) or a file to write (PNG, or any
     suffix matplotlib writes; refuses an existing one without ``overwrite``; returned).
@@ -477,28 +640,43 @@ def plot_trust_matrix(
 
 
 def _draw(ax, matrix: Mapping, title: str | None) -> None:
+    from matplotlib.patches import Rectangle
+
     names = matrix["names"]
     n = len(names)
     F = np.array([[np.nan if v is None else v for v in row] for row in matrix["ttt_fraction"]], float)
     im = ax.imshow(F, vmin=0.0, vmax=1.0, cmap="viridis")
+    certified = matrix.get("sstt_certified")
     for i in range(n):
         for j in range(n):
             if i == j:
                 ax.text(j, i, "—", ha="center", va="center", color="grey")
                 continue
             s = matrix["sstt"][i][j]
+            text = f"{F[i, j]:.2f}\n{'SSTT ✓' if s else 'SSTT ✗'}"
+            if certified is not None:
+                text += "\ncertified" if certified[i][j] else "\nnot certified"
             ax.text(
-                j, i, f"{F[i, j]:.2f}\n{'SSTT ✓' if s else 'SSTT ✗'}", ha="center", va="center",
-                color="white" if F[i, j] < 0.6 else "black", fontsize=8,
+                j, i, text, ha="center", va="center",
+                color="white" if F[i, j] < 0.6 else "black", fontsize=8 if certified is None else 7,
             )  # fmt: skip
+            if certified is not None and certified[i][j]:
+                ax.add_patch(
+                    Rectangle((j - 0.46, i - 0.46), 0.92, 0.92, fill=False, edgecolor="#c2185b", linewidth=2)
+                )
     ax.set_xticks(range(n), names, rotation=30, ha="right")
     ax.set_yticks(range(n), names)
     ax.set_xlabel("child")
     ax.set_ylabel("parent")
+    cert = (
+        ""
+        if certified is None
+        else f", certified {matrix.get('sstt_certified_count')}/{matrix['sstt_pairs']}"
+    )
     ax.set_title(
         title
         or f"TTT fraction ({len(matrix['t_d'])} decision times), "
-        f"SSTT {matrix['sstt_verified']}/{matrix['sstt_pairs']}"
+        f"SSTT {matrix['sstt_verified']}/{matrix['sstt_pairs']}{cert}"
     )
     ax.figure.colorbar(im, ax=ax, label="fraction of t_d verified")
 

@@ -1,0 +1,246 @@
+"""Certified switches (trustuav.certify.switch): the margin test against sampled points, the rule
+(a refuted switch is never certified), and, slow, real proof certificates of the paper's FCMs
+through trust, verify_switches and the sweep, each certified flight re-flown by scipy."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.integrate import solve_ivp
+from tests.cli_helpers import fails, ok_json
+
+import trustuav as tu
+from trustuav.analysis.equilibria import auxiliary_equilibrium
+from trustuav.certify.certificate import Certificate
+from trustuav.certify.switch import (
+    MARGIN_FACTOR,
+    CertCode,
+    certificate_for,
+    certify_final_states,
+    certify_verifications,
+    inside_box,
+    load_certificates,
+    solver_margin,
+)
+from trustuav.errors import TrustUAVError
+
+
+def _ellipsoid(controller, P, level, policy="check", guarantee="proof", method="quadratic"):
+    """A hand-made Certificate, for the decision logic only: nothing proves this set."""
+    xa = auxiliary_equilibrium(controller).state
+    return Certificate(
+        fcm=controller.name,
+        center=xa,
+        method=method,
+        guarantee=guarantee,
+        input_policy=policy,
+        V_spec={"kind": "quadratic", "P": np.asarray(P, float).tolist()},
+        level=float(level),
+        box=np.array([5.0, 0.25, 0.5, 2.0]),
+    )
+
+
+def _corners(x, d):
+    signs = np.array(np.meshgrid(*[[-1.0, 1.0]] * 4)).reshape(4, -1).T
+    return x + signs * d
+
+
+P_TEST = np.array([[2.0, 0.3, 0.0, 0.1], [0.3, 50.0, 4.0, 0.0], [0.0, 4.0, 30.0, 1.0], [0.1, 0.0, 1.0, 3.0]])
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.lists(st.floats(-0.3, 0.3), min_size=4, max_size=4),
+    st.lists(st.floats(0.0, 0.05), min_size=4, max_size=4),
+)
+def test_inside_box_quadratic_holds_at_every_point_of_the_box(controllers, e, d):
+    """When the box is said to be inside, every corner and 200 random points of it are inside;
+    the box of zero width is inside exactly when its point is."""
+    cert = _ellipsoid(controllers["G3"], P_TEST, 0.5)
+    x = cert.center + np.asarray(e)
+    d = np.asarray(d)
+    if inside_box(cert, x, d)[0]:
+        rng = np.random.default_rng(0)
+        pts = np.vstack([_corners(x, d), x + (2 * rng.random((200, 4)) - 1) * d])
+        assert np.all(cert.V(pts) <= cert.level * (1 + 1e-12))
+    assert inside_box(cert, x, np.zeros(4))[0] == (cert.V(x) <= cert.level)
+
+
+def test_inside_box_polynomial_encloses_the_samples(controllers):
+    """The polynomial branch: the interval enclosure is an upper bound of V on the box."""
+    xa = auxiliary_equilibrium(controllers["G2"]).state
+    exps = [[2, 0, 0, 0], [0, 2, 0, 0], [0, 0, 2, 0], [0, 0, 0, 2], [4, 0, 0, 0], [1, 1, 0, 0], [0, 2, 1, 1]]
+    coefs = [1.0, 20.0, 10.0, 2.0, 0.5, -0.7, 3.0]
+    cert = Certificate(
+        fcm="G2", center=xa, method="sos", guarantee="proof", input_policy="check",
+        V_spec={"kind": "polynomial", "exponents": exps, "coefficients": coefs},
+        level=0.2, box=np.array([5.0, 0.25, 0.5, 2.0]),
+    )  # fmt: skip
+    rng = np.random.default_rng(3)
+    n_in = 0
+    for _ in range(300):
+        x = xa + (2 * rng.random(4) - 1) * np.array([0.5, 0.1, 0.1, 0.3])
+        d = rng.random(4) * np.array([0.05, 0.01, 0.01, 0.03])
+        if inside_box(cert, x, d)[0]:
+            n_in += 1
+            pts = np.vstack([_corners(x, d), x + (2 * rng.random((100, 4)) - 1) * d])
+            assert np.all(cert.V(pts) <= cert.level + 1e-12)
+    assert n_in > 10  # the test saw boxes inside
+
+
+def test_solver_margin_is_100_times_the_tolerance():
+    x = np.array([20.0, -0.1, 0.0, 1.0])
+    np.testing.assert_allclose(solver_margin(x, 1e-9, 1e-11), MARGIN_FACTOR * (1e-11 + 1e-9 * np.abs(x)))
+
+
+def test_a_refuted_switch_is_never_certified(controllers):
+    """Whatever the state and the certificate, a flight that did not verify gives REFUTED; no
+    certificate gives NO_CERTIFICATE; a state outside gives NOT_ENTERED."""
+    cert = _ellipsoid(controllers["G4"], np.eye(4), 1.0)
+    xa = cert.center
+    X = np.array([xa, xa, xa + np.array([5.0, 0, 0, 0]), xa])
+    verified = np.array([False, True, True, True])
+    code = certify_final_states(verified, X, np.array([0, 0, 0, 1]), [cert, None], 1e-9, 1e-11)
+    assert code.tolist() == [
+        CertCode.REFUTED,
+        CertCode.CERTIFIED,
+        CertCode.NOT_ENTERED,
+        CertCode.NO_CERTIFICATE,
+    ]
+    # NaN states (a parent that never reached t_d) are never inside
+    code = certify_final_states(np.array([True]), np.full((1, 4), np.nan), np.array([0]), [cert], 1e-9, 1e-11)
+    assert code.tolist() == [CertCode.NOT_ENTERED]
+
+
+def test_which_certificate_vouches_for_a_policy(controllers):
+    """A check certificate holds under every policy, an ignore one under ignore only, a
+    statistical one never for a certified switch."""
+    c = controllers["G1"]
+    chk, ign = _ellipsoid(c, np.eye(4), 1.0, "check"), _ellipsoid(c, np.eye(4), 2.0, "ignore")
+    stat = _ellipsoid(c, np.eye(4), 9.0, "check", guarantee="statistical", method="statistical")
+    assert certificate_for([ign], "G1", "check") is None
+    assert certificate_for([ign, chk], "G1", "saturate") is chk
+    assert certificate_for({"G1": [chk, ign]}, "G1", "ignore") is ign
+    assert certificate_for([stat], "G1", "ignore") is None
+    assert certificate_for([chk], "G2", "check") is None
+
+
+def test_certify_verification_enters_at_the_first_sample_inside(controllers, x0):
+    """A flown switch and a hand-made ellipsoid: t_certified is the first child sample whose
+    margin box is inside (computed here independently), and a refuted switch stays refuted."""
+    p, c = controllers["G3"], controllers["G2"]
+    v = tu.verify_switch(p, c, x0, 3.0, horizon=10.0)
+    assert v.verified
+    cert = _ellipsoid(c, np.diag([1.0, 100.0, 100.0, 10.0]), 1e-4)
+    (vc,) = certify_verifications([v], [c], {"G2": cert})
+    t, X = v.trajectory.time, v.trajectory.states
+    m = t >= v.t_d
+    d = MARGIN_FACTOR * (1e-11 + 1e-9 * np.abs(X[m]))
+    E = X[m] - cert.center
+    r = np.sqrt(np.einsum("ni,ij,nj->n", E, cert.V_spec["P"], E)) + d @ np.sqrt(np.diag(cert.V_spec["P"]))
+    first = t[m][np.argmax(r**2 <= cert.level)]
+    assert vc.certified and vc.certification.code == "certified"
+    assert vc.certification.t_certified == pytest.approx(first)
+    assert v.t_d < first < v.t_d + 10.0
+    assert vc.to_dict()["certified"] is True
+    # refuted: under check, G3 -> G1 at 3 s commands C_T below its limit
+    bad = tu.verify_switch(p, controllers["G1"], x0, 3.0, horizon=10.0)
+    assert not bad.verified
+    (bc,) = certify_verifications(
+        [bad], [controllers["G1"]], {"G1": _ellipsoid(controllers["G1"], np.eye(4), 1e6)}
+    )
+    assert not bc.certified and bc.certification.code == "refuted"
+
+
+def test_certification_json_of_an_uncertified_verification(controllers, x0):
+    v = tu.verify_switch(controllers["G3"], controllers["G2"], x0, 3.0, horizon=5.0)
+    d = v.to_dict()
+    assert d["certified"] is False and d["certification"] is None
+
+
+def test_load_certificates_refuses_bad_files(tmp_path):
+    with pytest.raises(TrustUAVError, match="no certificates at"):
+        load_certificates(tmp_path)
+    (tmp_path / "certificates.json").write_text("{not json")
+    with pytest.raises(TrustUAVError, match=r"is not a certificates\.json"):
+        load_certificates(tmp_path)
+    (tmp_path / "certificates.json").write_text(json.dumps([{"fcm": "G1"}]))
+    with pytest.raises(TrustUAVError, match="entry 0 is not a certificate"):
+        load_certificates(tmp_path)
+
+
+def test_cli_certify_flags_refused_in_one_line(runner, tmp_path):
+    assert "--x-box" in fails(runner, ["trust", "--parent", "G3", "--x-box", "0.1,0,0,0"])
+    assert "exclude each other" in fails(
+        runner, ["trust", "--parent", "G3", "--certify", "--certificates", str(tmp_path)]
+    )
+    assert "--x-box" in fails(runner, ["trust", "--parent", "G3", "--certify", "--x-box", "0.1,0,0"])
+    assert "no certificates at" in fails(runner, ["trust", "--parent", "G3", "--certificates", str(tmp_path)])
+
+
+# --------------------------------------------------------------------------- real certificates (slow)
+@pytest.fixture(scope="module")
+def proofs(aircraft, controllers):
+    got = tu.proof_certificates(aircraft, controllers, input_policy="check", budget=30, samples=2000)
+    return {k: v for k, v in got.items() if isinstance(v, Certificate)}
+
+
+def _fly(aircraft, controller, x, t0, t1):
+    """The child's closed loop by scipy's solve_ivp (LSODA, rtol 1e-11), independent of the engine."""
+    import jax
+
+    from trustuav.engine._dynamics import closed_loop
+
+    f = jax.jit(lambda x: closed_loop(aircraft.params, controller.gains, x))
+    sol = solve_ivp(lambda t, x: np.asarray(f(x)), (t0, t1), x, method="LSODA", rtol=1e-11, atol=1e-13)
+    assert sol.success
+    return sol.y[:, -1]
+
+
+@pytest.mark.slow
+def test_trust_certify_json_certified_flights_end_inside(runner, aircraft, controllers, proofs, x0):
+    """trust --certify --json: certified ⊆ verified; each certified child, re-flown by scipy from
+    the switch state to t_certified, is inside its certificate there."""
+    assert set(proofs) == {"G1", "G2", "G3", "G4"}
+    d = ok_json(runner, ["trust", "--parent", "G3", "--t-d", "3", "--certify", "--json"])
+    seen = 0
+    for name, c in d["candidates"].items():
+        cz = c["verification"]["certification"]
+        assert cz is not None and c["certified"] == cz["certified"]
+        if c["certified"]:
+            seen += 1
+            assert c["verified"] and cz["guarantee"] == "proof"
+            x = _fly(
+                aircraft, controllers[name], np.asarray(c["verification"]["x_dp"]), 3.0, cz["t_certified"]
+            )
+            assert proofs[name].contains(x)
+        else:
+            assert cz["code"] in ("refuted", "not_entered")
+            if not c["verified"]:
+                assert cz["code"] == "refuted"
+    assert seen >= 1
+
+
+@pytest.mark.slow
+def test_sweep_certified_is_within_trustable(tmp_path, controllers, proofs):
+    """A small sweep with certificates: certified ⊆ trustable, and ≥ 95 % of the verified
+    switches certified (the issue's goal on the paper's grid)."""
+    src = Path(__file__).resolve().parents[1] / "sweeps" / "paper.toml"
+    text = src.read_text()
+    text = text.replace("t_d = [1.0, 3.0, 6.0]", "t_d = [3.0]")
+    for n, k in (("7", "2"), ("5", "1")):
+        text = text.replace(f"num = {n} }}", f"num = {k} }}")
+    text = text.replace("num = 3 }", "num = 1 }")
+    cfg = tmp_path / "s.toml"
+    cfg.write_text(text)
+    from trustuav.sweep.run import run_sweep
+
+    res = run_sweep(cfg, tmp_path / "s.nc", progress=False, certificates=proofs)
+    ds = res.dataset()
+    cert, trust = ds["certified"].values, ds["trustable"].values
+    assert not np.any(cert & ~trust)
+    assert trust.sum() > 0 and cert.sum() / trust.sum() >= 0.95
+    assert "certificates" in ds.attrs and ds["certification"].attrs["flag_meanings"].startswith("certified")
