@@ -201,11 +201,15 @@ def _fly(aircraft, controller, x, t0, t1):
 
 
 @pytest.mark.slow
-def test_trust_certify_json_certified_flights_end_inside(runner, aircraft, controllers, proofs, x0):
-    """trust --certify --json: certified ⊆ verified; each certified child, re-flown by scipy from
-    the switch state to t_certified, is inside its certificate there."""
+def test_trust_certificates_json_certified_flights_end_inside(
+    runner, aircraft, controllers, proofs, tmp_path
+):
+    """trust --certificates DIR --json (the proofs written as trustuav roa writes them):
+    certified ⊆ verified; each certified child, re-flown by scipy from the switch state to
+    t_certified, is inside its certificate there."""
     assert set(proofs) == {"G1", "G2", "G3", "G4"}
-    d = ok_json(runner, ["trust", "--parent", "G3", "--t-d", "3", "--certify", "--json"])
+    (tmp_path / "certificates.json").write_text(json.dumps([c.to_dict() for c in proofs.values()]))
+    d = ok_json(runner, ["trust", "--parent", "G3", "--t-d", "3", "--certificates", str(tmp_path), "--json"])
     seen = 0
     for name, c in d["candidates"].items():
         cz = c["verification"]["certification"]

@@ -340,7 +340,10 @@ def fake_compute(monkeypatch, controllers):
 
     def cert(aircraft, controller, *, method, input_policy, **kw):
         c = _by_hand(controller, "quadratic" if method == "quadratic" else "polynomial")
-        return tu.Certificate.from_dict({**c.to_dict(), "input_policy": input_policy}, controller)
+        from trustuav.certify.certificate import GUARANTEES
+
+        d = {**c.to_dict(), "input_policy": input_policy, "method": method, "guarantee": GUARANTEES[method]}
+        return tu.Certificate.from_dict(d, controller)
 
     def slices(aircraft, controller, center, box, policy, **kw):
         from trustuav.certify.figures import SLICES, SliceBasin

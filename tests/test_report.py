@@ -52,7 +52,7 @@ def run(tmp_path_factory):
     path = d / "variant.toml"
     path.write_text(_variant_text(), encoding="utf-8")
     out = d / "out"
-    rp.reproduce(out, aircraft=load_aircraft(path))
+    rp.reproduce(out, aircraft=load_aircraft(path), roa=False)  # the ROA section: make reproduce
     results = json.loads((out / "results.json").read_text(encoding="utf-8"))
     md = (out / "report.md").read_text(encoding="utf-8")
     html = (out / "report.html").read_text(encoding="utf-8")
@@ -299,8 +299,10 @@ def test_html_has_contents_figures_and_scrolling_tables(run):
     ids = set(re.findall(r'\bid="([\w-]+)"', html))
     links = re.findall(r'href="#([\w-]+)"', html)
     assert links and set(links) <= ids
-    # the paper's figures and the answer's picture, each one picture with its caption
-    assert html.count("<figure>") == len(r["figures"]) + 1 == html.count("<figcaption>")
+    # the paper's figures, the answer's picture and the regions of attraction's slices, each one
+    # picture with its caption
+    roa = [e for es in r["regions_of_attraction"]["sets"].values() for e in es.values() if e["figure"]]
+    assert html.count("<figure>") == len(r["figures"]) + 1 + len(roa) == html.count("<figcaption>")
     assert html.count("<table>") == html.count('<div class="table-wrap"><table>')
     assert "overflow-x: auto" in html
     from test_answer import assert_valid_figures_and_tables

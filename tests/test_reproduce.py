@@ -40,7 +40,7 @@ TOL = {"V": 0.002, "alpha": 0.0003, "theta": 0.0015, "gamma": 0.0015, "sigma_rel
 @pytest.fixture(scope="module")
 def repro(tmp_path_factory):
     out = tmp_path_factory.mktemp("reproduce")
-    res = rp.reproduce(out)
+    res = rp.reproduce(out, roa=False)  # the ROA section: tests/test_library_certified.py
     return out, res
 
 
@@ -80,7 +80,9 @@ def test_output_files(repro):
         assert (out / f).is_file(), f
         assert (out / f).stat().st_size > 1000, f
     # and the trust map's figures, in their own folder
-    assert sorted(p.name for p in out.iterdir()) == sorted([*rp.OUTPUT_FILES, *rp.EXTRA_DIRS])
+    # (roa/ only when the regions of attraction were computed; this run leaves them out)
+    dirs = [d for d in rp.EXTRA_DIRS if d != rp.ROA_DIR or res["regions_of_attraction"]["sets"]]
+    assert sorted(p.name for p in out.iterdir()) == sorted([*rp.OUTPUT_FILES, *dirs])
     assert res["files"] == list(rp.OUTPUT_FILES)
     sweep_figs = res["sweep"]["figures"]
     assert len(sweep_figs) >= 3 and all(f.startswith(f"{rp.SWEEP_DIR}/") for f in sweep_figs)
@@ -110,6 +112,9 @@ def test_readme_lists_every_file_written(repro):
         else:
             listed |= set(names)
     written = {p.relative_to(out).as_posix() for p in out.rglob("*") if p.is_file()}
+    # this run leaves the regions of attraction out (roa=False): their row names G1..G4's slices
+    assert {f for f in listed if f.startswith("roa/")} == {f"roa/roa_paper_G{i}.png" for i in range(1, 5)}
+    listed = {f for f in listed if not f.startswith("roa/")}
     assert listed == written, (sorted(written - listed), sorted(listed - written))
 
 

@@ -446,6 +446,13 @@ def reproduce(
         bool, typer.Option("--force", help="Overwrite an earlier reproduction in --out.")
     ] = False,
     aircraft: AircraftOpt = None,
+    roa: Annotated[
+        bool,
+        typer.Option(
+            "--roa/--no-roa",
+            help="Regions of attraction of G1..G4 in the report (quadratic proofs: about a minute cold).",
+        ),
+    ] = True,
 ):
     """Reproduce the paper's case study: Table 1, eq. 23, Figures 7-12 and a report."""
     from .._io import check_output_dir
@@ -469,7 +476,7 @@ def reproduce(
         def on_step(i: int, n: int, what: str) -> None:
             prog.update(task, total=n, completed=i, description=escape(what))
 
-        res = run(out_dir, aircraft=_aircraft(aircraft), overwrite=True, on_step=on_step)
+        res = run(out_dir, aircraft=_aircraft(aircraft), overwrite=True, on_step=on_step, roa=roa)
         prog.update(task, completed=prog.tasks[0].total, description="done")
     out.print(
         escape(

@@ -241,8 +241,9 @@ class _Run:
     """What the steps share: the aircraft, the controllers, results.json as it grows, and the
     flights the figures are drawn from (kept out of results.json)."""
 
-    def __init__(self, aircraft: Aircraft):
+    def __init__(self, aircraft: Aircraft, roa: bool = True):
         self.ac = aircraft
+        self.roa = roa
         self.pv = paper_values()
         self.x0 = paper_x0()
         self.cs = paper_controllers(aircraft)
@@ -626,7 +627,19 @@ def roa_entries(
 
 
 def _step_roa(run: _Run) -> None:
-    """Regions of attraction of the paper's G1..G4 (:func:`roa_entries`)."""
+    """Regions of attraction of the paper's G1..G4 (:func:`roa_entries`); none when the run
+    leaves them out (``roa=False``: the report then has no such section)."""
+    if not run.roa:
+        run.results["regions_of_attraction"] = {
+            "input_policy": "check",
+            "samples": ROA_SAMPLES,
+            "budget_s": ROA_BUDGET,
+            "methods": list(ROA_METHODS),
+            "sets": {},
+            "left_out": "reproduce(roa=False) / trustuav reproduce --no-roa",
+        }
+        run.art["roa"] = {}
+        return
     sets = {"paper": run.cs}  # the library's: trustuav roa --controllers library (minutes more)
     out, art = {}, {}
     for set_name, cs in sets.items():
@@ -670,7 +683,7 @@ STEPS = (
 """The reproduction as a list of pure computing steps, in order."""
 
 
-def compute(aircraft: Aircraft | None = None, on_step=None) -> tuple[dict, dict]:
+def compute(aircraft: Aircraft | None = None, on_step=None, *, roa: bool = True) -> tuple[dict, dict]:
     """Run every step of :data:`STEPS`; returns ``(results, artefacts)``, the content of
     results.json and the flights the figures are drawn from.
 
@@ -680,8 +693,11 @@ def compute(aircraft: Aircraft | None = None, on_step=None) -> tuple[dict, dict]
         Defaults to the shipped reconstructed Langelaan MAV.
     on_step : callable, optional
         Called as ``on_step(i, n, description)`` before step ``i`` of ``n``.
+    roa : bool
+        Compute the regions of attraction of G1..G4 (about a minute cold, the interval programs'
+        compilation apart); without them the report has no such section.
     """
-    run = _Run(aircraft or Aircraft.default())
+    run = _Run(aircraft or Aircraft.default(), roa)
     for i, (what, step) in enumerate(STEPS):
         if on_step is not None:
             on_step(i, len(STEPS) + 1, what)
@@ -869,6 +885,7 @@ def reproduce(
     aircraft: Aircraft | None = None,
     overwrite: bool = False,
     on_step=None,
+    roa: bool = True,
 ) -> dict:
     """Reproduce the paper's case study into ``out_dir``; returns ``results.json``'s content.
 
@@ -885,6 +902,8 @@ def reproduce(
         Replace the files of an earlier reproduction; without it, existing files are an error.
     on_step : callable, optional
         Progress: called as ``on_step(i, n, description)`` before each step.
+    roa : bool
+        Compute the regions of attraction of G1..G4 for the report's section 9 (``roa/``).
     """
     t_start = time.perf_counter()
     out = Path(out_dir)
@@ -907,7 +926,7 @@ def reproduce(
             f"cannot write into {parent}: {e.strerror or e}; choose another output folder"
         ) from None
     try:
-        results, art = compute(aircraft, on_step)
+        results, art = compute(aircraft, on_step, roa=roa)
         if on_step is not None:
             on_step(len(STEPS), len(STEPS) + 1, "figures and report")
         results["wall_time_s"] = time.perf_counter() - t_start
