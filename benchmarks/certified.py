@@ -57,7 +57,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
 
     import trustuav as tu
-    from trustuav.certify.switch import CertCode, usable
+    from trustuav.certify.switch import CertCode
     from trustuav.sweep.config import plan
     from trustuav.sweep.run import run_sweep
 
@@ -90,7 +90,7 @@ def main(argv=None) -> int:
         samples=args.samples, cache=not args.no_cache,
         on_progress=lambda n, k, N: _say(f"  {n} ({k + 1}/{N})"),
     )  # fmt: skip
-    certs = usable(got)
+    certs = got  # reasons ride along: only Certificates certify
     result["certificates"] = {
         n: (
             v
@@ -176,7 +176,7 @@ def main(argv=None) -> int:
             samples=args.samples, cache=not args.no_cache,
             on_progress=lambda n, k, N: _say(f"  {n} ({k + 1}/{N})"),
         )  # fmt: skip
-        m = trust_matrix(lcs, certificates=usable(lgot))
+        m = trust_matrix(lcs, certificates=lgot)
         d = m.to_dict()
         ver = sum(bool(v) for row in d["sstt"] for v in row if v is not None)
         cer = sum(bool(v) for row in d["sstt_certified"] for v in row if v is not None)

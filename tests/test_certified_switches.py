@@ -69,6 +69,18 @@ def test_inside_box_quadratic_holds_at_every_point_of_the_box(controllers, e, d)
     assert inside_box(cert, x, np.zeros(4))[0] == (cert.V(x) <= cert.level)
 
 
+def test_inside_box_quadratic_at_the_centre_and_across_the_boundary(controllers):
+    """The property test above holds only where a box was said inside: here boxes that must be
+    inside (small, about x_a) and boxes that must not (a corner outside the set) are tested."""
+    cert = _ellipsoid(controllers["G3"], np.diag([4.0, 100.0, 25.0, 1.0]), 1.0)
+    assert inside_box(cert, cert.center, [0.1, 0.01, 0.02, 0.1])[0]
+    # the V-extent of the set is 0.5: a box reaching 0.55 in V is not inside, one of 0.45 is
+    assert not inside_box(cert, cert.center, [0.55, 0.0, 0.0, 0.0])[0]
+    assert inside_box(cert, cert.center, [0.45, 0.0, 0.0, 0.0])[0]
+    edge = cert.center + np.array([0.49, 0.0, 0.0, 0.0])
+    assert cert.contains(edge) and not inside_box(cert, edge, [0.02, 0.0, 0.0, 0.0])[0]
+
+
 def test_inside_box_polynomial_encloses_the_samples(controllers):
     """The polynomial branch: the interval enclosure is an upper bound of V on the box."""
     xa = auxiliary_equilibrium(controllers["G2"]).state

@@ -83,8 +83,13 @@ def ray_level(aircraft, controller, xa, P, U, check_inputs: bool, radii=RADII) -
     """The estimated largest level c with V̇ < 0 (and the envelope, and the inputs under
     ``check``) on ``{eᵀPe ≤ c}``: the smallest squared first-failure radius over the rays
     ``U`` (unit rows, in the coordinates z = Lᵀe, P = LLᵀ)."""
+    return float(np.min(_radii(aircraft, controller, xa, P, U, check_inputs, radii)) ** 2)
+
+
+def _radii(aircraft, controller, xa, P, U, check_inputs: bool, radii=RADII) -> np.ndarray:
+    """The first-failure radius along each ray of ``U`` (z = Lᵀe, P = LLᵀ)."""
     L = np.linalg.cholesky(P)
-    s = np.asarray(
+    return np.asarray(
         _ray_radii(
             aircraft.params,
             controller.gains,
@@ -95,7 +100,6 @@ def ray_level(aircraft, controller, xa, P, U, check_inputs: bool, radii=RADII) -
             jnp.asarray(radii),
         )
     )
-    return float(np.min(s) ** 2)
 
 
 def _unpack(th):
@@ -130,34 +134,13 @@ class QuadraticResult:
 def _refine(aircraft, controller, xa, P, U, check_inputs, rng, worst=60, tries=24):
     """Directions near the rays where ``P`` fails first, perturbed at a few angular scales, keeping
     each that fails sooner: thin cones of failure fall between random rays."""
-    L = np.linalg.cholesky(P)
-    radii = np.asarray(
-        _ray_radii(
-            aircraft.params,
-            controller.gains,
-            jnp.asarray(xa),
-            jnp.asarray(L),
-            jnp.asarray(U),
-            bool(check_inputs),
-            jnp.asarray(RADII),
-        )
-    )
+    radii = _radii(aircraft, controller, xa, P, U, check_inputs)
     base = U[np.argsort(radii)[:worst]]
     cand = np.repeat(base, tries, axis=0)
     scale = np.tile(np.repeat([0.01, 0.03, 0.1, 0.3], tries // 4), worst)[:, None]
     cand = cand + scale * rng.normal(size=cand.shape)
     cand /= np.linalg.norm(cand, axis=1, keepdims=True)
-    r2 = np.asarray(
-        _ray_radii(
-            aircraft.params,
-            controller.gains,
-            jnp.asarray(xa),
-            jnp.asarray(L),
-            jnp.asarray(cand),
-            bool(check_inputs),
-            jnp.asarray(RADII),
-        )
-    )
+    r2 = _radii(aircraft, controller, xa, P, cand, check_inputs)
     order = np.argsort(r2)[:worst]
     return np.concatenate([base, cand[order]])
 

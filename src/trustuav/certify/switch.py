@@ -173,14 +173,6 @@ class Certification(ShortRepr):
         )
 
 
-NOT_ASKED = Certification(
-    certified=False,
-    code=CertCode.NOT_ASKED.key,
-    reason="not certified: no certificates were given (pass --certify, or --certificates with the "
-    "certificates.json of trustuav roa)",
-)
-
-
 def _cert_summary(cert: Certificate) -> dict:
     return {"method": cert.method, "input_policy": cert.input_policy, "level": cert.level}
 
@@ -255,7 +247,7 @@ def certify_verification(
             CertCode.CERTIFIED.key,
             f"certified: {v.child}'s flight entered its {certificate.method} proof certificate "
             f"{t_in - v.t_d:.3g} s after the switch (by {MARGIN_FACTOR:g}× the solver's tolerance), "
-            "so it converges for all time",
+            "so it converges for all time (the certificate's proof, on the model)",
             t_certified=t_in,
             guarantee="proof",
             certificate=summary,
@@ -562,8 +554,3 @@ def proof_certificates(
         except TrustUAVError as e:
             out[name] = str(e)
     return out
-
-
-def usable(certificates: Mapping) -> dict:
-    """The Certificates of :func:`proof_certificates`' mapping, the reasons left out."""
-    return {k: v for k, v in certificates.items() if isinstance(v, Certificate)}
