@@ -295,6 +295,29 @@ def test_the_scenario_bound_sample_count():
     assert (1 - 1e-3) ** N < 1e-3 / 3
 
 
+def test_a_scanned_line_keeps_its_longest_piece_of_basin():
+    from trustuav.certify.statistical import _longest_run
+
+    G = np.array(
+        [
+            [0, 1, 1, 0, 1, 1, 1, 0],  # two pieces: the longer, 4..6
+            [1, 1, 0, 0, 0, 0, 0, 1],  # touching both ends: 0..1
+            [0, 0, 0, 0, 0, 0, 0, 0],  # none
+            [1, 1, 1, 1, 1, 1, 1, 1],  # all
+        ],
+        bool,
+    )
+    first, last = _longest_run(G)
+    assert first.tolist() == [4, 0, 0, 0] and last.tolist() == [6, 1, 0, 7]
+    rng = np.random.default_rng(3)
+    for row in rng.random((200, 16)) < 0.5:  # against a plain count of each piece
+        f, la = _longest_run(row[None])
+        piece = row[f[0] : la[0] + 1]
+        assert piece.all() or not row.any()
+        best = max((len(r) for r in "".join("1" if b else "0" for b in row).split("0")), default=0)
+        assert la[0] - f[0] + 1 == best or best == 0
+
+
 # --------------------------------------------------------------------------- the command line
 @pytest.mark.parametrize(
     ("args", "words"),
@@ -415,3 +438,39 @@ def test_a_statistical_certificate_passes_its_test_and_states_inside_converge(co
     assert cert.contains(X).all()
     converged, _, _ = fly_states(c.aircraft, c, X, 60.0)
     assert converged.mean() > 0.98  # a statistical set may hold a rare failure; ε ≤ 1e-3 says how rare
+    # the coverage it reports is the count of the basin's states inside it, counted again here
+    from trustuav.certify.basin import simulate_basin
+
+    basin = simulate_basin(c.aircraft, c, samples=20000, input_policy="ignore")
+    counted = (cert.contains(basin.states) & basin.inside).sum() / basin.inside.sum()
+    assert cert.basin_fraction == pytest.approx(counted)
+    assert cert.basin_fraction > 0.5  # measured 0.901 (G3 ignore, 2·10⁴ basin states)
+
+
+@pytest.mark.slow
+def test_a_statistical_certificate_under_check_keeps_its_states_within_the_limits(controllers):
+    # the fit treats a line's end at an input limit as open (the domain cuts the set there): the
+    # set's states must still be within the limits at the start and all along their flights
+    c = controllers["G2"]
+    cert = tu.region_of_attraction(c.aircraft, c, method="statistical", input_policy="check", samples=20000)
+    assert cert.failures == 0 and cert.samples == 8007 and cert.domain["input_limits"]
+    from trustuav.certify.statistical import _draw_inside
+
+    X = _draw_inside(
+        cert.V_spec["exponents"],
+        cert.V_spec["coefficients"],
+        cert.level,
+        cert.center,
+        np.asarray(cert.domain["box"], float),
+        300,
+        np.random.default_rng(14),
+        c.aircraft,
+        c,
+        True,
+        cert.domain["slab"],
+    )
+    assert len(X) == 300 and cert.contains(X).all()
+    u = c.control(X)
+    assert np.all((u >= c.aircraft.u_lower) & (u <= c.aircraft.u_upper))
+    _, within, _ = fly_states(c.aircraft, c, X, 60.0)
+    assert within.mean() > 0.98  # a statistical set may hold a rare failure; ε ≤ 1e-3 says how rare

@@ -7,26 +7,53 @@ curved in the three others, and cut by the box. The fit uses that: ``n``, the di
 spread of the basin's states (box-normalised), gives the thin coordinate ``t = n·(e/box)``;
 the three box-normalised coordinates ``r`` left when the one most aligned with ``n`` is dropped
 span the others. Along each of M lines ``r = const`` the basin is (very nearly) one interval
-``[t_lo, t_hi]``; each line is scanned by flights at 16 points and its two ends are found by
-bisection, 10 flights each. Polynomials fit the centre ``m(r)`` (degree 4) and the squared
-half-width ``s(r)`` (degree 8; a negative target on lines without basin), and the set is
+``[t_lo, t_hi]``; each line is scanned by flights at 16 points (a line whose scan meets the
+basin more than once keeps its longest piece) and its two ends are found by bisection, 8
+flights each. Polynomials fit the centre ``m(r)`` (degree 6) and ``s(r)`` (degree 12), whose
+target is the square of the half-width the line's basin allows about ``m`` (``min(m − t_lo,
+t_hi − m)``; a negative target on lines without basin, or whose basin ``m`` misses); ``s`` is
+refitted 8 times, each doubling the weight of the training lines where it claims more than
+that, and the set is
 
-    ``V(e) = (t − m(r))² − s(r) ≤ −λ``          (a polynomial of degree 8 in e)
+    ``V(e) = (t − m(r))² − s(r) ≤ −λ``          (a polynomial of degree 12 in e)
 
 within a box about x_a (the sampling box, cut to the set's reach: half as far again as the
-fitted basin's states inside the set and the lines' ends; and, under ``check``, where the
-commands are within their limits); ``s`` is scaled by
-a factor ``a ≤ 1`` and ``λ`` is the smallest shift that keeps every held-out line's interval
-inside its measured basin at that ``a``, the ``a`` chosen for the most coverage of the training
-lines. The lines' ``r`` are drawn arcsine-distributed (denser near the box's faces, where a
-polynomial fit is weakest).
+fitted basin's states inside the set and the lines' ends), the slab the lines span and, under
+``check``, where the commands are within their limits. Under ``check`` a line's end where the
+commands reach a limit (computed exactly: the commands are affine along a line) bounds nothing,
+since the domain's input-limit cut ends the set there; the fit is asked only to respect the
+other end.
+
+**The lines and the shift.** M lines (``lines``, 4,000), ``r`` drawn arcsine-distributed
+(denser near the box's faces, where a polynomial fit is weakest; under ``check`` half of them
+about the basin's states). Three quarters fit ``m`` and ``s``; on the quarter held out, the
+5 % asking for the largest shift each get 6 more lines scanned about them (where the fit is
+weakest), and the fit is redone on all of these. Then M/4 fresh lines, never fitted, set ``a``
+and ``λ``: ``s`` is scaled by ``a ≤ 1`` and ``λ`` is the smallest shift that keeps every fresh
+line's set interval inside its measured basin (its set empty if it has none) at that ``a``, the
+``a`` chosen for the most coverage of the fitted lines' basin intervals. λ only aims the test;
+the test alone vouches for the set.
+
+**Where the coverage went** (measured on G3, ``ignore``, 2·10⁴ basin states, 4,000 lines):
+with the earlier fit (degrees 4 and 8, ``s`` fitted to the
+interval's own squared half-width, one least-squares pass) the set at ``a = 1, λ = 0`` held
+94 % of the basin, but the held-out lines then asked for ``λ ≈ 1.2·10⁻³`` (the square of a
+half-width of 0.035 in box-normalised t, the basin's median half-width being 0.048): every line
+narrower than that was emptied and the set kept 64–68 %. The lines' ends never touch the box's
+faces, lines meeting the basin twice were 0 of 4,000 on G3 (32 on G4), and a λ scaled by a
+fitted error size did not help (the worst held-out lines are narrow ones the fit overshoots).
+Degrees 6 and 12 and the allowed half-width as target gave 83 %; the reweighting, which pulls
+``s`` under the lines it overshoots, brought the held-out ``λ`` to about 1.3·10⁻⁴ and the
+coverage to 88–90 % on that basin, but 79–90 % over four held-out splits: one held-out line
+sets λ, hence the extra lines about the worst ones and the fresh calibration lines. Under
+``check``, 702 of G1's 2,260 lines with basin had an end at an input limit.
 
 **The test.** ``N = ⌈ln(A/δ)/ε⌉`` states are drawn uniformly inside the set and each is flown
 60 s by the engine. When none fails, ``P(failure) ≤ ε`` at confidence ``1 − δ``: the scenario
 bound (were the probability of failure above ε, N draws would all pass with probability
 ``(1 − ε)^N < e^{−εN} ≤ δ/A``). A draw that fails makes the set shrink to leave it out, and a
 fresh test runs; at most ``A`` = 3 tests, and δ is split among them (union bound), so the
-confidence holds for the whole procedure.
+confidence holds for the whole procedure. When all ``A`` fail there is no certificate.
 """
 
 from __future__ import annotations
@@ -46,19 +73,31 @@ ATTEMPTS = 3
 """Tests at most; δ is split among them."""
 
 LINES = 4000
-"""Lines scanned for the basin's two ends."""
+"""Lines first scanned for the basin's two ends (then ``ADAPT``·¼ of them × ``NEIGHBOURS``
+about the worst held-out ones, and ``CALIBRATION``·``LINES`` fresh ones: 5,300 in all)."""
 
 SCAN = 16
 """Flights along each line before the bisection."""
 
-BISECT = 10
+BISECT = 8
 """Bisection flights at each end of each line."""
 
-DEGREE_M, DEGREE_S = 4, 8
-"""Degrees of the fitted centre m(r) and squared half-width s(r)."""
+DEGREE_M, DEGREE_S = 6, 12
+"""Degrees of the fitted centre m(r) and squared half-width s(r) (V is then of degree 12)."""
 
-SHRINK = (1.0, 0.95, 0.9, 0.85, 0.8, 0.7)
+REWEIGHT, BOOST = 8, 2.0
+"""Refits of s: each doubles the weight of the training lines where s claims more than the
+line's basin allows, so the fit bends under them instead of averaging across them."""
+
+SHRINK = (1.0, 0.98, 0.96, 0.94, 0.92, 0.9, 0.85, 0.8, 0.7)
 """The factors ``a`` tried in ``(t − m)² ≤ a·s − λ``."""
+
+ADAPT, NEIGHBOURS, ADAPT_STEP = 0.05, 6, 0.03
+"""The share of the held-out lines, those asking for the largest λ, about which more lines are
+scanned; how many about each; their spread (box-normalised)."""
+
+CALIBRATION = 0.25
+"""Fresh lines, as a share of ``lines``, that set (a, λ) after the last fit."""
 
 
 def scenario_samples(epsilon: float, delta: float, attempts: int = ATTEMPTS) -> int:
@@ -72,7 +111,7 @@ class StatisticalResult:
     """The fitted polynomial (``exponents``, ``coefficients`` in e), ``level`` (= −λ), the test
     (``samples`` N, ``failures`` in the last test, ``attempts``, ``epsilon``, ``delta``), the
     fit's flights, the time and the domain's half-widths ``domain_box``; ``ok`` False when the
-    basin was too small to fit (``reason``)."""
+    basin was too small to fit, or the set failed every one of its tests (``reason``)."""
 
     ok: bool
     reason: str
@@ -90,6 +129,32 @@ class StatisticalResult:
     slab: dict | None = None
     test_states: np.ndarray | None = None
     test_ok: np.ndarray | None = None
+
+
+@dataclass(frozen=True)
+class Lines:
+    """Scanned lines: ``R`` (m, 3), the basin interval ``[lo, hi]`` in t (NaN: none met),
+    whether each end is at an input limit, and ``void``: no part of the line within the limits."""
+
+    R: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    cut_lo: np.ndarray
+    cut_hi: np.ndarray
+    void: np.ndarray
+
+    @property
+    def has(self) -> np.ndarray:
+        return np.isfinite(self.lo)
+
+    def take(self, sel) -> Lines:
+        return Lines(*(getattr(self, f)[sel] for f in _LINE_FIELDS))
+
+    def join(self, other: Lines) -> Lines:
+        return Lines(*(np.concatenate([getattr(self, f), getattr(other, f)]) for f in _LINE_FIELDS))
+
+
+_LINE_FIELDS = ("R", "lo", "hi", "cut_lo", "cut_hi", "void")
 
 
 def _mono(R, exps):
@@ -126,7 +191,7 @@ def statistical_certificate(
     epsilon, delta : float
         The scenario bound's P(failure) ≤ ε at confidence 1 − δ.
     lines : int
-        Lines scanned for the basin's ends.
+        Lines first scanned for the basin's ends (module docstring: more follow).
     seed : int
     """
     t0 = time.perf_counter()
@@ -167,11 +232,15 @@ def statistical_certificate(
 
     # --- the lines: r uniform in the box (under check, half of them about the basin's states)
     M = int(lines)
-    # arcsine-distributed (denser near the box's faces, where a polynomial fit is weakest)
-    R = -np.cos(np.pi * rng.random((M, 3)))
-    if check_inputs:
-        near = Y[inside][:, rest][rng.integers(int(inside.sum()), size=M // 2)]
-        R[: M // 2] = np.clip(near + 0.05 * rng.normal(size=near.shape), -1, 1)
+
+    def draw_r(m):
+        # arcsine-distributed (denser near the box's faces, where a polynomial fit is weakest)
+        Rq = -np.cos(np.pi * rng.random((m, 3)))
+        if check_inputs:
+            near = Y[inside][:, rest][rng.integers(int(inside.sum()), size=m // 2)]
+            Rq[: m // 2] = np.clip(near + 0.05 * rng.normal(size=near.shape), -1, 1)
+        return Rq
+
     ts = np.linspace(t_lo - pad, t_hi + pad, SCAN)
     flights = 0
 
@@ -186,15 +255,59 @@ def statistical_certificate(
             flights += int(ok.sum())
         return res
 
-    G = member(np.tile(ts, M), np.repeat(R, SCAN, axis=0)).reshape(M, SCAN)
-    has = G.any(axis=1)
-    first = np.argmax(G, axis=1)
-    last = SCAN - 1 - np.argmax(G[:, ::-1], axis=1)
-    idx = np.nonzero(has)[0]
-    if idx.size < 30:
+    if check_inputs:
+        G_u, x_ref, u_ref = controller.gain, controller.x_ref, controller.u_ref
+        u_lo, u_hi = np.asarray(aircraft.u_lower, float), np.asarray(aircraft.u_upper, float)
+    tol_end = 4.0 * (ts[1] - ts[0]) / 2**BISECT
+
+    def limit_interval(Rq):
+        """Under check, the part [l1, l2] of each line where the commands are within their
+        limits (affine in t along a line); else the whole scan."""
+        m = Rq.shape[0]
+        if not check_inputs:
+            return np.full(m, -np.inf), np.full(m, np.inf)
+        x0 = xa + to_y(np.zeros(m), Rq) * box
+        dx = xa + to_y(np.ones(m), Rq) * box - x0
+        u0, du = u_ref - (x0 - x_ref) @ G_u.T, -(dx @ G_u.T)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ta, tb = (u_lo - u0) / du, (u_hi - u0) / du
+        inf = np.inf
+        l1 = np.max(np.where(du > 0, ta, np.where(du < 0, tb, np.where(u0 >= u_lo, -inf, inf))), axis=1)
+        l2 = np.min(np.where(du > 0, tb, np.where(du < 0, ta, np.where(u0 <= u_hi, inf, -inf))), axis=1)
+        return l1, l2
+
+    def scan(Rq):
+        """Each line's basin interval [lo, hi] (NaN where the scan met no basin), whether each
+        end is where the commands reach a limit (under check: the domain cuts the set there, so
+        the basin may reach further for all the set needs), and whether the line has no part
+        within the limits in the scan's range (its set is empty whatever V says)."""
+        m = Rq.shape[0]
+        G = member(np.tile(ts, m), np.repeat(Rq, SCAN, axis=0)).reshape(m, SCAN)
+        first, last = _longest_run(G)
+        ii = np.nonzero(G.any(axis=1))[0]
+        lo, hi = np.full(m, np.nan), np.full(m, np.nan)
+
+        def bisect(out_t, in_t):
+            a, b = out_t.copy(), in_t.copy()
+            for _ in range(BISECT):
+                mid = 0.5 * (a + b)
+                inn = member(mid, Rq[ii])
+                a, b = np.where(inn, a, mid), np.where(inn, mid, b)
+            return b  # the end that was in the basin
+
+        if ii.size:
+            f, la = first[ii], last[ii]
+            lo[ii] = bisect(ts[np.maximum(f - 1, 0)], ts[f])
+            hi[ii] = bisect(ts[np.minimum(la + 1, SCAN - 1)], ts[la])
+        l1, l2 = limit_interval(Rq)
+        void = (np.maximum(l1, ts[0]) >= np.minimum(l2, ts[-1])) & ~np.isfinite(lo)
+        return Lines(Rq, lo, hi, np.abs(lo - l1) < tol_end, np.abs(hi - l2) < tol_end, void)
+
+    L_a = scan(draw_r(M))
+    if L_a.has.sum() < 30:
         return StatisticalResult(
             False,
-            f"only {idx.size} of {M} lines meet the basin; too few to fit a set",
+            f"only {int(L_a.has.sum())} of {M} lines meet the basin; too few to fit a set",
             [],
             [],
             0.0,
@@ -206,54 +319,80 @@ def statistical_certificate(
             flights,
             time.perf_counter() - t0,
         )
-
-    def bisect(out_t, in_t):
-        lo, hi = out_t.copy(), in_t.copy()
-        for _ in range(BISECT):
-            mid = 0.5 * (lo + hi)
-            inn = member(mid, R[idx])
-            lo, hi = np.where(inn, lo, mid), np.where(inn, mid, hi)
-        return hi  # the end that was in the basin
-
-    f, la = first[idx], last[idx]
-    lo_t = bisect(ts[np.maximum(f - 1, 0)], ts[f])
-    hi_t = bisect(ts[np.minimum(la + 1, SCAN - 1)], ts[la])
-    # --- fit m (non-empty lines) and s (all lines) on three quarters of the lines
-    val = rng.random(M) < 0.25
     Em, Es = _poly.exponents(3, DEGREE_M), _poly.exponents(3, DEGREE_S)
-    mid_t, half_t = 0.5 * (lo_t + hi_t), 0.5 * (hi_t - lo_t)
-    tr = ~val[idx]
-    cm = np.linalg.lstsq(_mono(R[idx][tr], Em), mid_t[tr], rcond=None)[0]
-    w_neg = float(np.median(half_t)) ** 2
-    target = np.full(M, -w_neg)
-    target[idx] = half_t**2
-    cs = np.linalg.lstsq(_mono(R[~val], Es), target[~val], rcond=None)[0]
-    m_all, s_all = _mono(R, Em) @ cm, _mono(R, Es) @ cs
-    # (a, λ): every held-out line's set interval inside its basin interval (an empty line's set
-    # empty) for the smallest λ at each a; the a whose set covers most of the training lines'
+    w_neg = float(np.nanmedian(0.5 * (L_a.hi - L_a.lo))) ** 2
+
+    def fit(L):
+        """m (least squares on the lines with basin, both ends not at a limit when there are
+        enough of those) and s (all lines, reweighted)."""
+        has = L.has & ~L.cut_lo & ~L.cut_hi
+        if has.sum() < 30:
+            has = L.has
+        cm = np.linalg.lstsq(_mono(L.R[has], Em), 0.5 * (L.lo[has] + L.hi[has]), rcond=None)[0]
+        allow = allowed(L, cm)
+        # s's target: the square of the half-width the line's basin allows about m (not the
+        # interval's own half-width: m is not exactly its centre); a negative one on lines
+        # without basin, or whose basin m misses
+        target = np.where(allow > 0, allow, -w_neg)
+        A_s = _mono(L.R, Es)
+        w = np.ones(L.R.shape[0])
+        for _ in range(REWEIGHT + 1):
+            sw = np.sqrt(w)
+            cs = np.linalg.lstsq(A_s * sw[:, None], target * sw, rcond=None)[0]
+            w = np.where(A_s @ cs > allow, BOOST * w, w)
+        return cm, cs
+
+    def allowed(L, cm):
+        """The squared half-width each line's basin allows about m (0: its set must be empty):
+        an end at a limit bounds nothing (the domain cuts the set there), the width capped at
+        twice the interval's."""
+        m_q = _mono(L.R, Em) @ cm
+        cap = 2.0 * (L.hi - L.lo)
+        d_lo = np.where(L.cut_lo, cap, m_q - L.lo)
+        d_hi = np.where(L.cut_hi, cap, L.hi - m_q)
+        d = np.where(L.has, np.minimum(np.minimum(d_lo, d_hi), cap), 0.0)
+        return np.where(d > 0, d, 0.0) ** 2
+
+    def needs(L, cm, cs, a):
+        """The λ each line asks for at shrink a: its set interval inside its basin's (none for
+        a line with no part within the limits)."""
+        allow = allowed(L, cm)
+        s_q = a * (_mono(L.R, Es) @ cs)
+        return np.where(L.void, -np.inf, np.where(allow > 0, s_q - allow, s_q))
+
+    # first fit on three quarters of the lines; the quarter held out probes it, and where a
+    # probe asks for most, it joins the fit with lines scanned about it (the fit is weakest
+    # there); then the fit on all of these, and (a, λ) from lines it never saw
+    val = rng.random(M) < 0.25
+    cm, cs = fit(L_a.take(~val))
+    nd = needs(L_a.take(val), cm, cs, 1.0)
+    worst = L_a.R[val][np.argsort(nd)[::-1][: max(1, int(ADAPT * val.sum()))]]
+    R_add = np.clip(
+        np.repeat(worst, NEIGHBOURS, axis=0) + ADAPT_STEP * rng.normal(size=(len(worst) * NEIGHBOURS, 3)),
+        -1,
+        1,
+    )
+    L_f = L_a.join(scan(R_add))
+    cm, cs = fit(L_f)
+    L_c = scan(draw_r(int(CALIBRATION * M)))
+    # (a, λ): every calibration line's set interval inside its basin interval (an empty line's
+    # set empty) for the smallest λ at each a; the a whose set covers most of the fit lines'
     # basin intervals
-    pos = np.full(M, -1)
-    pos[idx] = np.arange(idx.size)
-    d2 = np.full(M, -np.inf)  # -inf: the line's set must be empty
-    for i in range(M):
-        j = pos[i]
-        if j >= 0 and lo_t[j] < m_all[i] < hi_t[j]:
-            d2[i] = min(m_all[i] - lo_t[j], hi_t[j] - m_all[i]) ** 2
-    tr_lines = ~val & (pos >= 0)
-    jj = pos[tr_lines]
+    Lh = L_f.take(L_f.has)
+    m_f, s_f = _mono(Lh.R, Em) @ cm, _mono(Lh.R, Es) @ cs
     best = None
     for a in SHRINK:
-        need = np.where(np.isfinite(d2), a * s_all - d2, a * s_all)[val]
+        need = needs(L_c, cm, cs, a)
         lam_a = max(0.0, float(need.max()) if need.size else 0.0)
-        w = np.sqrt(np.clip(a * s_all[tr_lines] - lam_a, 0.0, None))
-        inter = np.clip(
-            np.minimum(m_all[tr_lines] + w, hi_t[jj]) - np.maximum(m_all[tr_lines] - w, lo_t[jj]), 0, None
-        )
-        cover = float(inter.sum() / max((hi_t[jj] - lo_t[jj]).sum(), 1e-300))
+        w = np.sqrt(np.clip(a * s_f - lam_a, 0.0, None))
+        inter = np.clip(np.minimum(m_f + w, Lh.hi) - np.maximum(m_f - w, Lh.lo), 0, None)
+        cover = float(inter.sum() / max((Lh.hi - Lh.lo).sum(), 1e-300))
         if best is None or cover > best[0]:
             best = (cover, a, lam_a)
     _, a_best, lam = best
     cs = cs * a_best
+    L_all = L_f.join(L_c)
+    L_all = L_all.take(L_all.has)
     # --- V as a polynomial in e: t = n·(e/box), r = e[rest]/box[rest]
     A_t = (n / box)[None]
     A_r = np.zeros((3, 4))
@@ -270,7 +409,7 @@ def statistical_certificate(
     # and the test can only vouch for where it draws
     E_in = basin.states - xa
     near = E_in[inside & (_poly.evaluate(exps, coefs, E_in) <= -lam)]
-    ends = np.concatenate([to_y(lo_t, R[idx]), to_y(hi_t, R[idx])]) * box
+    ends = np.concatenate([to_y(L_all.lo, L_all.R), to_y(L_all.hi, L_all.R)]) * box
     reach = np.abs(np.concatenate([near, ends])).max(axis=0) if near.size + ends.size else box
     dbox = np.minimum(box, 1.5 * reach + 1e-9)
     slab = {"normal": (n / box).tolist(), "range": [float(t_lo - pad), float(t_hi + pad)]}
@@ -306,7 +445,27 @@ def statistical_certificate(
             break
         v_bad = _poly.evaluate(exps, coefs, X[~ok] - xa)
         level = float(min(level, v_bad.min() - 0.05 * abs(v_bad.min()) - 1e-12))
-    eps = math.log(ATTEMPTS / delta) / N if failures == 0 else None
+    if failures:
+        # no test passed: no certificate (a set with failures among its draws vouches for nothing)
+        return StatisticalResult(
+            False,
+            f"the fitted set failed each of its {ATTEMPTS} tests ({failures} of {N} draws in the last)",
+            exps,
+            coefs,
+            level,
+            N,
+            failures,
+            attempts,
+            None,
+            delta,
+            flights,
+            time.perf_counter() - t0,
+            dbox,
+            slab,
+            test_X,
+            test_ok,
+        )
+    eps = math.log(ATTEMPTS / delta) / N
     return StatisticalResult(
         True,
         "",
@@ -325,6 +484,20 @@ def statistical_certificate(
         test_X,
         test_ok,
     )
+
+
+def _longest_run(G) -> tuple[np.ndarray, np.ndarray]:
+    """The first and last index of each row's longest run of True (0, 0 for a row without): a
+    line whose scan meets the basin more than once keeps only its longest piece, so that no set
+    interval spans a gap the scan saw."""
+    M = G.shape[0]
+    first, last = np.zeros(M, int), np.zeros(M, int)
+    for i in np.nonzero(G.any(axis=1))[0]:
+        d = np.diff(np.r_[0, G[i].astype(int), 0])
+        starts, ends = np.nonzero(d == 1)[0], np.nonzero(d == -1)[0] - 1
+        j = int(np.argmax(ends - starts))
+        first[i], last[i] = starts[j], ends[j]
+    return first, last
 
 
 def in_slab(slab, E) -> np.ndarray:
