@@ -49,6 +49,12 @@ def main(argv=None) -> int:
     ap.add_argument(
         "--box-switches", type=int, default=0, help="verified switches tested from the box (0: all)"
     )
+    ap.add_argument("--box-scales", default="1,0.1,0.01", help="factors of --x-box tried, comma-separated")
+    ap.add_argument(
+        "--input-policy",
+        choices=("check", "ignore"),
+        help="override the config's input policy (and the certificates')",
+    )
     ap.add_argument("--skip-box", action="store_true")
     ap.add_argument("--skip-library", action="store_true")
     ap.add_argument("--no-cache", action="store_true", help="recompute the certificates")
@@ -82,7 +88,17 @@ def main(argv=None) -> int:
         if args.out:
             Path(args.out).write_text(json.dumps(result, indent=1) + "\n", encoding="utf-8")
 
-    p = plan(args.config)
+    config = args.config
+    if args.input_policy:  # the same sweep under another policy
+        import re
+
+        text = Path(config).read_text(encoding="utf-8")
+        text = re.sub(r"(?m)^input_policy\s*=.*$", f'input_policy = "{args.input_policy}"', text)
+        tmpdir = tempfile.mkdtemp()
+        config = str(Path(tmpdir) / "sweep.toml")
+        Path(config).write_text(text, encoding="utf-8")
+    p = plan(config)
+    result["input_policy"] = p.config.input_policy
     t0 = time.perf_counter()
     _say(f"proof certificates of {', '.join(p.names)} (budget {args.budget:g} s each)")
     got = tu.proof_certificates(
@@ -121,9 +137,9 @@ def main(argv=None) -> int:
     save()
 
     if not args.skip_box:
-        from trustuav.certify.reach import tubes_enter
+        from trustuav.certify.reach import box_counterexamples, tubes_enter
 
-        box = np.array([float(v) for v in args.x_box.split(",")])
+        box0 = np.array([float(v) for v in args.x_box.split(",")])
         idx = np.argwhere(code == int(CertCode.CERTIFIED))  # (sample, t_d, pair)
         rng = np.random.default_rng(0)
         if args.box_switches and idx.shape[0] > args.box_switches:
@@ -131,39 +147,71 @@ def main(argv=None) -> int:
         par = [p.names.index(str(v)) for v in ds["parent"].values]
         chi = [p.names.index(str(v)) for v in ds["child"].values]
         x_solo = ds["x_solo"].values
-        ok_all, t_all = [], []
-        t2 = time.perf_counter()
-        for j in sorted(set(idx[:, 2].tolist())):
-            for t in sorted(set(idx[idx[:, 2] == j, 1].tolist())):
-                sel = idx[(idx[:, 2] == j) & (idx[:, 1] == t)]
-                X = x_solo[sel[:, 0], t, par[j]]
-                child = p.names[chi[j]]
-                ok, t_in = tubes_enter(
-                    p.aircraft, p.controllers[child], certs[child], X, box, t0=float(p.t_d[t]),
-                    horizon=float(p.config.horizon), input_policy=p.config.input_policy,
-                    rtol=p.config.tolerances.rtol, atol=p.config.tolerances.atol,
-                )  # fmt: skip
-                ok_all.append(np.asarray(ok, bool))
-                t_all.append(np.asarray(t_in, float) - float(p.t_d[t]))
-        ok = np.concatenate(ok_all) if ok_all else np.zeros(0, bool)
-        dt = np.concatenate(t_all) if t_all else np.zeros(0)
-        secs = time.perf_counter() - t2
-        # the point-state share times the box share among the point-certified ones
-        share_pc = float(ok.mean()) if ok.size else None
-        result["box"] = {
-            "x_box": box.tolist(),
-            "tested": int(ok.size),
-            "of_point_certified": int(np.sum(code == int(CertCode.CERTIFIED))),
-            "sampled": bool(args.box_switches and ok.size < n_cert),
-            "certified": int(ok.sum()),
-            "certified_share_of_tested": share_pc,
-            "certified_of_verified": None if share_pc is None or not n_ver else share_pc * n_cert / n_ver,
-            "median_seconds_to_enter": float(np.median(dt[ok])) if ok.any() else None,
-            "seconds": secs,
-            "seconds_per_switch": secs / ok.size if ok.size else None,
-        }
-        _say(f"  from the box {box.tolist()}: {int(ok.sum())} of {ok.size} tested certified")
-        save()
+        policy = p.config.input_policy
+        result["box_scales"] = []
+        for scale in (float(v) for v in args.box_scales.split(",")):
+            box = scale * box0
+            ok_all, t_all, ref_all, kid_all = [], [], [], []
+            t2 = time.perf_counter()
+            for j in sorted(set(idx[:, 2].tolist())):
+                for t in sorted(set(idx[idx[:, 2] == j, 1].tolist())):
+                    sel = idx[(idx[:, 2] == j) & (idx[:, 1] == t)]
+                    X = x_solo[sel[:, 0], t, par[j]]
+                    child = p.names[chi[j]]
+                    ok, t_in = tubes_enter(
+                        p.aircraft, p.controllers[child], certs[child], X, box, t0=float(p.t_d[t]),
+                        horizon=float(p.config.horizon), input_policy=policy,
+                        rtol=p.config.tolerances.rtol, atol=p.config.tolerances.atol,
+                    )  # fmt: skip
+                    ok = np.asarray(ok, bool)
+                    ref = np.zeros(ok.shape, bool)
+                    ref[~ok], _ = box_counterexamples(
+                        p.aircraft, p.controllers[child], X[~ok], box, input_policy=policy
+                    )
+                    ok_all.append(ok)
+                    ref_all.append(ref)
+                    kid_all += [child] * ok.size
+                    t_all.append(np.asarray(t_in, float) - float(p.t_d[t]))
+            ok = np.concatenate(ok_all) if ok_all else np.zeros(0, bool)
+            ref = np.concatenate(ref_all) if ref_all else np.zeros(0, bool)
+            kid = np.asarray(kid_all)
+            dt = np.concatenate(t_all) if t_all else np.zeros(0)
+            secs = time.perf_counter() - t2
+            # the point-state share times the box share among the point-certified ones
+            share_pc = float(ok.mean()) if ok.size else None
+            row = {
+                "scale": scale,
+                "x_box": box.tolist(),
+                "tested": int(ok.size),
+                "of_point_certified": int(np.sum(code == int(CertCode.CERTIFIED))),
+                "sampled": bool(args.box_switches and ok.size < n_cert),
+                "certified": int(ok.sum()),
+                "certified_share_of_tested": share_pc,
+                "certified_of_verified": None if share_pc is None or not n_ver else share_pc * n_cert / n_ver,
+                "box_refuted": int(ref.sum()),
+                "box_refuted_share_of_tested": float(ref.mean()) if ref.size else None,
+                "certified_share_of_not_refuted": float(ok.sum() / (~ref).sum()) if (~ref).any() else None,
+                "undecided": int((~ok & ~ref).sum()),
+                "by_child": {
+                    n: {
+                        "tested": int((kid == n).sum()),
+                        "certified": int(ok[kid == n].sum()),
+                        "box_refuted": int(ref[kid == n].sum()),
+                    }
+                    for n in p.names
+                },
+                "median_seconds_to_enter": float(np.median(dt[ok])) if ok.any() else None,
+                "seconds": secs,
+                "seconds_per_switch": secs / ok.size if ok.size else None,
+            }
+            result["box_scales"].append(row)
+            if scale == 1.0:
+                result["box"] = row
+            _say(
+                f"  from the box {box.tolist()}: {int(ok.sum())} of {ok.size} tested certified, "
+                f"{int(ref.sum())} refuted by a corner's flight"
+            )
+            save()
 
     if not args.skip_library:
         from trustuav.synthesis.library import load_library, trust_matrix

@@ -28,7 +28,7 @@ def main() -> None:
     ap.add_argument("--box", default="0.05,0.002,0.002,0.01", help="dV,dalpha,dtheta,dq")
     ap.add_argument("--scales", default="1", help="box scale factors, comma-separated")
     ap.add_argument("--partitions", default="1,2,3", help="parts per axis tried in turn")
-    ap.add_argument("--frame", default="rotating")
+    ap.add_argument("--frame", default="variational")
     ap.add_argument("--inclusion", default="jacobian")
     ap.add_argument("--out", required=True)
     a = ap.parse_args()

@@ -169,8 +169,47 @@ def test_tube_holds_the_flights_from_the_box(ac, cs, name, scale, offset):
         Y = sol.y.T[fin]
         slack = 1e-9 * (1 + np.abs(Y))
         assert np.all(Y >= lo[fin] - slack) and np.all(Y <= hi[fin] + slack)
-    if scale < 0.01:  # a small box about x_a: the tube contracts towards it
-        assert fin.all() and np.all(hi[-1] - lo[-1] < 0.5 * (hi[0] - lo[0]))
+    if scale < 0.01:  # a small box: the tube is close to the linearised flow's exact image
+        assert fin.all()
+        exact = _linear_hull(ac, c, x, b, ts)
+        assert np.all(0.5 * (hi - lo) >= exact * (1.0 - 1e-6))  # it holds the linear image
+        # its size, the largest half-width in box units, against the linear image's
+        ratio = (0.5 * (hi - lo) / b).max(axis=1) / (exact / b).max(axis=1)
+        assert np.all(ratio[: len(ts) // 4] < 1.2) and np.all(ratio < 2.5)
+
+
+def _linear_hull(ac, c, x, b, ts):
+    """Half-widths of ``Φ(t) [−b, b]`` (exact image of the box under the flow linearised along
+    the flight from ``x``; scipy's DOP853 on the variational equation, rtol 1e-11)."""
+    import jax
+
+    from trustuav.engine._dynamics import closed_loop
+
+    f = jax.jit(lambda z: closed_loop(ac.params, c.gains, z))
+    J = jax.jit(jax.jacfwd(lambda z: closed_loop(ac.params, c.gains, z)))
+
+    def rhs(t, y):
+        Phi = y[4:].reshape(4, 4)
+        return np.concatenate([np.asarray(f(y[:4])), (np.asarray(J(y[:4])) @ Phi).ravel()])
+
+    y0 = np.concatenate([x, np.eye(4).ravel()])
+    sol = solve_ivp(rhs, (0.0, ts[-1]), y0, t_eval=ts, rtol=1e-11, atol=1e-13, method="DOP853")
+    return np.einsum("ijk,k->ij", np.abs(sol.y.T[:, 4:].reshape(-1, 4, 4)), b)
+
+
+@pytest.mark.slow
+def test_variational_tube_is_tighter_than_the_rotating_one(ac, cs):
+    """From the same small box about a transient state the variational tube's hull stays finite
+    and is narrower than the rotating frame's wherever that one is finite."""
+    c = cs["G2"]
+    x = tu.auxiliary_equilibrium(c).state + np.array([0.1, 0.004, 0.006, 0.02])
+    b = 0.001 * BOX
+    _, lo_v, hi_v = reach.tube_hull(ac, c, x, b, horizon=4.0, rtol=1e-9, atol=1e-11, frame="variational")
+    _, lo_r, hi_r = reach.tube_hull(ac, c, x, b, horizon=4.0, rtol=1e-9, atol=1e-11, frame="rotating")
+    w_v, w_r = (hi_v - lo_v).max(axis=1), (hi_r - lo_r).max(axis=1)
+    assert np.isfinite(w_v).all()  # measured: the rotating tube is lost after about 1.3 s here
+    fin = np.isfinite(w_r)
+    assert fin.sum() > 10 and np.all(w_v[fin] < w_r[fin])
 
 
 @pytest.fixture(scope="module")
@@ -210,3 +249,25 @@ def test_box_leaving_the_envelope_is_not_certified(ac, cs, cert_g2):
     r = reach.tube_enters(ac, c, cert_g2, x, 0.001 * BOX + np.array([0, 0.002, 0, 0]), **KW)
     assert not r.certified and r.t_enter is None
     assert "envelope" in r.reason or "limits" in r.reason or "stopped" in r.reason
+
+
+# --------------------------------------------------------------------------- refutation
+@pytest.mark.slow
+def test_box_whose_corner_commands_leave_the_limits_is_refuted(ac, cs):
+    """G4 at its own x_a with the sweep's box: a corner's commands are past the limits at once
+    (the command is affine in the state: checked here by hand), so under ``check`` the box is
+    refuted by a flight; under ``ignore`` every corner converges; ``saturate`` flies nothing."""
+    c = cs["G4"]
+    xa = tu.auxiliary_equilibrium(c).state
+    corners = xa + BOX * np.stack(np.meshgrid(*[[-1, 1]] * 4, indexing="ij"), -1).reshape(-1, 4)
+    U = c._control(corners).reshape(16, -1)
+    past = (U < np.asarray(ac.u_lower)) | (U > np.asarray(ac.u_upper))
+    assert past.any()
+    ref, why = reach.box_counterexamples(ac, c, np.stack([xa, xa]), BOX, input_policy="check")
+    assert ref.all() and "input limits" in why[0] and "16 corners" in why[0]
+    ref, why = reach.box_counterexamples(ac, c, xa, BOX, input_policy="ignore")
+    assert not ref.any() and why == [""]
+    ref, _ = reach.box_counterexamples(ac, c, xa, BOX, input_policy="saturate")
+    assert not ref.any()
+    ref, _ = reach.box_counterexamples(ac, c, xa, 0.0 * BOX, input_policy="check")
+    assert not ref.any()  # a point: nothing to refute beyond the switch's own flight

@@ -248,22 +248,41 @@ def _interval_poly(exps, coefs, lo, hi) -> tuple[np.ndarray, np.ndarray]:
     return out_lo, out_hi
 
 
-def inside_box(cert: Certificate, X, half_width) -> np.ndarray:
+def inside_box(cert: Certificate, X, half_width, generators=None) -> np.ndarray:
     """Whether each box ``X ± half_width`` ((N, 4) or (4,), SI units) lies wholly inside the
     certificate's set: for a quadratic V, ``√V(x) + Σᵢ δᵢ √Pᵢᵢ ≤ √level`` (the triangle
     inequality of the P-norm); for a polynomial, an interval enclosure of V on the box; a
-    statistical certificate's domain is tested on the box too."""
+    statistical certificate's domain is tested on the box too.
+
+    ``generators`` ((N, 4, m) or (4, m), optional): the set is the box plus the parallelotope
+    ``Σⱼ sⱼ gⱼ``, ``|sⱼ| ≤ 1`` (a reachable tube's cross-section); for a quadratic V each
+    generator adds ``‖gⱼ‖_P`` (the same triangle inequality, exact for each segment), and
+    elsewhere the parallelotope is replaced by its bounding box ``Σⱼ |gⱼ|``."""
     X = np.atleast_2d(np.asarray(X, float))
     D = np.broadcast_to(np.abs(np.asarray(half_width, float)), X.shape)
+    Gs = None
+    if generators is not None:
+        Gs = np.asarray(generators, float)
+        Gs = np.broadcast_to(Gs.reshape((1,) * (3 - Gs.ndim) + Gs.shape), (X.shape[0], *Gs.shape[-2:]))
     E = X - cert.center
     if cert.V_spec["kind"] == "quadratic":
         P = np.asarray(cert.V_spec["P"], float)
         v = np.einsum("ni,ij,nj->n", E, P, E)
         r = np.sqrt(np.maximum(v, 0.0)) + D @ np.sqrt(np.maximum(np.diag(P), 0.0))
+        if Gs is not None:
+            r = r + np.sqrt(np.maximum(np.einsum("nim,ij,njm->nm", Gs, P, Gs), 0.0)).sum(axis=1)
         ok = r * r <= cert.level
-    else:
-        _, v_hi = _interval_poly(cert.V_spec["exponents"], cert.V_spec["coefficients"], E - D, E + D)
-        ok = v_hi <= cert.level
+        return ok & _inside_domain(cert, X, D if Gs is None else D + np.abs(Gs).sum(axis=2))
+    if Gs is not None:
+        D = D + np.abs(Gs).sum(axis=2)
+    _, v_hi = _interval_poly(cert.V_spec["exponents"], cert.V_spec["coefficients"], E - D, E + D)
+    return (v_hi <= cert.level) & _inside_domain(cert, X, D)
+
+
+def _inside_domain(cert: Certificate, X, D) -> np.ndarray:
+    """Whether each box ``X ± D`` lies inside the certificate's ``domain`` (all True without one)."""
+    E = X - cert.center
+    ok = np.ones(X.shape[0], bool)
     dom = cert.domain
     if dom is not None:
         box = np.asarray(dom["box"], float)

@@ -23,47 +23,67 @@ model structure works:
 - ``"natural"``: the interpreter run on ``g`` over each face box;
 - ``"both"``: the tighter end of the two.
 
-**Coordinates** (``frame``). The natural Metzler over-approximation of a stable but strongly
-rotating closed loop grows: the paper's loops have two complex pole pairs ``a ± ib`` with
-``|b| > |a|``, and for a 2×2 block of that kind no fixed linear coordinates make the
-embedding's linear part (diagonal + |off-diagonal|) stable: its largest eigenvalue is at least
-``a + |b| > 0``. So:
+(The ``"variational"`` frame always uses ``"jacobian"``.)
 
-- ``"x"``: the states themselves;
-- ``"jordan"``: ``z = T⁻¹(x − x_a)``, ``T`` the real-Jordan basis of the closed loop's
-  Jacobian at the child's x_a (blocks ``[[a, b], [−b, a]]``), in state units scaled by
-  ``scale`` (the sweep's box);
-- ``"schur"``: ``T`` an orthogonal real-Schur basis after whitening by a Lyapunov function
-  (``AᵀP + PA = −I``, ``P = LLᵀ``, Schur form of ``LᵀAL⁻ᵀ``): the Jacobian at x_a is block upper
-  triangular with blocks ``a I + skew + s``, ``|s| < |a|``;
-- ``"rotating"`` (the default): the ``"schur"`` basis, and ``w = R(t)ᵀ z`` with ``R(t) = exp(S t)``,
-  ``S`` the blocks' rotation ``[[0, b], [−b, 0]]``: then ``ẇ = R(t)ᵀ T⁻¹ f_G(x_a + T R(t) w) − S w``,
-  whose Jacobian at x_a is block triangular with the rotation taken out of its diagonal blocks,
-  so that the embedding's linear part is Metzler-stable at every time (``tests/test_reach.py``
-  checks this for the paper's loops, and that the three static frames are not).
+**Coordinates** (``frame``).
 
-Measured (``benchmarks/reach.py``, 500 of the paper sweep's 4,825 verified switches, 2026-12):
-with ``"rotating"`` and ``"jacobian"`` the share certified is 94 % for a box of 10⁻³ times the
-sweep's ``[0.05, 0.002, 0.002, 0.01]``, 9 % at 10⁻², and 0 at 10⁻¹ and at the full box, where the
-interval Jacobian's spread over the box (the model's curvature times the box, amplified by the
-frame's condition number) exceeds the slow poles' decay rate and the tube grows. On 32 switches
-at 10⁻³ (one part): rotating/jacobian 69 %, schur/jacobian 28 %, x/jacobian 25 %,
-rotating/natural 19 % (those the static frames certify start next to the certificate).
+- ``"variational"`` (the default): the tube moves with its own centre, ``x = xc(t) + B(t) z``:
+  ``xc`` is a flight of the closed loop, ``B`` follows the variational equation
+  ``Ḃ = J(xc) B`` (so ``B z`` carries the box's image under the linearised flow exactly), and
+  the box ``[z̲, z̄]`` moves by the embedding of ``ż = B⁻¹(f_G(xc + B z) − f_G(xc)) −
+  B⁻¹J(xc)B z``, which has no linear part: only the model's curvature over the tube widens it.
+  At each saved time the centre moves to the middle of the tube and, once ``B`` is
+  ill-conditioned (condition number of its normalised columns above :data:`RECOND`), the frame
+  is replaced by the QR factors of the tube's generators (Lohner's method), which wraps the
+  parallelotope into a box of that orthogonal frame. A test checks that, from a small box, the
+  tube holds the linearised flow's exact image and is at most 2.5 times as wide.
+- The static frames, for comparison: the natural Metzler over-approximation of a stable but
+  strongly rotating closed loop grows: the paper's loops have two complex pole pairs ``a ± ib``
+  with ``|b| > |a|``, and for a 2×2 block of that kind no fixed linear coordinates make the
+  embedding's linear part (diagonal + |off-diagonal|) stable: its largest eigenvalue is at least
+  ``a + |b| > 0``. ``"x"``: the states themselves; ``"jordan"``: ``z = T⁻¹(x − x_a)``, ``T`` the
+  real-Jordan basis of the closed loop's Jacobian at the child's x_a (blocks ``[[a, b], [−b,
+  a]]``), in state units scaled by ``scale`` (the sweep's box); ``"schur"``: ``T`` an orthogonal
+  real-Schur basis after whitening by a Lyapunov function (``AᵀP + PA = −I``, ``P = LLᵀ``, Schur
+  form of ``LᵀAL⁻ᵀ``): the Jacobian at x_a is block upper triangular with blocks ``a I + skew +
+  s``, ``|s| < |a|``; ``"rotating"``: the ``"schur"`` basis, and ``w = R(t)ᵀ z`` with ``R(t) =
+  exp(S t)``, ``S`` the blocks' rotation ``[[0, b], [−b, 0]]``, whose Jacobian at x_a is block
+  triangular with the rotation taken out of its diagonal blocks, so that the embedding's linear
+  part is Metzler-stable at x_a (``tests/test_reach.py`` checks this for the paper's loops, and
+  that the three other static frames are not). A static frame fits the loop at x_a only: along a
+  switch's transient the Jacobian is another, and the tube grows.
+
+Measured (``benchmarks/reach.py``, 40 of the paper sweep's verified switches, input policy
+``check``, one part, 2026-12-21): ``"variational"`` certifies 93 % of the switches from a box of
+10⁻² times the sweep's ``[0.05, 0.002, 0.002, 0.01]`` (``"rotating"``: 9 %, on 500), 100 % at
+10⁻³ (94 %), 12 % at 10⁻¹ and none at the full box. What stops it there is the switch itself:
+the child's gains amplify the box 30–100 times within half a second (the linearised flow's
+image, computed exactly), and over a tube that wide the model's curvature, bounded
+component-wise by the interval Jacobian, widens the tube faster than the loop contracts it. At
+the full box, under ``check``, three quarters of the switches are *refuted* besides: a corner
+of the box leaves the input limits (:func:`box_counterexamples`).
 
 **The box is partitioned**: each state is tried with its box whole, then split into ``k`` parts
 per axis for each ``k`` of ``partitions`` (default ``(1, 2, 3)``: 1, 16, 81 boxes) while some
 part fails; every part's tube must enter.
 
 **The test**, at ``SAVES`` saved times over the horizon (every 0.1 s of the sweep's 20 s): the
-tube's x-hull ``x_a + T R(t) [w̲, w̄]`` (centre and per-state radius, exact per coordinate for
-the parallelotope) lies in the envelope and, unless the policy is ``ignore``, its commands
-``u = u_ref − G (x − x_ref)`` (an interval exact on the parallelotope) within
-``aircraft.u_lower/u_upper``; it has entered when
-``inside_box(certificate, centre, radius + solver_margin(centre, rtol, atol))``
-(:func:`trustuav.certify.switch.inside_box`, the one rule) at a saved time before any saved
-time where it was outside the envelope or the limits. Between saved times only the input
-limits and the tube's growth are tested (at every solver step, an event that stops a failed
-tube: its later saved times are NaN and count as failed); entry and the envelope are not.
+tube there is a parallelotope ``centre + Σⱼ sⱼ gⱼ``, ``|sⱼ| ≤ 1`` (``xc + B [z̲, z̄]``, or
+``x_a + T R(t) [w̲, w̄]`` in a static frame); its x-hull (``|g| 1``, exact per coordinate) lies in
+the envelope and, unless the policy is ``ignore``, its commands ``u = u_ref − G (x − x_ref)``
+(an interval exact on the parallelotope) within ``aircraft.u_lower/u_upper``; it has entered
+when ``inside_box(certificate, centre, solver_margin(centre, rtol, atol), generators=g)``
+(:func:`trustuav.certify.certificate.inside_box`, the one rule: for a quadratic V the
+parallelotope itself is tested, ``√V(centre) + Σⱼ ‖gⱼ‖_P + margin ≤ √level``) at a saved time
+before any saved time where it was outside the envelope or the limits. Between saved times
+only the input limits and the tube's growth are tested (at every solver step, an event that
+stops a failed tube: its later saved times are NaN and count as failed); entry and the
+envelope are not.
+
+**Refuted boxes.** A box whose tube did not enter may still be certifiable by a better method,
+or not at all: :func:`box_counterexamples` flies the box's 16 corners, and a corner that fails
+(under ``check``: leaves the input limits or does not converge) refutes the box: no method can
+certify it under that policy (the switch's ``box_refuted`` code).
 
 **What is and is not proven.** The embedding system is integrated by diffrax (Tsit5 at
 ``rtol``, ``atol``): this is *not validated integration*: the solver's truncation error is not
@@ -101,13 +121,14 @@ __all__ = [
     "SAVES",
     "Frame",
     "TubeResult",
+    "box_counterexamples",
     "frame_for",
     "tube_enters",
     "tube_hull",
     "tubes_enter",
 ]
 
-FRAMES = ("rotating", "schur", "jordan", "x")
+FRAMES = ("variational", "rotating", "schur", "jordan", "x")
 INCLUSIONS = ("jacobian", "natural", "both")
 
 SAVES = 201
@@ -119,6 +140,13 @@ longer batches run in chunks of the larger."""
 
 MAX_STEPS = 8192
 """The solver's step budget per tube (a tube that spends it is not certified)."""
+
+RECOND = 1e2
+"""The ``"variational"`` tube keeps its frame until the frame's condition number (columns in
+the box's units, normalised) passes this; then it is re-framed by QR."""
+
+WINDOW_STEPS = 256
+"""The ``"variational"`` tube's step budget between two saved times."""
 
 POLICIES = ("check", "saturate", "ignore")
 
@@ -179,6 +207,8 @@ def frame_for(aircraft, child, kind: str = "rotating", scale=None) -> Frame:
     if kind == "x":
         return Frame(xa, np.eye(4), np.eye(4), np.zeros(2))
     D = np.asarray([0.05, 0.002, 0.002, 0.01] if scale is None else scale, float)
+    if kind == "variational":  # the frame moves with the tube: only its units are fixed here
+        return Frame(xa, np.diag(D), np.diag(1.0 / D), np.zeros(2))
     J = np.asarray(jax.jacfwd(lambda x: closed_loop(aircraft.params, child.gains, x))(jnp.asarray(xa)))
     A = J * (1.0 / D)[:, None] * D[None, :]  # D⁻¹ J D
     B, omega = (_jordan if kind == "jordan" else _block_schur)(A)
@@ -365,6 +395,117 @@ def _tube_batch(
 tube_batch = kernel(_tube_batch, "reach_tube", static=("inclusion", "max_steps"))
 
 
+# --------------------------------------------------------------------------- the variational tube
+def _var_split(y):
+    return y[:4], y[4:20].reshape(4, 4), y[20:24], y[24:28]
+
+
+def _var_rhs(t, y, args):
+    """The ``"variational"`` frame's ODE: the tube is ``x = xc + B z``, ``z ∈ [z̲, z̄]``; the
+    centre ``xc`` flies, its frame ``B`` follows the variational equation ``Ḃ = J(xc) B``, and
+    the box moves by the embedding (centred, Jacobian inclusion) of
+    ``ż = g(z) = B⁻¹(f_G(xc + B z) − f_G(xc)) − B⁻¹J(xc)B z``, which has no linear part: only
+    the model's curvature over the tube moves it."""
+    p, gains = args[:2]
+    xc, B, lo, hi = _var_split(y)
+    f = lambda x: closed_loop(p, gains, x)  # noqa: E731
+    fx, Jx = f(xc), jax.jacfwd(f)(xc)
+    JB = Jx @ B
+    Binv = jnp.linalg.inv(B)
+    L = Binv @ JB
+    g = lambda z: Binv @ (f(xc + B @ z) - fx) - L @ z  # noqa: E731
+    J = interval_eval(jax.jacfwd(g), Interval(lo, hi))
+    eye = jnp.eye(4, dtype=bool)
+    Jabs = jnp.maximum(jnp.abs(J.lo), jnp.abs(J.hi))
+    spread = jnp.where(eye, 0.0, Jabs) @ (0.5 * (hi - lo))
+    c = 0.5 * (lo + hi)
+    C = jnp.concatenate([jnp.where(eye, lo[None, :], c[None, :]), jnp.where(eye, hi[None, :], c[None, :])])
+    Gc = jax.vmap(g)(C)
+    idx = jnp.arange(4)
+    return jnp.concatenate([fx, JB.reshape(-1), Gc[idx, idx] - spread, Gc[4 + idx, idx] + spread])
+
+
+def _var_failed(t, y, args, **kwargs):
+    """:func:`_failed` for the variational tube (its x-hull ``xc + B [z̲, z̄]``)."""
+    p, gains, cap, limits = args
+    xc, B, lo, hi = _var_split(y)
+    zr = jnp.maximum(0.5 * (hi - lo), 0.0)
+    x0 = xc + B @ (0.5 * (lo + hi))
+    xr = jnp.abs(B) @ zr
+    uc = gains.u_ref - gains.G @ (x0 - gains.x_ref)
+    ur = jnp.abs(gains.G @ B) @ zr
+    in_lim = jnp.all((uc - ur >= p.u_lo) & (uc + ur <= p.u_hi))
+    alive = jnp.all(jnp.isfinite(y)) & jnp.all(xr <= cap) & (in_lim | (limits < 0.5))
+    return ~alive
+
+
+def _var_one(p, gains, cap, limits, scale, x0, r0, ts, rtol, atol, recond, *, max_steps):
+    """One variational tube from the box ``x0 ± r0``: at each saved time its centre (K, 4) and
+    generators (K, 4, 4) (``x = centre + gens s``, ``|s| ≤ 1``), NaN after it failed; the steps
+    taken and whether it ran to the end. At each saved time the centre moves to the middle of
+    the tube; once the frame is ill-conditioned (:data:`RECOND`) it is re-framed (Lohner's QR
+    method: the generators' QR factors, longest column first, give an orthogonal frame and the
+    box in it), so that it stays well conditioned however the flow shears it."""
+    term = diffrax.ODETerm(_var_rhs)
+    args = (p, gains, cap, limits)
+
+    def window(carry, t01):
+        xc, A, rz, alive, steps = carry
+        t0, t1 = t01[0], t01[1]
+        y0 = jnp.concatenate([xc, A.reshape(-1), -rz, rz])
+        sol = diffrax.diffeqsolve(
+            term,
+            Tsit5(),
+            t0=t0,
+            t1=jnp.where(alive, t1, t0),
+            dt0=None,
+            y0=y0,
+            args=args,
+            saveat=diffrax.SaveAt(t1=True),
+            stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol),
+            max_steps=max_steps,
+            event=diffrax.Event(_var_failed),
+            throw=False,
+        )
+        y1 = sol.ys[-1]
+        ok = alive & (sol.result == diffrax.RESULTS.successful) & jnp.all(jnp.isfinite(y1))
+        xc1, B1, lo, hi = _var_split(y1)
+        r1 = jnp.maximum(0.5 * (hi - lo), 0.0)
+        centre = xc1 + B1 @ (0.5 * (lo + hi))
+        gens = B1 * r1[None, :]
+        # re-frame once the frame is ill-conditioned: in scaled units, QR of the generators
+        # (longest column first); until then the frame is kept (exact for the linear part)
+        Ms = gens / scale[:, None]
+        perm = jnp.argsort(-jnp.linalg.norm(Ms, axis=0))
+        Q, R = jnp.linalg.qr(Ms[:, perm])
+        Bs = B1 / scale[:, None]
+        Bs = Bs / jnp.maximum(jnp.linalg.norm(Bs, axis=0), 1e-300)[None, :]
+        reframe = jnp.linalg.cond(Bs) > recond
+        A1 = jnp.where(reframe, scale[:, None] * Q, B1)
+        rz1 = jnp.where(reframe, jnp.abs(R) @ jnp.ones(4), r1)
+        keep = lambda new, old: jnp.where(ok, new, old)  # noqa: E731
+        carry = (keep(centre, xc), keep(A1, A), keep(rz1, rz), ok, steps + sol.stats["num_steps"])
+        return carry, (jnp.where(ok, centre, jnp.nan), jnp.where(ok, gens, jnp.nan))
+
+    init = (x0, jnp.diag(scale), r0 / scale, jnp.asarray(True), jnp.asarray(0))
+    t01 = jnp.stack([ts[:-1], ts[1:]], axis=1)
+    (_, _, _, alive, steps), (C, Gs) = jax.lax.scan(window, init, t01)
+    C = jnp.concatenate([x0[None], C])
+    Gs = jnp.concatenate([jnp.diag(r0)[None], Gs])
+    return C, Gs, steps, alive
+
+
+def _var_batch(p, gains, cap, limits, scale, X0, R0, ts, rtol, atol, recond, *, max_steps=256):
+    """:func:`_var_one` for boxes ``X0 ± R0`` (B, 4): centres (B, K, 4), generators
+    (B, K, 4, 4), steps (B,), whether each ran to the end (B,)."""
+    return jax.vmap(
+        lambda x, r: _var_one(p, gains, cap, limits, scale, x, r, ts, rtol, atol, recond, max_steps=max_steps)
+    )(X0, R0)
+
+
+var_batch = kernel(_var_batch, "reach_variational", static=("max_steps",))
+
+
 # --------------------------------------------------------------------------- the result
 @dataclass(frozen=True, eq=False, repr=False)
 class TubeResult(ShortRepr):
@@ -388,7 +529,7 @@ class TubeResult(ShortRepr):
     reason: str
     boxes: int
     seconds: float
-    frame: str = "rotating"
+    frame: str = "variational"
     inclusion: str = "jacobian"
 
     def to_dict(self) -> dict:
@@ -472,10 +613,12 @@ def _hull(fr, ts, Wlo, Whi):
     return xc, xr, Mk, wr
 
 
-def _judge(aircraft, child, cert, fr, ts, Wlo, Whi, rtol, atol, limits: bool, cap) -> _Outcome:
-    """Test the tubes (B, K, 4) at the saved times (module docstring): numpy, after the flight."""
-    B, K = Wlo.shape[:2]
-    xc, xr, Mk, wr = _hull(fr, ts, Wlo, Whi)
+def _judge(aircraft, child, cert, ts, xc, gens, rtol, atol, limits: bool, cap) -> _Outcome:
+    """Test the tubes at the saved times (module docstring): numpy, after the flight. A tube at a
+    saved time is the parallelotope ``xc + gens s``, ``|s| ≤ 1`` (centres (B, K, 4), generators
+    (B, K, 4, 4)); its x-hull has half-widths ``|gens| 1``."""
+    B, K = xc.shape[:2]
+    xr = np.abs(gens).sum(axis=3)
     finite = np.all(np.isfinite(xc) & np.isfinite(xr), axis=2) & np.all(xr <= cap, axis=2)
     p = aircraft.params
     Vr, ar = np.asarray(p.V_range, float), np.asarray(p.alpha_range, float)
@@ -484,15 +627,14 @@ def _judge(aircraft, child, cert, fr, ts, Wlo, Whi, rtol, atol, limits: bool, ca
     ok = finite & env
     G = np.asarray(child.gain, float)
     ulo, uhi = np.asarray(aircraft.u_lower, float), np.asarray(aircraft.u_upper, float)
+    uc = np.asarray(child.u_ref) - (xc - np.asarray(child.x_ref)) @ G.T
+    ur = np.abs(np.einsum("ij,bkjl->bkil", G, gens)).sum(axis=3)
     if limits:
-        uc = np.asarray(child.u_ref) - (xc - np.asarray(child.x_ref)) @ G.T
-        GM = np.einsum("ij,kjl->kil", G, Mk)
-        ur = np.einsum("kij,bkj->bki", np.abs(GM), wr)
-        in_lim = np.all((uc - ur >= ulo) & (uc + ur <= uhi), axis=2)
-        ok &= in_lim
+        ok &= np.all((uc - ur >= ulo) & (uc + ur <= uhi), axis=2)
     flat_c = np.where(finite[..., None], xc, 0.0).reshape(-1, 4)
-    flat_r = np.where(finite[..., None], xr, 1e10).reshape(-1, 4)
-    ins = inside_box(cert, flat_c, flat_r + solver_margin(flat_c, rtol, atol)).reshape(B, K) & finite
+    flat_g = np.where(finite[..., None, None], gens, 0.0).reshape(-1, 4, gens.shape[-1])
+    ins = inside_box(cert, flat_c, solver_margin(flat_c, rtol, atol), generators=flat_g)
+    ins = ins.reshape(B, K) & finite
     k_in = np.where(ins.any(1), np.argmax(ins, 1), K)
     k_bad = np.where((~ok).any(1), np.argmax(~ok, 1), K)
     entered = k_in < np.minimum(k_bad, K)
@@ -534,21 +676,44 @@ def _judge(aircraft, child, cert, fr, ts, Wlo, Whi, rtol, atol, limits: bool, ca
     return _Outcome(entered, np.where(entered, k_in, -1), why, xr[:, -1])
 
 
-def _fly(aircraft, child, fr, lo, hi, ts, rtol, atol, inclusion, cap, limits=False):
-    """Run the kernel on boxes ``lo, hi`` (x units, B × 4), padded to a chunk; returns w̲, w̄."""
+def _fly(aircraft, child, fr, lo, hi, ts, rtol, atol, inclusion, cap, limits=False, frame="rotating"):
+    """Run the kernel on boxes ``lo, hi`` (x units, B × 4), padded to a chunk; returns the tubes
+    at ``ts`` as parallelotopes: centres (B, K, 4) and generators (B, K, 4, 4)."""
+    B = lo.shape[0]
+    size = next((n for n in CHUNKS if B <= n), CHUNKS[-1])
+    pad = lambda v, n: v if n == size else np.concatenate([v, np.repeat(v[-1:], size - n, 0)])  # noqa: E731
+    outs_c, outs_g = [], []
+    if frame == "variational":
+        X0, R0 = 0.5 * (lo + hi), 0.5 * (hi - lo)
+        scale = np.asarray(np.diag(fr.T), float)
+        for s in range(0, B, size):
+            n = min(size, B - s)
+            C, Gs, steps, done = var_batch(
+                aircraft.params,
+                child.gains,
+                np.asarray(cap, float),
+                np.float64(limits),
+                scale,
+                pad(X0[s : s + size], n),
+                pad(R0[s : s + size], n),
+                np.asarray(ts, float),
+                np.float64(rtol),
+                np.float64(atol),
+                np.float64(RECOND),
+                max_steps=WINDOW_STEPS,
+            )
+            outs_c.append(np.array(C)[:n])
+            outs_g.append(np.array(Gs)[:n])
+            STATS["steps"].append(np.asarray(steps)[:n])
+            STATS["done"].append(np.asarray(done)[:n])
+        return np.concatenate(outs_c), np.concatenate(outs_g)
     Tinv, xa = np.asarray(fr.Tinv), np.asarray(fr.xa)
     c, r = 0.5 * (lo + hi) - xa, 0.5 * (hi - lo)
     wc, wr = c @ Tinv.T, r @ np.abs(Tinv).T  # R(0) = I
     wlo, whi = wc - wr, wc + wr
-    B = lo.shape[0]
-    size = next((n for n in CHUNKS if B <= n), CHUNKS[-1])
-    outs_lo, outs_hi = [], []
     for s in range(0, B, size):
-        a, b = wlo[s : s + size], whi[s : s + size]
-        n = a.shape[0]
-        if n < size:
-            a = np.concatenate([a, np.repeat(a[-1:], size - n, 0)])
-            b = np.concatenate([b, np.repeat(b[-1:], size - n, 0)])
+        n = min(size, B - s)
+        a, b = pad(wlo[s : s + size], n), pad(whi[s : s + size], n)
         Wl, Wh, steps, done = tube_batch(
             aircraft.params,
             child.gains,
@@ -566,11 +731,12 @@ def _fly(aircraft, child, fr, lo, hi, ts, rtol, atol, inclusion, cap, limits=Fal
         Wl, Wh = np.array(Wl)[:n], np.array(Wh)[:n]
         # the tube at t = 0 is the initial box (R(0) = I): kept where a tube was stopped at once
         Wl[:, 0], Wh[:, 0] = a[:n], b[:n]
-        outs_lo.append(Wl)
-        outs_hi.append(Wh)
+        xc, _, Mk, wr_ = _hull(fr, ts, Wl, Wh)
+        outs_c.append(xc)
+        outs_g.append(Mk[None] * wr_[:, :, None, :])
         STATS["steps"].append(np.asarray(steps)[:n])
         STATS["done"].append(np.asarray(done)[:n])
-    return np.concatenate(outs_lo), np.concatenate(outs_hi)
+    return np.concatenate(outs_c), np.concatenate(outs_g)
 
 
 def _cap(p, b):
@@ -597,8 +763,9 @@ def _run(aircraft, child, cert, X, b, horizon, input_policy, rtol, atol, parts, 
         if todo.size == 0:
             break
         lo, hi = _partition(X[todo], b, k)
-        Wl, Wh = _fly(aircraft, child, fr, lo, hi, ts, rtol, atol, inclusion, cap, input_policy != "ignore")
-        o = _judge(aircraft, child, cert, fr, ts, Wl, Wh, rtol, atol, input_policy != "ignore", cap)
+        lim = input_policy != "ignore"
+        xc, gens = _fly(aircraft, child, fr, lo, hi, ts, rtol, atol, inclusion, cap, lim, frame)
+        o = _judge(aircraft, child, cert, ts, xc, gens, rtol, atol, lim, cap)
         n = k**4
         ent = o.entered.reshape(-1, n)
         kin = o.k_enter.reshape(-1, n)
@@ -628,7 +795,7 @@ def tube_enters(
     rtol: float,
     atol: float,
     partitions=(1, 2, 3),
-    frame: str = "rotating",
+    frame: str = "variational",
     inclusion: str = "jacobian",
 ) -> TubeResult:
     """Whether the child's reachable tube from the box ``[x − x_box, x + x_box]`` enters
@@ -702,7 +869,7 @@ def tubes_enter(
     rtol: float,
     atol: float,
     partitions=(1, 2, 3),
-    frame: str = "rotating",
+    frame: str = "variational",
     inclusion: str = "jacobian",
     details: bool = False,
 ):
@@ -739,7 +906,7 @@ def tube_hull(
     horizon: float,
     rtol: float,
     atol: float,
-    frame: str = "rotating",
+    frame: str = "variational",
     inclusion: str = "jacobian",
 ):
     """The reachable tube of the child from the whole box ``[x − x_box, x + x_box]`` (one part),
@@ -752,6 +919,55 @@ def tube_hull(
         raise check.wrong("x", "one state [V, alpha, theta, q] (4 numbers)", x)
     fr = frame_for(aircraft, child, frame)
     ts = np.linspace(0.0, horizon, SAVES)
-    Wl, Wh = _fly(aircraft, child, fr, X - b, X + b, ts, rtol, atol, inclusion, _cap(aircraft.params, b))
-    xc, xr, _, _ = _hull(fr, ts, Wl, Wh)
+    xc, gens = _fly(
+        aircraft, child, fr, X - b, X + b, ts, rtol, atol, inclusion, _cap(aircraft.params, b), False, frame
+    )
+    xr = np.abs(gens).sum(axis=3)
     return ts, xc[0] - xr[0], xc[0] + xr[0]
+
+
+# --------------------------------------------------------------------------- refutation
+def box_counterexamples(aircraft, child, X, x_box, *, input_policy: str):
+    """Whether the box ``X ± x_box`` about each state (N, 4) holds a state the child's flight
+    from which fails: its 16 corners are flown (the engine, :func:`~trustuav.certify.basin.fly_states`,
+    60 s). Under ``check`` a corner fails when its commands leave the input limits (at the
+    corner itself this is exact: the command is affine in the state, so the box's extreme
+    commands are at its corners) or it does not converge; under ``ignore`` when it does not
+    converge; under ``saturate`` nothing is flown (the flights here are unsaturated).
+
+    A box with a failing corner cannot be certified under that policy, by any method: that is
+    a refutation by a flight, the same kind of evidence as a switch whose own flight fails.
+    A box without one is *not* shown to be safe (16 states are not the box).
+
+    Returns ``refuted`` (N,) bool and one sentence per state (empty where not refuted)."""
+    from .basin import T_FINAL, fly_states
+
+    X = np.atleast_2d(np.asarray(X, float))
+    b = np.asarray(x_box, float)
+    policy = check.choice(input_policy, "input_policy", POLICIES)
+    N = X.shape[0]
+    if policy == "saturate" or N == 0 or not np.any(b > 0):
+        return np.zeros(N, bool), [""] * N
+    signs = np.stack(np.meshgrid(*[[-1.0, 1.0]] * 4, indexing="ij"), axis=-1).reshape(-1, 4)
+    C = (X[:, None, :] + signs[None] * b).reshape(-1, 4)
+    conv, within, _ = fly_states(aircraft, child, C)
+    fail = ~conv if policy == "ignore" else ~(conv & within)
+    fail = fail.reshape(N, 16)
+    refuted = fail.any(axis=1)
+    why = []
+    for i in range(N):
+        if not refuted[i]:
+            why.append("")
+            continue
+        k = int(np.argmax(fail[i]))
+        corner = ", ".join(f"{v:.6g}" for v in C[i * 16 + k])
+        what = (
+            "its commands left the input limits"
+            if policy == "check" and conv[i * 16 + k] and not within[i * 16 + k]
+            else f"it did not converge to x_a within {T_FINAL:g} s"
+        )
+        why.append(
+            f"{int(fail[i].sum())} of the box's 16 corners fail: from [{corner}] {child.name}'s flight "
+            f"(the engine, unsaturated) failed: {what}"
+        )
+    return refuted, why

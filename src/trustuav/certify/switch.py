@@ -74,6 +74,12 @@ class CertCode(_Code):
         "the reachable tube from the measurement box did not enter the proof certificate within the horizon",
     )
     NOT_ASKED = 5, "not asked", "no certificates were given (--certify or --certificates)"
+    BOX_REFUTED = (
+        6,
+        "box refuted",
+        "a corner of the measurement box, flown by the child, fails (a flight refutes the box: no method can "
+        "certify it under this input policy)",
+    )
 
 
 # --------------------------------------------------------------------------- which certificate
@@ -269,6 +275,20 @@ def certify_verification(
         atol=atol,
     )
     if not r.certified:
+        from .reach import box_counterexamples
+
+        refuted, why = box_counterexamples(
+            aircraft, child, np.asarray(v.x_dp, float), x_box, input_policy=v.input_policy
+        )
+        if refuted[0]:
+            return Certification(
+                False,
+                CertCode.BOX_REFUTED.key,
+                f"not certified from the box ±{_box_text(x_box)}, and refuted: {why[0]}",
+                certificate=summary,
+                x_box=xb,
+                tube=r.to_dict(),
+            )
         return Certification(
             False,
             CertCode.TUBE_NOT_INSIDE.key,

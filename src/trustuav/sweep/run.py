@@ -726,8 +726,9 @@ def _certification_variables(p: SweepPlan, a: dict, x_solo, par, chi, certificat
 
 def _tube_codes(p: SweepPlan, code, x_solo, par, chi, certs, x_box):
     """The codes of the point-state certification, narrowed to the switches whose child's
-    reachable tube from the box about the switch state enters the child's certificate."""
-    from ..certify.reach import tubes_enter
+    reachable tube from the box about the switch state enters the child's certificate; of the
+    others, those with a corner of the box whose flight fails are ``box_refuted``."""
+    from ..certify.reach import box_counterexamples, tubes_enter
     from ..certify.switch import CertCode
 
     code = code.copy()
@@ -746,8 +747,12 @@ def _tube_codes(p: SweepPlan, code, x_solo, par, chi, certs, x_box):
                 p.aircraft, c, cert, X, x_box, t0=float(p.t_d[t]), horizon=float(p.config.horizon),
                 input_policy=policy, rtol=tol.rtol, atol=tol.atol,
             )  # fmt: skip
+            ok = np.asarray(ok, bool)
+            refuted, _ = box_counterexamples(p.aircraft, c, X[~ok], x_box, input_policy=policy)
+            new = np.full(ok.shape, int(CertCode.CERTIFIED), np.int8)
+            new[~ok] = np.where(refuted, int(CertCode.BOX_REFUTED), int(CertCode.TUBE_NOT_INSIDE))
             col = code[:, t, j]
-            col[sel] = np.where(np.asarray(ok, bool), int(CertCode.CERTIFIED), int(CertCode.TUBE_NOT_INSIDE))
+            col[sel] = new
             code[:, t, j] = col
     return code
 
