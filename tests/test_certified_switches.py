@@ -69,6 +69,29 @@ def test_inside_box_quadratic_holds_at_every_point_of_the_box(controllers, e, d)
     assert inside_box(cert, x, np.zeros(4))[0] == (cert.V(x) <= cert.level)
 
 
+@settings(max_examples=60, deadline=None)
+@given(
+    st.lists(st.floats(-0.2, 0.2), min_size=4, max_size=4),
+    st.lists(st.floats(-0.05, 0.05), min_size=32, max_size=32),
+)
+def test_inside_box_with_generators_holds_at_every_point_of_the_parallelotope(controllers, e, g):
+    """A tube's cross-section ``x + Σ sⱼ gⱼ`` (8 generators) said inside has every vertex
+    sampled and 300 random points inside, for a quadratic V; a polynomial V's test (through the
+    bounding box) never says inside where the quadratic one says outside."""
+    cert = _ellipsoid(controllers["G3"], P_TEST, 0.5)
+    x = cert.center + np.asarray(e)
+    G = np.asarray(g).reshape(4, 8)
+    m = solver_margin(x, 1e-9, 1e-11)
+    if inside_box(cert, x, m, generators=G)[0]:
+        rng = np.random.default_rng(0)
+        S = np.vstack([np.sign(rng.standard_normal((256, 8))), 2 * rng.random((300, 8)) - 1])
+        assert np.all(cert.V(x + S @ G.T) <= cert.level * (1 + 1e-12))
+    assert inside_box(cert, x, m, generators=np.zeros((4, 8)))[0] == inside_box(cert, x, m)[0]
+    hull = np.abs(G).sum(axis=1)
+    if inside_box(cert, x, m + hull)[0]:  # the bounding box inside: the parallelotope too
+        assert inside_box(cert, x, m, generators=G)[0]
+
+
 def test_inside_box_quadratic_at_the_centre_and_across_the_boundary(controllers):
     """The property test above holds only where a box was said inside: here boxes that must be
     inside (small, about x_a) and boxes that must not (a corner outside the set) are tested."""
@@ -219,7 +242,7 @@ def test_trust_certificates_json_certified_flights_end_inside(
     """trust --certificates DIR --json (the proofs written as trustuav roa writes them):
     certified ⊆ verified; each certified child, re-flown by scipy from the switch state to
     t_certified, is inside its certificate there."""
-    assert set(proofs) == {"G1", "G2", "G3", "G4"}
+    assert set(proofs) == {"G1", "G2", "G3", "G4"}  # the budget is work, not time: the same anywhere
     (tmp_path / "certificates.json").write_text(json.dumps([c.to_dict() for c in proofs.values()]))
     d = ok_json(runner, ["trust", "--parent", "G3", "--t-d", "3", "--certificates", str(tmp_path), "--json"])
     seen = 0
@@ -260,3 +283,54 @@ def test_sweep_certified_is_within_trustable(tmp_path, controllers, proofs):
     assert not np.any(cert & ~trust)
     assert trust.sum() > 0 and cert.sum() / trust.sum() >= 0.95
     assert "certificates" in ds.attrs and ds["certification"].attrs["flag_meanings"].startswith("certified")
+
+
+@pytest.mark.slow
+def test_sweep_from_the_box_refutes_with_a_corner_that_fails(tmp_path, aircraft, controllers, proofs):
+    """The same small sweep with the measurement box ``--x-box 0.05,0.002,0.002,0.01``: certified
+    from the box ⊆ certified from the point; and each ``box_refuted`` switch has a corner whose
+    commands leave the input limits, found here by scipy flights of the corners (LSODA, rtol
+    1e-10, commands sampled every 5 ms), independent of the engine."""
+    import jax
+
+    from trustuav.engine._dynamics import closed_loop
+    from trustuav.sweep.run import run_sweep
+
+    src = Path(__file__).resolve().parents[1] / "sweeps" / "paper.toml"
+    text = src.read_text().replace("t_d = [1.0, 3.0, 6.0]", "t_d = [3.0]")
+    for n, k in (("7", "2"), ("5", "1")):
+        text = text.replace(f"num = {n} }}", f"num = {k} }}")
+    cfg = tmp_path / "s.toml"
+    cfg.write_text(text.replace("num = 3 }", "num = 1 }"))
+    box = np.array([0.05, 0.002, 0.002, 0.01])
+    point = run_sweep(cfg, tmp_path / "p.nc", progress=False, certificates=proofs).dataset()
+    ds = run_sweep(cfg, tmp_path / "b.nc", progress=False, certificates=proofs, x_box=box).dataset()
+    code, pcode = ds["certification"].values, point["certification"].values
+    assert not np.any(ds["certified"].values & ~point["certified"].values)
+    refuted = np.argwhere(code == int(CertCode.BOX_REFUTED))
+    assert refuted.shape[0] > 0 and np.all(pcode[tuple(refuted.T)] == int(CertCode.CERTIFIED))
+    names = list(ds.controller.values)
+    lo, hi = np.asarray(aircraft.u_lower), np.asarray(aircraft.u_upper)
+    signs = np.stack(np.meshgrid(*[[-1.0, 1.0]] * 4, indexing="ij"), -1).reshape(-1, 4)
+    for s, t, j in refuted[:4]:
+        parent, child = str(ds.parent.values[j]), str(ds.child.values[j])
+        c = controllers[child]
+        x = ds.x_solo.values[s, t, names.index(parent)]
+        f = jax.jit(lambda z, c=c: closed_loop(aircraft.params, c.gains, z))
+        past = False
+        for corner in x + signs * box:
+            ts = np.arange(0.0, 20.0, 0.005)
+            sol = solve_ivp(
+                lambda _, z, f=f: np.asarray(f(z)),
+                (0, 20.0),
+                corner,
+                t_eval=ts,
+                method="LSODA",
+                rtol=1e-10,
+                atol=1e-12,
+            )
+            U = c._control(sol.y.T).reshape(len(sol.t), -1)
+            if np.any((U < lo) | (U > hi)):
+                past = True
+                break
+        assert past, (parent, child, x)

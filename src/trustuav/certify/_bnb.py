@@ -319,8 +319,9 @@ class Proof:
     bounded (``boxes``), settled by V̇ < 0 (``proven``) and by the local bound about x_a
     (``local``, out to ``local_radius`` in |z|), the counterexamples met (``counterexamples``,
     the smallest V among them ``counterexample_level``, some of them in z
-    ``counterexample_states``), whether the box or time budget ran out (``budget_hit``), the
-    deepest split (``depth``) and the time (``seconds``)."""
+    ``counterexample_states``), whether the box, call or time budget ran out (``budget_hit``),
+    the deepest split (``depth``), the time (``seconds``) and the bound program's calls
+    (``calls``)."""
 
     level: float
     start_level: float
@@ -334,6 +335,7 @@ class Proof:
     depth: int
     seconds: float
     counterexample_states: np.ndarray = field(default_factory=lambda: np.empty((0, 4)), repr=False)
+    calls: int = 0
 
     def to_dict(self) -> dict:
         return {k: v for k, v in self.__dict__.items() if k != "counterexample_states"}
@@ -355,6 +357,7 @@ def prove(
     check_inputs: bool = False,
     eta: float = 0.01,
     max_boxes: int = 2_000_000,
+    max_calls: int | None = None,
     min_width: float = 1e-6,
     max_seconds: float | None = None,
     start: tuple | None = None,
@@ -382,6 +385,10 @@ def prove(
         Box budget; when it is spent, the level drops below every box still open.
     min_width : float
         Boxes are not split below this width (relative to the first box).
+    max_calls : int, optional
+        A budget of calls of the compiled bound program (each bounds :data:`BATCH` boxes, padded,
+        at a fixed cost: a budget of work that gives the same result on any machine and load),
+        treated like the box budget.
     max_seconds : float, optional
         A time budget, treated like the box budget (counted from the first bounds, so that a
         first compilation does not eat it).
@@ -402,15 +409,17 @@ def prove(
     prio = np.zeros(lo.shape[0])
     depths = np.zeros(lo.shape[0], int)
     w_min = min_width * float(R.max())
-    boxes = proven = n_local = cex = depth = 0
+    boxes = proven = n_local = cex = depth = calls = 0
     local_r = 0.0
     cex_level = np.inf
     cex_z: list = []
     budget_hit = False
     t_run = None  # the time budget counts from the first bounds computed (not the compilation)
     while lo.shape[0]:
-        if boxes >= max_boxes or (
-            max_seconds is not None and t_run is not None and time.perf_counter() - t_run > max_seconds
+        if (
+            boxes >= max_boxes
+            or (max_calls is not None and calls >= max_calls)
+            or (max_seconds is not None and t_run is not None and time.perf_counter() - t_run > max_seconds)
         ):
             budget_hit = True
             c = min(c, float(prio.min()) * (1.0 - eta))
@@ -424,6 +433,7 @@ def prove(
         plo = np.concatenate([blo, np.repeat(blo[-1:], pad, 0)]) if pad else blo
         phi = np.concatenate([bhi, np.repeat(bhi[-1:], pad, 0)]) if pad else bhi
         b = bounds_batch(d, plo, phi, kind=kind, exponents=exponents)
+        calls += 1
         b = Bounds(*(np.asarray(a)[:n] for a in b))
         if v_floor > 0:
             b = b._replace(v_lo=np.maximum(b.v_lo, v_floor * _ball_vlo(blo, bhi)))
@@ -500,4 +510,5 @@ def prove(
         depth,
         time.perf_counter() - t0,
         np.asarray(cex_z[-64:], float).reshape(-1, 4),
+        calls,
     )

@@ -145,6 +145,15 @@ def _refine(aircraft, controller, xa, P, U, check_inputs, rng, worst=60, tries=2
     return np.concatenate([base, cand[order]])
 
 
+EVALUATIONS_PER_SECOND = 100
+"""The shaping's objective evaluations a nominal second of budget buys (measured 2026-12-21 on
+this project's 2-core machine at load ≈ 2: 95–115 a second)."""
+
+CALLS_PER_SECOND = 15
+"""The branch-and-bound's bound calls (2,048 boxes each) a nominal second buys (measured the same
+day: about 15 a second)."""
+
+
 def quadratic_certificate(
     aircraft,
     controller,
@@ -173,7 +182,10 @@ def quadratic_certificate(
     check_inputs : bool
         The commands must be within their limits on the set too.
     shape_budget, proof_budget : float
-        Seconds for the shaping and for the branch-and-bound, all passes together.
+        Nominal seconds for the shaping and for the branch-and-bound, all passes together: they
+        buy a fixed amount of work (:data:`EVALUATIONS_PER_SECOND` evaluations of the shaping's
+        objective, :data:`CALLS_PER_SECOND` calls of the bound program), so that the result is
+        the same on any machine and at any load; the wall time is what that work takes.
     directions_shape, directions_final : int
         Rays while shaping, and for checking each round's P (and the final estimate).
     rounds, round_evaluations : int
@@ -225,9 +237,10 @@ def quadratic_certificate(
 
     def shape(th, n_rounds, seconds):
         """Nelder–Mead on the working rays; after each round the best P is checked on many more
-        rays, and the rays where it fails first (refined) join the working set."""
+        rays, and the rays where it fails first (refined) join the working set. ``seconds`` buys
+        :data:`EVALUATIONS_PER_SECOND` evaluations each (a count, not a clock)."""
         nonlocal n_eval, best_th, best_c
-        deadline = time.perf_counter() + seconds
+        last = n_eval + max(1, round(seconds * EVALUATIONS_PER_SECOND))
         best_th, best_c = th, level_of(th, U_check)[0]
         for _ in range(n_rounds):
             U = np.concatenate(work)
@@ -235,7 +248,7 @@ def quadratic_certificate(
             def obj(t, U=U):
                 nonlocal n_eval
                 n_eval += 1
-                if time.perf_counter() > deadline:
+                if n_eval > last:
                     raise StopIteration
                 c, _ = level_of(t, U)
                 return -2.0 * np.log(c) if c > 0 else 1e30
@@ -257,7 +270,7 @@ def quadratic_certificate(
             th = res_th
             if c_chk > 0:
                 work.append(_refine(aircraft, controller, xa, P_chk, U_check, check_inputs, rng))
-            if time.perf_counter() > deadline:
+            if n_eval >= last:
                 break
         return best_th
 
@@ -274,7 +287,8 @@ def quadratic_certificate(
         Lp = np.linalg.cholesky(P)
         d = Data(aircraft.params, controller.gains, xa, np.linalg.inv(Lp.T), Lp.T.copy(), np.zeros(1))
         t_p = time.perf_counter()
-        proof = prove(d, 1.0, check_inputs=check_inputs, max_seconds=proof_share * proof_budget)
+        calls = max(1, round(proof_share * proof_budget * CALLS_PER_SECOND))
+        proof = prove(d, 1.0, check_inputs=check_inputs, max_calls=calls)
         proof_s += time.perf_counter() - t_p
         volume = proof.level**2 / np.sqrt(np.linalg.det(P))
         if kept is None or volume > kept[0]:

@@ -100,10 +100,12 @@ def region_of_attraction(
     seed : int
         Seed of the basin's draws (the test's is derived from it).
     budget : float
-        Seconds a proof may take (the quadratic method gives 40 % to shaping P and 60 % to the
-        branch-and-bound; sos about 12 % to the quadratic P it starts from, 22 % to the SOS
-        program and 40 % to the branch-and-bound; a smaller budget gives a smaller, still
-        proven, set).
+        Nominal seconds a proof may take (the quadratic method gives 40 % to shaping P and 60 %
+        to the branch-and-bound; sos about 12 % to the quadratic P it starts from, 22 % to the
+        SOS program and 40 % to the branch-and-bound; a smaller budget gives a smaller, still
+        proven, set). For ``quadratic`` they buy a fixed amount of work (evaluations and bound
+        calls, :mod:`~trustuav.certify.quadratic`), so its certificate is the same on any
+        machine at any load; ``sos``'s program and re-proof run on the clock.
     basin : Basin, optional
         A basin already flown (same controller, policy and box), to share between methods.
     cache : bool
@@ -245,7 +247,8 @@ def _compute(
         raise ArgumentError(
             f"no {method} certificate for {controller.name}: the branch-and-bound proved no level "
             f"within the budget of {budget:g} s. A search that found no set is not a proof that none "
-            "exists: a larger budget (or a less loaded machine: the budget is wall-clock time) may find one",
+            "exists: a larger budget may find one"
+            + ("" if method == "quadratic" else " (sos runs on the clock: a less loaded machine may too)"),
             "budget",
         )
     seconds = time.perf_counter() - t0
