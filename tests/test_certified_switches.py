@@ -334,3 +334,27 @@ def test_sweep_from_the_box_refutes_with_a_corner_that_fails(tmp_path, aircraft,
                 past = True
                 break
         assert past, (parent, child, x)
+
+
+@pytest.mark.slow
+def test_trust_from_the_box_refutes_or_leaves_undecided(runner, proofs, tmp_path):
+    """trust --certificates DIR --x-box (the sweep's box) --json: a verified candidate from the
+    box is certified, refuted by a corner's flight (box_refuted, its reason names the corner) or
+    undecided (tube_not_inside); never certified where its point state is not."""
+    (tmp_path / "certificates.json").write_text(json.dumps([c.to_dict() for c in proofs.values()]))
+    base = ["trust", "--parent", "G3", "--t-d", "3", "--certificates", str(tmp_path), "--json"]
+    point = ok_json(runner, base)["candidates"]
+    d = ok_json(runner, [*base, "--x-box", "0.05,0.002,0.002,0.01"])["candidates"]
+    codes = set()
+    for name, c in d.items():
+        cz = c["verification"]["certification"]
+        codes.add(cz["code"])
+        assert not c["certified"] or point[name]["certified"]
+        if c["verified"]:
+            assert cz["code"] in ("certified", "box_refuted", "tube_not_inside")
+            assert cz["x_box"] == [0.05, 0.002, 0.002, 0.01] and cz["tube"] is not None
+        if cz["code"] == "box_refuted":
+            assert "refuted" in cz["reason"] and "corners fail" in cz["reason"]
+        if cz["code"] == "tube_not_inside":  # undecided: the tube's own reason, which says what it rests on
+            assert "not validated" in cz["reason"] and "corners fail" not in cz["reason"]
+    assert codes & {"box_refuted", "tube_not_inside"}  # measured: G3 → G1, G2 undecided at this box

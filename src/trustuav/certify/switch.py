@@ -280,19 +280,15 @@ def certify_verification(
         refuted, why = box_counterexamples(
             aircraft, child, np.asarray(v.x_dp, float), x_box, input_policy=v.input_policy
         )
-        if refuted[0]:
-            return Certification(
-                False,
-                CertCode.BOX_REFUTED.key,
-                f"not certified from the box ±{_box_text(x_box)}, and refuted: {why[0]}",
-                certificate=summary,
-                x_box=xb,
-                tube=r.to_dict(),
-            )
+        code, text = (
+            (CertCode.BOX_REFUTED, f"refuted, {why[0]}")
+            if refuted[0]
+            else (CertCode.TUBE_NOT_INSIDE, r.reason)
+        )
         return Certification(
             False,
-            CertCode.TUBE_NOT_INSIDE.key,
-            f"not certified from the box ±{_box_text(x_box)}: {r.reason}",
+            code.key,
+            f"not certified from the box ±{_box_text(x_box)}: {text}",
             certificate=summary,
             x_box=xb,
             tube=r.to_dict(),
