@@ -55,6 +55,7 @@ KW = dict(t0=1.0, horizon=20.0, input_policy="check", rtol=1e-9, atol=1e-11)
         (np.ones(4), BOX, {"rtol": -1.0}, "rtol"),
         (np.ones(4), BOX, {"partitions": ()}, "partitions"),
         (np.ones(4), BOX, {"frame": "polar"}, "frame"),
+        (np.ones(4), BOX, {"inclusion": "natural"}, "inclusion"),
     ],
 )
 def test_bad_arguments_get_clear_errors(ac, cs, x, box, kw, match):

@@ -194,7 +194,7 @@ def _rot(omega, t):
     )
 
 
-def frame_for(aircraft, child, kind: str = "rotating", scale=None) -> Frame:
+def frame_for(aircraft, child, kind: str = "variational", scale=None) -> Frame:
     """The :class:`Frame` of ``kind`` (:data:`FRAMES`) for the child's closed loop at its x_a.
 
     ``scale`` (4,) > 0: the state units in which the bases are built (default
@@ -311,6 +311,32 @@ def _faces(lo, hi):
     return jnp.concatenate([f_lo[0], f_hi[0]]), jnp.concatenate([f_lo[1], f_hi[1]])
 
 
+def _centred(g, lo, hi):
+    """The embedding's derivatives on the box's faces by the centred (mean-value) inclusion:
+    on face ``i``, ``gᵢ(c) ± Σ_{j≠i} sup|∂gᵢ/∂wⱼ| rⱼ``, ``c`` the face's centre, the sup over the
+    interval enclosure of ``jax.jacfwd(g)`` on the whole box. Returns (lower faces, upper faces)."""
+    eye = jnp.eye(4, dtype=bool)
+    J = interval_eval(jax.jacfwd(g), Interval(lo, hi))
+    Jabs = jnp.maximum(jnp.abs(J.lo), jnp.abs(J.hi))
+    spread = jnp.where(eye, 0.0, Jabs) @ (0.5 * (hi - lo))
+    c = 0.5 * (lo + hi)
+    C = jnp.concatenate([jnp.where(eye, lo[None, :], c[None, :]), jnp.where(eye, hi[None, :], c[None, :])])
+    Gc = jax.vmap(g)(C)
+    idx = jnp.arange(4)
+    return Gc[idx, idx] - spread, Gc[4 + idx, idx] + spread
+
+
+def _dead(p, gains, cap, limits, y, xc, M, r):
+    """Whether the tube ``xc + M [−r, r]`` has failed for good: ``y`` not finite, its x-hull
+    wider than ``cap``, or (``limits`` set) its commands (exact on the parallelotope) past the
+    input limits."""
+    xr = jnp.abs(M) @ r
+    uc = gains.u_ref - gains.G @ (xc - gains.x_ref)
+    ur = jnp.abs(gains.G @ M) @ r
+    in_lim = jnp.all((uc - ur >= p.u_lo) & (uc + ur <= p.u_hi))
+    return ~(jnp.all(jnp.isfinite(y)) & jnp.all(xr <= cap) & (in_lim | (limits < 0.5)))
+
+
 def _embedding(t, y, args, inclusion):
     p, gains, fr = args[:3]
     lo, hi = y[:4], y[4:]
@@ -321,19 +347,8 @@ def _embedding(t, y, args, inclusion):
     d_lo = jnp.full(4, -jnp.inf)
     d_hi = jnp.full(4, jnp.inf)
     if inclusion in ("jacobian", "both"):
-        J = interval_eval(jax.jacfwd(g), Interval(lo, hi))
-        Jabs = jnp.maximum(jnp.abs(J.lo), jnp.abs(J.hi))
-        spread = jnp.where(jnp.eye(4, dtype=bool), 0.0, Jabs) @ (0.5 * (hi - lo))
-        c = 0.5 * (lo + hi)
-        C = jnp.concatenate(
-            [
-                jnp.where(jnp.eye(4, dtype=bool), lo[None, :], c[None, :]),
-                jnp.where(jnp.eye(4, dtype=bool), hi[None, :], c[None, :]),
-            ]
-        )
-        Gc = jax.vmap(g)(C)
-        d_lo = jnp.maximum(d_lo, Gc[idx, idx] - spread)
-        d_hi = jnp.minimum(d_hi, Gc[4 + idx, idx] + spread)
+        j_lo, j_hi = _centred(g, lo, hi)
+        d_lo, d_hi = jnp.maximum(d_lo, j_lo), jnp.minimum(d_hi, j_hi)
     if inclusion in ("natural", "both"):
         F_lo, F_hi = _faces(lo, hi)
         E = jax.vmap(lambda a, b: interval_eval(g, Interval(a, b)))(F_lo, F_hi)
@@ -350,14 +365,9 @@ def _failed(t, y, args, **kwargs):
     p, gains, fr, cap, limits = args
     lo, hi = y[:4], y[4:]
     M = fr.T @ _rot(fr.omega, t)
-    wr = jnp.maximum(0.5 * (hi - lo), 0.0)
-    xr = jnp.abs(M) @ wr
-    xc = fr.xa + M @ (0.5 * (lo + hi))
-    uc = gains.u_ref - gains.G @ (xc - gains.x_ref)
-    ur = jnp.abs(gains.G @ M) @ wr
-    in_lim = jnp.all((uc - ur >= p.u_lo) & (uc + ur <= p.u_hi))
-    alive = jnp.all(jnp.isfinite(y)) & jnp.all(xr <= cap) & (in_lim | (limits < 0.5))
-    return ~alive
+    return _dead(
+        p, gains, cap, limits, y, fr.xa + M @ (0.5 * (lo + hi)), M, jnp.maximum(0.5 * (hi - lo), 0.0)
+    )
 
 
 def _tube_one(p, gains, fr, cap, limits, lo, hi, ts, rtol, atol, *, inclusion, max_steps):
@@ -414,29 +424,15 @@ def _var_rhs(t, y, args):
     Binv = jnp.linalg.inv(B)
     L = Binv @ JB
     g = lambda z: Binv @ (f(xc + B @ z) - fx) - L @ z  # noqa: E731
-    J = interval_eval(jax.jacfwd(g), Interval(lo, hi))
-    eye = jnp.eye(4, dtype=bool)
-    Jabs = jnp.maximum(jnp.abs(J.lo), jnp.abs(J.hi))
-    spread = jnp.where(eye, 0.0, Jabs) @ (0.5 * (hi - lo))
-    c = 0.5 * (lo + hi)
-    C = jnp.concatenate([jnp.where(eye, lo[None, :], c[None, :]), jnp.where(eye, hi[None, :], c[None, :])])
-    Gc = jax.vmap(g)(C)
-    idx = jnp.arange(4)
-    return jnp.concatenate([fx, JB.reshape(-1), Gc[idx, idx] - spread, Gc[4 + idx, idx] + spread])
+    d_lo, d_hi = _centred(g, lo, hi)
+    return jnp.concatenate([fx, JB.reshape(-1), d_lo, d_hi])
 
 
 def _var_failed(t, y, args, **kwargs):
     """:func:`_failed` for the variational tube (its x-hull ``xc + B [z̲, z̄]``)."""
     p, gains, cap, limits = args
     xc, B, lo, hi = _var_split(y)
-    zr = jnp.maximum(0.5 * (hi - lo), 0.0)
-    x0 = xc + B @ (0.5 * (lo + hi))
-    xr = jnp.abs(B) @ zr
-    uc = gains.u_ref - gains.G @ (x0 - gains.x_ref)
-    ur = jnp.abs(gains.G @ B) @ zr
-    in_lim = jnp.all((uc - ur >= p.u_lo) & (uc + ur <= p.u_hi))
-    alive = jnp.all(jnp.isfinite(y)) & jnp.all(xr <= cap) & (in_lim | (limits < 0.5))
-    return ~alive
+    return _dead(p, gains, cap, limits, y, xc + B @ (0.5 * (lo + hi)), B, jnp.maximum(0.5 * (hi - lo), 0.0))
 
 
 def _var_one(p, gains, cap, limits, scale, x0, r0, ts, rtol, atol, recond, *, max_steps):
@@ -570,18 +566,15 @@ def _args(X, x_box, t0, horizon, input_policy, rtol, atol, partitions, frame, in
     parts = tuple(check.integer(k, "partitions", lo=1, hi=6) for k in partitions)
     if not parts:
         raise check.wrong("partitions", "a non-empty sequence of parts per axis, e.g. (1, 2, 3)", partitions)
-    return (
-        X,
-        b,
-        np.array(t0, float),
-        horizon,
-        input_policy,
-        rtol,
-        atol,
-        parts,
-        check.choice(frame, "frame", FRAMES),
-        check.choice(inclusion, "inclusion", INCLUSIONS),
-    )
+    frame = check.choice(frame, "frame", FRAMES)
+    inclusion = check.choice(inclusion, "inclusion", INCLUSIONS)
+    if frame == "variational" and inclusion != "jacobian":
+        raise ArgumentError(
+            f"the variational frame uses the jacobian inclusion only (inclusion={inclusion!r} given): "
+            "leave inclusion out, or pick a static frame such as frame='rotating'",
+            "inclusion",
+        )
+    return (X, b, np.array(t0, float), horizon, input_policy, rtol, atol, parts, frame, inclusion)
 
 
 def _partition(X, b, k):
@@ -676,7 +669,7 @@ def _judge(aircraft, child, cert, ts, xc, gens, rtol, atol, limits: bool, cap) -
     return _Outcome(entered, np.where(entered, k_in, -1), why, xr[:, -1])
 
 
-def _fly(aircraft, child, fr, lo, hi, ts, rtol, atol, inclusion, cap, limits=False, frame="rotating"):
+def _fly(aircraft, child, fr, lo, hi, ts, rtol, atol, inclusion, cap, limits=False, frame="variational"):
     """Run the kernel on boxes ``lo, hi`` (x units, B × 4), padded to a chunk; returns the tubes
     at ``ts`` as parallelotopes: centres (B, K, 4) and generators (B, K, 4, 4)."""
     B = lo.shape[0]

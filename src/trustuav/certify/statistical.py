@@ -418,25 +418,13 @@ def statistical_certificate(
     attempts = failures = 0
     test_X = test_ok = None
     level = -lam
-    for attempts in range(1, ATTEMPTS + 1):
+    empty = False
+    while attempts < ATTEMPTS:
+        attempts += 1
         X = _draw_inside(exps, coefs, level, xa, dbox, N, rng, aircraft, controller, check_inputs, slab)
         if X.shape[0] < N:
-            return StatisticalResult(
-                False,
-                "the fitted set is empty",
-                exps,
-                coefs,
-                level,
-                0,
-                0,
-                attempts,
-                None,
-                delta,
-                flights,
-                time.perf_counter() - t0,
-                dbox,
-                slab,
-            )
+            empty = True
+            break
         ok = _in_basin(aircraft, controller, X, check_inputs)
         flights += N
         failures = int((~ok).sum())
@@ -445,44 +433,31 @@ def statistical_certificate(
             break
         v_bad = _poly.evaluate(exps, coefs, X[~ok] - xa)
         level = float(min(level, v_bad.min() - 0.05 * abs(v_bad.min()) - 1e-12))
-    if failures:
-        # no test passed: no certificate (a set with failures among its draws vouches for nothing)
-        return StatisticalResult(
-            False,
-            f"the fitted set failed each of its {ATTEMPTS} tests ({failures} of {N} draws in the last)",
-            exps,
-            coefs,
-            level,
-            N,
-            failures,
-            attempts,
-            None,
-            delta,
-            flights,
-            time.perf_counter() - t0,
-            dbox,
-            slab,
-            test_X,
-            test_ok,
-        )
-    eps = math.log(ATTEMPTS / delta) / N
+    # no test passed: no certificate (a set with failures among its draws vouches for nothing)
+    reason = (
+        "the fitted set is empty"
+        if empty
+        else f"the fitted set failed each of its {ATTEMPTS} tests ({failures} of {N} draws in the last)"
+        if failures
+        else ""
+    )
     return StatisticalResult(
-        True,
-        "",
+        not reason,
+        reason,
         exps,
         coefs,
         level,
-        N,
-        failures,
+        0 if empty else N,
+        0 if empty else failures,
         attempts,
-        eps,
+        None if reason else math.log(ATTEMPTS / delta) / N,
         delta,
         flights,
         time.perf_counter() - t0,
         dbox,
         slab,
-        test_X,
-        test_ok,
+        None if empty else test_X,
+        None if empty else test_ok,
     )
 
 
