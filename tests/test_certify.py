@@ -15,6 +15,8 @@ import pytest
 
 import trustuav as tu
 from cli_helpers import fails
+from roa_helpers import check_proof_certificate as _check_proof_certificate
+from roa_helpers import ellipsoid_states as _ellipsoid_states
 from trustuav.certify import _poly
 from trustuav.certify.basin import Basin, fly_states
 from trustuav.certify.certificate import CONTRACT_KEYS
@@ -203,14 +205,6 @@ def test_the_json_contract_keys_and_a_round_trip(controllers):
 
 
 # --------------------------------------------------------------------------- the proof
-def _ellipsoid_states(P, level, xa, n, rng):
-    """``n`` states uniform in ``{eᵀPe ≤ level}`` (a ball's points mapped by P^{-1/2})."""
-    L = np.linalg.cholesky(P / level)
-    g = rng.normal(size=(n, 4))
-    g *= (rng.random((n, 1)) ** 0.25) / np.linalg.norm(g, axis=1, keepdims=True)
-    return xa + np.linalg.solve(L.T, g.T).T
-
-
 @pytest.fixture(scope="module")
 def lyapunov_proof(controllers):
     """A proof for G3 (policy ignore) with P from the Lyapunov equation of A_G(x_a), started far
@@ -256,17 +250,6 @@ def test_states_sampled_in_a_proven_set_converge_when_flown(lyapunov_proof):
     X = _ellipsoid_states(P, proof.level, xa, 200, np.random.default_rng(11))
     converged, _, _ = fly_states(c.aircraft, c, X, 60.0)
     assert converged.all()
-
-
-def _check_proof_certificate(cert, controller, n=200):
-    assert cert.guarantee == "proof" and cert.failures == 0 and cert.level > 0
-    P = np.asarray(cert.V_spec["P"])
-    X = _ellipsoid_states(P, cert.level, cert.center, n, np.random.default_rng(12))
-    assert cert.contains(X).all()
-    converged, within, _ = fly_states(controller.aircraft, controller, X, 60.0)
-    assert converged.all()
-    if cert.input_policy == "check":
-        assert within.all()
 
 
 @pytest.mark.slow  # a proof by branch and bound (up to its budget) and 200 flights of 60 s

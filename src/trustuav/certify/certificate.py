@@ -18,7 +18,15 @@ from .. import _checks as check
 from .._numerics import ShortRepr, json_safe
 from . import _poly
 
-__all__ = ["GUARANTEES", "MARGIN_FACTOR", "METHODS", "Certificate", "inside_box", "solver_margin"]
+__all__ = [
+    "GUARANTEES",
+    "MARGIN_FACTOR",
+    "METHODS",
+    "Certificate",
+    "inside_box",
+    "save_certificates",
+    "solver_margin",
+]
 
 METHODS = ("quadratic", "sos", "statistical")
 """The methods of the contract (docs/certificates.md): ``quadratic`` and ``sos`` give proofs,
@@ -218,6 +226,21 @@ class Certificate(ShortRepr):
                 "slices", "None or the two SliceBasins of trustuav.certify.figures.slice_basins()", slices
             )
         return roa_figure([self], slices=slices, fig=fig)
+
+
+def save_certificates(certificates, path):
+    """Write ``[c.to_dict() for c in certificates]`` as JSON to ``path`` (atomically): the
+    ``certificates.json`` of ``trustuav roa`` and ``trustuav study``, the contract of
+    ``trustuav roa --json``. Returns the path."""
+    import json
+    from pathlib import Path
+
+    from .._io import atomic_path
+
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        tmp.write_text(json.dumps(json_safe([c.to_dict() for c in certificates]), indent=1), encoding="utf-8")
+    return path
 
 
 def solver_margin(X, rtol: float, atol: float) -> np.ndarray:

@@ -94,10 +94,10 @@ def roa(
             "or choose another --out"
         )
     methods = ALL if method == "all" else (method,)
-    import json
 
     from .._io import atomic_path
     from ..certify.basin import simulate_basin
+    from ..certify.certificate import save_certificates
     from ..certify.figures import roa_figure, slice_basins
     from ..certify.roa import region_of_attraction
 
@@ -137,10 +137,7 @@ def roa(
             plt.close(fig)
             certs.extend(mine)
     dicts = [c.to_dict() for c in certs]
-    with atomic_path(out_dir / "certificates.json") as tmp:
-        from .._numerics import json_safe
-
-        tmp.write_text(json.dumps(json_safe(dicts), indent=1), encoding="utf-8")
+    save_certificates(certs, out_dir / "certificates.json")
     bad = [c for c in certs if c.guarantee == "proof" and c.failures]
     for text in missing:
         err.print("[yellow]note:[/] " + escape(text), highlight=False, soft_wrap=True)

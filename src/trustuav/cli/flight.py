@@ -509,10 +509,18 @@ def study(
         ),
     ] = None,
     force: Annotated[bool, typer.Option("--force", help="Replace an existing --out folder.")] = False,
+    roa: Annotated[
+        bool,
+        typer.Option(
+            "--roa/--no-roa",
+            help="Regions of attraction of the three FCMs in the report, roa/ and certificates.json "
+            "(quadratic proofs: minutes more cold).",
+        ),
+    ] = True,
     as_json: JsonOpt = False,
 ):
     """Study any aircraft: trim, a designed FCM library (hold, climb, descend), its trust matrix,
-    a mission, and one report.html."""
+    a mission, each FCM's region of attraction, and one report.html."""
     from .._io import check_output_dir
     from ..paper.study import run_study
     from ._progress import phases
@@ -524,7 +532,14 @@ def study(
     _aircraft(aircraft)  # the file checked before anything is designed
     with phases(as_json) as on_phase:
         st = run_study(
-            aircraft, airspeed, out_dir, climb=climb, descend=descend, force=force, on_phase=on_phase
+            aircraft,
+            airspeed,
+            out_dir,
+            climb=climb,
+            descend=descend,
+            force=force,
+            roa=roa,
+            on_phase=on_phase,
         )
     if as_json:
         _emit(st.to_dict())
@@ -536,7 +551,13 @@ def study(
         escape(
             f"{st.aircraft.name} ({st.aircraft.model.name}) at V = {airspeed:g} m/s: "
             f"{len(st.library.members)} FCMs designed, {sstt} of {n * (n - 1)} switches trustable "
-            f"from steady state; mission {'completed' if st.mission.completed else 'not completed'}. "
-            f"Open {out_dir / 'report.html'}"
+            f"from steady state; mission {'completed' if st.mission.completed else 'not completed'}; "
+            + (
+                "regions of attraction left out (--no-roa). "
+                if st.certificates is None
+                else f"{sum(k.guarantee == 'proof' for k in st.regions)} proof certificates "
+                f"(certificates.json). "
+            )
+            + f"Open {out_dir / 'report.html'}"
         )
     )

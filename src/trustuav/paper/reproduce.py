@@ -54,6 +54,7 @@ __all__ = [
     "render",
     "reproduce",
     "roa_entries",
+    "save_roa_figure",
 ]
 
 TOLERANCES = {
@@ -626,6 +627,20 @@ def roa_entries(
     return entries, art
 
 
+def save_roa_figure(certificates, slices, path, *, title: str) -> None:
+    """Draw one controller's certificates over its basin's slices (what :func:`roa_entries`
+    returns per controller; :func:`~trustuav.certify.figures.roa_figure`) into the PNG ``path``."""
+    import matplotlib.pyplot as plt
+
+    from ..certify.figures import roa_figure
+
+    fig = roa_figure(certificates, slices=slices, title=title)
+    try:
+        fig.savefig(path, dpi=110)
+    finally:
+        plt.close(fig)
+
+
 def _step_roa(run: _Run) -> None:
     """Regions of attraction of the paper's G1..G4 (:func:`roa_entries`); none when the run
     leaves them out (``roa=False``: the report then has no such section)."""
@@ -807,24 +822,19 @@ def _further_figures(results: dict, art: dict, out: Path) -> None:
             )
     roa = results.get("regions_of_attraction")
     if roa and art.get("roa"):
-        import matplotlib.pyplot as plt
-
-        from ..certify.figures import roa_figure
-
         (out / ROA_DIR).mkdir(exist_ok=True)
         for set_name, entries in roa["sets"].items():
             for name, e in entries.items():
                 certs, slices = art["roa"][set_name][name]
                 if e.get("figure") is None:
                     continue
-                fig = roa_figure(
+                save_roa_figure(
                     certs,
-                    slices=slices,
+                    slices,
+                    out / e["figure"],
                     title=f"{name} ({set_name}): basin ({roa['samples']} states) and certificates, "
                     f"input policy '{roa['input_policy']}'",
                 )
-                fig.savefig(out / e["figure"], dpi=110)
-                plt.close(fig)
 
 
 def _write_files(results: dict, out: Path) -> None:

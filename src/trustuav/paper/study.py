@@ -11,6 +11,11 @@ airspeed with α = θ = q = 0 and the level trim's input. It is not an equilibri
 flies its own FCM, and the synthesis picks the gain whose auxiliary equilibrium flies γ*. The
 climb and descent angles, when not given, are a quarter of the steepest steady climb and
 descent at the airspeed (the first input at its upper and lower limit), at most 0.1 rad.
+
+With ``roa`` (the default) each FCM's region of attraction about its x_a is computed as
+``reproduce`` computes the paper's (:func:`~trustuav.paper.reproduce.roa_entries`: a simulated
+basin, a quadratic proof, the V–α / θ–q slices), drawn into ``roa/roa_<fcm>.png`` and written to
+``certificates.json`` (the contract of ``trustuav roa --json``).
 """
 
 from __future__ import annotations
@@ -28,7 +33,7 @@ import numpy as np
 from .. import _checks as check
 from ..errors import OutputError, TrustUAVError
 
-__all__ = ["STUDY_FILES", "Study", "run_study"]
+__all__ = ["ROA_FILES", "STUDY_FILES", "Study", "run_study"]
 
 STUDY_FILES = (
     "aircraft.json",
@@ -38,8 +43,16 @@ STUDY_FILES = (
     "mission.toml",
     "mission",
     "report.html",
+    "certificates.json",
+    "roa",
 )
-"""What a study writes into its folder (``mission`` is the mission's own output folder)."""
+"""What a study writes into its folder (``mission`` is the mission's own output folder; ``roa``
+holds ``roa_<fcm>.png`` per FCM)."""
+
+ROA_FILES = ("certificates.json", "roa")
+"""The files of :data:`STUDY_FILES` that only a study with ``roa`` writes."""
+
+ROA_DIR = "roa"
 
 FRACTION = 0.25
 """The climb and descent γ*, as a fraction of the steepest steady climb and descent."""
@@ -63,6 +76,12 @@ class Study:
     matrix : TrustMatrix
     mission : MissionResult
     out : Path
+    certificates : dict or None
+        Per FCM, what :func:`~trustuav.paper.reproduce.roa_entries` returns for it (``x_a``,
+        ``certificates``: each certificate's summary, ``missing``: method → reason) and
+        ``figure`` (the PNG's path in the folder, or None); None when the study left them out.
+    regions : tuple of Certificate
+        The certificates themselves, in certificates.json's order (empty without ``roa``).
     """
 
     aircraft: object
@@ -72,6 +91,8 @@ class Study:
     matrix: object
     mission: object
     out: Path
+    certificates: dict | None = None
+    regions: tuple = ()
 
     def to_dict(self) -> dict:
         m = self.mission
@@ -89,7 +110,7 @@ class Study:
                 "message": m.message,
                 "switches": [e.to_dict() for e in m.events if e.kind == "switch"],
             },
-            "certificates": None,
+            "certificates": self.certificates,
             "out": str(self.out),
         }
 
@@ -175,6 +196,7 @@ def run_study(
     climb: float | None = None,
     descend: float | None = None,
     force: bool = False,
+    roa: bool = True,
     on_phase=None,
 ) -> Study:
     """Trim, design, trust matrix, mission and report for the aircraft file ``aircraft_path``.
@@ -192,6 +214,10 @@ def run_study(
         climb and descent at ``airspeed``, at most 0.1 rad.
     force : bool
         Replace an existing folder.
+    roa : bool
+        Compute each FCM's region of attraction (a simulated basin of
+        :data:`~trustuav.paper.reproduce.ROA_SAMPLES` states and a quadratic proof, input
+        limits enforced): ``roa/roa_<fcm>.png`` and ``certificates.json``. Minutes more, cold.
     on_phase : callable, optional
         ``on_phase(phase, done, total)`` as the work moves on.
 
@@ -209,6 +235,7 @@ def run_study(
     say = on_phase or (lambda phase, done, total: None)
     check.real(airspeed, "airspeed")
     force = check.flag(force, "force")
+    roa = check.flag(roa, "roa")
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise OutputError(f"--out {out} is a file; give a folder")
@@ -277,7 +304,8 @@ def run_study(
         m = load_mission(stage / "mission.toml")
         res = run_mission(m, on_phase=on_phase)
         write_outputs(res, stage / "mission")
-        study = Study(ac, op, rng, lib, tm, res, out)
+        entries, regions = _regions(ac, cs, stage, say) if roa else (None, ())
+        study = Study(ac, op, rng, lib, tm, res, out, entries, regions)
         picked = (
             "given"
             if climb is not None and descend is not None
@@ -294,8 +322,208 @@ def run_study(
     return study
 
 
+def _regions(ac, cs: dict, stage: Path, say) -> tuple[dict, tuple]:
+    """Each FCM's region of attraction as ``reproduce`` computes the paper's
+    (:func:`~trustuav.paper.reproduce.roa_entries`), one FCM at a time so that the progress says
+    which; the figures into ``roa/`` and the certificates into ``certificates.json``."""
+    from ..certify.certificate import save_certificates
+    from .reproduce import ROA_METHODS, ROA_SAMPLES, roa_entries, save_roa_figure
+
+    entries, regions = {}, []
+    (stage / ROA_DIR).mkdir()
+    for k, (name, c) in enumerate(cs.items()):
+        say(
+            f"region of attraction of {name} ({k + 1} of {len(cs)}): {ROA_SAMPLES} states flown, "
+            f"{' and '.join(ROA_METHODS)} certificate",
+            k,
+            len(cs),
+        )
+        got, art = roa_entries(ac, {name: c})
+        e = got[name]
+        certs, slices = art[name]
+        e["figure"] = None
+        if slices is not None:
+            e["figure"] = f"{ROA_DIR}/roa_{name}.png"
+            save_roa_figure(
+                certs,
+                slices,
+                stage / e["figure"],
+                title=f"{ac.name}, {name}: basin ({ROA_SAMPLES} states) and certificates, input policy "
+                f"'{certs[0].input_policy if certs else 'check'}'",
+            )
+        entries[name] = e
+        regions.extend(certs)
+    save_certificates(regions, stage / "certificates.json")
+    return entries, tuple(regions)
+
+
 def _row(cells) -> str:
     return "<tr>" + "".join(f"<td>{html.escape(str(c))}</td>" for c in cells) + "</tr>"
+
+
+def _pct(x) -> str:
+    """A share as a percentage, by the rule of reproduce's report (``< 0.0001 %`` rather than 0)."""
+    from .report import _frac
+
+    return _frac(x)
+
+
+def _g(x, fmt: str = ".2g") -> str:
+    return "–" if x is None else f"{x:{fmt}}"
+
+
+GUARANTEE_TEXT = {
+    "proof": "<strong>proof</strong>: every state of the set converges to x_a on the model. V̇ &lt; 0 "
+    "on the sublevel set {{x : V(x − x_a) ≤ level}} (a Lyapunov sublevel set) is proven by interval "
+    "branch-and-bound on the full nonlinear model{limits}; the arithmetic is float64 rounded to "
+    "nearest, not outward-rounded, so the proof holds up to floating-point rounding.",
+    "statistical": "<strong>statistical</strong>: a set fitted to the simulated basin; a state drawn "
+    "uniformly from it fails to converge with probability P(failure) ≤ ε, at confidence 1 − δ, "
+    "from the N states drawn inside it and flown (the scenario bound). Not a proof.",
+}
+"""What each guarantee means, as the report says it."""
+
+
+def _regions_answer(st: Study) -> str:
+    """The answer's sentence on the regions of attraction, from the numbers."""
+    if st.certificates is None:
+        return "No regions of attraction were computed (the study was run with --no-roa)."
+    parts = []
+    for name, e in st.certificates.items():
+        got = [
+            f"{k['method']} {k['guarantee']} covers {_pct(k['basin_fraction'])} of its simulated basin"
+            for k in e["certificates"]
+        ]
+        parts.append(f"{name}'s {', '.join(got)}" if got else f"{name} has no certificate")
+    return "Regions of attraction: " + "; ".join(parts) + "."
+
+
+def _here(path) -> str:
+    """``path`` as the command line that ran the study can give it again (relative to the working
+    directory, where it can be)."""
+    try:
+        return os.path.relpath(path)
+    except ValueError:
+        return str(path)
+
+
+def _roa_section(st: Study) -> str:
+    """The report's section on the certificates: per FCM the figure, a table and what it says."""
+    from ..certify.certificate import METHODS
+    from .reproduce import ROA_METHODS
+
+    esc = html.escape
+    if st.certificates is None:
+        return f"""<p>The regions of attraction were left out of this study (<code>--no-roa</code>,
+<code>run_study(..., roa=False)</code>): every verdict above is a simulation from one state, not a
+proof. To compute them, run <code>trustuav study</code> without <code>--no-roa</code>, or
+<code>trustuav roa --controllers {esc(str(st.out))}/library.toml --aircraft {esc(_here(st.aircraft.source))}
+--out {esc(str(st.out))}/roa</code>.</p>"""
+    by_fcm: dict = {}
+    for k in st.regions:
+        by_fcm.setdefault(k.fcm, []).append(k)
+    kinds = sorted({k["guarantee"] for e in st.certificates.values() for k in e["certificates"]})
+    policies = sorted({k.input_policy for k in st.regions})
+    limits = (
+        ", together with the set lying in the envelope with every command within its limits "
+        "(input policy 'check': the loop proven is the one flown, unsaturated)"
+        if policies == ["check"]
+        else ""
+    )
+    meaning = "".join(
+        f"<li>{GUARANTEE_TEXT[g].format(limits=limits)}</li>" for g in kinds if g in GUARANTEE_TEXT
+    )
+    not_here = [m for m in METHODS if m not in ROA_METHODS]
+    methods = ", ".join(ROA_METHODS) + (
+        f" (not computed here: {', '.join(not_here)}; <code>trustuav roa --controllers "
+        f"{esc(str(st.out))}/library.toml --aircraft {esc(_here(st.aircraft.source))} --method all "
+        f"--out {esc(str(st.out))}/roa-all</code> adds them)"
+        if not_here
+        else ""
+    )
+    first = next((b for ks in by_fcm.values() for b in [ks[0].info.get("basin")] if b), None)
+    basin = (
+        f"{first['samples']:,} states drawn uniformly in the box x_a ± "
+        f"[{', '.join(f'{w:g}' for w in first['box'])}] (V, α, θ, q in m/s, rad, rad, rad/s) and "
+        f"flown {first['t_final']:g} s, input policy '{first['input_policy']}' (a state counts as "
+        f"converged only if it ends with ‖x − x_a‖₂ ≤ {first['tol']:g}"
+        + (" and its commands stayed within the limits)" if first["input_policy"] == "check" else ")")
+        if first
+        else "states drawn about x_a and flown"
+    )
+    parts = [
+        f"""<p>For each FCM, the simulated basin is {esc(basin)}: shaded in the figures, on the
+V–α and θ–q planes through x_a. Each certificate is a set {{x : V(x − x_a) ≤ level}} about x_a,
+drawn as its boundary; its <em>basin fraction</em> is the share of the simulated basin's converged
+states that lie inside it, its <em>box fraction</em> the share of the box's volume. Methods
+computed: {methods}. What each guarantee means:</p>
+<ul>{meaning or "<li>no certificate was computed</li>"}</ul>
+<p>The trust matrix's verdicts and the mission above are simulations of the model, each from one
+state: they are not covered by these guarantees.</p>"""
+    ]
+    for name, e in st.certificates.items():
+        rows, says = [], []
+        for k in e["certificates"]:
+            rows.append(
+                _row(
+                    [
+                        k["method"],
+                        k["guarantee"],
+                        f"{k['level']:.4g}",
+                        _pct(k["basin_fraction"]),
+                        _pct(k["box_fraction"]),
+                        f"{k['samples']:,}",
+                        f"{k['failures']:,}",
+                        _g(k["epsilon"]),
+                        _g(k["delta"]),
+                        f"{k['seconds']:.1f}",
+                    ]
+                )
+            )
+            cover = (
+                f"The {k['method']} {k['guarantee']} covers {_pct(k['basin_fraction'])} of the simulated "
+                f"basin and {_pct(k['box_fraction'])} of the box"
+            )
+            if k["guarantee"] == "proof":
+                tail = (
+                    f"; the {k['samples']:,} basin states inside it all converged."
+                    if k["failures"] == 0
+                    else f"; {k['failures']:,} of the {k['samples']:,} basin states inside it did "
+                    "not converge, which contradicts the proof (reported, not hidden)."
+                )
+            else:
+                tail = (
+                    f"; of {k['samples']:,} states drawn inside it and flown, {k['failures']:,} failed: "
+                    f"P(failure) ≤ {_g(k['epsilon'])} at confidence 1 − {_g(k['delta'])}."
+                )
+            says.append(cover + tail)
+        for m, why in e["missing"].items():
+            says.append(f"No {m} certificate: {why}")
+        xa = (
+            "x_a not computed"
+            if e["x_a"] is None
+            else "x_a = [" + ", ".join(f"{v:.5g}" for v in e["x_a"]) + "] (V, α, θ, q)"
+        )
+        fig = (
+            f'<figure><img src="{esc(e["figure"])}" alt="region of attraction of {esc(name)}">'
+            f"<figcaption>{esc(name)}: the simulated basin (shaded) and each certificate's boundary, "
+            "V–α and θ–q through x_a.</figcaption></figure>"
+            if e.get("figure")
+            else ""
+        )
+        table = (
+            '<div class="wrap"><table><tr><th>method</th><th>guarantee</th><th>level</th>'
+            "<th>basin fraction</th><th>box fraction</th><th>states flown inside</th><th>failures</th>"
+            f"<th>ε</th><th>δ</th><th>s</th></tr>{''.join(rows)}</table></div>"
+            if rows
+            else ""
+        )
+        parts.append(
+            f'<section id="roa-{esc(name)}"><h3>{esc(name)}</h3><p>{esc(xa)}. '
+            + " ".join(esc(t) for t in says)
+            + f"</p>{fig}{table}</section>"
+        )
+    return "\n".join(parts)
 
 
 def _page(st: Study, g_climb: float, g_descend: float, picked: str) -> str:
@@ -311,7 +539,7 @@ def _page(st: Study, g_climb: float, g_descend: float, picked: str) -> str:
         f"{len(sstt)} of the {pairs} switches between the library's FCMs are trustable from each "
         f"other's steady state (SSTT): {', '.join(f'{p} → {c}' for p, c in sstt) or 'none'}. "
         f"The mission {'completed' if m.completed else 'did not complete'} with "
-        f"{len(switches)} switch{'es' if len(switches) != 1 else ''}: {m.message}."
+        f"{len(switches)} switch{'es' if len(switches) != 1 else ''}: {m.message}. " + _regions_answer(st)
     )
     lib_rows = "".join(
         _row(
@@ -364,9 +592,8 @@ x0 = the trim state nudged by the paper's offset.</figcaption></figure>
 (mission/mission.html has its events).</figcaption></figure>
 <figure><img src="mission/controls.png" alt="controls"><figcaption>{html.escape(n0)} and {html.escape(n1)}
 against time.</figcaption></figure>
-<h2>Certificates</h2>
-<p>No region-of-attraction certificates are computed by this version: every verdict above is a
-simulation from one state (see the trust matrix's guarantee), not a proof.</p>
+<h2 id="certificates">Regions of attraction (certificates)</h2>
+{_roa_section(st)}
 <p><small>Written by trustuav study from {html.escape(str(ac.source))}.</small></p>
 </body></html>
 """
