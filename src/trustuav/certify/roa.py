@@ -241,6 +241,7 @@ def _compute(
             "fit_flights": r.fit_flights,
             "epsilon_target": epsilon,
             "seconds": r.seconds,
+            "calibration": r.calibration,
         }
     if GUARANTEES[method] == "proof" and not level > 0:
         # an empty set is no certificate: said, and never cached as one

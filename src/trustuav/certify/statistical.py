@@ -9,13 +9,14 @@ the three box-normalised coordinates ``r`` left when the one most aligned with `
 span the others. Along each of M lines ``r = const`` the basin is (very nearly) one interval
 ``[t_lo, t_hi]``; each line is scanned by flights at 16 points (a line whose scan meets the
 basin more than once keeps its longest piece) and its two ends are found by bisection, 8
-flights each. Polynomials fit the centre ``m(r)`` (degree 6) and ``s(r)`` (degree 12), whose
-target is the square of the half-width the line's basin allows about ``m`` (``min(m − t_lo,
-t_hi − m)``; a negative target on lines without basin, or whose basin ``m`` misses); ``s`` is
-refitted 8 times, each doubling the weight of the training lines where it claims more than
-that, and the set is
+flights each. Polynomials fit the centre ``m(r)`` (degree 10 at most: ``PER_COEFFICIENT``)
+and ``s(r)`` (degree 12), whose target is the square of the half-width the line's basin allows
+about ``m`` (``min(m − t_lo, t_hi − m)``; a negative target on lines without basin, or whose
+basin ``m`` misses); ``s`` is fitted in relative error (each line weighted by the inverse of
+its target's size) and refitted 8 times, each doubling the weight of the training lines where
+it claims more than that, and the set is
 
-    ``V(e) = (t − m(r))² − s(r) ≤ −λ``          (a polynomial of degree 12 in e)
+    ``V(e) = (t − m(r))² − s(r) ≤ −λ``          (a polynomial of degree up to 20 in e)
 
 within a box about x_a (the sampling box, cut to the set's reach: half as far again as the
 fitted basin's states inside the set and the lines' ends), the slab the lines span and, under
@@ -28,11 +29,18 @@ other end.
 (denser near the box's faces, where a polynomial fit is weakest; under ``check`` half of them
 about the basin's states). Three quarters fit ``m`` and ``s``; on the quarter held out, the
 5 % asking for the largest shift each get 6 more lines scanned about them (where the fit is
-weakest), and the fit is redone on all of these. Then M/4 fresh lines, never fitted, set ``a``
-and ``λ``: ``s`` is scaled by ``a ≤ 1`` and ``λ`` is the smallest shift that keeps every fresh
-line's set interval inside its measured basin (its set empty if it has none) at that ``a``, the
-``a`` chosen for the most coverage of the fitted lines' basin intervals. λ only aims the test;
-the test alone vouches for the set.
+weakest), and the fit is redone on all of these. Then M/2 fresh lines, never fitted, drawn
+uniformly (as the test draws its states), set ``a`` and ``λ``: ``s`` is scaled by ``a ≤ 1`` and
+``λ`` is the smallest shift at which the set's share outside the basin, estimated on the fresh
+lines (the length of each line's set interval, within the box and the slab, outside its
+measured basin, over the set intervals' total length: a Monte-Carlo estimate of the volume
+share, since the lines are uniform and the map from (t, r) to e is linear), is at most
+``AIM``·ε; the ``a`` chosen for the most coverage of the fitted lines' basin intervals. A fresh
+line whose scan met no basin where the set is not empty is scanned again, finely, across the
+set's interval (a basin narrower than the scan's step is missed by it). Under ``check`` the
+set is a sliver of the r-box that few uniform lines cross: the fresh lines are drawn as the
+fit's are, and λ is the smallest shift that keeps every one of their set intervals inside its
+measured basin. λ only aims the test; the test alone vouches for the set.
 
 **Where the coverage went** (measured on G3, ``ignore``, 2·10⁴ basin states, 4,000 lines):
 with the earlier fit (degrees 4 and 8, ``s`` fitted to the
@@ -46,7 +54,13 @@ Degrees 6 and 12 and the allowed half-width as target gave 83 %; the reweighting
 ``s`` under the lines it overshoots, brought the held-out ``λ`` to about 1.3·10⁻⁴ and the
 coverage to 88–90 % on that basin, but 79–90 % over four held-out splits: one held-out line
 sets λ, hence the extra lines about the worst ones and the fresh calibration lines. Under
-``check``, 702 of G1's 2,260 lines with basin had an end at an input limit.
+``check``, 702 of G1's 2,260 lines with basin had an end at an input limit. Then (10⁵ basin
+states, G1 and G3 ``ignore``): the set at ``a = 1, λ = 0`` covered about 94 % of the lines'
+basin length, the loss mostly in ``s`` (with ``m`` exact, 94 % still; with ``s`` ideal, 98–99 %);
+degree 10 for ``m`` and the relative fit each added about 1 %, and λ from the estimated share
+outside, rather than from the one calibration line asking most, 1–2 % more on G3. On G1 two
+fresh lines without basin (scanned again, finely) where ``s`` bulges above 0 set λ: the fit's
+weakness is in the empty parts of the slab, not at the basin's edges.
 
 **The test.** ``N = ⌈ln(A/δ)/ε⌉`` states are drawn uniformly inside the set and each is flown
 60 s by the engine. When none fails, ``P(failure) ≤ ε`` at confidence ``1 − δ``: the scenario
@@ -82,8 +96,14 @@ SCAN = 16
 BISECT = 8
 """Bisection flights at each end of each line."""
 
-DEGREE_M, DEGREE_S = 6, 12
-"""Degrees of the fitted centre m(r) and squared half-width s(r) (V is then of degree 12)."""
+DEGREE_M, DEGREE_S = 10, 12
+"""Degrees of the fitted centre m(r) (at most: see ``PER_COEFFICIENT``) and squared half-width
+s(r) (V is then of degree 2·max(deg m, 6))."""
+
+PER_COEFFICIENT = 8
+"""m's degree is the highest (up to ``DEGREE_M``) with at least this many lines meeting the
+basin per coefficient: under ``check`` the basin is small, few lines meet it, and a degree-10 m
+(286 coefficients) overfits them (measured: G3 and G4 ``check`` lost their sets)."""
 
 REWEIGHT, BOOST = 8, 2.0
 """Refits of s: each doubles the weight of the training lines where s claims more than the
@@ -96,8 +116,18 @@ ADAPT, NEIGHBOURS, ADAPT_STEP = 0.05, 6, 0.03
 """The share of the held-out lines, those asking for the largest λ, about which more lines are
 scanned; how many about each; their spread (box-normalised)."""
 
-CALIBRATION = 0.25
+CALIBRATION = 0.5
 """Fresh lines, as a share of ``lines``, that set (a, λ) after the last fit."""
+
+AIM = 0.05
+"""λ aims the set's share outside the basin, estimated on the calibration lines, at ``AIM``·ε:
+were the estimate exact, the test would pass with probability about ``exp(−AIM·ln(A/δ))``,
+0.67 at δ = 10⁻³ (a failed test shrinks the set, and a fresh one runs)."""
+
+RELATIVE = 0.1
+"""s is fitted in relative error: each line weighted by ``1/(|target| + RELATIVE·w²)``, w the
+lines' median half-width, so that narrow lines (near the basin's edges) are fitted as closely,
+relatively, as wide ones."""
 
 
 def scenario_samples(epsilon: float, delta: float, attempts: int = ATTEMPTS) -> int:
@@ -110,8 +140,11 @@ def scenario_samples(epsilon: float, delta: float, attempts: int = ATTEMPTS) -> 
 class StatisticalResult:
     """The fitted polynomial (``exponents``, ``coefficients`` in e), ``level`` (= −λ), the test
     (``samples`` N, ``failures`` in the last test, ``attempts``, ``epsilon``, ``delta``), the
-    fit's flights, the time and the domain's half-widths ``domain_box``; ``ok`` False when the
-    basin was too small to fit, or the set failed every one of its tests (``reason``)."""
+    fit's flights, the time and the domain's half-widths ``domain_box``; ``calibration``: the
+    calibration lines, how many were scanned again, the shrink ``a``, the shift λ and the set's
+    share outside the basin estimated on those lines at (a, λ), against its aim ``AIM``·ε;
+    ``ok`` False when the basin was too small to fit, or the set failed every one of its tests
+    (``reason``)."""
 
     ok: bool
     reason: str
@@ -129,6 +162,7 @@ class StatisticalResult:
     slab: dict | None = None
     test_states: np.ndarray | None = None
     test_ok: np.ndarray | None = None
+    calibration: dict | None = None
 
 
 @dataclass(frozen=True)
@@ -276,13 +310,15 @@ def statistical_certificate(
         l2 = np.min(np.where(du > 0, tb, np.where(du < 0, ta, np.where(u0 <= u_hi, inf, -inf))), axis=1)
         return l1, l2
 
-    def scan(Rq):
+    def scan(Rq, T=None):
         """Each line's basin interval [lo, hi] (NaN where the scan met no basin), whether each
         end is where the commands reach a limit (under check: the domain cuts the set there, so
         the basin may reach further for all the set needs), and whether the line has no part
-        within the limits in the scan's range (its set is empty whatever V says)."""
+        within the limits in the scan's range (its set is empty whatever V says). ``T`` (m,
+        SCAN): each line's scan points (default the slab's range)."""
         m = Rq.shape[0]
-        G = member(np.tile(ts, m), np.repeat(Rq, SCAN, axis=0)).reshape(m, SCAN)
+        T = np.tile(ts, (m, 1)) if T is None else T
+        G = member(T.ravel(), np.repeat(Rq, SCAN, axis=0)).reshape(m, SCAN)
         first, last = _longest_run(G)
         ii = np.nonzero(G.any(axis=1))[0]
         lo, hi = np.full(m, np.nan), np.full(m, np.nan)
@@ -297,8 +333,8 @@ def statistical_certificate(
 
         if ii.size:
             f, la = first[ii], last[ii]
-            lo[ii] = bisect(ts[np.maximum(f - 1, 0)], ts[f])
-            hi[ii] = bisect(ts[np.minimum(la + 1, SCAN - 1)], ts[la])
+            lo[ii] = bisect(T[ii, np.maximum(f - 1, 0)], T[ii, f])
+            hi[ii] = bisect(T[ii, np.minimum(la + 1, SCAN - 1)], T[ii, la])
         l1, l2 = limit_interval(Rq)
         void = (np.maximum(l1, ts[0]) >= np.minimum(l2, ts[-1])) & ~np.isfinite(lo)
         return Lines(Rq, lo, hi, np.abs(lo - l1) < tol_end, np.abs(hi - l2) < tol_end, void)
@@ -319,7 +355,10 @@ def statistical_certificate(
             flights,
             time.perf_counter() - t0,
         )
-    Em, Es = _poly.exponents(3, DEGREE_M), _poly.exponents(3, DEGREE_S)
+    deg_m = max(
+        [d for d in range(1, DEGREE_M + 1) if math.comb(d + 3, 3) * PER_COEFFICIENT <= L_a.has.sum()] or [1]
+    )
+    Em, Es = _poly.exponents(3, deg_m), _poly.exponents(3, DEGREE_S)
     w_neg = float(np.nanmedian(0.5 * (L_a.hi - L_a.lo))) ** 2
 
     def fit(L):
@@ -335,7 +374,8 @@ def statistical_certificate(
         # without basin, or whose basin m misses
         target = np.where(allow > 0, allow, -w_neg)
         A_s = _mono(L.R, Es)
-        w = np.ones(L.R.shape[0])
+        w = 1.0 / (np.abs(target) + RELATIVE * w_neg)
+        w /= w.mean()
         for _ in range(REWEIGHT + 1):
             sw = np.sqrt(w)
             cs = np.linalg.lstsq(A_s * sw[:, None], target * sw, rcond=None)[0]
@@ -374,22 +414,74 @@ def statistical_certificate(
     )
     L_f = L_a.join(scan(R_add))
     cm, cs = fit(L_f)
-    L_c = scan(draw_r(int(CALIBRATION * M)))
-    # (a, λ): every calibration line's set interval inside its basin interval (an empty line's
-    # set empty) for the smallest λ at each a; the a whose set covers most of the fit lines'
-    # basin intervals
+    # calibration lines uniform in r (as the test's draws are): their set and basin lengths are
+    # then a plain Monte-Carlo estimate of the set's share outside the basin. Under check the
+    # set is a sliver of the r-box that few uniform lines cross, so the estimate would rest on
+    # a handful of them: the lines are drawn as the fit's are (half about the basin's states)
+    # and λ keeps every line's set interval inside its basin
+    m_cal = int(CALIBRATION * M)
+    L_c = scan(draw_r(m_cal) if check_inputs else 2.0 * rng.random((m_cal, 3)) - 1.0)
+    # (a, λ): at each a the smallest λ whose set's share outside the basin, estimated on the
+    # calibration lines, is at most AIM·ε; the a whose set covers most of the fit lines' basin
+    # intervals
     Lh = L_f.take(L_f.has)
     m_f, s_f = _mono(Lh.R, Em) @ cm, _mono(Lh.R, Es) @ cs
-    best = None
+    m_c, s_c = _mono(L_c.R, Em) @ cm, _mono(L_c.R, Es) @ cs
+    # a calibration line whose scan met no basin where the set is not empty is scanned again,
+    # finely, across the set's interval: a basin narrower than the scan's step is missed there,
+    # and the line would count as the set's failure
+    again = np.nonzero(~L_c.has & ~L_c.void & (s_c > 0))[0]
+    if again.size:
+        w0 = 1.1 * np.sqrt(s_c[again])
+        T = m_c[again, None] + w0[:, None] * np.linspace(-1.0, 1.0, SCAN)[None]
+        Lr = scan(L_c.R[again], T)
+        L_c = Lines(*(_put(getattr(L_c, f), again, getattr(Lr, f)) for f in _LINE_FIELDS))
+    cap_c = 2.0 * (L_c.hi - L_c.lo)
+    b_lo = np.where(L_c.cut_lo, L_c.lo - cap_c, L_c.lo)  # an end at a limit: the domain cuts there
+    b_hi = np.where(L_c.cut_hi, L_c.hi + cap_c, L_c.hi)
+
+    # where each calibration line is in the box, the slab and (under check) the input limits:
+    # the set's domain there
+    c_k = L_c.R @ n[rest]
+    l1, l2 = limit_interval(L_c.R)
+    d_lo = np.maximum(np.maximum(ts[0], c_k - abs(n[k])), l1)
+    d_hi = np.minimum(np.minimum(ts[-1], c_k + abs(n[k])), l2)
+
+    def outside_share(a, lam):
+        w = np.where(L_c.void, 0.0, np.sqrt(np.clip(a * s_c - lam, 0.0, None)))
+        lo, hi = np.maximum(m_c - w, d_lo), np.minimum(m_c + w, d_hi)
+        length = np.clip(hi - lo, 0.0, None)
+        inter = np.where(L_c.has, np.clip(np.minimum(hi, b_hi) - np.maximum(lo, b_lo), 0, None), 0.0)
+        total = float(length.sum())
+        return float((length - inter).sum()) / total if total > 0 else 0.0
+
+    best, aim = None, AIM * epsilon
     for a in SHRINK:
         need = needs(L_c, cm, cs, a)
-        lam_a = max(0.0, float(need.max()) if need.size else 0.0)
+        lam_max = max(0.0, float(need.max()) if need.size else 0.0)
+        lam_a = (
+            lam_max
+            if check_inputs
+            else next(
+                (lam for lam in np.r_[0.0, np.sort(need[need > 0])] if outside_share(a, lam) <= aim),
+                lam_max,
+            )
+        )
         w = np.sqrt(np.clip(a * s_f - lam_a, 0.0, None))
         inter = np.clip(np.minimum(m_f + w, Lh.hi) - np.maximum(m_f - w, Lh.lo), 0, None)
         cover = float(inter.sum() / max((Lh.hi - Lh.lo).sum(), 1e-300))
         if best is None or cover > best[0]:
             best = (cover, a, lam_a)
     _, a_best, lam = best
+    calibration = {
+        "lines": int(L_c.R.shape[0]),
+        "rescanned": int(again.size),
+        "shrink": float(a_best),
+        "shift": float(lam),
+        "outside_estimate": outside_share(a_best, lam),
+        "outside_aim": None if check_inputs else aim,
+        "degree_m": deg_m,
+    }
     cs = cs * a_best
     L_all = L_f.join(L_c)
     L_all = L_all.take(L_all.has)
@@ -435,7 +527,9 @@ def statistical_certificate(
         level = float(min(level, v_bad.min() - 0.05 * abs(v_bad.min()) - 1e-12))
     # no test passed: no certificate (a set with failures among its draws vouches for nothing)
     reason = (
-        "the fitted set is empty"
+        f"fewer than {N:,} states were found inside the fitted set in {DRAWS * N:,} uniform draws "
+        "from its domain: the set is empty, or too small a part of its domain for rejection "
+        "sampling (no test could be run)"
         if empty
         else f"the fitted set failed each of its {ATTEMPTS} tests ({failures} of {N} draws in the last)"
         if failures
@@ -458,7 +552,14 @@ def statistical_certificate(
         slab,
         None if empty else test_X,
         None if empty else test_ok,
+        calibration,
     )
+
+
+def _put(a, idx, v) -> np.ndarray:
+    out = a.copy()
+    out[idx] = v
+    return out
 
 
 def _longest_run(G) -> tuple[np.ndarray, np.ndarray]:
@@ -482,6 +583,10 @@ def in_slab(slab, E) -> np.ndarray:
     return (t >= lo) & (t <= hi)
 
 
+DRAWS = 2000
+"""The rejection sampler gives up after about ``DRAWS``·N draws."""
+
+
 def _draw_inside(exps, coefs, level, xa, box, N, rng, aircraft, controller, check_inputs, slab=None):
     """N states uniform in ``{V ≤ level}`` within the box (and the slab, and the input limits
     under ``check``), by rejection: from the slab's part of the box when a slab is given (the
@@ -493,7 +598,7 @@ def _draw_inside(exps, coefs, level, xa, box, N, rng, aircraft, controller, chec
         k = int(np.argmax(np.abs(nrm * box)))
         rest = [i for i in range(4) if i != k]
         t_lo, t_hi = slab["range"]
-    while kept < N and drawn < 2000 * N:
+    while kept < N and drawn < DRAWS * N:
         m = 200_000
         if slab is None:
             E = (2.0 * rng.random((m, 4)) - 1.0) * box
