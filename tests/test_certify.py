@@ -404,6 +404,18 @@ def test_a_statistical_certificate_passes_its_test_and_states_inside_converge(co
     cert = tu.region_of_attraction(c.aircraft, c, method="statistical", input_policy="ignore", samples=20000)
     assert cert.guarantee == "statistical" and cert.failures == 0 and cert.samples == 8007
     assert cert.epsilon == pytest.approx(math.log(3 / 1e-3) / 8007)
+    # the shift was aimed by the estimated share outside the basin, at most AIM·ε, and is the
+    # set's level unless a failed test shrank it
+    from trustuav.certify.statistical import AIM, DEGREE_M
+
+    cal = cert.info["test"]["calibration"]
+    assert cal["outside_aim"] == pytest.approx(AIM * 1e-3)
+    assert 0.0 <= cal["outside_estimate"] <= cal["outside_aim"]
+    assert 1 <= cal["degree_m"] <= DEGREE_M and cal["lines"] == 2000 and cal["shift"] >= 0.0
+    if cert.info["test"]["attempts"] == 1:
+        assert cert.level == pytest.approx(-cal["shift"])
+    else:
+        assert cert.level < -cal["shift"]
     from trustuav.certify.statistical import _draw_inside
 
     X = _draw_inside(
@@ -437,6 +449,9 @@ def test_a_statistical_certificate_under_check_keeps_its_states_within_the_limit
     c = controllers["G2"]
     cert = tu.region_of_attraction(c.aircraft, c, method="statistical", input_policy="check", samples=20000)
     assert cert.failures == 0 and cert.samples == 8007 and cert.domain["input_limits"]
+    # under check the calibration lines are not uniform: no share of the volume is claimed
+    cal = cert.info["test"]["calibration"]
+    assert cal["outside_estimate"] is None and cal["outside_aim"] is None
     from trustuav.certify.statistical import _draw_inside
 
     X = _draw_inside(

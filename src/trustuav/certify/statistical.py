@@ -440,12 +440,11 @@ def statistical_certificate(
     b_lo = np.where(L_c.cut_lo, L_c.lo - cap_c, L_c.lo)  # an end at a limit: the domain cuts there
     b_hi = np.where(L_c.cut_hi, L_c.hi + cap_c, L_c.hi)
 
-    # where each calibration line is in the box, the slab and (under check) the input limits:
-    # the set's domain there
+    # where each calibration line is in the box and the slab: the set's domain there (the
+    # estimate serves ignore only, where the limits cut nothing)
     c_k = L_c.R @ n[rest]
-    l1, l2 = limit_interval(L_c.R)
-    d_lo = np.maximum(np.maximum(ts[0], c_k - abs(n[k])), l1)
-    d_hi = np.minimum(np.minimum(ts[-1], c_k + abs(n[k])), l2)
+    d_lo = np.maximum(ts[0], c_k - abs(n[k]))
+    d_hi = np.minimum(ts[-1], c_k + abs(n[k]))
 
     def outside_share(a, lam):
         w = np.where(L_c.void, 0.0, np.sqrt(np.clip(a * s_c - lam, 0.0, None)))
@@ -478,7 +477,8 @@ def statistical_certificate(
         "rescanned": int(again.size),
         "shrink": float(a_best),
         "shift": float(lam),
-        "outside_estimate": outside_share(a_best, lam),
+        # under check the lines are not uniform: their lengths estimate no share of the volume
+        "outside_estimate": None if check_inputs else outside_share(a_best, lam),
         "outside_aim": None if check_inputs else aim,
         "degree_m": deg_m,
     }

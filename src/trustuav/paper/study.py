@@ -32,6 +32,7 @@ import numpy as np
 
 from .. import _checks as check
 from ..errors import OutputError, TrustUAVError
+from .report import _frac
 
 __all__ = ["ROA_FILES", "STUDY_FILES", "Study", "run_study"]
 
@@ -361,13 +362,6 @@ def _row(cells) -> str:
     return "<tr>" + "".join(f"<td>{html.escape(str(c))}</td>" for c in cells) + "</tr>"
 
 
-def _pct(x) -> str:
-    """A share as a percentage, by the rule of reproduce's report (``< 0.0001 %`` rather than 0)."""
-    from .report import _frac
-
-    return _frac(x)
-
-
 def _g(x, fmt: str = ".2g") -> str:
     return "–" if x is None else f"{x:{fmt}}"
 
@@ -391,7 +385,7 @@ def _regions_answer(st: Study) -> str:
     parts = []
     for name, e in st.certificates.items():
         got = [
-            f"{k['method']} {k['guarantee']} covers {_pct(k['basin_fraction'])} of its simulated basin"
+            f"{k['method']} {k['guarantee']} covers {_frac(k['basin_fraction'])} of its simulated basin"
             for k in e["certificates"]
         ]
         parts.append(f"{name}'s {', '.join(got)}" if got else f"{name} has no certificate")
@@ -470,8 +464,8 @@ state: they are not covered by these guarantees.</p>"""
                         k["method"],
                         k["guarantee"],
                         f"{k['level']:.4g}",
-                        _pct(k["basin_fraction"]),
-                        _pct(k["box_fraction"]),
+                        _frac(k["basin_fraction"]),
+                        _frac(k["box_fraction"]),
                         f"{k['samples']:,}",
                         f"{k['failures']:,}",
                         _g(k["epsilon"]),
@@ -481,8 +475,8 @@ state: they are not covered by these guarantees.</p>"""
                 )
             )
             cover = (
-                f"The {k['method']} {k['guarantee']} covers {_pct(k['basin_fraction'])} of the simulated "
-                f"basin and {_pct(k['box_fraction'])} of the box"
+                f"The {k['method']} {k['guarantee']} covers {_frac(k['basin_fraction'])} of the simulated "
+                f"basin and {_frac(k['box_fraction'])} of the box"
             )
             if k["guarantee"] == "proof":
                 tail = (
