@@ -198,6 +198,7 @@ def main(argv=None) -> int:
                             "taylor_level",
                             "over_claim",
                             "sos_iterations",
+                            "sdp_solves",
                             "quadratic_seconds",
                             "sos_seconds",
                             "proof_seconds",

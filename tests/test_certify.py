@@ -449,9 +449,13 @@ def test_a_statistical_certificate_under_check_keeps_its_states_within_the_limit
     c = controllers["G2"]
     cert = tu.region_of_attraction(c.aircraft, c, method="statistical", input_policy="check", samples=20000)
     assert cert.failures == 0 and cert.samples == 8007 and cert.domain["input_limits"]
-    # under check the calibration lines are not uniform: no share of the volume is claimed
+    # under check too the shift is aimed by the share outside the basin estimated on uniform
+    # lines in the calibration box, and the set's domain lies within that box
+    from trustuav.certify.statistical import AIM
+
     cal = cert.info["test"]["calibration"]
-    assert cal["outside_estimate"] is None and cal["outside_aim"] is None
+    assert 0.0 <= cal["outside_estimate"] <= cal["outside_aim"] == pytest.approx(AIM * 1e-3)
+    assert np.all(np.asarray(cert.domain["box"]) <= np.asarray(cal["box"]) + 1e-12)
     from trustuav.certify.statistical import _draw_inside
 
     X = _draw_inside(

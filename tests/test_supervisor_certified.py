@@ -235,6 +235,9 @@ def test_certificates_that_are_not_certificates_are_refused(nominal):
     other = _hand_certificate(nominal["G2"], "G4")  # G2's x_a under G4's name
     sup = _supervisor(nominal, [other])
     assert "not this FCM's x_a" in sup.certificates.table(sup.settings)["G4"]
+    empty = _hand_certificate(nominal["G4"], "G4", level=0.0)  # a proof that proved no level
+    sup = _supervisor(nominal, [empty])
+    assert "has no set" in sup.certificates.table(sup.settings)["G4"]
 
 
 def test_mission_certificates_table_is_one_of_path_or_compute(tmp_path):
@@ -261,17 +264,8 @@ def g4_proof(aircraft, controllers):
     cert = tu.proof_certificates(aircraft, {"G4": controllers["G4"]}, budget=30, samples=2000)["G4"]
     assert not isinstance(cert, str), cert
     assert cert.guarantee == "proof" and cert.input_policy == "check"
-    if cert.level <= 0:
-        # the proof's budget is wall-clock time: on a loaded machine the shape search can end
-        # with an empty set, which is then cached; the supervisor refuses it (tested here), and
-        # the rest of the test needs a set
-        sup = _supervisor(fcm_set_of(controllers), {"G4": cert})
-        assert "has no set" in sup.certificates.table(sup.settings)["G4"]
-        pytest.skip(
-            f"G4's proof certificate (budget 30 s) has an empty set (level 0, budget hit: "
-            f"{cert.info.get('proof', {}).get('budget_hit')}), computed on a loaded machine and cached; "
-            "clear the suite's cache (trustuav cache clear) and rerun on a quieter one"
-        )
+    # the budget buys a count of work, not of seconds: the same set on any machine and load
+    assert cert.level > 0
     return cert
 
 

@@ -103,9 +103,9 @@ def region_of_attraction(
         Nominal seconds a proof may take (the quadratic method gives 40 % to shaping P and 60 %
         to the branch-and-bound; sos about 12 % to the quadratic P it starts from, 22 % to the
         SOS program and 40 % to the branch-and-bound; a smaller budget gives a smaller, still
-        proven, set). For ``quadratic`` they buy a fixed amount of work (evaluations and bound
-        calls, :mod:`~trustuav.certify.quadratic`), so its certificate is the same on any
-        machine at any load; ``sos``'s program and re-proof run on the clock.
+        proven, set). They buy a fixed amount of work (for ``quadratic`` evaluations and bound
+        calls, :mod:`~trustuav.certify.quadratic`; for ``sos`` SDP solves and bound calls,
+        :mod:`~trustuav.certify.sos`), so a certificate is the same on any machine at any load.
     basin : Basin, optional
         A basin already flown (same controller, policy and box), to share between methods.
     cache : bool
@@ -221,6 +221,7 @@ def _compute(
             "v_lower_bound": r.min_eig,
             "quadratic_seconds": r.quadratic_seconds,
             "sos_seconds": r.sos_seconds,
+            "sdp_solves": r.solves,
             "proof_seconds": r.proof_seconds,
             "notes": r.notes,
             "rounding": "float64, round-to-nearest: not outward-rounded",
@@ -247,9 +248,8 @@ def _compute(
         # an empty set is no certificate: said, and never cached as one
         raise ArgumentError(
             f"no {method} certificate for {controller.name}: the branch-and-bound proved no level "
-            f"within the budget of {budget:g} s. A search that found no set is not a proof that none "
-            "exists: a larger budget may find one"
-            + ("" if method == "quadratic" else " (sos runs on the clock: a less loaded machine may too)"),
+            f"within its budget ({budget:g} nominal seconds of work). A search that found no set "
+            "is not a proof that none exists: a larger budget may find one",
             "budget",
         )
     seconds = time.perf_counter() - t0

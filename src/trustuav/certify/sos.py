@@ -22,24 +22,28 @@ closed loop, its level then re-proved on the true model by interval branch-and-b
      states (the simulated basin's converging states when given, else the unit ball of z):
      the set is pulled over the basin, whose thin curved shape a quadratic cannot follow.
 
-   Each step keeps the previous V when its SDP fails; the loop ends on its time share.
+   Each step keeps the previous V when its SDP fails; the loop ends when its share of the
+   budget, counted in SDP solves (:data:`SOLVES_PER_SECOND`), is spent.
 4. **Re-proof.** The Taylor model is only a model: its level over-claims. The level is proved
    again on the full nonlinear model by :func:`trustuav.certify._bnb.prove` (kind ``"poly"``: V̇
    = ∇V·f_G over boxes by the interval interpreter, the envelope and, under ``check``, the
    input limits on the whole set, the boxes about x_a by the local Hessian bound), from level
-   :data:`START_LEVEL` (the Taylor model over-claims); a pass that runs out of time starts again
-   from half its level, and a proven level is raised by bisection towards the lowest level
-   refuted (or 1) while time is left. The outer box is ``|z_i| ≤ √(c/ε')``
-   with ``V ≥ ε'|z|²``: Q is projected onto the PSD cone and ε' is the least eigenvalue of its
-   Schur complement on the linear monomials (the minimum of ``m(z)ᵀQm(z)`` over the quadratic
-   monomials left free), which holds for the V written in the certificate. The search starts
-   from a grid of :data:`GRID`⁴ boxes over that box.
+   :data:`START_LEVEL` (the Taylor model over-claims); a pass that runs out of its budget starts
+   again from half its level, and a proven level is raised by bisection towards the lowest level
+   refuted (or 1) while budget is left; the budget is counted in the bound program's calls
+   (:data:`POLY_CALLS_PER_SECOND`), so the certificate is the same on any machine and load.
+   The outer box is ``|z_i| ≤ √(c/ε')`` with ``V ≥ ε'|z|²``: Q is projected onto the PSD
+   cone and ε' is the least eigenvalue of its Schur complement on the linear monomials (the
+   minimum of ``m(z)ᵀQm(z)`` over the quadratic monomials left free), which holds for the V
+   written in the certificate. The search starts from a grid of :data:`GRID`⁴ boxes over that
+   box.
 """
 
 from __future__ import annotations
 
 import math
 import time
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -54,6 +58,14 @@ from . import _poly  # noqa: E402
 from ._bnb import Data, Proof, prove  # noqa: E402
 
 __all__ = ["SOSResult", "sos_certificate", "taylor_model"]
+
+SOLVES_PER_SECOND = 2.0
+"""The SDPs (an s-step's try or a V-step, Clarabel) a nominal second of budget buys (measured
+2026-12-21 on this project's 2-core machine at load ≈ 1: 264 in 133 s on G3)."""
+
+POLY_CALLS_PER_SECOND = 1.1
+"""The re-proof's bound calls (quartic V, 2,048 boxes each) a nominal second buys (measured the
+same run: 466 in 416 s; the quadratic V's calls are about 14 times cheaper)."""
 
 N = 4
 DEG_F = 3
@@ -192,11 +204,17 @@ class SOSResult:
     sos_seconds: float
     proof_seconds: float
     notes: list = field(default_factory=list)
+    solves: int = 0
 
 
 def _solve(prob, cp):
+    """Solve with Clarabel; whether a solution came back ("optimal_inaccurate" counts: every
+    level it leads to is proven again on the true model, so cvxpy's warning about it is
+    silenced here)."""
     try:
-        prob.solve(solver=cp.CLARABEL)
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message="Solution may be inaccurate")
+            prob.solve(solver=cp.CLARABEL)
     except (cp.error.SolverError, ValueError, ArithmeticError):
         return False
     return prob.status in ("optimal", "optimal_inaccurate")
@@ -337,11 +355,19 @@ def sos_certificate(
             cons += [Qk >> 0, G2[rk] @ cp.vec(Qk, order="F") == lhs_k[rk]]
         return cp.Problem(cp.Minimize(0), cons), gam, S, s3
 
-    def s_step(cV, deadline):
+    solves = 0  # the SDPs solved: the SOS loop's budget of work
+    max_solves = max(4, round(0.22 * budget * SOLVES_PER_SECOND))
+
+    def spent() -> bool:
+        return solves >= max_solves
+
+    def s_step(cV):
         prob, gam, S, s3 = s_step_problem(cV)
 
         def feasible(g_):
+            nonlocal solves
             gam.value = g_
+            solves += 1
             ok = _solve(prob, cp)
             return (ok, (np.array(S.value), np.array(s3.value))) if ok else (False, None)
 
@@ -357,12 +383,12 @@ def sos_certificate(
                 if sol_lo is not None:
                     break
                 g_ *= 0.25
-            if time.perf_counter() > deadline:
+            if spent():
                 break
         if sol_lo is None:
             return 0.0, None
         for _ in range(7):
-            if hi is None or time.perf_counter() > deadline or hi / lo < 1.1:
+            if hi is None or spent() or hi / lo < 1.1:
                 break
             mid = math.sqrt(lo * hi)
             ok, sol = feasible(mid)
@@ -374,6 +400,8 @@ def sos_certificate(
 
     # ---- V-step: multipliers fixed, level 1
     def v_step(S, s3):
+        nonlocal solves
+        solves += 1
         Qv = cp.Variable((nV, nV), symmetric=True)
         cV = GV @ cp.vec(Qv, order="F")
         s2 = _dict(G1 @ S.reshape(-1, order="F"))
@@ -395,12 +423,11 @@ def sos_certificate(
 
     Qv = E.copy()  # V = |z|²: the quadratic method's P
     cV = GV @ Qv.reshape(-1, order="F")
-    deadline = t1 + 0.22 * budget
     levels: list = []
     best = None  # (score, Qv)
     it = 0
-    while time.perf_counter() < deadline:
-        gam, sol = s_step(cV, deadline)
+    while not spent():
+        gam, sol = s_step(cV)
         levels.append(float(gam))
         if sol is None or not gam > 0:
             notes.append(f"s-step {it}: no multipliers at any level")
@@ -413,7 +440,7 @@ def sos_certificate(
         if best is None or score < best[0]:
             best = (score, Qv.copy())
         it += 1
-        if time.perf_counter() > deadline:
+        if spent():
             break
         Qn = v_step(S, s3)
         if Qn is None:
@@ -441,10 +468,12 @@ def sos_certificate(
     coef = np.array([cV[IDX[e]] for e in V_EXPONENTS])
     d = Data(aircraft.params, controller.gains, xa, T, Tinv, coef)
     t2 = time.perf_counter()
-    proof_deadline = t2 + 0.4 * budget
+    proof_calls = max(1, round(0.4 * budget * POLY_CALLS_PER_SECOND))
+    used = 0  # the bound program's calls: the re-proof's budget of work
     proofs = []
 
-    def run(c0, seconds):
+    def run(c0, calls):
+        nonlocal used
         R = np.full(N, math.sqrt(c0 / min_eig))
         edges = np.linspace(-1.0, 1.0, GRID + 1)
         cells = np.stack(np.meshgrid(*[np.arange(GRID)] * N, indexing="ij"), -1).reshape(-1, N)
@@ -456,24 +485,25 @@ def sos_certificate(
             exponents=V_EXPONENTS,
             outer=R,
             check_inputs=check_inputs,
-            max_seconds=seconds,
+            max_calls=calls,
             start=start,
             v_floor=min_eig,
         )
+        used += pr.calls
         proofs.append(pr)
         return pr
 
     # the Taylor model over-claims (2.5–3× in level, measured on an independent model of this
     # aircraft), and a pass must settle every box of its set: the first pass starts at
-    # START_LEVEL; a pass that runs out of time starts again from half its level, one that ends
+    # START_LEVEL; a pass that runs out of calls starts again from half its level, one that ends
     # proves its level, and the levels between the best proven and the lowest refuted (or the
-    # Taylor-model level 1) are tried by bisection while time is left
+    # Taylor-model level 1) are tried by bisection while calls are left
     best_pr, hi, c_try = None, 1.0, START_LEVEL
     for _ in range(8):
-        left = proof_deadline - time.perf_counter()
-        if left < 2.0:
+        left = proof_calls - used
+        if best_pr is not None and left < 2.0 * POLY_CALLS_PER_SECOND:
             break
-        pr = run(c_try, left if best_pr is None else 0.6 * left)
+        pr = run(c_try, left if best_pr is None else round(0.6 * left))
         if best_pr is None or pr.level > best_pr.level:
             best_pr = pr
         if pr.budget_hit or pr.level < c_try * (1 - 1e-9):
@@ -505,4 +535,5 @@ def sos_certificate(
         t_sos,
         t_p,
         notes,
+        solves,
     )

@@ -18,9 +18,9 @@ it claims more than that, and the set is
 
     ``V(e) = (t − m(r))² − s(r) ≤ −λ``          (a polynomial of degree up to 20 in e)
 
-within a box about x_a (the sampling box, cut to the set's reach: half as far again as the
-fitted basin's states inside the set and the lines' ends), the slab the lines span and, under
-``check``, where the commands are within their limits. Under ``check`` a line's end where the
+within a box about x_a (the calibration box below, cut to the set's reach: half as far again
+as the fitted basin's states inside the set and the lines' ends), the slab the lines span and,
+under ``check``, where the commands are within their limits. Under ``check`` a line's end where the
 commands reach a limit (computed exactly: the commands are affine along a line) bounds nothing,
 since the domain's input-limit cut ends the set there; the fit is asked only to respect the
 other end.
@@ -30,17 +30,20 @@ other end.
 about the basin's states). Three quarters fit ``m`` and ``s``; on the quarter held out, the
 5 % asking for the largest shift each get 6 more lines scanned about them (where the fit is
 weakest), and the fit is redone on all of these. Then M/2 fresh lines, never fitted, drawn
-uniformly (as the test draws its states), set ``a`` and ``λ``: ``s`` is scaled by ``a ≤ 1`` and
-``λ`` is the smallest shift at which the set's share outside the basin, estimated on the fresh
-lines (the length of each line's set interval, within the box and the slab, outside its
-measured basin, over the set intervals' total length: a Monte-Carlo estimate of the volume
-share, since the lines are uniform and the map from (t, r) to e is linear), is at most
-``AIM``·ε; the ``a`` chosen for the most coverage of the fitted lines' basin intervals. A fresh
-line whose scan met no basin where the set is not empty is scanned again, finely, across the
-set's interval (a basin narrower than the scan's step is missed by it). Under ``check`` the
-set is a sliver of the r-box that few uniform lines cross: the fresh lines are drawn as the
-fit's are, and λ is the smallest shift that keeps every one of their set intervals inside its
-measured basin. λ only aims the test; the test alone vouches for the set.
+uniformly (as the test draws its states) within the calibration box (the basin's reach, its
+states' and the lines' ends half as far again; the set's domain is cut to it), set ``a`` and
+``λ``: ``s`` is scaled by ``a ≤ 1`` and ``λ`` is the smallest shift at which the set's share
+outside the basin, estimated on the fresh lines (the length of each line's set interval, within
+the calibration box, the slab and, under ``check``, the commands' limits, outside its measured
+basin, over the set intervals' total length: a Monte-Carlo estimate of the volume share, since
+the lines are uniform and the map from (t, r) to e is linear), is at most ``AIM``·ε; found
+among the lines' own needs, then by bisection between two of them. The ``a`` is chosen for the
+most coverage of the fitted lines' basin intervals. A fresh line whose scan met no basin where
+the set is not empty is scanned again, finely, across the set's interval (a basin narrower than
+the scan's step is missed by it). Under ``check`` too: an earlier rule there, λ keeping every
+calibration line's set interval inside its basin (the lines drawn as the fit's, not uniform),
+left G4's set empty (measured 2026-12-21: G4's basin under ``check`` is 170 of 10⁵ states).
+λ only aims the test; the test alone vouches for the set.
 
 **Where the coverage went** (measured on G3, ``ignore``, 2·10⁴ basin states, 4,000 lines):
 with the earlier fit (degrees 4 and 8, ``s`` fitted to the
@@ -62,8 +65,9 @@ outside, rather than from the one calibration line asking most, 1–2 % more on 
 fresh lines without basin (scanned again, finely) where ``s`` bulges above 0 set λ: the fit's
 weakness is in the empty parts of the slab, not at the basin's edges.
 
-**The test.** ``N = ⌈ln(A/δ)/ε⌉`` states are drawn uniformly inside the set and each is flown
-60 s by the engine. When none fails, ``P(failure) ≤ ε`` at confidence ``1 − δ``: the scenario
+**The test.** ``N = ⌈ln(A/δ)/ε⌉`` states are drawn uniformly inside the set (by rejection
+from a parallelepiped of the domain's slabs: :func:`_draw_inside`) and each is flown 60 s by
+the engine. When none fails, ``P(failure) ≤ ε`` at confidence ``1 − δ``: the scenario
 bound (were the probability of failure above ε, N draws would all pass with probability
 ``(1 − ε)^N < e^{−εN} ≤ δ/A``). A draw that fails makes the set shrink to leave it out, and a
 fresh test runs; at most ``A`` = 3 tests, and δ is split among them (union bound), so the
@@ -72,6 +76,7 @@ confidence holds for the whole procedure. When all ``A`` fail there is no certif
 
 from __future__ import annotations
 
+import itertools
 import math
 import time
 from dataclasses import dataclass
@@ -141,8 +146,9 @@ class StatisticalResult:
     """The fitted polynomial (``exponents``, ``coefficients`` in e), ``level`` (= −λ), the test
     (``samples`` N, ``failures`` in the last test, ``attempts``, ``epsilon``, ``delta``), the
     fit's flights, the time and the domain's half-widths ``domain_box``; ``calibration``: the
-    calibration lines, how many were scanned again, the shrink ``a``, the shift λ and the set's
-    share outside the basin estimated on those lines at (a, λ), against its aim ``AIM``·ε;
+    calibration lines, how many were scanned again, the shrink ``a``, the shift λ, the set's
+    share outside the basin estimated on those lines at (a, λ), against its aim ``AIM``·ε, and
+    the calibration box's half-widths (``box``, the domain lies within it);
     ``ok`` False when the basin was too small to fit, or the set failed every one of its tests
     (``reason``)."""
 
@@ -198,11 +204,6 @@ def _mono(R, exps):
 def _in_basin(aircraft, controller, X, check_inputs):
     conv, within, _ = fly_states(aircraft, controller, X)
     return within if check_inputs else conv
-
-
-def _limits_ok(aircraft, controller, X):
-    u = controller._control(X).reshape(X.shape[0], -1)
-    return ~(aircraft.input_violation(u) > 0).any(axis=1)
 
 
 def statistical_certificate(
@@ -414,13 +415,14 @@ def statistical_certificate(
     )
     L_f = L_a.join(scan(R_add))
     cm, cs = fit(L_f)
-    # calibration lines uniform in r (as the test's draws are): their set and basin lengths are
-    # then a plain Monte-Carlo estimate of the set's share outside the basin. Under check the
-    # set is a sliver of the r-box that few uniform lines cross, so the estimate would rest on
-    # a handful of them: the lines are drawn as the fit's are (half about the basin's states)
-    # and λ keeps every line's set interval inside its basin
+    # calibration lines uniform in r (as the test's draws are) within the calibration box (the
+    # basin's reach, half as far again: the set's domain is cut to it): their set and basin
+    # lengths are then a Monte-Carlo estimate of the set's share outside the basin
+    Lb = L_f.take(L_f.has)
+    Yb = np.concatenate([Y[inside], to_y(Lb.lo, Lb.R), to_y(Lb.hi, Lb.R)])
+    cal_half = np.minimum(1.0, 1.5 * np.abs(Yb).max(axis=0) + 1e-9)
     m_cal = int(CALIBRATION * M)
-    L_c = scan(draw_r(m_cal) if check_inputs else 2.0 * rng.random((m_cal, 3)) - 1.0)
+    L_c = scan(cal_half[rest] * (2.0 * rng.random((m_cal, 3)) - 1.0))
     # (a, λ): at each a the smallest λ whose set's share outside the basin, estimated on the
     # calibration lines, is at most AIM·ε; the a whose set covers most of the fit lines' basin
     # intervals
@@ -440,11 +442,12 @@ def statistical_certificate(
     b_lo = np.where(L_c.cut_lo, L_c.lo - cap_c, L_c.lo)  # an end at a limit: the domain cuts there
     b_hi = np.where(L_c.cut_hi, L_c.hi + cap_c, L_c.hi)
 
-    # where each calibration line is in the box and the slab: the set's domain there (the
-    # estimate serves ignore only, where the limits cut nothing)
+    # where each calibration line is in the calibration box, the slab and (under check) the
+    # commands' limits: the set's domain there
     c_k = L_c.R @ n[rest]
-    d_lo = np.maximum(ts[0], c_k - abs(n[k]))
-    d_hi = np.minimum(ts[-1], c_k + abs(n[k]))
+    l1, l2 = limit_interval(L_c.R)
+    d_lo = np.maximum(np.maximum(ts[0], c_k - abs(n[k]) * cal_half[k]), l1)
+    d_hi = np.minimum(np.minimum(ts[-1], c_k + abs(n[k]) * cal_half[k]), l2)
 
     def outside_share(a, lam):
         w = np.where(L_c.void, 0.0, np.sqrt(np.clip(a * s_c - lam, 0.0, None)))
@@ -458,14 +461,7 @@ def statistical_certificate(
     for a in SHRINK:
         need = needs(L_c, cm, cs, a)
         lam_max = max(0.0, float(need.max()) if need.size else 0.0)
-        lam_a = (
-            lam_max
-            if check_inputs
-            else next(
-                (lam for lam in np.r_[0.0, np.sort(need[need > 0])] if outside_share(a, lam) <= aim),
-                lam_max,
-            )
-        )
+        lam_a = _smallest_shift(lambda lam, a=a: outside_share(a, lam) <= aim, need, lam_max)
         w = np.sqrt(np.clip(a * s_f - lam_a, 0.0, None))
         inter = np.clip(np.minimum(m_f + w, Lh.hi) - np.maximum(m_f - w, Lh.lo), 0, None)
         cover = float(inter.sum() / max((Lh.hi - Lh.lo).sum(), 1e-300))
@@ -477,10 +473,10 @@ def statistical_certificate(
         "rescanned": int(again.size),
         "shrink": float(a_best),
         "shift": float(lam),
-        # under check the lines are not uniform: their lengths estimate no share of the volume
-        "outside_estimate": None if check_inputs else outside_share(a_best, lam),
-        "outside_aim": None if check_inputs else aim,
+        "outside_estimate": outside_share(a_best, lam),
+        "outside_aim": aim,
         "degree_m": deg_m,
+        "box": (cal_half * box).tolist(),
     }
     cs = cs * a_best
     L_all = L_f.join(L_c)
@@ -503,7 +499,7 @@ def statistical_certificate(
     near = E_in[inside & (_poly.evaluate(exps, coefs, E_in) <= -lam)]
     ends = np.concatenate([to_y(L_all.lo, L_all.R), to_y(L_all.hi, L_all.R)]) * box
     reach = np.abs(np.concatenate([near, ends])).max(axis=0) if near.size + ends.size else box
-    dbox = np.minimum(box, 1.5 * reach + 1e-9)
+    dbox = np.minimum(cal_half * box, 1.5 * reach + 1e-9)
     slab = {"normal": (n / box).tolist(), "range": [float(t_lo - pad), float(t_hi + pad)]}
     # --- the scenario test
     N = scenario_samples(epsilon, delta)
@@ -556,6 +552,24 @@ def statistical_certificate(
     )
 
 
+def _smallest_shift(ok, need, lam_max, steps: int = 40) -> float:
+    """The smallest λ ≥ 0 with ``ok(λ)``: the first of 0 and the lines' needs (where a line's
+    set interval leaves its basin) that passes, then bisection between it and the need before
+    it (a line's share outside its basin shrinks continuously between needs); ``lam_max`` when
+    none passes."""
+    cands = np.r_[0.0, np.sort(need[need > 0])]
+    j = next((i for i, lam in enumerate(cands) if ok(lam)), None)
+    if j is None:
+        return lam_max
+    if j == 0:
+        return 0.0
+    bad, good = float(cands[j - 1]), float(cands[j])
+    for _ in range(steps):
+        mid = 0.5 * (bad + good)
+        bad, good = (bad, mid) if ok(mid) else (mid, good)
+    return good
+
+
 def _put(a, idx, v) -> np.ndarray:
     out = a.copy()
     out[idx] = v
@@ -576,41 +590,66 @@ def _longest_run(G) -> tuple[np.ndarray, np.ndarray]:
     return first, last
 
 
-def in_slab(slab, E) -> np.ndarray:
-    """Whether each row of ``E`` (deviations from x_a) lies in the slab ``lo ≤ n·e ≤ hi``."""
-    t = np.asarray(E, float) @ np.asarray(slab["normal"], float)
-    lo, hi = slab["range"]
-    return (t >= lo) & (t <= hi)
-
-
 DRAWS = 2000
 """The rejection sampler gives up after about ``DRAWS``·N draws."""
 
 
+def _domain_slabs(xa, box, aircraft, controller, check_inputs, slab):
+    """The set's domain as slabs ``lo ≤ a·e ≤ hi`` (rows of ``A``): the box's four, the thin
+    slab's, and under ``check`` one for each command with a finite limit (the commands are
+    affine in the state; an infinite end stays infinite)."""
+    rows, lo, hi = list(np.eye(4)), list(-np.asarray(box, float)), list(np.asarray(box, float))
+    if slab is not None:
+        rows.append(np.asarray(slab["normal"], float))
+        lo.append(float(slab["range"][0]))
+        hi.append(float(slab["range"][1]))
+    if check_inputs:
+        G = np.asarray(controller.gain, float).reshape(-1, 4)
+        x_ref = np.asarray(controller.x_ref, float)
+        u0 = np.asarray(controller.u_ref, float) - G @ (np.asarray(xa, float) - x_ref)
+        u_lo, u_hi = np.asarray(aircraft.u_lower, float), np.asarray(aircraft.u_upper, float)
+        for i in range(G.shape[0]):  # u_i = u0_i − G_i·e within [u_lo, u_hi]
+            if (np.isfinite(u_lo[i]) or np.isfinite(u_hi[i])) and np.any(G[i] != 0.0):
+                rows.append(-G[i])
+                lo.append(float(u_lo[i] - u0[i]))
+                hi.append(float(u_hi[i] - u0[i]))
+    return np.array(rows), np.array(lo), np.array(hi)
+
+
+def _proposal(A, lo, hi):
+    """Of the domain's slabs, the four (independent) whose intersection, a parallelepiped, has
+    the least volume ``Π widths / |det|``: the sampler draws uniformly in it."""
+    best = None
+    finite = np.isfinite(hi - lo)
+    for idx in itertools.combinations(np.nonzero(finite)[0], 4):
+        det = abs(np.linalg.det(A[list(idx)]))
+        if det < 1e-9 * np.prod(np.linalg.norm(A[list(idx)], axis=1)):
+            continue
+        vol = float(np.prod(hi[list(idx)] - lo[list(idx)])) / det
+        if best is None or vol < best[0]:
+            best = (vol, list(idx))
+    return best[1]
+
+
 def _draw_inside(exps, coefs, level, xa, box, N, rng, aircraft, controller, check_inputs, slab=None):
     """N states uniform in ``{V ≤ level}`` within the box (and the slab, and the input limits
-    under ``check``), by rejection: from the slab's part of the box when a slab is given (the
-    thin coordinate uniform in its range, the three others uniform in the box: a linear map of
-    a box, so uniform in e), else from the box."""
+    under ``check``), by rejection from a parallelepiped that holds the whole domain: of the
+    domain's slabs (the box's, the thin slab's, under ``check`` the commands' limits), the four
+    whose intersection is smallest. Uniform in that parallelepiped (a linear map of a box),
+    conditioned on the set: uniform in the set. A command's limits, when both are finite and the
+    gains swing it across them within a small part of the box, make a thinner proposal than the
+    box (for the paper's FCMs, 1.0–1.2 times smaller: C_T has no upper limit)."""
+    A, lo, hi = _domain_slabs(xa, box, aircraft, controller, check_inputs, slab)
+    sel = _proposal(A, lo, hi)
+    A_inv = np.linalg.inv(A[sel])
     out, kept, drawn = [], 0, 0
-    if slab is not None:
-        nrm = np.asarray(slab["normal"], float)
-        k = int(np.argmax(np.abs(nrm * box)))
-        rest = [i for i in range(4) if i != k]
-        t_lo, t_hi = slab["range"]
     while kept < N and drawn < DRAWS * N:
         m = 200_000
-        if slab is None:
-            E = (2.0 * rng.random((m, 4)) - 1.0) * box
-        else:
-            E = np.empty((m, 4))
-            E[:, rest] = (2.0 * rng.random((m, 3)) - 1.0) * box[rest]
-            t = t_lo + (t_hi - t_lo) * rng.random(m)
-            E[:, k] = (t - E[:, rest] @ nrm[rest]) / nrm[k]
-            E = E[np.abs(E[:, k]) <= box[k]]
+        Z = lo[sel] + (hi[sel] - lo[sel]) * rng.random((m, 4))
+        E = Z @ A_inv.T
+        W = E @ A.T
+        E = E[np.all((W >= lo) & (W <= hi), axis=1)]
         drawn += m
-        if check_inputs:
-            E = E[_limits_ok(aircraft, controller, xa + E)]
         E = E[_poly.evaluate(exps, coefs, E) <= level]
         out.append(xa + E)
         kept += E.shape[0]

@@ -566,8 +566,8 @@ def roa_entries(
     aircraft: Aircraft, controllers: dict, *, samples: int = ROA_SAMPLES, budget: float = ROA_BUDGET
 ):
     """Regions of attraction of each controller about its x_a, input limits enforced
-    (``check``): a quadratic proof certificate and a statistical one, measured against a basin
-    of ``samples`` flown states, and the V–α / θ–q slices through x_a
+    (``check``): a certificate by each of :data:`ROA_METHODS` (the quadratic proof), measured
+    against a basin of ``samples`` flown states, and the V–α / θ–q slices through x_a
     (:func:`~trustuav.certify.figures.slice_basins`). Everything is cached
     (:func:`~trustuav.certify.region_of_attraction`, the basin, the slices).
 

@@ -1,0 +1,60 @@
+"""The statistical certificate's pieces that need no flight: the test's sampler (uniform in the
+set and its domain, against plain rejection from the box) and the shift's search. Fast: the
+certificate itself, which flies the basin and the test, is in ``test_certify.py`` (slow)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from trustuav.certify import _poly
+
+
+@pytest.mark.parametrize("check_inputs", [False, True])
+def test_the_sampler_draws_uniformly_in_the_set_and_its_domain(controllers, check_inputs):
+    # the statistical test's draws come from a parallelepiped of the domain's slabs (the box's,
+    # the thin slab's, the commands' limits): conditioned on the set, uniform in it. Against a
+    # plain rejection from the box, filtered by the same domain, on an ellipsoid cut by them
+    from scipy.stats import ks_2samp
+
+    from trustuav.certify.statistical import _domain_slabs, _draw_inside, _proposal
+
+    c = controllers["G3"]
+    xa = np.asarray(c.x_ref, float)
+    box = np.array([5.0, 0.25, 0.5, 2.0])
+    exps = [[2 * int(i == j) for i in range(4)] for j in range(4)]
+    coefs = (1.0 / box**2).tolist()
+    slab = {"normal": (np.array([0.3, -1.0, 0.2, 0.05]) / box).tolist(), "range": [-0.3, 0.2]}
+    A, lo, hi = _domain_slabs(xa, box, c.aircraft, c, check_inputs, slab)
+    assert A.shape[0] == (7 if check_inputs else 5)  # the box's 4, the slab, each command's limits
+    sel = _proposal(A, lo, hi)
+    if check_inputs:  # the commands' limits are thinner than the box: the proposal uses one
+        assert max(sel) >= 5
+    rng = np.random.default_rng(1)
+    X = _draw_inside(exps, coefs, 0.5, xa, box, 3000, rng, c.aircraft, c, check_inputs, slab)
+    assert X.shape == (3000, 4)
+    E = X - xa
+    rng = np.random.default_rng(2)
+    Y = (2.0 * rng.random((4_000_000, 4)) - 1.0) * box
+    W = Y @ A.T
+    Y = Y[np.all((W >= lo) & (W <= hi), axis=1) & (_poly.evaluate(exps, coefs, Y) <= 0.5)]
+    assert Y.shape[0] > 3000
+    for E_, tag in ((E, "sampler"), (Y, "plain")):
+        W_ = E_ @ A.T
+        assert np.all((W_ >= lo - 1e-12) & (W_ <= hi + 1e-12)), tag
+    if check_inputs:
+        u = c.control(X)
+        assert np.all((u >= c.aircraft.u_lower) & (u <= c.aircraft.u_upper))
+    for j in range(4):
+        assert ks_2samp(E[:, j], Y[:, j]).pvalue > 1e-4, j
+
+
+def test_the_smallest_shift_is_found_between_the_needs():
+    from trustuav.certify.statistical import _smallest_shift
+
+    need = np.array([-1.0, 0.2, 0.5, 0.9])
+    assert _smallest_shift(lambda lam: lam >= 0.0, need, 0.9) == 0.0
+    assert _smallest_shift(lambda lam: lam >= 0.5, need, 0.9) == pytest.approx(0.5)
+    assert _smallest_shift(lambda lam: lam >= 0.37, need, 0.9) == pytest.approx(0.37, abs=1e-9)
+    assert _smallest_shift(lambda lam: lam >= 0.37, need, 0.9) >= 0.37  # always on the passing side
+    assert _smallest_shift(lambda lam: False, need, 0.9) == 0.9
