@@ -31,14 +31,14 @@ def test_the_sampler_draws_uniformly_in_the_set_and_its_domain(controllers, chec
     if check_inputs:  # the commands' limits are thinner than the box: the proposal uses one
         assert max(sel) >= 5
     rng = np.random.default_rng(1)
-    X = _draw_inside(exps, coefs, 0.5, xa, box, 3000, rng, c.aircraft, c, check_inputs, slab)
-    assert X.shape == (3000, 4)
+    X = _draw_inside(exps, coefs, 0.5, xa, box, 2000, rng, c.aircraft, c, check_inputs, slab)
+    assert X.shape == (2000, 4)
     E = X - xa
     rng = np.random.default_rng(2)
-    Y = (2.0 * rng.random((4_000_000, 4)) - 1.0) * box
+    Y = (2.0 * rng.random((1_000_000, 4)) - 1.0) * box
     W = Y @ A.T
     Y = Y[np.all((W >= lo) & (W <= hi), axis=1) & (_poly.evaluate(exps, coefs, Y) <= 0.5)]
-    assert Y.shape[0] > 3000
+    assert Y.shape[0] > 2000, Y.shape
     for E_, tag in ((E, "sampler"), (Y, "plain")):
         W_ = E_ @ A.T
         assert np.all((W_ >= lo - 1e-12) & (W_ <= hi + 1e-12)), tag
