@@ -4,7 +4,10 @@ on the full model by interval branch-and-bound.
 Checked against independent computations: the polynomial written in the certificate (in
 ``e = x − x_a``, evaluated by numpy) is positive at sampled states and decreases along the
 engine's closed loop at states sampled inside the set; states drawn uniformly inside the set and
-flown 60 s converge to x_a; the Taylor model matches the closed loop near x_a to third order.
+flown 60 s converge to x_a; the Taylor model matches the closed loop near x_a to third order; the
+branch-and-bound's bounds of a quartic V (V̇ = ∇V·ż and its Hessian by the product rule from
+enclosures of V's and ż's derivatives) hold the point values ``jax.grad`` and ``jax.hessian`` give
+at states sampled in each box.
 """
 
 from __future__ import annotations
@@ -13,8 +16,11 @@ import numpy as np
 import pytest
 
 import trustuav as tu
+from trustuav.analysis.equilibria import auxiliary_equilibrium
 from trustuav.certify import _poly
+from trustuav.certify._bnb import _V, Data, _Vdot, bounds_batch
 from trustuav.certify.basin import fly_states
+from trustuav.certify.sos import V_EXPONENTS
 from trustuav.engine._config import jax_module
 
 jax = jax_module()
@@ -113,3 +119,36 @@ def test_the_taylor_model_matches_the_closed_loop_to_third_order(controllers):
         errs.append(np.abs(true - model).max())
     # the remainder is of fourth order: halving the step divides it by about 16
     assert errs[1] < errs[0] / 8
+
+
+def test_polynomial_bounds_enclose_vdot_its_hessian_and_v_at_sampled_states(controllers):
+    c = controllers["G3"]
+    xa = np.asarray(auxiliary_equilibrium(c).state, float)
+    rng = np.random.default_rng(3)
+    T = np.diag([1.0, 0.02, 0.05, 0.1])
+    coef = np.array(
+        [
+            1.0 if sum(e) == 2 and max(e) == 2 else (0.05 * rng.normal() if sum(e) > 2 else 0.0)
+            for e in V_EXPONENTS
+        ]
+    )
+    d = Data(c.aircraft.params, c.gains, xa, T, np.linalg.inv(T), coef)
+    B = 64
+    lo = rng.uniform(-1.0, 0.8, (B, 4))
+    hi = lo + rng.uniform(0.01, 0.2, (B, 4))
+    b = bounds_batch(d, lo, hi, kind="poly", exponents=V_EXPONENTS)
+    Vd = lambda z: _Vdot(z, d, "poly", V_EXPONENTS)  # noqa: E731
+    V = lambda z: _V(z, d, "poly", V_EXPONENTS)  # noqa: E731
+    pts = lo[:, None] + (hi - lo)[:, None] * rng.random((B, 20, 4))
+    flat = pts.reshape(-1, 4)
+    vd = np.asarray(jax.vmap(Vd)(flat)).reshape(B, 20)
+    hv = np.asarray(jax.vmap(jax.hessian(Vd))(flat)).reshape(B, 20, 4, 4)
+    v = np.asarray(jax.vmap(V)(flat)).reshape(B, 20)
+    tol = 1e-9
+    assert np.all(vd <= np.asarray(b.vdot_hi)[:, None] + tol)
+    assert np.all(hv >= np.asarray(b.h_lo)[:, None] - tol) and np.all(hv <= np.asarray(b.h_hi)[:, None] + tol)
+    assert np.all(v >= np.asarray(b.v_lo)[:, None] - tol) and np.all(v <= np.asarray(b.v_hi)[:, None] + tol)
+    # and they are not vacuous: V̇'s bound within a box's spread of the values sampled in it
+    spread = vd.max(axis=1) - vd.min(axis=1)
+    assert np.all(np.isfinite(np.asarray(b.vdot_hi)))
+    assert np.median((np.asarray(b.vdot_hi) - vd.max(axis=1)) / np.maximum(spread, 1e-12)) < 10.0

@@ -58,3 +58,24 @@ def test_the_smallest_shift_is_found_between_the_needs():
     assert _smallest_shift(lambda lam: lam >= 0.37, need, 0.9) == pytest.approx(0.37, abs=1e-9)
     assert _smallest_shift(lambda lam: lam >= 0.37, need, 0.9) >= 0.37  # always on the passing side
     assert _smallest_shift(lambda lam: False, need, 0.9) == 0.9
+
+
+@pytest.mark.parametrize("name", ["G1", "G3"])
+def test_the_command_slabs_say_what_the_commands_say(controllers, name):
+    # the one statement of "the commands are affine in the state" (the domains, the fit, the
+    # sampler and the SOS margins use it): against the controller's own commands
+    from trustuav.analysis.equilibria import auxiliary_equilibrium
+    from trustuav.certify.certificate import command_slabs
+
+    c = controllers[name]
+    xa = np.asarray(auxiliary_equilibrium(c).state, float)
+    box = np.array([5.0, 0.25, 0.5, 2.0])
+    X = xa + (2.0 * np.random.default_rng(4).random((20_000, 4)) - 1.0) * box
+    u = c.control(X)
+    within = np.all((u >= c.aircraft.u_lower) & (u <= c.aircraft.u_upper), axis=1)
+    assert 0 < within.sum() < len(X)  # both sides met
+    for about in (None, xa):
+        A, lo, hi = command_slabs(c.aircraft, c, about)
+        s = (X - (c.x_ref if about is None else about)) @ A.T
+        np.testing.assert_allclose(s, u - c.control(c.x_ref if about is None else about), atol=1e-12)
+        assert np.array_equal(np.all((s >= lo) & (s <= hi), axis=1), within)

@@ -8,9 +8,14 @@ Each box ``Z`` of ``z`` is bounded by the interval interpreter
 (:mod:`trustuav.engine._interval`) run on the engine's own closed loop
 ``f_G(x) = f(x, u_ref − G (x − x_ref))``:
 
-- ``V̇(z) = ∇V · f_G`` over ``Z`` by the smaller of its plain interval enclosure and its
+- ``V̇(z) = ∇V · f_G`` over ``Z`` by the smallest of its plain interval enclosure, its
   mean-value form ``V̇(z_c) + Σ_i sup|∂V̇/∂z_i (Z)| · r_i`` (``z_c`` the centre, ``r`` the
-  half-widths; the gradient's enclosure is the interpreter run on ``jax.grad`` of V̇);
+  half-widths) and a second-order form with V̇'s Hessian enclosure. For a quadratic V the
+  enclosures of V̇'s gradient and Hessian are the interpreter run on ``jax.grad`` and
+  ``jax.hessian`` of V̇; for a polynomial V they are joined by the product rule from enclosures
+  of V's derivatives (to third order) and ż's (to second), in a program of their own
+  (:func:`_vdot_derivs`), which is tighter on every box measured and, compiled apart, about 7
+  times cheaper;
 - the envelope margins and (policy ``check``) the input margins of the box's x-hull;
 - ``V`` itself (lower and upper bounds), to tell boxes outside the set.
 
@@ -225,15 +230,63 @@ def _taylor_model(d: Data, zc, r):
     return vdc + qmax + w @ rho
 
 
-def _bound_one(d: Data, zlo, zhi, *, kind, exponents):
+def _zdot(z, d: Data):
+    return d.Tinv @ closed_loop(d.p, d.g, d.xa + d.T @ z)
+
+
+def _zdot_derivs(z, d: Data):
+    """``ż``, its Jacobian ``J[i, j] = ∂ż_i/∂z_j`` and Hessians ``H[i, j, k] = ∂²ż_i/∂z_j∂z_k``."""
+    return _zdot(z, d), jax.jacfwd(_zdot)(z, d), jax.hessian(_zdot)(z, d)
+
+
+def _V_derivs(z, d: Data, exponents):
+    """V's gradient, Hessian and third derivatives (a polynomial V)."""
+    V = lambda z: _V(z, d, "poly", exponents)  # noqa: E731
+    return jax.grad(V)(z), jax.hessian(V)(z), jax.jacfwd(jax.hessian(V))(z)
+
+
+def _vdot_derivs(gV, HV, TV, zd, J, H):
+    """``V̇ = ∇V·ż``, its gradient and its Hessian from the derivatives of V and of ż, by the
+    product rule, written elementwise (each product an interval product when run through the
+    interpreter):
+
+    ``∂_j V̇ = Σ_i ∂_ij V ż_i + ∂_i V ∂_j ż_i``,
+    ``∂_jk V̇ = Σ_i ∂_ijk V ż_i + ∂_ij V ∂_k ż_i + ∂_ik V ∂_j ż_i + ∂_i V ∂_jk ż_i``."""
+    vd = jnp.sum(gV * zd)
+    g = jnp.sum(HV * zd[:, None], axis=0) + jnp.sum(J * gV[:, None], axis=0)
+    A = jnp.sum(HV[:, :, None] * J[:, None, :], axis=0)  # A_jk = Σ_i ∂_ij V ∂_k ż_i
+    Hv = jnp.sum(TV * zd[:, None, None], axis=0) + A + A.T + jnp.sum(gV[:, None, None] * H, axis=0)
+    return vd, g, Hv
+
+
+def _derivs_batch(d: Data, zlo, zhi, *, exponents):
+    """The enclosures over each box ``[zlo, zhi]`` (B, 4) of ż's derivatives
+    (:func:`_zdot_derivs`) and of V's (:func:`_V_derivs`): the expensive part of a polynomial
+    V's bounds, compiled as a program of its own (fused with the rest, XLA's CPU backend ran the
+    whole about 7 times slower, measured 2026-12-21)."""
+
+    def one(a, b):
+        Z = Interval(a, b)
+        return interval_eval(_zdot_derivs, Z, d), interval_eval(lambda z, d: _V_derivs(z, d, exponents), Z, d)
+
+    return jax.vmap(one)(zlo, zhi)
+
+
+def _bound_one(d: Data, zlo, zhi, derivs=None, *, kind, exponents):
+    """:class:`Bounds` of one box; for a polynomial V, ``derivs`` are its enclosures from
+    :func:`_derivs_batch`."""
     Z = Interval(zlo, zhi)
     zc, r = 0.5 * (zlo + zhi), 0.5 * (zhi - zlo)
     V = lambda z, d: _V(z, d, kind, exponents)  # noqa: E731
     Vd = lambda z, d: _Vdot(z, d, kind, exponents)  # noqa: E731
     v_iv = interval_eval(V, Z, d)
-    vd_iv = interval_eval(Vd, Z, d)
-    gvd = interval_eval(jax.grad(Vd), Z, d)
-    H = interval_eval(jax.hessian(Vd), Z, d)
+    if kind == "poly":  # V̇ = ∇V·ż and its derivatives by the product rule
+        zd_iv, v_der = derivs
+        vd_iv, gvd, H = interval_eval(_vdot_derivs, *v_der, *zd_iv)
+    else:
+        vd_iv = interval_eval(Vd, Z, d)
+        gvd = interval_eval(jax.grad(Vd), Z, d)
+        H = interval_eval(jax.hessian(Vd), Z, d)
     v_c, vd_c = V(zc, d), Vd(zc, d)
     g_c = jax.grad(Vd)(zc, d)
     # mean-value form
@@ -254,7 +307,7 @@ def _bound_one(d: Data, zlo, zhi, *, kind, exponents):
     vdot_hi = best
     v_lo, v_hi = v_iv.lo, v_iv.hi
     if kind == "poly":  # the mean-value form of V too
-        gv = interval_eval(jax.grad(V), Z, d)
+        gv = derivs[1][0]
         s = jnp.sum(jnp.maximum(jnp.abs(gv.lo), jnp.abs(gv.hi)) * r)
         v_lo, v_hi = jnp.maximum(v_lo, v_c - s), jnp.minimum(v_hi, v_c + s)
     X = interval_eval(lambda z, d: d.xa + d.T @ z, Z, d)  # each component exact (one row of T)
@@ -285,12 +338,29 @@ def _bound_one(d: Data, zlo, zhi, *, kind, exponents):
 
 
 def _bounds_batch(d: Data, zlo, zhi, *, kind="ball", exponents=()):
-    """:class:`Bounds` of each box ``[zlo, zhi]`` (B, 4)."""
+    """:class:`Bounds` of each box ``[zlo, zhi]`` (B, 4) of a quadratic V (kind ``"ball"``)."""
     return jax.vmap(lambda a, b: _bound_one(d, a, b, kind=kind, exponents=exponents))(zlo, zhi)
 
 
-register_export_types(Data, Bounds)
-bounds_batch = kernel(_bounds_batch, "certify_bounds", static=("kind", "exponents"))
+def _poly_bounds_batch(d: Data, zlo, zhi, derivs, *, exponents):
+    """:class:`Bounds` of each box of a polynomial V, from its :func:`_derivs_batch`."""
+    one = lambda a, b, e: _bound_one(d, a, b, e, kind="poly", exponents=exponents)  # noqa: E731
+    return jax.vmap(one)(zlo, zhi, derivs)
+
+
+register_export_types(Data, Bounds, Interval)
+_ball_kernel = kernel(_bounds_batch, "certify_bounds", static=("kind", "exponents"))
+_derivs_kernel = kernel(_derivs_batch, "certify_poly_derivs", static=("exponents",))
+_poly_kernel = kernel(_poly_bounds_batch, "certify_poly_bounds", static=("exponents",))
+
+
+def bounds_batch(d: Data, zlo, zhi, *, kind="ball", exponents=()) -> Bounds:
+    """:class:`Bounds` of each box ``[zlo, zhi]`` (B, 4), by the compiled programs (for a
+    polynomial V, two: its derivatives' enclosures, then the bounds)."""
+    if kind == "ball":
+        return _ball_kernel(d, zlo, zhi, kind=kind, exponents=exponents)
+    derivs = _derivs_kernel(d, zlo, zhi, exponents=exponents)
+    return _poly_kernel(d, zlo, zhi, derivs, exponents=exponents)
 
 
 def local_margin(h_lo, h_hi) -> np.ndarray:

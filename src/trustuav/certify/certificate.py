@@ -142,9 +142,9 @@ class Certificate(ShortRepr):
                 t = (X2 - self.center) @ np.asarray(slab["normal"], float)
                 inside &= (t >= slab["range"][0]) & (t <= slab["range"][1])
             if self.domain.get("input_limits") and self._limits is not None:
-                G, x_ref, u_ref, lo, hi = self._limits
-                u = u_ref - (X2 - x_ref) @ G.T
-                inside &= np.all((u >= lo) & (u <= hi), axis=1)
+                A, x0, lo, hi = self._limits
+                s = (X2 - x0) @ A.T
+                inside &= np.all((s >= lo) & (s <= hi), axis=1)
         return bool(inside[0]) if np.ndim(X) == 1 else inside
 
     # ---- output
@@ -316,19 +316,27 @@ def _inside_domain(cert: Certificate, X, D) -> np.ndarray:
             t, w = E @ n, D @ np.abs(n)
             ok &= (t - w >= slab["range"][0]) & (t + w <= slab["range"][1])
         if dom.get("input_limits") and cert._limits is not None:
-            G, x_ref, u_ref, lo, hi = cert._limits
-            u, w = u_ref - (X - x_ref) @ G.T, D @ np.abs(G).T
-            ok &= np.all((u - w >= lo) & (u + w <= hi), axis=1)
+            A, x0, lo, hi = cert._limits
+            s, w = (X - x0) @ A.T, D @ np.abs(A).T
+            ok &= np.all((s - w >= lo) & (s + w <= hi), axis=1)
     return ok
 
 
+def command_slabs(aircraft, controller, about=None) -> tuple:
+    """The commands' limits as slabs ``lo ≤ A (x − about) ≤ hi``, one row of ``A`` (m, 4) per
+    command: the commands are affine in the state, ``u = u_ref − G (x − x_ref)``, so
+    ``A = −G`` and the bounds are the limits less the commands at ``about`` (default ``x_ref``).
+    An infinite limit stays infinite. The one statement of that rule, for the certificates'
+    domains, the statistical fit and sampler, and the SOS program's margins."""
+    G = np.asarray(controller.gain, float).reshape(-1, 4)
+    x_ref = np.asarray(controller.x_ref, float)
+    x0 = x_ref if about is None else np.asarray(about, float)
+    u0 = np.asarray(controller.u_ref, float) - G @ (x0 - x_ref)
+    return -G, np.asarray(aircraft.u_lower, float) - u0, np.asarray(aircraft.u_upper, float) - u0
+
+
 def limits_of(controller) -> tuple:
-    """``(G, x_ref, u_ref, u_lo, u_hi)``: what a domain's input-limit test needs."""
-    ac = controller.aircraft
-    return (
-        controller.gain,
-        controller.x_ref,
-        controller.u_ref,
-        np.asarray(ac.u_lower, float),
-        np.asarray(ac.u_upper, float),
-    )
+    """``(A, x0, lo, hi)``: the commands' limits as slabs ``lo ≤ A (x − x0) ≤ hi``
+    (:func:`command_slabs` about ``x0 = x_ref``), what a domain's input-limit test needs."""
+    A, lo, hi = command_slabs(controller.aircraft, controller)
+    return A, np.asarray(controller.x_ref, float), lo, hi

@@ -56,6 +56,7 @@ import jax.numpy as jnp  # noqa: E402
 from ..engine._dynamics import closed_loop  # noqa: E402
 from . import _poly  # noqa: E402
 from ._bnb import Data, Proof, prove  # noqa: E402
+from .certificate import command_slabs  # noqa: E402
 
 __all__ = ["SOSResult", "sos_certificate", "taylor_model"]
 
@@ -63,9 +64,11 @@ SOLVES_PER_SECOND = 2.0
 """The SDPs (an s-step's try or a V-step, Clarabel) a nominal second of budget buys (measured
 2026-12-21 on this project's 2-core machine at load ≈ 1: 264 in 133 s on G3)."""
 
-POLY_CALLS_PER_SECOND = 1.1
-"""The re-proof's bound calls (quartic V, 2,048 boxes each) a nominal second buys (measured the
-same run: 466 in 416 s; the quadratic V's calls are about 14 times cheaper)."""
+POLY_CALLS_PER_SECOND = 7.0
+"""The re-proof's bound calls (quartic V, 2,048 boxes each, two compiled programs per call) a
+nominal second buys (measured 2026-12-21 on this machine at load ≈ 2: 230 in 32 s on G3, 214 in
+23 s on G1; before V̇'s derivatives were bounded by the product rule in a program of their own,
+a call cost 6 times as much)."""
 
 N = 4
 DEG_F = 3
@@ -226,13 +229,11 @@ def _margins(aircraft, controller, xa, T, check_inputs):
     rows = []
     Vr, ar = np.asarray(p.V_range, float), np.asarray(p.alpha_range, float)
     rows += [(xa[0] - Vr[0], T[0]), (Vr[1] - xa[0], -T[0]), (xa[1] - ar[0], T[1]), (ar[1] - xa[1], -T[1])]
-    if check_inputs:
-        G = np.asarray(controller.gain, float)
-        ua = np.asarray(controller.u_ref, float) - G @ (xa - np.asarray(controller.x_ref, float))
-        lo, hi = np.asarray(aircraft.u_lower, float), np.asarray(aircraft.u_upper, float)
-        GT = G @ T
-        for j in range(len(ua)):
-            rows += [(ua[j] - lo[j], -GT[j]), (hi[j] - ua[j], GT[j])]
+    if check_inputs:  # lo ≤ A e ≤ hi with e = T z
+        A, lo, hi = command_slabs(aircraft, controller, xa)
+        AT = A @ T
+        for j in range(A.shape[0]):
+            rows += [(-lo[j], AT[j]), (hi[j], -AT[j])]
     # a limit at ±inf (e.g. no upper limit on the thrust) asks nothing
     return [(float(a), np.asarray(b, float)) for a, b in rows if np.isfinite(a)]
 

@@ -85,6 +85,7 @@ import numpy as np
 
 from . import _poly
 from .basin import Basin, fly_states
+from .certificate import command_slabs
 
 __all__ = ["StatisticalResult", "scenario_samples", "statistical_certificate"]
 
@@ -291,8 +292,7 @@ def statistical_certificate(
         return res
 
     if check_inputs:
-        G_u, x_ref, u_ref = controller.gain, controller.x_ref, controller.u_ref
-        u_lo, u_hi = np.asarray(aircraft.u_lower, float), np.asarray(aircraft.u_upper, float)
+        A_u, s_lo, s_hi = command_slabs(aircraft, controller, xa)
     tol_end = 4.0 * (ts[1] - ts[0]) / 2**BISECT
 
     def limit_interval(Rq):
@@ -301,14 +301,14 @@ def statistical_certificate(
         m = Rq.shape[0]
         if not check_inputs:
             return np.full(m, -np.inf), np.full(m, np.inf)
-        x0 = xa + to_y(np.zeros(m), Rq) * box
-        dx = xa + to_y(np.ones(m), Rq) * box - x0
-        u0, du = u_ref - (x0 - x_ref) @ G_u.T, -(dx @ G_u.T)
+        e0 = to_y(np.zeros(m), Rq) * box  # the line e0 + t·de, e = x − x_a
+        de = to_y(np.ones(m), Rq) * box - e0
+        s0, ds = e0 @ A_u.T, de @ A_u.T  # s0 + t·ds within [s_lo, s_hi]
         with np.errstate(divide="ignore", invalid="ignore"):
-            ta, tb = (u_lo - u0) / du, (u_hi - u0) / du
+            ta, tb = (s_lo - s0) / ds, (s_hi - s0) / ds
         inf = np.inf
-        l1 = np.max(np.where(du > 0, ta, np.where(du < 0, tb, np.where(u0 >= u_lo, -inf, inf))), axis=1)
-        l2 = np.min(np.where(du > 0, tb, np.where(du < 0, ta, np.where(u0 <= u_hi, inf, -inf))), axis=1)
+        l1 = np.max(np.where(ds > 0, ta, np.where(ds < 0, tb, np.where(s0 >= s_lo, -inf, inf))), axis=1)
+        l2 = np.min(np.where(ds > 0, tb, np.where(ds < 0, ta, np.where(s0 <= s_hi, inf, -inf))), axis=1)
         return l1, l2
 
     def scan(Rq, T=None):
@@ -604,15 +604,12 @@ def _domain_slabs(xa, box, aircraft, controller, check_inputs, slab):
         lo.append(float(slab["range"][0]))
         hi.append(float(slab["range"][1]))
     if check_inputs:
-        G = np.asarray(controller.gain, float).reshape(-1, 4)
-        x_ref = np.asarray(controller.x_ref, float)
-        u0 = np.asarray(controller.u_ref, float) - G @ (np.asarray(xa, float) - x_ref)
-        u_lo, u_hi = np.asarray(aircraft.u_lower, float), np.asarray(aircraft.u_upper, float)
-        for i in range(G.shape[0]):  # u_i = u0_i − G_i·e within [u_lo, u_hi]
-            if (np.isfinite(u_lo[i]) or np.isfinite(u_hi[i])) and np.any(G[i] != 0.0):
-                rows.append(-G[i])
-                lo.append(float(u_lo[i] - u0[i]))
-                hi.append(float(u_hi[i] - u0[i]))
+        A_u, s_lo, s_hi = command_slabs(aircraft, controller, xa)
+        for a, l, h in zip(A_u, s_lo, s_hi):  # u_i = u_i(x_a) − G_i·e within its limits
+            if (np.isfinite(l) or np.isfinite(h)) and np.any(a != 0.0):
+                rows.append(a)
+                lo.append(float(l))
+                hi.append(float(h))
     return np.array(rows), np.array(lo), np.array(hi)
 
 
