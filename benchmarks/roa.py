@@ -199,6 +199,8 @@ def main(argv=None) -> int:
                             "over_claim",
                             "sos_iterations",
                             "sdp_solves",
+                            "cut_calls",
+                            "cut_counterexample_levels",
                             "quadratic_seconds",
                             "sos_seconds",
                             "proof_seconds",

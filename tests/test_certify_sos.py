@@ -67,6 +67,11 @@ def test_the_sos_certificate_is_a_proof_in_the_contract(sos_cert):
     # the level re-proved on the true model is at most the Taylor model's
     assert 0 < proof["level"] <= proof["taylor_level"]
     assert proof["over_claim"] >= 1.0
+    # the cut passes ran (20 calls each at most) and each met its counterexamples, if any, inside
+    # the Taylor-model set {V ≤ 1}
+    levels = proof["cut_counterexample_levels"]
+    assert levels and 0 < proof["cut_calls"] <= 20 * len(levels)
+    assert all(v is None or 0 < v <= 1.0 for v in levels)
 
 
 def test_the_polynomial_is_positive_definite_at_sampled_states(sos_cert):

@@ -222,6 +222,8 @@ def _compute(
             "quadratic_seconds": r.quadratic_seconds,
             "sos_seconds": r.sos_seconds,
             "sdp_solves": r.solves,
+            "cut_calls": r.cut_calls,
+            "cut_counterexample_levels": [v if np.isfinite(v) else None for v in r.cut_levels],
             "proof_seconds": r.proof_seconds,
             "notes": r.notes,
             "rounding": "float64, round-to-nearest: not outward-rounded",

@@ -18,12 +18,22 @@ closed loop, its level then re-proved on the true model by interval branch-and-b
 
    - **s-step** (V fixed): the largest γ for which the multipliers exist, by bisection (each
      try an SDP in S and the s₃); V is then divided by γ, so the Taylor-model level is 1;
+   - **cut pass** (after each s-step, while its share of the budget lasts): a short
+     branch-and-bound (:data:`CUT_CALLS` calls) of ``{V ≤ 1}`` on the *true* model; each
+     counterexample it meets (a state of the set where the true V̇ ≥ 0), and copies scattered
+     about it (:data:`CUT_JITTER`), becomes a cut ``V̇_true(z_k) ≤ −ε₂|z_k|²`` of every later
+     V-step: linear in V's coefficients, since ż at z_k is a number. The cuts are soft (their
+     mean violation is penalised, :data:`CUT_PENALTY`). Measured on G3 ``ignore`` (2·10⁴ basin states):
+     over its eight passes the lowest counterexample level rose from 0.55 to 0.996, where the
+     Taylor model alone is refuted at 0.50;
    - **V-step** (multipliers fixed, level 1): the V that minimises the mean of V over target
-     states (the simulated basin's converging states when given, else the unit ball of z):
-     the set is pulled over the basin, whose thin curved shape a quadratic cannot follow.
+     states (the simulated basin's converging states when given, else the unit ball of z),
+     subject to the cuts: the set is pulled over the basin, whose thin curved shape a quadratic
+     cannot follow.
 
    Each step keeps the previous V when its SDP fails; the loop ends when its share of the
-   budget, counted in SDP solves (:data:`SOLVES_PER_SECOND`), is spent.
+   budget, counted in SDP solves (:data:`SOLVES_PER_SECOND`), is spent, and the last V is kept
+   (it meets every cut). The cuts only steer the search: what is certified is the re-proof.
 4. **Re-proof.** The Taylor model is only a model: its level over-claims. The level is proved
    again on the full nonlinear model by :func:`trustuav.certify._bnb.prove` (kind ``"poly"``: V̇
    = ∇V·f_G over boxes by the interval interpreter, the envelope and, under ``check``, the
@@ -88,6 +98,14 @@ START_LEVEL = 0.35
 """The level of V (1 on the Taylor model) the re-proof starts from."""
 GRID = 6
 """The branch-and-bound starts from a GRID⁴ grid of boxes over its outer box."""
+CUT_CALLS = 20
+"""Bound calls of each cut pass: after every s-step a short branch-and-bound on the true model at
+the Taylor-model level 1 looks for counterexamples (states of the set where the true V̇ ≥ 0)."""
+CUT_JITTER = (8, 0.03)
+"""Each counterexample is cut with this many copies scattered about it (normal, this σ in z)."""
+CUT_PENALTY = 10.0
+"""The V-step's weight on the mean violation of the cuts (they are soft: a cut the Taylor model
+cannot meet does not make the SDP infeasible)."""
 EPS_VDOT = 1e-4
 """The margin ``−V̇_T ≥ EPS_VDOT |z|²`` asked on the Taylor model."""
 
@@ -187,8 +205,9 @@ class SOSResult:
     """The certificate's V as a polynomial in ``e = x − x_a`` (``exponents``, ``coefficients``)
     and in z (``z_coefficients`` over :data:`V_EXPONENTS`, with ``x = x_a + T z``), its proven
     ``level``, the Taylor-model level (``taylor_level``: 1 by construction, V being scaled to
-    it) and the proofs; the SOS loop's record (``iterations``, ``levels``: γ of each s-step)
-    and the time of each step."""
+    it) and the proofs; the SOS loop's record (``iterations``, ``levels``: γ of each s-step;
+    ``cut_calls``, the cut passes' bound calls, and ``cut_levels``, the lowest level of V at
+    which each met a counterexample, inf for none) and the time of each step."""
 
     exponents: list
     coefficients: list
@@ -208,6 +227,23 @@ class SOSResult:
     proof_seconds: float
     notes: list = field(default_factory=list)
     solves: int = 0
+    cut_calls: int = 0
+    cut_levels: list = field(default_factory=list)
+
+
+def _psd_floor(Qv):
+    """``(Q, ε')``: Q projected onto the PSD cone and ε' with ``V = m(z)ᵀQm(z) ≥ ε'|z|²``, the
+    smallest eigenvalue of the Schur complement ``A − B C⁻¹ Bᵀ`` (Q = [[A, B], [Bᵀ, C]], A on
+    the linear monomials): the minimum over the quadratic monomials w of m(z)ᵀQm(z) with
+    m = [z, w] and w free."""
+    w, U = np.linalg.eigh(0.5 * (Qv + Qv.T))
+    w = np.maximum(w, 1e-9 * max(w.max(), 1e-300))
+    Qv = (U * w) @ U.T
+    A, Bq, C = Qv[:N, :N], Qv[:N, N:], Qv[N:, N:]
+    min_eig = 0.99 * float(np.linalg.eigvalsh(A - Bq @ np.linalg.solve(C, Bq.T)).min())
+    if not min_eig > 0:
+        min_eig = float(np.linalg.eigvalsh(Qv).min())
+    return Qv, min_eig
 
 
 def _solve(prob, cp):
@@ -262,8 +298,8 @@ def sos_certificate(
         proven by the branch-and-bound).
     seed : int
     budget : float
-        Seconds in all: about 12 % for the quadratic P, 22 % for the SOS loop, 40 % for the
-        branch-and-bound (its compilation, once per machine, not counted).
+        Seconds in all: about 12 % for the quadratic P, 22 % for the SOS loop, 20 % for its cut
+        passes, 40 % for the re-proof (the compilation, once per machine, not counted).
     targets : ndarray (M, 4), optional
         States (x, not e) the set should cover, e.g. the simulated basin's converging states;
         the V-step minimises the mean of V over (at most ``n_targets`` of) them.
@@ -399,6 +435,47 @@ def sos_certificate(
                 hi = mid
         return lo, sol_lo
 
+    # ---- cuts: the true model's counterexamples, where the Taylor model misleads the program
+    p_, g_ = aircraft.params, controller.gains
+    zdot_true = jax.jit(
+        jax.vmap(lambda z: jnp.asarray(Tinv) @ closed_loop(p_, g_, jnp.asarray(xa) + jnp.asarray(T) @ z))
+    )
+    vcols = [k for k, e in enumerate(ALL6) if 2 <= sum(e) <= 4]
+    cut_W: list = []  # rows: V̇ on the true model at a cut state, linear in V's coefficients
+    cut_zz: list = []
+    cut_calls = 0  # the cut passes' bound calls
+    max_cut_calls = max(CUT_CALLS, round(0.2 * budget * POLY_CALLS_PER_SECOND))
+    cut_levels: list = []  # the lowest counterexample level each cut pass met (inf: none)
+
+    def cut_pass(Qv_):
+        """A short branch-and-bound of V (level 1) on the true model; its counterexamples (and
+        copies scattered about them) become cuts ``V̇_true(z_k) ≤ −ε|z_k|²`` of the next V-step."""
+        nonlocal cut_calls
+        Qp, floor = _psd_floor(Qv_)
+        cV_ = GV @ Qp.reshape(-1, order="F")
+        d_ = Data(
+            aircraft.params, controller.gains, xa, T, Tinv, np.array([cV_[IDX[e]] for e in V_EXPONENTS])
+        )
+        pr = run_pass(d_, 1.0, floor, CUT_CALLS)
+        cut_calls += pr.calls
+        cut_levels.append(float(pr.counterexample_level))
+        Zc = pr.counterexample_states
+        if Zc.shape[0] == 0:
+            return 0
+        n_copies, sigma = CUT_JITTER
+        J = np.concatenate([Zc] + [Zc + sigma * rng.normal(size=Zc.shape) for _ in range(n_copies)])
+        Zd = np.asarray(zdot_true(J))
+        Wj = np.zeros((J.shape[0], len(ALL6)))
+        for k in vcols:
+            e = ALL6[k]
+            for i in range(N):
+                if e[i]:
+                    de = tuple(e[j] - (j == i) for j in range(N))
+                    Wj[:, k] += e[i] * np.prod(J ** np.asarray(de), axis=1) * Zd[:, i]
+        cut_W.append(Wj)
+        cut_zz.append(np.sum(J**2, axis=1))
+        return J.shape[0]
+
     # ---- V-step: multipliers fixed, level 1
     def v_step(S, s3):
         nonlocal solves
@@ -417,15 +494,38 @@ def sos_certificate(
             lhs_k = m - s3[k] * one + s3[k] * cV
             rk = nz_rows(G2, m, GV, one)
             cons += [Qk >> 0, G2[rk] @ cp.vec(Qk, order="F") == lhs_k[rk]]
-        prob = cp.Problem(cp.Minimize(wt @ cV), cons)
+        obj = wt @ cV
+        if cut_W:
+            Wc, zc = np.concatenate(cut_W), np.concatenate(cut_zz)
+            slack = cp.Variable(Wc.shape[0], nonneg=True)
+            cons += [Wc @ cV <= -EPS_VDOT * zc + slack]
+            obj = obj + CUT_PENALTY * cp.sum(slack) / Wc.shape[0]
+        prob = cp.Problem(cp.Minimize(obj), cons)
         if not _solve(prob, cp):
             return None
         return np.array(Qv.value)
 
+    def run_pass(d_, c0, floor, calls):
+        """The branch-and-bound of ``{V ≤ c0}`` (V ≥ floor·|z|²) from a GRID⁴ grid of boxes."""
+        R = np.full(N, math.sqrt(c0 / floor))
+        edges = np.linspace(-1.0, 1.0, GRID + 1)
+        cells = np.stack(np.meshgrid(*[np.arange(GRID)] * N, indexing="ij"), -1).reshape(-1, N)
+        return prove(
+            d_,
+            c0,
+            kind="poly",
+            exponents=V_EXPONENTS,
+            outer=R,
+            check_inputs=check_inputs,
+            max_calls=calls,
+            start=(edges[cells] * R, edges[cells + 1] * R),
+            v_floor=floor,
+        )
+
     Qv = E.copy()  # V = |z|²: the quadratic method's P
     cV = GV @ Qv.reshape(-1, order="F")
     levels: list = []
-    best = None  # (score, Qv)
+    best = None
     it = 0
     while not spent():
         gam, sol = s_step(cV)
@@ -437,12 +537,12 @@ def sos_certificate(
         cV = cV / gam
         S, s3 = sol
         s3 = s3 * gam
-        score = float(wt @ cV)  # lower is a larger set over the targets
-        if best is None or score < best[0]:
-            best = (score, Qv.copy())
+        best = Qv.copy()  # the last V: each V-step meets the cuts of every pass before it
         it += 1
         if spent():
             break
+        if cut_calls + CUT_CALLS <= max_cut_calls:
+            notes.append(f"cut pass {it}: {cut_pass(Qv)} cut states")
         Qn = v_step(S, s3)
         if Qn is None:
             notes.append(f"V-step {it}: the SDP failed; the last V is kept")
@@ -451,17 +551,9 @@ def sos_certificate(
         cV = GV @ Qv.reshape(-1, order="F")
     if best is None:
         raise np.linalg.LinAlgError("the SOS program found no V on the Taylor model")
-    Qv = best[1]
-    # V ≥ ε'|z|² for the V written down: Q projected onto the PSD cone, then ε' the smallest
-    # eigenvalue of the Schur complement A − B C⁻¹ Bᵀ (Q = [[A, B], [Bᵀ, C]], A on the linear
-    # monomials): min over the quadratic monomials w of m(z)ᵀQm(z) with m = [z, w] free
-    w, U = np.linalg.eigh(0.5 * (Qv + Qv.T))
-    w = np.maximum(w, 1e-9 * max(w.max(), 1e-300))
-    Qv = (U * w) @ U.T
-    A, Bq, C = Qv[:N, :N], Qv[:N, N:], Qv[N:, N:]
-    min_eig = 0.99 * float(np.linalg.eigvalsh(A - Bq @ np.linalg.solve(C, Bq.T)).min())
-    if not min_eig > 0:
-        min_eig = float(np.linalg.eigvalsh(Qv).min())
+    Qv = best
+    # V ≥ ε'|z|² for the V written down
+    Qv, min_eig = _psd_floor(Qv)
     cV = GV @ Qv.reshape(-1, order="F")
     t_sos = time.perf_counter() - t1
 
@@ -475,21 +567,7 @@ def sos_certificate(
 
     def run(c0, calls):
         nonlocal used
-        R = np.full(N, math.sqrt(c0 / min_eig))
-        edges = np.linspace(-1.0, 1.0, GRID + 1)
-        cells = np.stack(np.meshgrid(*[np.arange(GRID)] * N, indexing="ij"), -1).reshape(-1, N)
-        start = (edges[cells] * R, edges[cells + 1] * R)
-        pr = prove(
-            d,
-            c0,
-            kind="poly",
-            exponents=V_EXPONENTS,
-            outer=R,
-            check_inputs=check_inputs,
-            max_calls=calls,
-            start=start,
-            v_floor=min_eig,
-        )
+        pr = run_pass(d, c0, min_eig, calls)
         used += pr.calls
         proofs.append(pr)
         return pr
@@ -537,4 +615,6 @@ def sos_certificate(
         t_p,
         notes,
         solves,
+        cut_calls,
+        cut_levels,
     )

@@ -467,9 +467,12 @@ def _step_sweep(run: _Run) -> None:
     key = _key(("trustuav.sweep",), p.config_hash, _aircraft_key(run.ac))
     store = section_dir("sweeps") / f"paper-{key}.nc"
     if not store.is_file():
-        store.parent.mkdir(parents=True, exist_ok=True)
-        run_sweep(p, store, force=True, progress=False)
-        shutil.rmtree(Path(f"{store}.parts"), ignore_errors=True)
+        # computed under a name of this process's own and moved into place whole: two processes
+        # that find no map at once (two test workers, two users of one cache) each compute it,
+        # and neither removes the other's parts
+        with atomic_path(store) as tmp:
+            run_sweep(p, tmp, force=True, progress=False)
+            shutil.rmtree(Path(f"{tmp}.parts"), ignore_errors=True)
     ds = open_result(store)
     summ = summarize(ds)
     run.art["sweep"] = ds
