@@ -14,8 +14,8 @@ Each box ``Z`` of ``z`` is bounded by the interval interpreter
   enclosures of V̇'s gradient and Hessian are the interpreter run on ``jax.grad`` and
   ``jax.hessian`` of V̇; for a polynomial V they are joined by the product rule from enclosures
   of V's derivatives (to third order) and ż's (to second), in a program of their own
-  (:func:`_vdot_derivs`): V̇'s bound was tighter on every one of 2,048 boxes compared, and the
-  part compiled apart is about 7 times cheaper;
+  (:func:`_vdot_derivs`): on 2,048 boxes compared, V̇'s bound was tighter on every one and
+  the call, with that part compiled apart, about 7 times cheaper;
 - the envelope margins and (policy ``check``) the input margins of the box's x-hull;
 - ``V`` itself (lower and upper bounds), to tell boxes outside the set.
 
