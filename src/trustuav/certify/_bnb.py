@@ -55,6 +55,9 @@ __all__ = ["BATCH", "Data", "Proof", "bounds_batch", "local_margin", "prove"]
 BATCH = 2048
 """Boxes bounded per call of the compiled program (the last call of a round is padded)."""
 
+COUNTEREXAMPLES_KEPT = 64
+"""The counterexample states a :class:`Proof` keeps (the last ones met)."""
+
 
 class Data(NamedTuple):
     """What a proof is about, as arrays: the aircraft ``p``, the controller ``g``, the centre
@@ -111,9 +114,13 @@ def _V(z, d: Data, kind, exponents):
     return d.coef @ _monomials(z, exponents)
 
 
+def _zdot(z, d: Data):
+    """``ż = T⁻¹ f_G(x_a + T z)``, the closed loop in z."""
+    return d.Tinv @ closed_loop(d.p, d.g, d.xa + d.T @ z)
+
+
 def _Vdot(z, d: Data, kind, exponents):
-    x = d.xa + d.T @ z
-    zdot = d.Tinv @ closed_loop(d.p, d.g, x)
+    zdot = _zdot(z, d)
     if kind == "ball":
         return 2.0 * z @ zdot
     return jax.grad(lambda z: _V(z, d, kind, exponents))(z) @ zdot
@@ -228,10 +235,6 @@ def _taylor_model(d: Data, zc, r):
     qmax = _quad_max(g, H, r)
     w = jnp.abs(d.Tinv.T @ zc) + jnp.abs(d.Tinv.T) @ r
     return vdc + qmax + w @ rho
-
-
-def _zdot(z, d: Data):
-    return d.Tinv @ closed_loop(d.p, d.g, d.xa + d.T @ z)
 
 
 def _zdot_derivs(z, d: Data):
@@ -579,6 +582,6 @@ def prove(
         budget_hit,
         depth,
         time.perf_counter() - t0,
-        np.asarray(cex_z[-64:], float).reshape(-1, 4),
+        np.asarray(cex_z[-COUNTEREXAMPLES_KEPT:], float).reshape(-1, 4),
         calls,
     )

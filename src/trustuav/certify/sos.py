@@ -65,7 +65,7 @@ import jax.numpy as jnp  # noqa: E402
 
 from ..engine._dynamics import closed_loop  # noqa: E402
 from . import _poly  # noqa: E402
-from ._bnb import Data, Proof, prove  # noqa: E402
+from ._bnb import COUNTEREXAMPLES_KEPT, Data, Proof, _zdot, prove  # noqa: E402
 from .certificate import command_slabs  # noqa: E402
 
 __all__ = ["SOSResult", "sos_certificate", "taylor_model"]
@@ -103,6 +103,9 @@ CUT_CALLS = 20
 the Taylor-model level 1 looks for counterexamples (states of the set where the true V̇ ≥ 0)."""
 CUT_JITTER = (8, 0.03)
 """Each counterexample is cut with this many copies scattered about it (normal, this σ in z)."""
+CUT_ROWS = COUNTEREXAMPLES_KEPT * (1 + CUT_JITTER[0])
+"""The most cut states of one pass (each counterexample the branch-and-bound keeps, and its
+copies)."""
 CUT_PENALTY = 10.0
 """The V-step's weight on the mean violation of the cuts (they are soft: a cut the Taylor model
 cannot meet does not make the SDP infeasible)."""
@@ -436,10 +439,7 @@ def sos_certificate(
         return lo, sol_lo
 
     # ---- cuts: the true model's counterexamples, where the Taylor model misleads the program
-    p_, g_ = aircraft.params, controller.gains
-    zdot_true = jax.jit(
-        jax.vmap(lambda z: jnp.asarray(Tinv) @ closed_loop(p_, g_, jnp.asarray(xa) + jnp.asarray(T) @ z))
-    )
+    zdot_true = jax.jit(jax.vmap(_zdot, in_axes=(0, None)))  # one shape: CUT_ROWS states
     vcols = [k for k, e in enumerate(ALL6) if 2 <= sum(e) <= 4]
     cut_W: list = []  # rows: V̇ on the true model at a cut state, linear in V's coefficients
     cut_zz: list = []
@@ -464,7 +464,8 @@ def sos_certificate(
             return 0
         n_copies, sigma = CUT_JITTER
         J = np.concatenate([Zc] + [Zc + sigma * rng.normal(size=Zc.shape) for _ in range(n_copies)])
-        Zd = np.asarray(zdot_true(J))
+        pad = np.zeros((CUT_ROWS - J.shape[0], N))  # the states in a batch of fixed shape
+        Zd = np.asarray(zdot_true(np.concatenate([J, pad]), d_))[: J.shape[0]]
         Wj = np.zeros((J.shape[0], len(ALL6)))
         for k in vcols:
             e = ALL6[k]
@@ -525,7 +526,7 @@ def sos_certificate(
     Qv = E.copy()  # V = |z|²: the quadratic method's P
     cV = GV @ Qv.reshape(-1, order="F")
     levels: list = []
-    best = None
+    last = None  # the V of the last s-step
     it = 0
     while not spent():
         gam, sol = s_step(cV)
@@ -537,7 +538,7 @@ def sos_certificate(
         cV = cV / gam
         S, s3 = sol
         s3 = s3 * gam
-        best = Qv.copy()  # the last V: each V-step meets the cuts of every pass before it
+        last = Qv.copy()  # kept: each V-step meets the cuts of every pass before it
         it += 1
         if spent():
             break
@@ -549,9 +550,9 @@ def sos_certificate(
             break
         Qv = Qn
         cV = GV @ Qv.reshape(-1, order="F")
-    if best is None:
+    if last is None:
         raise np.linalg.LinAlgError("the SOS program found no V on the Taylor model")
-    Qv = best
+    Qv = last
     # V ≥ ε'|z|² for the V written down
     Qv, min_eig = _psd_floor(Qv)
     cV = GV @ Qv.reshape(-1, order="F")
