@@ -406,16 +406,22 @@ def test_a_statistical_certificate_passes_its_test_and_states_inside_converge(co
     assert cert.epsilon == pytest.approx(math.log(3 / 1e-3) / 8007)
     # the shift was aimed by the estimated share outside the basin, at most AIM·ε, and is the
     # set's level unless a failed test shrank it
-    from trustuav.certify.statistical import AIM, DEGREE_M
+    from trustuav.certify.statistical import AIM, CALIBRATION, DEGREE_M, LINES
 
     cal = cert.info["test"]["calibration"]
     assert cal["outside_aim"] == pytest.approx(AIM * 1e-3)
     assert 0.0 <= cal["outside_estimate"] <= cal["outside_aim"]
-    assert 1 <= cal["degree_m"] <= DEGREE_M and cal["lines"] == 2000 and cal["shift"] >= 0.0
-    if cert.info["test"]["attempts"] == 1:
-        assert cert.level == pytest.approx(-cal["shift"])
-    else:
+    assert 1 <= cal["degree_m"] <= DEGREE_M and cal["shift"] >= 0.0
+    assert cal["lines"] == int(CALIBRATION * LINES)
+    # each failed test left its draws out, by the level or by the domain's box
+    left = cert.info["test"]["left_out"]
+    assert len(left) == cert.info["test"]["attempts"] - 1
+    if any(lo["by"] == "level" for lo in left):
         assert cert.level < -cal["shift"]
+    else:
+        assert cert.level == pytest.approx(-cal["shift"])
+    if left and left[-1]["by"] == "box":
+        assert cert.domain["box"] == pytest.approx(left[-1]["box"])
     from trustuav.certify.statistical import _draw_inside
 
     X = _draw_inside(

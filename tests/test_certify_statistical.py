@@ -1,5 +1,6 @@
 """The statistical certificate's pieces that need no flight: the test's sampler (uniform in the
-set and its domain, against plain rejection from the box) and the shift's search. Fast: the
+set and its domain, against plain rejection from the box), the shift's search and how a failed
+test leaves its draws out. Fast: the
 certificate itself, which flies the basin and the test, is in ``test_certify.py`` (slow)."""
 
 from __future__ import annotations
@@ -58,6 +59,37 @@ def test_the_smallest_shift_is_found_between_the_needs():
     assert _smallest_shift(lambda lam: lam >= 0.37, need, 0.9) == pytest.approx(0.37, abs=1e-9)
     assert _smallest_shift(lambda lam: lam >= 0.37, need, 0.9) >= 0.37  # always on the passing side
     assert _smallest_shift(lambda lam: False, need, 0.9) == 0.9
+
+
+def test_a_failed_test_leaves_its_draws_out_and_keeps_most_of_the_basin():
+    # V = |e|², a ball of level 1 in a box of half-width 0.9: a failing draw near a face is left out
+    # by a thin cut of that face (the level would drop below 0.9²), one near the centre by the level
+    from trustuav.certify.statistical import LEAVE_BOX, _leave_out
+
+    exps, coefs = [(2, 0, 0, 0), (0, 2, 0, 0), (0, 0, 2, 0), (0, 0, 0, 2)], [1.0] * 4
+    rng = np.random.default_rng(3)
+    E = rng.uniform(-1.0, 1.0, size=(20_000, 4))
+    box = np.full(4, 0.9)
+
+    def domain(b):
+        return np.eye(4), -b, b
+
+    def inside(level, b, X):
+        return (_poly.evaluate(exps, coefs, X) <= level) & np.all(np.abs(X) <= b, axis=1)
+
+    bad = np.array([[0.1, -0.89, 0.2, 0.0]])
+    level, b = _leave_out(exps, coefs, 1.0, box, bad, E, domain)
+    assert level == 1.0 and not inside(level, b, bad).any()
+    assert b[1] == pytest.approx((1 - LEAVE_BOX) * 0.89) and np.all(np.delete(b, 1) == 0.9)
+    bad = np.array([[0.49, 0.49, 0.49, 0.49], [-0.49, 0.5, -0.49, 0.5]])  # near the ball's edge, no face
+    level, b = _leave_out(exps, coefs, 1.0, box, bad, E, domain)
+    v_low = _poly.evaluate(exps, coefs, bad).min()
+    assert level == pytest.approx(0.95 * v_low, rel=1e-9) and np.all(b == box)
+    assert not inside(level, b, bad).any()
+    # no other candidate (the lower level, or any one half-width cut) keeps more of the basin
+    cuts = [np.where(np.arange(4) == i, (1 - LEAVE_BOX) * np.abs(bad[:, i]).min(), box) for i in range(4)]
+    best = max([inside(0.95 * v_low, box, E).sum()] + [inside(1.0, c, E).sum() for c in cuts])
+    assert inside(level, b, E).sum() == best
 
 
 @pytest.mark.parametrize("name", ["G1", "G3"])

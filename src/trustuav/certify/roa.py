@@ -245,6 +245,7 @@ def _compute(
             "epsilon_target": epsilon,
             "seconds": r.seconds,
             "calibration": r.calibration,
+            "left_out": r.left_out or [],
         }
     if GUARANTEES[method] == "proof" and not level > 0:
         # an empty set is no certificate: said, and never cached as one

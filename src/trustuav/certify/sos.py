@@ -96,6 +96,9 @@ TARGET_RADIUS = 0.8
 """Targets farther than this share of the set's largest radius 1/√EPS_V (in z) are left out."""
 START_LEVEL = 0.35
 """The level of V (1 on the Taylor model) the re-proof starts from."""
+SOS_SHARE, CUT_SHARE, PROOF_SHARE = 0.22, 0.2, 0.4
+"""The budget's shares of the SOS loop (SDP solves), the cut passes and the re-proof (bound
+calls); the quadratic start has 0.12 (0.1 to shape P, 0.02 to prove its level)."""
 GRID = 6
 """The branch-and-bound starts from a GRID⁴ grid of boxes over its outer box."""
 CUT_CALLS = 20
@@ -396,7 +399,7 @@ def sos_certificate(
         return cp.Problem(cp.Minimize(0), cons), gam, S, s3
 
     solves = 0  # the SDPs solved: the SOS loop's budget of work
-    max_solves = max(4, round(0.22 * budget * SOLVES_PER_SECOND))
+    max_solves = max(4, round(SOS_SHARE * budget * SOLVES_PER_SECOND))
 
     def spent() -> bool:
         return solves >= max_solves
@@ -444,7 +447,7 @@ def sos_certificate(
     cut_W: list = []  # rows: V̇ on the true model at a cut state, linear in V's coefficients
     cut_zz: list = []
     cut_calls = 0  # the cut passes' bound calls
-    max_cut_calls = max(CUT_CALLS, round(0.2 * budget * POLY_CALLS_PER_SECOND))
+    max_cut_calls = max(CUT_CALLS, round(CUT_SHARE * budget * POLY_CALLS_PER_SECOND))
     cut_levels: list = []  # the lowest counterexample level each cut pass met (inf: none)
 
     def cut_pass(Qv_):
@@ -562,7 +565,7 @@ def sos_certificate(
     coef = np.array([cV[IDX[e]] for e in V_EXPONENTS])
     d = Data(aircraft.params, controller.gains, xa, T, Tinv, coef)
     t2 = time.perf_counter()
-    proof_calls = max(1, round(0.4 * budget * POLY_CALLS_PER_SECOND))
+    proof_calls = max(1, round(PROOF_SHARE * budget * POLY_CALLS_PER_SECOND))
     used = 0  # the bound program's calls: the re-proof's budget of work
     proofs = []
 

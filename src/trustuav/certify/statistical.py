@@ -25,7 +25,7 @@ commands reach a limit (computed exactly: the commands are affine along a line) 
 since the domain's input-limit cut ends the set there; the fit is asked only to respect the
 other end.
 
-**The lines and the shift.** M lines (``lines``, 4,000), ``r`` drawn arcsine-distributed
+**The lines and the shift.** M lines (``lines``, 8,000), ``r`` drawn arcsine-distributed
 (denser near the box's faces, where a polynomial fit is weakest; under ``check`` half of them
 about the basin's states). Three quarters fit ``m`` and ``s``; on the quarter held out, the
 5 % asking for the largest shift each get 6 more lines scanned about them (where the fit is
@@ -69,9 +69,11 @@ weakness is in the empty parts of the slab, not at the basin's edges.
 from a parallelepiped of the domain's slabs: :func:`_draw_inside`) and each is flown 60 s by
 the engine. When none fails, ``P(failure) ≤ ε`` at confidence ``1 − δ``: the scenario
 bound (were the probability of failure above ε, N draws would all pass with probability
-``(1 − ε)^N < e^{−εN} ≤ δ/A``). A draw that fails makes the set shrink to leave it out, and a
-fresh test runs; at most ``A`` = 3 tests, and δ is split among them (union bound), so the
-confidence holds for the whole procedure. When all ``A`` fail there is no certificate.
+``(1 − ε)^N < e^{−εN} ≤ δ/A``). A draw that fails makes the set shrink to leave it out (by its
+level, or by one half-width of its domain's box, whichever keeps more of the basin: see
+:func:`_leave_out`), and a fresh test runs; at most ``A`` = 3 tests, and δ is split among
+them (union bound), so the confidence holds for the whole procedure. When all ``A`` fail there
+is no certificate.
 """
 
 from __future__ import annotations
@@ -92,9 +94,14 @@ __all__ = ["StatisticalResult", "scenario_samples", "statistical_certificate"]
 ATTEMPTS = 3
 """Tests at most; δ is split among them."""
 
-LINES = 4000
+LINES = 8000
 """Lines first scanned for the basin's two ends (then ``ADAPT``·¼ of them × ``NEIGHBOURS``
-about the worst held-out ones, and ``CALIBRATION``·``LINES`` fresh ones: 5,300 in all)."""
+about the worst held-out ones, and ``CALIBRATION``·``LINES`` fresh ones: 12,600 in all, about
+3.4·10⁵ flights). Measured on the 10⁵-state basins (seed 1): 8,000 instead of 4,000 brought
+G1 ``ignore`` from 89.9 to 91.6 % and G4 ``ignore`` from 58.9 to 85.6 % (with a failed
+test's set left out by its level, before :func:`_leave_out`; the fit's share
+outside the basin at λ = 0 fell from 1.0·10⁻³ to 3.7·10⁻⁴ on G1, 1.6·10⁻³ to 7·10⁻⁴ on G4),
+and left G1 ``check`` at 47 %; it doubles the fit's flights."""
 
 SCAN = 16
 """Flights along each line before the bisection."""
@@ -106,10 +113,12 @@ DEGREE_M, DEGREE_S = 10, 12
 """Degrees of the fitted centre m(r) (at most: see ``PER_COEFFICIENT``) and squared half-width
 s(r) (V is then of degree 2·max(deg m, 6))."""
 
-PER_COEFFICIENT = 8
+PER_COEFFICIENT = 16
 """m's degree is the highest (up to ``DEGREE_M``) with at least this many lines meeting the
 basin per coefficient: under ``check`` the basin is small, few lines meet it, and a degree-10 m
-(286 coefficients) overfits them (measured: G3 and G4 ``check`` lost their sets)."""
+(286 coefficients) overfits them (measured: G3 and G4 ``check`` lost their sets). 8 with 4,000
+lines; 16 with 8,000, the same degrees: at 8 with 8,000 lines G4 ``check``'s set (λ = 0 from
+calibration lines that barely meet it) failed all three of its tests."""
 
 REWEIGHT, BOOST = 8, 2.0
 """Refits of s: each doubles the weight of the training lines where s claims more than the
@@ -149,7 +158,9 @@ class StatisticalResult:
     fit's flights, the time and the domain's half-widths ``domain_box``; ``calibration``: the
     calibration lines, how many were scanned again, the shrink ``a``, the shift λ, the set's
     share outside the basin estimated on those lines at (a, λ), against its aim ``AIM``·ε, and
-    the calibration box's half-widths (``box``, the domain lies within it);
+    the calibration box's half-widths (``box``, the domain lies within it); ``left_out``: for
+    each failed test, how the set left its failing draws out (``by`` "level", or "box" with the
+    domain's new half-widths);
     ``ok`` False when the basin was too small to fit, or the set failed every one of its tests
     (``reason``)."""
 
@@ -170,6 +181,7 @@ class StatisticalResult:
     test_states: np.ndarray | None = None
     test_ok: np.ndarray | None = None
     calibration: dict | None = None
+    left_out: list | None = None
 
 
 @dataclass(frozen=True)
@@ -507,6 +519,7 @@ def statistical_certificate(
     test_X = test_ok = None
     level = -lam
     empty = False
+    left_out: list[dict] = []
     while attempts < ATTEMPTS:
         attempts += 1
         X = _draw_inside(exps, coefs, level, xa, dbox, N, rng, aircraft, controller, check_inputs, slab)
@@ -519,8 +532,21 @@ def statistical_certificate(
         test_X, test_ok = X, ok
         if failures == 0:
             break
-        v_bad = _poly.evaluate(exps, coefs, X[~ok] - xa)
-        level = float(min(level, v_bad.min() - 0.05 * abs(v_bad.min()) - 1e-12))
+        level_was = level
+        level, dbox = _leave_out(
+            exps,
+            coefs,
+            level,
+            dbox,
+            X[~ok] - xa,
+            E_in[inside],
+            lambda b: _domain_slabs(xa, b, aircraft, controller, check_inputs, slab),
+        )
+        left_out.append(
+            {"failures": failures, "by": "level", "level": level}
+            if level != level_was
+            else {"failures": failures, "by": "box", "box": dbox.tolist()}
+        )
     # no test passed: no certificate (a set with failures among its draws vouches for nothing)
     reason = (
         f"fewer than {N:,} states were found inside the fitted set in {DRAWS * N:,} uniform draws "
@@ -549,7 +575,39 @@ def statistical_certificate(
         None if empty else test_X,
         None if empty else test_ok,
         calibration,
+        left_out,
     )
+
+
+LEAVE_LEVEL, LEAVE_BOX = 0.05, 0.01
+"""A failed test's set leaves its failing draws out by the level (``LEAVE_LEVEL``·|V| below the
+lowest failing V) or by one coordinate's half-width of the domain's box (``LEAVE_BOX`` of the
+nearest failing draw's |e_i| inside it)."""
+
+
+def _leave_out(exps, coefs, level, dbox, E_bad, E_basin, domain) -> tuple[float, np.ndarray]:
+    """The set after a failed test, without its failing draws ``E_bad`` (``e = x − x_a``): of a
+    lower level and of each of the four narrower boxes, the one that keeps most of the basin's
+    states ``E_basin`` inside (``domain(box)``: its slabs ``A, lo, hi``). A failure near a face
+    where the basin pinches off costs a thin layer of the box rather than the whole set's edge.
+    Measured on G1 ``ignore`` (10⁵ basin states): the first test's one failure lay at α −0.996
+    and θ 0.998 of the box's half-widths, a corner where the basin's interval shrinks to
+    nothing within 0.002 of it; θ's half-width cut to 0.494 rad kept 92.8 % of the basin, where
+    the lower level kept 91.6 %. The new set is then tested afresh."""
+    v_bad = _poly.evaluate(exps, coefs, E_bad)
+    cands = [(float(min(level, v_bad.min() - LEAVE_LEVEL * abs(v_bad.min()) - 1e-12)), dbox)]
+    for i in range(4):
+        b = dbox.copy()
+        b[i] = (1.0 - LEAVE_BOX) * float(np.abs(E_bad[:, i]).min())
+        cands.append((level, b))
+    v = _poly.evaluate(exps, coefs, E_basin)
+
+    def kept(c):
+        A, lo, hi = domain(c[1])
+        W = E_basin @ A.T
+        return int(np.sum(np.all((W >= lo) & (W <= hi), axis=1) & (v <= c[0])))
+
+    return max(cands, key=kept)
 
 
 def _smallest_shift(ok, need, lam_max, steps: int = 40) -> float:
