@@ -78,13 +78,13 @@ def test_a_failed_test_leaves_its_draws_out_and_keeps_most_of_the_basin():
         return (_poly.evaluate(exps, coefs, X) <= level) & np.all(np.abs(X) <= b, axis=1)
 
     bad = np.array([[0.1, -0.89, 0.2, 0.0]])
-    level, b = _leave_out(exps, coefs, 1.0, box, bad, E, domain)
-    assert level == 1.0 and not inside(level, b, bad).any()
+    level, b, by = _leave_out(exps, coefs, 1.0, box, bad, E, domain)
+    assert by == "box" and level == 1.0 and not inside(level, b, bad).any()
     assert b[1] == pytest.approx((1 - LEAVE_BOX) * 0.89) and np.all(np.delete(b, 1) == 0.9)
     bad = np.array([[0.49, 0.49, 0.49, 0.49], [-0.49, 0.5, -0.49, 0.5]])  # near the ball's edge, no face
-    level, b = _leave_out(exps, coefs, 1.0, box, bad, E, domain)
+    level, b, by = _leave_out(exps, coefs, 1.0, box, bad, E, domain)
     v_low = _poly.evaluate(exps, coefs, bad).min()
-    assert level == pytest.approx(0.95 * v_low, rel=1e-9) and np.all(b == box)
+    assert by == "level" and level == pytest.approx(0.95 * v_low, rel=1e-9) and np.all(b == box)
     assert not inside(level, b, bad).any()
     # no other candidate (the lower level, or any one half-width cut) keeps more of the basin
     cuts = [np.where(np.arange(4) == i, (1 - LEAVE_BOX) * np.abs(bad[:, i]).min(), box) for i in range(4)]

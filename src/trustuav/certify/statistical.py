@@ -97,11 +97,11 @@ ATTEMPTS = 3
 LINES = 8000
 """Lines first scanned for the basin's two ends (then ``ADAPT``·¼ of them × ``NEIGHBOURS``
 about the worst held-out ones, and ``CALIBRATION``·``LINES`` fresh ones: 12,600 in all, about
-3.4·10⁵ flights). Measured on the 10⁵-state basins (seed 1): 8,000 instead of 4,000 brought
-G1 ``ignore`` from 89.9 to 91.6 % and G4 ``ignore`` from 58.9 to 85.6 % (with a failed
-test's set left out by its level, before :func:`_leave_out`; the fit's share
-outside the basin at λ = 0 fell from 1.0·10⁻³ to 3.7·10⁻⁴ on G1, 1.6·10⁻³ to 7·10⁻⁴ on G4),
-and left G1 ``check`` at 47 %; it doubles the fit's flights."""
+3.4·10⁵ flights). Measured on the 10⁵-state basins (seed 1), 8,000 instead of 4,000, with a
+failed test's set left out by its level only: G1 ``ignore`` 89.9 → 91.6 %, G4 ``ignore``
+58.9 → 85.6 % (the fit's share outside the basin at λ = 0 fell from 1.0·10⁻³ to 3.7·10⁻⁴ on
+G1, 1.6·10⁻³ to 7·10⁻⁴ on G4); with :func:`_leave_out` too, every FCM and policy gained
+(docs/certificates.md). It doubles the fit's flights."""
 
 SCAN = 16
 """Flights along each line before the bisection."""
@@ -532,8 +532,7 @@ def statistical_certificate(
         test_X, test_ok = X, ok
         if failures == 0:
             break
-        level_was = level
-        level, dbox = _leave_out(
+        level, dbox, by = _leave_out(
             exps,
             coefs,
             level,
@@ -543,9 +542,9 @@ def statistical_certificate(
             lambda b: _domain_slabs(xa, b, aircraft, controller, check_inputs, slab),
         )
         left_out.append(
-            {"failures": failures, "by": "level", "level": level}
-            if level != level_was
-            else {"failures": failures, "by": "box", "box": dbox.tolist()}
+            {"failures": failures, "by": by, "level": level}
+            if by == "level"
+            else {"failures": failures, "by": by, "box": dbox.tolist()}
         )
     # no test passed: no certificate (a set with failures among its draws vouches for nothing)
     reason = (
@@ -585,7 +584,7 @@ lowest failing V) or by one coordinate's half-width of the domain's box (``LEAVE
 nearest failing draw's |e_i| inside it)."""
 
 
-def _leave_out(exps, coefs, level, dbox, E_bad, E_basin, domain) -> tuple[float, np.ndarray]:
+def _leave_out(exps, coefs, level, dbox, E_bad, E_basin, domain) -> tuple[float, np.ndarray, str]:
     """The set after a failed test, without its failing draws ``E_bad`` (``e = x − x_a``): of a
     lower level and of each of the four narrower boxes, the one that keeps most of the basin's
     states ``E_basin`` inside (``domain(box)``: its slabs ``A, lo, hi``). A failure near a face
@@ -593,21 +592,22 @@ def _leave_out(exps, coefs, level, dbox, E_bad, E_basin, domain) -> tuple[float,
     Measured on G1 ``ignore`` (10⁵ basin states): the first test's one failure lay at α −0.996
     and θ 0.998 of the box's half-widths, a corner where the basin's interval shrinks to
     nothing within 0.002 of it; θ's half-width cut to 0.494 rad kept 92.8 % of the basin, where
-    the lower level kept 91.6 %. The new set is then tested afresh."""
+    the lower level kept 91.6 %. The new set is then tested afresh. Returns the level, the box
+    and which of the two left the draws out (``"level"`` or ``"box"``)."""
     v_bad = _poly.evaluate(exps, coefs, E_bad)
-    cands = [(float(min(level, v_bad.min() - LEAVE_LEVEL * abs(v_bad.min()) - 1e-12)), dbox)]
+    cands = [(float(min(level, v_bad.min() - LEAVE_LEVEL * abs(v_bad.min()) - 1e-12)), dbox, "level")]
     for i in range(4):
         b = dbox.copy()
         b[i] = (1.0 - LEAVE_BOX) * float(np.abs(E_bad[:, i]).min())
-        cands.append((level, b))
+        cands.append((level, b, "box"))
     v = _poly.evaluate(exps, coefs, E_basin)
+    return max(cands, key=lambda c: int(np.sum(_in_slabs(E_basin, *domain(c[1])) & (v <= c[0]))))
 
-    def kept(c):
-        A, lo, hi = domain(c[1])
-        W = E_basin @ A.T
-        return int(np.sum(np.all((W >= lo) & (W <= hi), axis=1) & (v <= c[0])))
 
-    return max(cands, key=kept)
+def _in_slabs(E, A, lo, hi) -> np.ndarray:
+    """Which rows of ``E`` lie in every slab ``lo ≤ A e ≤ hi``."""
+    W = E @ A.T
+    return np.all((W >= lo) & (W <= hi), axis=1)
 
 
 def _smallest_shift(ok, need, lam_max, steps: int = 40) -> float:
@@ -702,8 +702,7 @@ def _draw_inside(exps, coefs, level, xa, box, N, rng, aircraft, controller, chec
         m = 200_000
         Z = lo[sel] + (hi[sel] - lo[sel]) * rng.random((m, 4))
         E = Z @ A_inv.T
-        W = E @ A.T
-        E = E[np.all((W >= lo) & (W <= hi), axis=1)]
+        E = E[_in_slabs(E, A, lo, hi)]
         drawn += m
         E = E[_poly.evaluate(exps, coefs, E) <= level]
         out.append(xa + E)
