@@ -111,3 +111,34 @@ def test_the_command_slabs_say_what_the_commands_say(controllers, name):
         s = (X - (c.x_ref if about is None else about)) @ A.T
         np.testing.assert_allclose(s, u - c.control(c.x_ref if about is None else about), atol=1e-12)
         assert np.array_equal(np.all((s >= lo) & (s <= hi), axis=1), within)
+
+
+@pytest.mark.parametrize("name", ["G1", "G3"])
+def test_the_command_range_over_a_parallelotope_is_exact(controllers, name):
+    # the branch-and-bound's and the reachable tubes' input-limit tests take the commands' range
+    # over ``xc + M s, |s| ≤ r`` as control_law(xc) ± |G M| r: every vertex lies within it, and
+    # each bound is met by one vertex (the commands are affine), numpy and jax alike
+    import itertools
+
+    import jax.numpy as jnp
+
+    from trustuav.engine._dynamics import command_range
+
+    c = controllers[name]
+    rng = np.random.default_rng(7)
+    xc = np.asarray(c.x_ref, float) + rng.normal(size=4) * [1.0, 0.05, 0.1, 0.3]
+    M, r = rng.normal(size=(4, 4)) * [1.0, 0.05, 0.1, 0.3], rng.random(4) * 0.5
+    S = np.array(list(itertools.product([-1.0, 1.0], repeat=4))) * r
+    U = c.control(xc + S @ M.T)  # the 16 vertices' commands
+    uc, ur = command_range(c.gains, xc, M, r)
+    np.testing.assert_allclose(uc - ur, U.min(axis=0), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(uc + ur, U.max(axis=0), rtol=0, atol=1e-12)
+    jg = type(c.gains)(*map(jnp.asarray, c.gains))
+    jc, jr = command_range(jg, jnp.asarray(xc), jnp.asarray(M), jnp.asarray(r))
+    np.testing.assert_allclose(np.asarray(jc), uc, atol=1e-12)
+    np.testing.assert_allclose(np.asarray(jr), ur, atol=1e-12)
+    # batched as reach's judge calls it: centres (B, K, 4), generators (B, K, 4, k), r = 1
+    Xc, Ms = xc + rng.normal(size=(3, 2, 4)), rng.normal(size=(3, 2, 4, 4))
+    bc, br = command_range(c.gains, Xc, Ms, np.ones(4))
+    np.testing.assert_allclose(br[1, 0], np.abs(c.gain @ Ms[1, 0]).sum(axis=1), atol=1e-12)
+    np.testing.assert_allclose(bc[2, 1], c.control(Xc[2, 1]), atol=1e-12)

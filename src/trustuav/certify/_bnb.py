@@ -47,7 +47,7 @@ jax = jax_module()
 import jax.numpy as jnp  # noqa: E402
 
 from ..engine._aot import kernel, register_export_types  # noqa: E402
-from ..engine._dynamics import closed_loop, control_law  # noqa: E402
+from ..engine._dynamics import closed_loop, command_range, control_law  # noqa: E402
 from ..engine._interval import Interval, interval_eval  # noqa: E402
 
 __all__ = ["BATCH", "Data", "Proof", "bounds_batch", "local_margin", "prove"]
@@ -318,8 +318,7 @@ def _bound_one(d: Data, zlo, zhi, derivs=None, *, kind, exponents):
     env_c, in_c = _margins(d, d.xa + d.T @ zc)
     # the commands are affine in z, u = u(z_c) − (G T)(z − z_c): their range over the box is
     # exact, where the x-hull would widen it
-    u_c = control_law(d.g, d.xa + d.T @ zc)
-    u_r = jnp.abs(d.g.G @ d.T) @ r
+    u_c, u_r = command_range(d.g, d.xa + d.T @ zc, d.T, r)
     in_lo = jnp.concatenate([u_c - u_r - d.p.u_lo, d.p.u_hi - u_c - u_r])
     zz = interval_eval(lambda z: jnp.sum(z**2), Z)
     return Bounds(

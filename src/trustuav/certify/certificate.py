@@ -329,9 +329,8 @@ def command_slabs(aircraft, controller, about=None) -> tuple:
     An infinite limit stays infinite. The one statement of that rule, for the certificates'
     domains, the statistical fit and sampler, and the SOS program's margins."""
     G = np.asarray(controller.gain, float).reshape(-1, 4)
-    x_ref = np.asarray(controller.x_ref, float)
-    x0 = x_ref if about is None else np.asarray(about, float)
-    u0 = np.asarray(controller.u_ref, float) - G @ (x0 - x_ref)
+    x0 = np.asarray(controller.x_ref if about is None else about, float)
+    u0 = controller.control(x0)
     return -G, np.asarray(aircraft.u_lower, float) - u0, np.asarray(aircraft.u_upper, float) - u0
 
 

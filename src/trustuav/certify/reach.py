@@ -110,7 +110,7 @@ import diffrax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 
 from ..engine._aot import kernel, register_export_types  # noqa: E402
-from ..engine._dynamics import closed_loop  # noqa: E402
+from ..engine._dynamics import closed_loop, command_range  # noqa: E402
 from ..engine._interval import Interval, interval_eval  # noqa: E402
 from ..engine._solvers import Tsit5  # noqa: E402
 from .certificate import inside_box, solver_margin  # noqa: E402
@@ -331,8 +331,7 @@ def _dead(p, gains, cap, limits, y, xc, M, r):
     wider than ``cap``, or (``limits`` set) its commands (exact on the parallelotope) past the
     input limits."""
     xr = jnp.abs(M) @ r
-    uc = gains.u_ref - gains.G @ (xc - gains.x_ref)
-    ur = jnp.abs(gains.G @ M) @ r
+    uc, ur = command_range(gains, xc, M, r)
     in_lim = jnp.all((uc - ur >= p.u_lo) & (uc + ur <= p.u_hi))
     return ~(jnp.all(jnp.isfinite(y)) & jnp.all(xr <= cap) & (in_lim | (limits < 0.5)))
 
@@ -618,10 +617,8 @@ def _judge(aircraft, child, cert, ts, xc, gens, rtol, atol, limits: bool, cap) -
     env = (xc[..., 0] - xr[..., 0] >= Vr[0]) & (xc[..., 0] + xr[..., 0] <= Vr[1])
     env &= (xc[..., 1] - xr[..., 1] >= ar[0]) & (xc[..., 1] + xr[..., 1] <= ar[1])
     ok = finite & env
-    G = np.asarray(child.gain, float)
     ulo, uhi = np.asarray(aircraft.u_lower, float), np.asarray(aircraft.u_upper, float)
-    uc = np.asarray(child.u_ref) - (xc - np.asarray(child.x_ref)) @ G.T
-    ur = np.abs(np.einsum("ij,bkjl->bkil", G, gens)).sum(axis=3)
+    uc, ur = command_range(child.gains, xc, gens, np.ones(gens.shape[-1]))
     if limits:
         ok &= np.all((uc - ur >= ulo) & (uc + ur <= uhi), axis=2)
     flat_c = np.where(finite[..., None], xc, 0.0).reshape(-1, 4)

@@ -22,6 +22,7 @@ __all__ = [
     "AircraftParams",
     "Gains",
     "closed_loop",
+    "command_range",
     "control_law",
     "dynamics",
     "kinematics",
@@ -82,6 +83,14 @@ def control_law(gains, x):
     """``u = u_ref − G (x − x_ref)`` (paper eq. 8), for numpy or jax arrays; ``x`` of shape
     (4,) or (N, 4) gives ``u`` of shape (2,) or (N, 2)."""
     return gains.u_ref - (x - gains.x_ref) @ gains.G.T
+
+
+def command_range(gains, xc, M, r):
+    """The commands over the parallelotope ``xc + M s``, ``|s| ≤ r``: centre and half-widths,
+    ``(control_law(gains, xc), |G M| r)``. The commands are affine in the state, so the range is
+    exact (an interval hull of the states first would widen it). numpy or jax; ``xc`` (..., 4),
+    ``M`` (..., 4, k) and ``r`` (k,) broadcast as ``@`` does."""
+    return control_law(gains, xc), abs(gains.G @ M) @ r
 
 
 _STRUCTURES: dict = {}
