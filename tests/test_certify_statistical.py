@@ -63,33 +63,42 @@ def test_the_smallest_shift_is_found_between_the_needs():
 
 def test_a_failed_test_leaves_its_draws_out_and_keeps_most_of_the_basin():
     # V = |e|², a ball of level 1 in a box of half-width 0.9: a failing draw near a face is left out
-    # by a thin cut of that face (the level would drop below 0.9²), one near the centre by the level
-    from trustuav.certify.statistical import LEAVE_BOX, _leave_out
+    # by a half-space just short of it (the level would drop below 0.9²), which keeps at least as
+    # much of the basin as the axis' cut; where the level costs no basin state it is kept
+    from trustuav.certify.statistical import LEAVE_CUT, LEAVE_LEVEL, _in_slabs, _leave_out
 
     exps, coefs = [(2, 0, 0, 0), (0, 2, 0, 0), (0, 0, 2, 0), (0, 0, 0, 2)], [1.0] * 4
     rng = np.random.default_rng(3)
     E = rng.uniform(-1.0, 1.0, size=(20_000, 4))
     box = np.full(4, 0.9)
+    domain = (np.eye(4), -box, box)
 
-    def domain(b):
-        return np.eye(4), -b, b
-
-    def inside(level, b, X):
-        return (_poly.evaluate(exps, coefs, X) <= level) & np.all(np.abs(X) <= b, axis=1)
+    def kept(level, cuts, X):
+        A = np.concatenate([domain[0]] + [np.reshape(c["normal"], (1, 4)) for c in cuts])
+        lo = np.concatenate([domain[1]] + [[c["range"][0]] for c in cuts])
+        hi = np.concatenate([domain[2]] + [[c["range"][1]] for c in cuts])
+        return (_poly.evaluate(exps, coefs, X) <= level) & _in_slabs(X, A, lo, hi)
 
     bad = np.array([[0.1, -0.89, 0.2, 0.0]])
-    level, b, by = _leave_out(exps, coefs, 1.0, box, bad, E, domain)
-    assert by == "box" and level == 1.0 and not inside(level, b, bad).any()
-    assert b[1] == pytest.approx((1 - LEAVE_BOX) * 0.89) and np.all(np.delete(b, 1) == 0.9)
-    bad = np.array([[0.49, 0.49, 0.49, 0.49], [-0.49, 0.5, -0.49, 0.5]])  # near the ball's edge, no face
-    level, b, by = _leave_out(exps, coefs, 1.0, box, bad, E, domain)
-    v_low = _poly.evaluate(exps, coefs, bad).min()
-    assert by == "level" and level == pytest.approx(0.95 * v_low, rel=1e-9) and np.all(b == box)
-    assert not inside(level, b, bad).any()
-    # no other candidate (the lower level, or any one half-width cut) keeps more of the basin
-    cuts = [np.where(np.arange(4) == i, (1 - LEAVE_BOX) * np.abs(bad[:, i]).min(), box) for i in range(4)]
-    best = max([inside(0.95 * v_low, box, E).sum()] + [inside(1.0, c, E).sum() for c in cuts])
-    assert inside(level, b, E).sum() == best
+    level, cuts = _leave_out(exps, coefs, 1.0, box, bad, E, domain)
+    assert level == 1.0 and len(cuts) == 1 and not kept(level, cuts, bad).any()
+    axis = (E[:, 1] >= -(1 - LEAVE_CUT) * 0.89) & kept(1.0, [], E)  # the face's own cut, one side
+    assert kept(level, cuts, E).sum() >= axis.sum() > kept(0.95 * 0.8421, [], E).sum()
+    # the cut lies in the box-normalised directions' plane through x_a's side of the draw
+    a = np.asarray(cuts[0]["normal"])
+    assert a @ bad[0] > cuts[0]["range"][1] >= (1 - LEAVE_CUT) * (a @ bad[0]) - 1e-9
+    # two draws on opposite sides: two cuts, each just short of its draw
+    bad = np.array([[0.85, 0.3, 0.0, 0.1], [-0.3, 0.0, -0.86, 0.2]])
+    level, cuts = _leave_out(exps, coefs, 1.0, box, bad, E, domain)
+    assert level == 1.0 and len(cuts) == 2 and not kept(level, cuts, bad).any()
+    assert kept(level, cuts, E).sum() > 0.9 * kept(1.0, [], E).sum()
+    # a basin inside radius 0.5 and a draw at 0.6: the lower level costs no basin state (nor does
+    # the cut): the level is kept, the domain unchanged
+    E_in = E[np.linalg.norm(E, axis=1) < 0.5]
+    bad = np.array([[0.6, 0.0, 0.0, 0.0]])
+    level, cuts = _leave_out(exps, coefs, 1.0, box, bad, E_in, domain)
+    assert cuts == [] and level == pytest.approx((1 - LEAVE_LEVEL) * 0.36, rel=1e-9)
+    assert kept(level, cuts, E_in).all() and not kept(level, cuts, bad).any()
 
 
 @pytest.mark.parametrize("name", ["G1", "G3"])

@@ -2,8 +2,9 @@
 
 The set is ``{x : V(x − center) ≤ level}``, x in SI units and radians, states
 ``[V, alpha, theta, q]``; a statistical certificate's set is further restricted to its
-``domain`` (a box about x_a, a slab across the basin's thin direction, and under ``check`` the
-states whose commands are within the limits), where it was fitted and tested. ``to_dict`` gives
+``domain`` (a box about x_a, a slab across the basin's thin direction, the half-spaces that
+left a failed test's draws out, and under ``check`` the states whose commands are within the
+limits), where it was fitted and tested: :func:`domain_slabs` states it once. ``to_dict`` gives
 the JSON contract of
 ``trustuav roa --json`` (docs/certificates.md): keys may be added, never renamed.
 """
@@ -93,7 +94,9 @@ class Certificate(ShortRepr):
         Time to compute the certificate (the basin's flights not included).
     domain : dict or None
         Where a statistical set holds: ``{"box": half-widths about x_a, "slab": {"normal": n,
-        "range": [lo, hi]} (lo ≤ n·(x − center) ≤ hi), "input_limits": bool}``.
+        "range": [lo, hi]} (lo ≤ n·(x − center) ≤ hi), "cuts": [slabs of the same form, the
+        half-spaces that left a failed test's draws out], "input_limits": bool}``
+        (:func:`domain_slabs`; ``cuts`` may be absent: none).
     info : dict
         More: the proof's search, the basin, the test.
     """
@@ -135,16 +138,9 @@ class Certificate(ShortRepr):
         X2 = np.atleast_2d(X)
         inside = np.atleast_1d(self.V(X2)) <= self.level
         if self.domain is not None:
-            box = np.asarray(self.domain["box"], float)
-            inside &= np.all(np.abs(X2 - self.center) <= box, axis=1)
-            slab = self.domain.get("slab")
-            if slab is not None:
-                t = (X2 - self.center) @ np.asarray(slab["normal"], float)
-                inside &= (t >= slab["range"][0]) & (t <= slab["range"][1])
-            if self.domain.get("input_limits") and self._limits is not None:
-                A, x0, lo, hi = self._limits
-                s = (X2 - x0) @ A.T
-                inside &= np.all((s >= lo) & (s <= hi), axis=1)
+            A, lo, hi = domain_slabs(self.domain, self.center, self._limits)
+            W = (X2 - self.center) @ A.T
+            inside &= np.all((W >= lo) & (W <= hi), axis=1)
         return bool(inside[0]) if np.ndim(X) == 1 else inside
 
     # ---- output
@@ -304,22 +300,32 @@ def inside_box(cert: Certificate, X, half_width, generators=None) -> np.ndarray:
 
 def _inside_domain(cert: Certificate, X, D) -> np.ndarray:
     """Whether each box ``X ± D`` lies inside the certificate's ``domain`` (all True without one)."""
-    E = X - cert.center
-    ok = np.ones(X.shape[0], bool)
-    dom = cert.domain
-    if dom is not None:
-        box = np.asarray(dom["box"], float)
-        ok &= np.all(np.abs(E) + D <= box, axis=1)
-        slab = dom.get("slab")
-        if slab is not None:
-            n = np.asarray(slab["normal"], float)
-            t, w = E @ n, D @ np.abs(n)
-            ok &= (t - w >= slab["range"][0]) & (t + w <= slab["range"][1])
-        if dom.get("input_limits") and cert._limits is not None:
-            A, x0, lo, hi = cert._limits
-            s, w = (X - x0) @ A.T, D @ np.abs(A).T
-            ok &= np.all((s - w >= lo) & (s + w <= hi), axis=1)
-    return ok
+    if cert.domain is None:
+        return np.ones(X.shape[0], bool)
+    A, lo, hi = domain_slabs(cert.domain, cert.center, cert._limits)
+    W, w = (X - cert.center) @ A.T, D @ np.abs(A).T
+    return np.all((W - w >= lo) & (W + w <= hi), axis=1)
+
+
+def domain_slabs(domain: dict, center, limits=None) -> tuple:
+    """A statistical set's ``domain`` as slabs ``lo ≤ A (x − center) ≤ hi`` (rows of ``A``): the
+    box's four, the thin slab's, one for each cut a failed test made, and (``input_limits``, with
+    ``limits`` = ``(A, x0, lo, hi)`` of :func:`limits_of` or :func:`command_slabs` about ``x0``)
+    one for each command (an infinite end stays infinite). The one statement of what a domain
+    is, for :meth:`Certificate.contains`, :func:`inside_box` and the statistical sampler."""
+    box = np.asarray(domain["box"], float)
+    rows, lo, hi = [np.eye(4)], [-box], [box]
+    for s in ([domain["slab"]] if domain.get("slab") is not None else []) + list(domain.get("cuts") or []):
+        rows.append(np.asarray(s["normal"], float).reshape(1, 4))
+        lo.append([float(s["range"][0])])
+        hi.append([float(s["range"][1])])
+    if domain.get("input_limits") and limits is not None:
+        A, x0, l_u, h_u = limits
+        off = A @ (np.asarray(center, float) - np.asarray(x0, float))  # to A (x − center)
+        rows.append(A)
+        lo.append(l_u - off)
+        hi.append(h_u - off)
+    return np.concatenate(rows), np.concatenate(lo), np.concatenate(hi)
 
 
 def command_slabs(aircraft, controller, about=None) -> tuple:

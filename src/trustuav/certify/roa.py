@@ -237,7 +237,12 @@ def _compute(
             raise ArgumentError(f"no statistical certificate for {controller.name}: {r.reason}", "method")
         V_spec = {"kind": "polynomial", "exponents": r.exponents, "coefficients": r.coefficients}
         level = r.level
-        domain = {"box": np.asarray(r.domain_box).tolist(), "slab": r.slab, "input_limits": check_inputs}
+        domain = {
+            "box": np.asarray(r.domain_box).tolist(),
+            "slab": r.slab,
+            "cuts": r.cuts or [],
+            "input_limits": check_inputs,
+        }
         eps, dlt = r.epsilon, r.delta
         info["test"] = {
             "attempts": r.attempts,

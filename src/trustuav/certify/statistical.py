@@ -70,7 +70,7 @@ from a parallelepiped of the domain's slabs: :func:`_draw_inside`) and each is f
 the engine. When none fails, ``P(failure) ≤ ε`` at confidence ``1 − δ``: the scenario
 bound (were the probability of failure above ε, N draws would all pass with probability
 ``(1 − ε)^N < e^{−εN} ≤ δ/A``). A draw that fails makes the set shrink to leave it out (by its
-level, or by one half-width of its domain's box, whichever keeps more of the basin: see
+level, or by half-spaces cut from its domain, whichever keeps more of the basin: see
 :func:`_leave_out`), and a fresh test runs; at most ``A`` = 3 tests, and δ is split among
 them (union bound), so the confidence holds for the whole procedure. When all ``A`` fail there
 is no certificate.
@@ -87,7 +87,7 @@ import numpy as np
 
 from . import _poly
 from .basin import Basin, fly_states
-from .certificate import command_slabs
+from .certificate import command_slabs, domain_slabs
 
 __all__ = ["StatisticalResult", "scenario_samples", "statistical_certificate"]
 
@@ -158,9 +158,10 @@ class StatisticalResult:
     fit's flights, the time and the domain's half-widths ``domain_box``; ``calibration``: the
     calibration lines, how many were scanned again, the shrink ``a``, the shift λ, the set's
     share outside the basin estimated on those lines at (a, λ), against its aim ``AIM``·ε, and
-    the calibration box's half-widths (``box``, the domain lies within it); ``left_out``: for
-    each failed test, how the set left its failing draws out (``by`` "level", or "box" with the
-    domain's new half-widths);
+    the calibration box's half-widths (``box``, the domain lies within it); ``cuts``: the
+    half-spaces (slabs ``{"normal", "range"}`` in e) that left failed tests' draws out, part of
+    the domain; ``left_out``: for each failed test, how the set left its failing draws out
+    (``by`` "level" with the new level, or "cut" with the cuts it added);
     ``ok`` False when the basin was too small to fit, or the set failed every one of its tests
     (``reason``)."""
 
@@ -182,6 +183,7 @@ class StatisticalResult:
     test_ok: np.ndarray | None = None
     calibration: dict | None = None
     left_out: list | None = None
+    cuts: list | None = None
 
 
 @dataclass(frozen=True)
@@ -520,9 +522,10 @@ def statistical_certificate(
     level = -lam
     empty = False
     left_out: list[dict] = []
+    cuts: list[dict] = []
     while attempts < ATTEMPTS:
         attempts += 1
-        X = _draw_inside(exps, coefs, level, xa, dbox, N, rng, aircraft, controller, check_inputs, slab)
+        X = _draw_inside(exps, coefs, level, xa, dbox, N, rng, aircraft, controller, check_inputs, slab, cuts)
         if X.shape[0] < N:
             empty = True
             break
@@ -532,19 +535,20 @@ def statistical_certificate(
         test_X, test_ok = X, ok
         if failures == 0:
             break
-        level, dbox, by = _leave_out(
+        level, added = _leave_out(
             exps,
             coefs,
             level,
             dbox,
             X[~ok] - xa,
             E_in[inside],
-            lambda b: _domain_slabs(xa, b, aircraft, controller, check_inputs, slab),
+            _domain_slabs(xa, dbox, aircraft, controller, check_inputs, slab, cuts),
         )
+        cuts = cuts + added
         left_out.append(
-            {"failures": failures, "by": by, "level": level}
-            if by == "level"
-            else {"failures": failures, "by": by, "box": dbox.tolist()}
+            {"failures": failures, "by": "cut", "cuts": added}
+            if added
+            else {"failures": failures, "by": "level", "level": level}
         )
     # no test passed: no certificate (a set with failures among its draws vouches for nothing)
     reason = (
@@ -575,33 +579,55 @@ def statistical_certificate(
         None if empty else test_ok,
         calibration,
         left_out,
+        cuts,
     )
 
 
-LEAVE_LEVEL, LEAVE_BOX = 0.05, 0.01
+LEAVE_LEVEL, LEAVE_CUT, CUT_DIRECTIONS = 0.05, 0.01, 512
 """A failed test's set leaves its failing draws out by the level (``LEAVE_LEVEL``·|V| below the
-lowest failing V) or by one coordinate's half-width of the domain's box (``LEAVE_BOX`` of the
-nearest failing draw's |e_i| inside it)."""
+lowest failing V) or by half-spaces, one through each failing draw that the cuts before it left
+in (``LEAVE_CUT`` of its distance from the plane through x_a, box-normalised, inside it),
+each of the best of ``CUT_DIRECTIONS`` random directions and the eight of the axes."""
 
 
-def _leave_out(exps, coefs, level, dbox, E_bad, E_basin, domain) -> tuple[float, np.ndarray, str]:
-    """The set after a failed test, without its failing draws ``E_bad`` (``e = x − x_a``): of a
-    lower level and of each of the four narrower boxes, the one that keeps most of the basin's
-    states ``E_basin`` inside (``domain(box)``: its slabs ``A, lo, hi``). A failure near a face
-    where the basin pinches off costs a thin layer of the box rather than the whole set's edge.
-    Measured on G1 ``ignore`` (10⁵ basin states): the first test's one failure lay at α −0.996
-    and θ 0.998 of the box's half-widths, a corner where the basin's interval shrinks to
-    nothing within 0.002 of it; θ's half-width cut to 0.494 rad kept 92.8 % of the basin, where
-    the lower level kept 91.6 %. The new set is then tested afresh. Returns the level, the box
-    and which of the two left the draws out (``"level"`` or ``"box"``)."""
-    v_bad = _poly.evaluate(exps, coefs, E_bad)
-    cands = [(float(min(level, v_bad.min() - LEAVE_LEVEL * abs(v_bad.min()) - 1e-12)), dbox, "level")]
-    for i in range(4):
-        b = dbox.copy()
-        b[i] = (1.0 - LEAVE_BOX) * float(np.abs(E_bad[:, i]).min())
-        cands.append((level, b, "box"))
+def _leave_out(exps, coefs, level, box, E_bad, E_basin, domain) -> tuple[float, list[dict]]:
+    """The set after a failed test, without its failing draws ``E_bad`` (``e = x − x_a``): a lower
+    level, or cuts of its domain ``domain`` (slabs ``A, lo, hi`` in e; ``box`` its half-widths),
+    whichever keeps more of the basin's states ``E_basin``. A cut is a half-space ``a·e ≤ b``
+    just short of a failing draw, in the direction (of the axes' eight and ``CUT_DIRECTIONS``
+    random ones, box-normalised) that keeps most basin states; one is added for each failing
+    draw the cuts before it have not left out. A failure where the basin pinches off near the
+    set's edge then costs a thin cap of the set rather than a layer all round it. Measured on
+    G1 ``ignore`` (10⁵ basin states): the first test's one failure lay at α −0.996 and θ 0.998
+    of the box's half-widths; the lower level kept 91.6 % of the basin, θ's half-width cut to
+    0.494 rad (both sides: the rule before this one) 92.8 %. The new set is then tested afresh.
+    Returns the level and the cuts added (slabs ``{"normal", "range"}`` in e: none when the
+    level left the draws out)."""
+    box = np.asarray(box, float)
     v = _poly.evaluate(exps, coefs, E_basin)
-    return max(cands, key=lambda c: int(np.sum(_in_slabs(E_basin, *domain(c[1])) & (v <= c[0]))))
+    keep = _in_slabs(E_basin, *domain) & (v <= level)
+    v_bad = _poly.evaluate(exps, coefs, E_bad)
+    lower = float(min(level, v_bad.min() - LEAVE_LEVEL * abs(v_bad.min()) - 1e-12))
+    by_level = int(np.sum(keep & (v <= lower)))
+    D = np.random.default_rng(0).normal(size=(CUT_DIRECTIONS, 4))
+    D = np.concatenate([np.eye(4), -np.eye(4), D / np.linalg.norm(D, axis=1, keepdims=True)])
+    Yb, Ybad = E_basin / box, E_bad / box  # box-normalised: the directions act there
+    T_basin = Yb @ D.T
+    kept, cuts = keep.copy(), []  # cuts: (direction index, b), d·y ≤ b in box-normalised y
+    for y in Ybad[np.argsort(-np.abs(Ybad).max(axis=1))]:  # the outermost first
+        if any(y @ D[k] > b for k, b in cuts):
+            continue  # already left out
+        t = D @ y
+        b = t - LEAVE_CUT * np.abs(t) - 1e-12
+        k = int(np.argmax(np.sum(kept[:, None] & (T_basin <= b[None, :]), axis=0)))
+        cuts.append((k, float(b[k])))
+        kept &= T_basin[:, k] <= b[k]
+    if by_level >= int(kept.sum()):
+        return lower, []
+    # as slabs in e: a·e ≤ b with a = d/box; the lower end is where no cut reaches (−Σ|d|)
+    return level, [
+        {"normal": (D[k] / box).tolist(), "range": [-float(np.abs(D[k]).sum()), b]} for k, b in cuts
+    ]
 
 
 def _in_slabs(E, A, lo, hi) -> np.ndarray:
@@ -652,23 +678,13 @@ DRAWS = 2000
 """The rejection sampler gives up after about ``DRAWS``·N draws."""
 
 
-def _domain_slabs(xa, box, aircraft, controller, check_inputs, slab):
-    """The set's domain as slabs ``lo ≤ a·e ≤ hi`` (rows of ``A``): the box's four, the thin
-    slab's, and under ``check`` one for each command with a finite limit (the commands are
-    affine in the state; an infinite end stays infinite)."""
-    rows, lo, hi = list(np.eye(4)), list(-np.asarray(box, float)), list(np.asarray(box, float))
-    if slab is not None:
-        rows.append(np.asarray(slab["normal"], float))
-        lo.append(float(slab["range"][0]))
-        hi.append(float(slab["range"][1]))
-    if check_inputs:
-        A_u, s_lo, s_hi = command_slabs(aircraft, controller, xa)
-        for a, l, h in zip(A_u, s_lo, s_hi):  # u_i = u_i(x_a) − G_i·e within its limits
-            if (np.isfinite(l) or np.isfinite(h)) and np.any(a != 0.0):
-                rows.append(a)
-                lo.append(float(l))
-                hi.append(float(h))
-    return np.array(rows), np.array(lo), np.array(hi)
+def _domain_slabs(xa, box, aircraft, controller, check_inputs, slab, cuts=()):
+    """The set's domain as slabs ``lo ≤ a·e ≤ hi`` (rows of ``A``, :func:`~.certificate.domain_slabs`):
+    the box's four, the thin slab's, the cuts', and under ``check`` one for each command (the
+    commands are affine in the state; an infinite end stays infinite)."""
+    domain = {"box": box, "slab": slab, "cuts": list(cuts), "input_limits": check_inputs}
+    A_u, s_lo, s_hi = command_slabs(aircraft, controller, xa)
+    return domain_slabs(domain, xa, (A_u, xa, s_lo, s_hi))
 
 
 def _proposal(A, lo, hi):
@@ -686,7 +702,7 @@ def _proposal(A, lo, hi):
     return best[1]
 
 
-def _draw_inside(exps, coefs, level, xa, box, N, rng, aircraft, controller, check_inputs, slab=None):
+def _draw_inside(exps, coefs, level, xa, box, N, rng, aircraft, controller, check_inputs, slab=None, cuts=()):
     """N states uniform in ``{V ≤ level}`` within the box (and the slab, and the input limits
     under ``check``), by rejection from a parallelepiped that holds the whole domain: of the
     domain's slabs (the box's, the thin slab's, under ``check`` the commands' limits), the four
@@ -694,7 +710,7 @@ def _draw_inside(exps, coefs, level, xa, box, N, rng, aircraft, controller, chec
     conditioned on the set: uniform in the set. A command's limits, when both are finite and the
     gains swing it across them within a small part of the box, make a thinner proposal than the
     box (for the paper's FCMs, 1.0–1.2 times smaller: C_T has no upper limit)."""
-    A, lo, hi = _domain_slabs(xa, box, aircraft, controller, check_inputs, slab)
+    A, lo, hi = _domain_slabs(xa, box, aircraft, controller, check_inputs, slab, cuts)
     sel = _proposal(A, lo, hi)
     A_inv = np.linalg.inv(A[sel])
     out, kept, drawn = [], 0, 0
