@@ -188,34 +188,6 @@ def test_a_domain_restricts_a_statistical_set(controllers):
     assert np.array_equal(cut.contains(X), free.contains(X) & within)
 
 
-def test_a_domain_s_slab_and_cuts_restrict_a_statistical_set_and_its_boxes(controllers):
-    # the thin slab and the half-spaces a failed test cut (domain_slabs: the one statement of a
-    # domain) restrict contains, and inside_box takes a box's half-widths across each of them
-    from trustuav.certify.certificate import inside_box
-
-    c = controllers["G3"]
-    n, a = np.array([0.2, -2.0, 0.5, 0.1]), np.array([1.0, 0.0, 4.0, 0.0])
-    dom = {
-        "box": BOX.tolist(),
-        "slab": {"normal": n.tolist(), "range": [-0.1, 0.08]},
-        "cuts": [{"normal": a.tolist(), "range": [-10.0, 0.3]}],
-        "input_limits": False,
-    }
-    free, cut = _by_hand(c, "polynomial"), _by_hand(c, "polynomial", dom)
-    X = cut.center + (2 * np.random.default_rng(9).random((4000, 4)) - 1) * BOX * 0.3
-    E = X - cut.center
-    by_hand = free.contains(X) & (E @ n >= -0.1) & (E @ n <= 0.08) & (E @ a <= 0.3)
-    assert np.array_equal(cut.contains(X), by_hand) and 0 < by_hand.sum() < free.contains(X).sum()
-    # a box is inside only if its farthest point along each normal is: ±D·|a| about the centre
-    D = np.full((4000, 4), 1e-3) * BOX
-    ok = inside_box(cut, X, D)
-    assert not np.any(ok & ~by_hand)  # never a box about a state outside
-    near = by_hand & (E @ a > 0.3 - D @ np.abs(a)) & (E @ a <= 0.3)
-    assert near.any() and not ok[near].any()
-    back = tu.Certificate.from_dict(json.loads(json.dumps(cut.to_dict())), c)
-    assert np.array_equal(back.contains(X), by_hand)
-
-
 def test_the_json_contract_keys_and_a_round_trip(controllers):
     c = controllers["G3"]
     for cert in (_by_hand(c), _by_hand(c, "polynomial", {"box": BOX.tolist(), "input_limits": False})):

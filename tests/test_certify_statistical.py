@@ -151,3 +151,46 @@ def test_the_command_range_over_a_parallelotope_is_exact(controllers, name):
     bc, br = command_range(c.gains, Xc, Ms, np.ones(4))
     np.testing.assert_allclose(br[1, 0], np.abs(c.gain @ Ms[1, 0]).sum(axis=1), atol=1e-12)
     np.testing.assert_allclose(bc[2, 1], c.control(Xc[2, 1]), atol=1e-12)
+
+
+def test_a_domain_s_slab_and_cuts_restrict_a_statistical_set_and_its_boxes(controllers):
+    # the thin slab and the half-spaces a failed test cut (domain_slabs: the one statement of a
+    # domain) restrict contains, and inside_box takes a box's half-widths across each of them
+    import json
+
+    import trustuav as tu
+    from trustuav.certify.certificate import inside_box
+
+    c = controllers["G3"]
+    box = np.array([5.0, 0.25, 0.5, 2.0])
+    n, a = np.array([0.2, -2.0, 0.5, 0.1]), np.array([1.0, 0.0, 4.0, 0.0])
+    dom = {
+        "box": box.tolist(),
+        "slab": {"normal": n.tolist(), "range": [-0.1, 0.08]},
+        "cuts": [{"normal": a.tolist(), "range": [-10.0, 0.3]}],
+        "input_limits": False,
+    }
+
+    def cert(domain):
+        spec = {"kind": "polynomial", "exponents": [[2 * int(i == j) for i in range(4)] for j in range(4)]}
+        spec["coefficients"] = (1.0 / box**2).tolist()
+        return tu.Certificate(
+            fcm="G3", center=np.asarray(c.x_ref, float), method="statistical", guarantee="statistical",
+            input_policy="ignore", V_spec=spec, level=0.09, box=box, epsilon=1e-3, delta=1e-3, domain=domain,
+        )  # fmt: skip
+
+    free, cut = cert(None), cert(dom)
+    X = cut.center + (2 * np.random.default_rng(9).random((4000, 4)) - 1) * box * 0.3
+    E = X - cut.center
+    by_hand = free.contains(X) & (E @ n >= -0.1) & (E @ n <= 0.08) & (E @ a <= 0.3)
+    assert np.array_equal(cut.contains(X), by_hand) and 0 < by_hand.sum() < free.contains(X).sum()
+    # a box is inside only if its farthest point along each normal is: ±D·|a| about the centre
+    D = np.full((4000, 4), 1e-3) * box
+    ok = inside_box(cut, X, D)
+    assert not np.any(ok & ~by_hand)  # never a box about a state outside
+    near = by_hand & (E @ a > 0.3 - D @ np.abs(a))
+    assert near.any() and not ok[near].any()
+    deep = by_hand & (E @ a < 0.2) & (np.abs(E @ n) < 0.05) & (free.V(X) < 0.05)
+    assert deep.sum() > 10 and ok[deep].all()  # and boxes well inside are
+    back = tu.Certificate.from_dict(json.loads(json.dumps(cut.to_dict())))
+    assert np.array_equal(back.contains(X), by_hand)
