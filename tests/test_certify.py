@@ -424,6 +424,10 @@ def test_a_statistical_certificate_passes_its_test_and_states_inside_converge(co
         assert cert.level == pytest.approx(-cal["shift"])
     assert cert.domain["cuts"] == [c for lo in left for c in lo.get("cuts", [])]
     assert all(lo["cuts"] for lo in left if lo["by"] == "cut")
+    from trustuav.certify.statistical import ATTEMPTS
+
+    if len(left) == ATTEMPTS - 1:  # the last test's set is left out by the level only
+        assert left[-1]["by"] == "level"
     from trustuav.certify.statistical import _draw_inside
 
     X = _draw_inside(

@@ -87,6 +87,9 @@ def test_a_failed_test_leaves_its_draws_out_and_keeps_most_of_the_basin():
     # the cut lies in the box-normalised directions' plane through x_a's side of the draw
     a = np.asarray(cuts[0]["normal"])
     assert a @ bad[0] > cuts[0]["range"][1] >= (1 - LEAVE_CUT) * (a @ bad[0]) - 1e-9
+    # the last test's set: by the level only, though a cut would keep more
+    level, cuts = _leave_out(exps, coefs, 1.0, box, bad, E, domain, cut=False)
+    assert cuts == [] and level == pytest.approx((1 - LEAVE_LEVEL) * 0.8421, rel=1e-9)
     # two draws on opposite sides: two cuts, each just short of its draw
     bad = np.array([[0.85, 0.3, 0.0, 0.1], [-0.3, 0.0, -0.86, 0.2]])
     level, cuts = _leave_out(exps, coefs, 1.0, box, bad, E, domain)

@@ -543,6 +543,7 @@ def statistical_certificate(
             X[~ok] - xa,
             E_in[inside],
             _domain_slabs(xa, dbox, aircraft, controller, check_inputs, slab, cuts),
+            cut=attempts < ATTEMPTS - 1,
         )
         cuts = cuts + added
         left_out.append(
@@ -590,7 +591,7 @@ in (``LEAVE_CUT`` of its distance from the plane through x_a, box-normalised, in
 each of the best of ``CUT_DIRECTIONS`` random directions and the eight of the axes."""
 
 
-def _leave_out(exps, coefs, level, box, E_bad, E_basin, domain) -> tuple[float, list[dict]]:
+def _leave_out(exps, coefs, level, box, E_bad, E_basin, domain, cut=True) -> tuple[float, list[dict]]:
     """The set after a failed test, without its failing draws ``E_bad`` (``e = x − x_a``): a lower
     level, or cuts of its domain ``domain`` (slabs ``A, lo, hi`` in e; ``box`` its half-widths),
     whichever keeps more of the basin's states ``E_basin``. A cut is a half-space ``a·e ≤ b``
@@ -601,6 +602,12 @@ def _leave_out(exps, coefs, level, box, E_bad, E_basin, domain) -> tuple[float, 
     G1 ``ignore`` (10⁵ basin states): the first test's one failure lay at α −0.996 and θ 0.998
     of the box's half-widths; the lower level kept 91.6 % of the basin, θ's half-width cut to
     0.494 rad (both sides: the rule before this one) 92.8 %. The new set is then tested afresh.
+    ``cut`` False (the statistical test's last set): by the level only. A second failed test
+    says the set's edge is wrong in more places than its failing draws show, and the level
+    shrinks it all round. Measured on G4 ``check`` (10⁵ basin states, 170 inside): each test's
+    failing draws lay within 5·10⁻⁷ of its level (0), the cuts kept every basin state, and with
+    cuts after the second test too the third test failed again (no certificate), where the
+    level after it gave 38.2 %.
     Returns the level and the cuts added (slabs ``{"normal", "range"}`` in e: none when the
     level left the draws out)."""
     box = np.asarray(box, float)
@@ -609,6 +616,8 @@ def _leave_out(exps, coefs, level, box, E_bad, E_basin, domain) -> tuple[float, 
     v_bad = _poly.evaluate(exps, coefs, E_bad)
     lower = float(min(level, v_bad.min() - LEAVE_LEVEL * abs(v_bad.min()) - 1e-12))
     by_level = int(np.sum(keep & (v <= lower)))
+    if not cut:
+        return lower, []
     D = np.random.default_rng(0).normal(size=(CUT_DIRECTIONS, 4))
     D = np.concatenate([np.eye(4), -np.eye(4), D / np.linalg.norm(D, axis=1, keepdims=True)])
     Yb, Ybad = E_basin / box, E_bad / box  # box-normalised: the directions act there
