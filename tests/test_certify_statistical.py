@@ -5,6 +5,8 @@ certificate itself, which flies the basin and the test, is in ``test_certify.py`
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -197,3 +199,14 @@ def test_a_domain_s_slab_and_cuts_restrict_a_statistical_set_and_its_boxes(contr
     assert deep.sum() > 10 and ok[deep].all()  # and boxes well inside are
     back = tu.Certificate.from_dict(json.loads(json.dumps(cut.to_dict())))
     assert np.array_equal(back.contains(X), by_hand)
+
+
+def test_the_scenario_count_follows_the_tests_allowed(monkeypatch):
+    # N = ⌈ln(A/δ)/ε⌉ with A the module's ATTEMPTS read at the call (the certificate's ε is
+    # computed with the same A), or the one given
+    from trustuav.certify import statistical
+
+    assert statistical.scenario_samples(1e-3, 1e-3) == 8007
+    monkeypatch.setattr(statistical, "ATTEMPTS", 5)
+    assert statistical.scenario_samples(1e-3, 1e-3) == math.ceil(math.log(5 / 1e-3) / 1e-3) == 8518
+    assert statistical.scenario_samples(1e-3, 1e-3, attempts=1) == 6908

@@ -145,10 +145,11 @@ lines' median half-width, so that narrow lines (near the basin's edges) are fitt
 relatively, as wide ones."""
 
 
-def scenario_samples(epsilon: float, delta: float, attempts: int = ATTEMPTS) -> int:
+def scenario_samples(epsilon: float, delta: float, attempts: int | None = None) -> int:
     """``N = ⌈ln(attempts/δ)/ε⌉``: the draws for P(failure) ≤ ε at confidence 1 − δ over up to
-    ``attempts`` tests."""
-    return math.ceil(math.log(attempts / delta) / epsilon)
+    ``attempts`` tests (default ``ATTEMPTS``, read at the call: the certificate's ε is computed
+    with it too)."""
+    return math.ceil(math.log((ATTEMPTS if attempts is None else attempts) / delta) / epsilon)
 
 
 @dataclass(frozen=True)
