@@ -67,7 +67,8 @@ def test_a_failed_test_leaves_its_draws_out_and_keeps_most_of_the_basin():
     # V = |e|², a ball of level 1 in a box of half-width 0.9: a failing draw near a face is left out
     # by a half-space just short of it (the level would drop below 0.9²), which keeps at least as
     # much of the basin as the axis' cut; where the level costs no basin state it is kept
-    from trustuav.certify.statistical import LEAVE_CUT, LEAVE_LEVEL, _in_slabs, _leave_out
+    from trustuav.certify.certificate import in_slabs
+    from trustuav.certify.statistical import LEAVE_CUT, LEAVE_LEVEL, _leave_out
 
     exps, coefs = [(2, 0, 0, 0), (0, 2, 0, 0), (0, 0, 2, 0), (0, 0, 0, 2)], [1.0] * 4
     rng = np.random.default_rng(3)
@@ -79,7 +80,7 @@ def test_a_failed_test_leaves_its_draws_out_and_keeps_most_of_the_basin():
         A = np.concatenate([domain[0]] + [np.reshape(c["normal"], (1, 4)) for c in cuts])
         lo = np.concatenate([domain[1]] + [[c["range"][0]] for c in cuts])
         hi = np.concatenate([domain[2]] + [[c["range"][1]] for c in cuts])
-        return (_poly.evaluate(exps, coefs, X) <= level) & _in_slabs(X, A, lo, hi)
+        return (_poly.evaluate(exps, coefs, X) <= level) & in_slabs(X, A, lo, hi)
 
     bad = np.array([[0.1, -0.89, 0.2, 0.0]])
     level, cuts = _leave_out(exps, coefs, 1.0, box, bad, E, domain)

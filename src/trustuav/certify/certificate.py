@@ -138,9 +138,7 @@ class Certificate(ShortRepr):
         X2 = np.atleast_2d(X)
         inside = np.atleast_1d(self.V(X2)) <= self.level
         if self.domain is not None:
-            A, lo, hi = domain_slabs(self.domain, self.center, self._limits)
-            W = (X2 - self.center) @ A.T
-            inside &= np.all((W >= lo) & (W <= hi), axis=1)
+            inside &= in_slabs(X2 - self.center, *domain_slabs(self.domain, self.center, self._limits))
         return bool(inside[0]) if np.ndim(X) == 1 else inside
 
     # ---- output
@@ -305,6 +303,12 @@ def _inside_domain(cert: Certificate, X, D) -> np.ndarray:
     A, lo, hi = domain_slabs(cert.domain, cert.center, cert._limits)
     W, w = (X - cert.center) @ A.T, D @ np.abs(A).T
     return np.all((W - w >= lo) & (W + w <= hi), axis=1)
+
+
+def in_slabs(E, A, lo, hi) -> np.ndarray:
+    """Which rows of ``E`` lie in every slab ``lo ≤ A e ≤ hi``."""
+    W = E @ A.T
+    return np.all((W >= lo) & (W <= hi), axis=1)
 
 
 def domain_slabs(domain: dict, center, limits=None) -> tuple:

@@ -87,7 +87,7 @@ import numpy as np
 
 from . import _poly
 from .basin import Basin, fly_states
-from .certificate import command_slabs, domain_slabs
+from .certificate import command_slabs, domain_slabs, in_slabs
 
 __all__ = ["StatisticalResult", "scenario_samples", "statistical_certificate"]
 
@@ -613,10 +613,9 @@ def _leave_out(exps, coefs, level, box, E_bad, E_basin, domain, cut=True) -> tup
     level left the draws out)."""
     box = np.asarray(box, float)
     v = _poly.evaluate(exps, coefs, E_basin)
-    keep = _in_slabs(E_basin, *domain) & (v <= level)
+    keep = in_slabs(E_basin, *domain) & (v <= level)
     v_bad = _poly.evaluate(exps, coefs, E_bad)
     lower = float(min(level, v_bad.min() - LEAVE_LEVEL * abs(v_bad.min()) - 1e-12))
-    by_level = int(np.sum(keep & (v <= lower)))
     if not cut:
         return lower, []
     D = np.random.default_rng(0).normal(size=(CUT_DIRECTIONS, 4))
@@ -632,18 +631,12 @@ def _leave_out(exps, coefs, level, box, E_bad, E_basin, domain, cut=True) -> tup
         k = int(np.argmax(np.sum(kept[:, None] & (T_basin <= b[None, :]), axis=0)))
         cuts.append((k, float(b[k])))
         kept &= T_basin[:, k] <= b[k]
-    if by_level >= int(kept.sum()):
+    if int(np.sum(keep & (v <= lower))) >= int(kept.sum()):
         return lower, []
     # as slabs in e: a·e ≤ b with a = d/box; the lower end is where no cut reaches (−Σ|d|)
     return level, [
         {"normal": (D[k] / box).tolist(), "range": [-float(np.abs(D[k]).sum()), b]} for k, b in cuts
     ]
-
-
-def _in_slabs(E, A, lo, hi) -> np.ndarray:
-    """Which rows of ``E`` lie in every slab ``lo ≤ A e ≤ hi``."""
-    W = E @ A.T
-    return np.all((W >= lo) & (W <= hi), axis=1)
 
 
 def _smallest_shift(ok, need, lam_max, steps: int = 40) -> float:
@@ -693,6 +686,8 @@ def _domain_slabs(xa, box, aircraft, controller, check_inputs, slab, cuts=()):
     the box's four, the thin slab's, the cuts', and under ``check`` one for each command (the
     commands are affine in the state; an infinite end stays infinite)."""
     domain = {"box": box, "slab": slab, "cuts": list(cuts), "input_limits": check_inputs}
+    if not check_inputs:
+        return domain_slabs(domain, xa)
     A_u, s_lo, s_hi = command_slabs(aircraft, controller, xa)
     return domain_slabs(domain, xa, (A_u, xa, s_lo, s_hi))
 
@@ -728,7 +723,7 @@ def _draw_inside(exps, coefs, level, xa, box, N, rng, aircraft, controller, chec
         m = 200_000
         Z = lo[sel] + (hi[sel] - lo[sel]) * rng.random((m, 4))
         E = Z @ A_inv.T
-        E = E[_in_slabs(E, A, lo, hi)]
+        E = E[in_slabs(E, A, lo, hi)]
         drawn += m
         E = E[_poly.evaluate(exps, coefs, E) <= level]
         out.append(xa + E)
