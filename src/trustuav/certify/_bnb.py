@@ -20,14 +20,17 @@ Each box ``Z`` of ``z`` is bounded by the interval interpreter
 - ``V`` itself (lower and upper bounds), to tell boxes outside the set.
 
 A box is settled when it lies outside the set, inside the small ball ``|z|² ≤ ρ`` about x_a
-that a local bound covers (:func:`local_radius`), or when V̇ < 0, the envelope and (under
+that a local bound covers (:func:`local_margin`), or when V̇ < 0, the envelope and (under
 ``check``) the input limits hold on all of it. A box that is not settled is split in two along
 the coordinate that contributes most to the bound's slack. When the centre of an unsettled box
 lies in the set and violates a condition, that state is a counterexample: the level is lowered
-to ``(1 − η)`` times V there. A box still unsettled at the smallest width, or when the box
-budget is spent, lowers the level below the box. The level only goes down, so every box that
-was dropped as outside the set stays outside: when no box is left open, every state of
-``{V ≤ c}`` outside the ball has V̇ < 0 (and lies in the envelope and the input limits).
+to ``(1 − η)`` times V there. A box still unsettled at the smallest width lowers the level
+below the box. Boxes are bounded in the order of their least V (each box's lower bound of V,
+or its parent's when that is higher), so when a budget is spent the level drops to just below
+the lowest box still open (:data:`FRONTIER_MARGIN`): what a search proves grows with its budget
+whatever level it starts from. The level only goes down, so every box that was dropped as
+outside the set stays outside: when no box is left open, every state of ``{V ≤ c}`` outside the
+ball has V̇ < 0 (and lies in the envelope and the input limits).
 
 Rounding: the interval ends are computed in float64 with round-to-nearest, not rounded outward
 (see :mod:`trustuav.engine._interval`).
@@ -54,6 +57,10 @@ __all__ = ["BATCH", "Data", "Proof", "bounds_batch", "local_margin", "prove"]
 
 BATCH = 2048
 """Boxes bounded per call of the compiled program (the last call of a round is padded)."""
+
+FRONTIER_MARGIN = 1e-6
+"""When a budget runs out, the level drops to this fraction below the lowest lower bound of V
+among the boxes still open (until 2026-12-21 the counterexamples' η, 1 %)."""
 
 COUNTEREXAMPLES_KEPT = 64
 """The counterexample states a :class:`Proof` keeps (the last ones met)."""
@@ -494,12 +501,15 @@ def prove(
             or (max_seconds is not None and t_run is not None and time.perf_counter() - t_run > max_seconds)
         ):
             budget_hit = True
-            c = min(c, float(prio.min()) * (1.0 - eta))
+            # every open box's V is at least its priority: just below the lowest, none is in the
+            # set (a counterexample's η keeps the set off a state where V̇ ≥ 0; here no state is
+            # known to fail, and the whole η would be lost)
+            c = min(c, float(prio.min()) * (1.0 - FRONTIER_MARGIN))
             break
         n = min(lo.shape[0], BATCH)
         order = np.argsort(prio, kind="stable")
         take, rest = order[:n], order[n:]
-        blo, bhi, bd = lo[take], hi[take], depths[take]
+        blo, bhi, bd, bp = lo[take], hi[take], depths[take], prio[take]
         lo, hi, prio, depths = lo[rest], hi[rest], prio[rest], depths[rest]
         pad = BATCH - n
         plo = np.concatenate([blo, np.repeat(blo[-1:], pad, 0)]) if pad else blo
@@ -509,6 +519,8 @@ def prove(
         b = Bounds(*(np.asarray(a)[:n] for a in b))
         if v_floor > 0:
             b = b._replace(v_lo=np.maximum(b.v_lo, v_floor * _ball_vlo(blo, bhi)))
+        # a box's least V is at least its own lower bound and its parent's (its priority)
+        v_least = np.maximum(np.where(np.isfinite(b.v_lo), b.v_lo, -np.inf), bp)
         if t_run is None:
             t_run = time.perf_counter()
         boxes += n
@@ -529,7 +541,7 @@ def prove(
             v_hit = float(b.v_c[hit].min())
             cex_level = min(cex_level, v_hit)
             c = min(c, v_hit * (1.0 - eta))
-        outside = b.v_lo > c
+        outside = v_least > c
         settled = outside | ok | local
         proven += int((ok & ~outside).sum())
         if (local & ~outside).any():
@@ -538,7 +550,7 @@ def prove(
         open_ = ~settled
         if not open_.any():
             continue
-        olo, ohi, od, score, vlo = blo[open_], bhi[open_], bd[open_], b.score[open_], b.v_lo[open_]
+        olo, ohi, od, score, vlo = blo[open_], bhi[open_], bd[open_], b.score[open_], v_least[open_]
         small = (ohi - olo).max(axis=1) < w_min
         if small.any():  # cannot be settled: the level goes below the box
             v_small = vlo[small]
@@ -564,7 +576,6 @@ def prove(
             p_new = _ball_vlo(nlo, nhi)
         else:
             p_new = np.concatenate([vlo, vlo])
-            p_new = np.where(np.isfinite(p_new), p_new, -np.inf)
         lo, hi = np.concatenate([lo, nlo]), np.concatenate([hi, nhi])
         prio, depths = np.concatenate([prio, p_new]), np.concatenate([depths, nd])
         keep = prio <= c

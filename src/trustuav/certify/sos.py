@@ -37,10 +37,12 @@ closed loop, its level then re-proved on the true model by interval branch-and-b
 4. **Re-proof.** The Taylor model is only a model: its level over-claims. The level is proved
    again on the full nonlinear model by :func:`trustuav.certify._bnb.prove` (kind ``"poly"``: V̇
    = ∇V·f_G over boxes by the interval interpreter, the envelope and, under ``check``, the
-   input limits on the whole set, the boxes about x_a by the local Hessian bound), from level
-   :data:`START_LEVEL` (the Taylor model over-claims); a pass that runs out of its budget starts
-   again from half its level, and a proven level is raised by bisection towards the lowest level
-   refuted (or 1) while budget is left; the budget is counted in the bound program's calls
+   input limits on the whole set, the boxes about x_a by the local Hessian bound), in one pass
+   from the Taylor-model level :data:`START_LEVEL`: the boxes are settled in the order of their
+   lower bound of V, a counterexample lowers the level below it, and when the budget runs out
+   the level drops below the lowest box still open, so what is proven grows with the budget
+   (a pass that settles everything with no counterexample is followed by one at a higher
+   level, :data:`RAISE`); the budget is counted in the bound program's calls
    (:data:`POLY_CALLS_PER_SECOND`), so the certificate is the same on any machine and load.
    The outer box is ``|z_i| ≤ √(c/ε')`` with ``V ≥ ε'|z|²``: Q is projected onto the PSD
    cone and ε' is the least eigenvalue of its Schur complement on the linear monomials (the
@@ -94,8 +96,14 @@ EPS_V = 0.1
 unit ball), so the set lies in the ball of radius √(1/EPS_V) and the proof's outer box is small."""
 TARGET_RADIUS = 0.8
 """Targets farther than this share of the set's largest radius 1/√EPS_V (in z) are left out."""
-START_LEVEL = 0.35
-"""The level of V (1 on the Taylor model) the re-proof starts from."""
+START_LEVEL = 1.0
+"""The level of V the re-proof starts from: the Taylor model's (1). Until 2026-12-21 it was 0.35,
+then halved after a pass that ran out of calls and raised by bisection after one that did not;
+each new pass started from nothing, and on G3 `ignore` the four passes proved 0.59 where one
+pass from 1.0 with the same 336 calls proves 0.957."""
+RAISE, MIN_RAISE_CALLS = 1.25, 20
+"""A pass that settles its whole set with no counterexample is followed by one at ``RAISE`` times
+its level, while at least ``MIN_RAISE_CALLS`` calls are left."""
 SOS_SHARE, CUT_SHARE, PROOF_SHARE = 0.22, 0.2, 0.4
 """The budget's shares of the SOS loop (SDP solves), the cut passes and the re-proof (bound
 calls); the quadratic start has 0.12 (0.1 to shape P, 0.02 to prove its level)."""
@@ -576,27 +584,20 @@ def sos_certificate(
         proofs.append(pr)
         return pr
 
-    # the Taylor model over-claims (2.5–3× in level, measured on an independent model of this
-    # aircraft), and a pass must settle every box of its set: the first pass starts at
-    # START_LEVEL; a pass that runs out of calls starts again from half its level, one that ends
-    # proves its level, and the levels between the best proven and the lowest refuted (or the
-    # Taylor-model level 1) are tried by bisection while calls are left
-    best_pr, hi, c_try = None, 1.0, START_LEVEL
-    for _ in range(8):
-        left = proof_calls - used
-        if best_pr is not None and left < 2.0 * POLY_CALLS_PER_SECOND:
-            break
-        pr = run(c_try, left if best_pr is None else round(0.6 * left))
+    # the branch-and-bound settles boxes in the order of their lower bound of V, and when its
+    # calls run out the level drops to just below the lowest box still open: what a pass proves
+    # grows with its calls whatever level it starts from (G3 `ignore`, 336 calls: 0.957 from 1.0
+    # and from 1.3), while passes that start again lose what they had settled. So one pass from
+    # the Taylor-model level gets every call; only when it settles its whole set with no
+    # counterexample and calls to spare is a higher level tried
+    best_pr, c_try = None, START_LEVEL
+    while True:
+        pr = run(c_try, proof_calls - used)
         if best_pr is None or pr.level > best_pr.level:
             best_pr = pr
-        if pr.budget_hit or pr.level < c_try * (1 - 1e-9):
-            hi = min(hi, c_try)
-        if pr.budget_hit and best_pr.level < 0.5 * c_try:
-            c_try = 0.5 * min(c_try, pr.counterexample_level)
-            continue
-        if hi / max(best_pr.level, 1e-300) < 1.15:
+        if pr.budget_hit or pr.counterexamples or proof_calls - used < MIN_RAISE_CALLS:
             break
-        c_try = math.sqrt(best_pr.level * hi)
+        c_try *= RAISE
     t_p = time.perf_counter() - t2
     Ve = _poly.compose(list(V_EXPONENTS), coef, Tinv, np.zeros(N))  # V in e = x − x_a
     exps, coefs = _poly.to_arrays(Ve)
