@@ -100,7 +100,8 @@ START_LEVEL = 1.0
 """The level of V the re-proof starts from: the Taylor model's (1). Until 2026-12-21 it was 0.35,
 then halved after a pass that ran out of calls and raised by bisection after one that did not;
 each new pass started from nothing, and on G3 `ignore` the four passes proved 0.59 where one
-pass from 1.0 with the same 336 calls proves 0.957."""
+pass from 1.0 with the same 336 calls proves 0.967 (0.957 with the 1 % margin a spent budget
+then took, :data:`trustuav.certify._bnb.FRONTIER_MARGIN`)."""
 RAISE, MIN_RAISE_CALLS = 1.25, 20
 """A pass that settles its whole set with no counterexample is followed by one at ``RAISE`` times
 its level, while at least ``MIN_RAISE_CALLS`` calls are left."""
@@ -586,10 +587,10 @@ def sos_certificate(
 
     # the branch-and-bound settles boxes in the order of their lower bound of V, and when its
     # calls run out the level drops to just below the lowest box still open: what a pass proves
-    # grows with its calls whatever level it starts from (G3 `ignore`, 336 calls: 0.957 from 1.0
-    # and from 1.3), while passes that start again lose what they had settled. So one pass from
-    # the Taylor-model level gets every call; only when it settles its whole set with no
-    # counterexample and calls to spare is a higher level tried
+    # grows with its calls whatever level it starts from (G3 `ignore`, 336 calls, the 1 % margin
+    # of before: 0.957 from 1.0 and from 1.3), while passes that start again lose what they had
+    # settled. So one pass from the Taylor-model level gets every call; only when it settles its
+    # whole set with no counterexample and calls to spare is a higher level tried
     best_pr, c_try = None, START_LEVEL
     while True:
         pr = run(c_try, proof_calls - used)
