@@ -76,7 +76,7 @@ def test_an_exhausted_budget_keeps_the_level_just_below_the_lowest_open_box(exac
 
     monkeypatch.setattr(_bnb, "bounds_batch", recording)
     pr = _prove(32)
-    assert pr.budget_hit and pr.calls == 32
+    assert pr.budget_hit and pr.calls == 32 and pr.counterexamples > 0
     b = seen[-1]
     c = (1.0 - 0.01) * pr.counterexample_level  # the level while the last call was bounded
     open_ = (b.vdot_hi >= 0) & (b.v_lo <= c)

@@ -28,9 +28,10 @@ to ``(1 − η)`` times V there. A box still unsettled at the smallest width low
 below the box. Boxes are bounded in the order of their least V (each box's lower bound of V,
 or its parent's when that is higher), so when a budget is spent the level drops to just below
 the lowest box still open (:data:`FRONTIER_MARGIN`): what a search proves grows with its budget
-whatever level it starts from. The level only goes down, so every box that was dropped as
-outside the set stays outside: when no box is left open, every state of ``{V ≤ c}`` outside the
-ball has V̇ < 0 (and lies in the envelope and the input limits).
+(a counterexample met later can take back at most its η) and depends little on the level it
+starts from (measured on one sos V: the same from 1.0 and 1.3). The level only goes down, so
+every box that was dropped as outside the set stays outside: when no box is left open, every
+state of ``{V ≤ c}`` outside the ball has V̇ < 0 (and lies in the envelope and the input limits).
 
 Rounding: the interval ends are computed in float64 with round-to-nearest, not rounded outward
 (see :mod:`trustuav.engine._interval`).
@@ -553,8 +554,7 @@ def prove(
         olo, ohi, od, score, vlo = blo[open_], bhi[open_], bd[open_], b.score[open_], v_least[open_]
         small = (ohi - olo).max(axis=1) < w_min
         if small.any():  # cannot be settled: the level goes below the box
-            v_small = vlo[small]
-            c = min(c, float(np.min(np.where(np.isfinite(v_small), v_small, -np.inf))) * (1.0 - eta))
+            c = min(c, float(vlo[small].min()) * (1.0 - eta))
             keep = ~small
             olo, ohi, od, score, vlo = olo[keep], ohi[keep], od[keep], score[keep], vlo[keep]
         if olo.shape[0] == 0:

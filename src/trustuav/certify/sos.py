@@ -41,6 +41,7 @@ closed loop, its level then re-proved on the true model by interval branch-and-b
    from the Taylor-model level :data:`START_LEVEL`: the boxes are settled in the order of their
    lower bound of V, a counterexample lowers the level below it, and when the budget runs out
    the level drops below the lowest box still open, so what is proven grows with the budget
+   (up to a later counterexample's η)
    (a pass that settles everything with no counterexample is followed by one at a higher
    level, :data:`RAISE`); the budget is counted in the bound program's calls
    (:data:`POLY_CALLS_PER_SECOND`), so the certificate is the same on any machine and load.
@@ -587,10 +588,10 @@ def sos_certificate(
 
     # the branch-and-bound settles boxes in the order of their lower bound of V, and when its
     # calls run out the level drops to just below the lowest box still open: what a pass proves
-    # grows with its calls whatever level it starts from (G3 `ignore`, 336 calls, the 1 % margin
-    # of before: 0.957 from 1.0 and from 1.3), while passes that start again lose what they had
-    # settled. So one pass from the Taylor-model level gets every call; only when it settles its
-    # whole set with no counterexample and calls to spare is a higher level tried
+    # grows with its calls and depends little on where it starts (G3 `ignore`, 336 calls, the 1 %
+    # margin of before: 0.957 from 1.0 and from 1.3), while passes that start again lose what
+    # they had settled. So one pass from the Taylor-model level gets every call; only when it
+    # settles its whole set with no counterexample and calls to spare is a higher level tried
     best_pr, c_try = None, START_LEVEL
     while True:
         pr = run(c_try, proof_calls - used)
