@@ -107,6 +107,33 @@ def test_a_state_inside_a_certificate_switches_without_a_flight(nominal):
     json.dumps(check, allow_nan=False)  # the log line is plain JSON
 
 
+def test_the_rows_of_a_certified_decision_follow_the_order_and_the_settings(nominal):
+    """The rows of the candidates not flown are memoised (the same for every decision the
+    certificate settles): they follow the instruction's order, and a change of settings (a
+    state bound the certificate's set crosses) builds the table and the decision anew."""
+    from trustuav.supervisor import Settings
+
+    cert = _hand_certificate(nominal["G4"], "G4")
+    sup = _supervisor(nominal, {"G4": cert})
+    x = nominal["G4"].state + S * np.array([0.25, 0.0, 0.0, 0.0])
+    a = sup.decide({"do": "fcm", "fcm": ["G1", "G4", "G2"]}, 0.0, x)
+    b = sup.decide({"do": "fcm", "fcm": ["G1", "G4", "G2"]}, 1.0, x + S * np.array([0.0, 0.1, 0.0, 0.0]))
+    assert a.certified and b.certified and [c.name for c in a.candidates] == ["G1", "G4", "G2"]
+    assert [c.rank for c in a.candidates] == [1, 2, 3]
+    assert a.candidates[0] is b.candidates[0] and a.candidates[2] is b.candidates[2]
+    assert a.candidates[1].reason != b.candidates[1].reason  # V(x − x_a) of each state
+    assert "G4's certificate decided" in a.candidates[0].reason
+    assert a.candidates[2].reason == "not verified: G4, preferred to it, is certified"
+    c = sup.decide({"do": "fcm", "fcm": ["G4", "G1"]}, 0.0, x)
+    assert [(r.name, r.rank) for r in c.candidates] == [("G4", 1), ("G1", 2)]
+    assert c.candidates[1].reason == "not verified: G4, preferred to it, is certified"
+    inf, v_a = float("inf"), float(nominal["G4"].state[0])
+    sup.settings = Settings(two_hop=False, x_upper=(v_a + 0.5 * S[0], inf, inf, inf))
+    d = sup.decide({"do": "fcm", "fcm": ["G1", "G4", "G2"]}, 0.0, x)
+    assert not d.certified and d.flown
+    assert "outside the state bounds" in sup.certificates.table(sup.settings)["G4"]
+
+
 def test_the_command_range_over_the_set_is_the_ellipsoids(nominal):
     """The commands' range the supervisor proves over a certificate's set (the ellipsoid's
     support function) is the extreme of u = u_ref − G (x − x_ref) over many states on the

@@ -239,7 +239,7 @@ def save_certificates(certificates, path):
 
 def solver_margin(X, rtol: float, atol: float) -> np.ndarray:
     """``MARGIN_FACTOR · (atol + rtol·|x|)`` per state component, shape of ``X``."""
-    return MARGIN_FACTOR * (float(atol) + float(rtol) * np.abs(np.asarray(X, float)))
+    return np.abs(np.asarray(X, float)) * (MARGIN_FACTOR * float(rtol)) + MARGIN_FACTOR * float(atol)
 
 
 def _interval_poly(exps, coefs, lo, hi) -> tuple[np.ndarray, np.ndarray]:
@@ -275,21 +275,26 @@ def inside_box(cert: Certificate, X, half_width, generators=None) -> np.ndarray:
     ``Σⱼ sⱼ gⱼ``, ``|sⱼ| ≤ 1`` (a reachable tube's cross-section); for a quadratic V each
     generator adds ``‖gⱼ‖_P`` (the same triangle inequality, exact for each segment), and
     elsewhere the parallelotope is replaced by its bounding box ``Σⱼ |gⱼ|``."""
-    X = np.atleast_2d(np.asarray(X, float))
-    D = np.broadcast_to(np.abs(np.asarray(half_width, float)), X.shape)
+    X = np.asarray(X, float).reshape(-1, 4)
+    D = np.abs(np.asarray(half_width, float))
     Gs = None
     if generators is not None:
         Gs = np.asarray(generators, float)
         Gs = np.broadcast_to(Gs.reshape((1,) * (3 - Gs.ndim) + Gs.shape), (X.shape[0], *Gs.shape[-2:]))
     E = X - cert.center
     if cert.V_spec["kind"] == "quadratic":
+        # the supervisor calls this once a decision with one state (≤ 50 µs in all): few numpy calls
         P = np.asarray(cert.V_spec["P"], float)
-        v = np.einsum("ni,ij,nj->n", E, P, E)
-        r = np.sqrt(np.maximum(v, 0.0)) + D @ np.sqrt(np.maximum(np.diag(P), 0.0))
+        v = ((E @ P) * E).sum(axis=1)
+        r = np.sqrt(np.maximum(v, 0.0)) + D @ np.sqrt(np.maximum(P.diagonal(), 0.0))
         if Gs is not None:
             r = r + np.sqrt(np.maximum(np.einsum("nim,ij,njm->nm", Gs, P, Gs), 0.0)).sum(axis=1)
         ok = r * r <= cert.level
+        if cert.domain is None:
+            return ok
+        D = np.broadcast_to(D, X.shape)
         return ok & _inside_domain(cert, X, D if Gs is None else D + np.abs(Gs).sum(axis=2))
+    D = np.broadcast_to(D, X.shape)
     if Gs is not None:
         D = D + np.abs(Gs).sum(axis=2)
     _, v_hi = _interval_poly(cert.V_spec["exponents"], cert.V_spec["coefficients"], E - D, E + D)

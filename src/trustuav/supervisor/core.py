@@ -185,6 +185,7 @@ class Supervisor:
         self.target: dict | None = None
         self._ids = 0
         self._x_prev: np.ndarray | None = None
+        self._rows_memo: tuple = (None, {})
 
     # ------------------------------------------------------------------ public loop API
     @property
@@ -666,28 +667,18 @@ class Supervisor:
             return None
         fc = self.fcms
         check = certified_check(hit, x, t, fc)
-        rows = []
-        for i, n in enumerate(order):
-            u = table.get(n)
-            if i < k:
-                why = u if isinstance(u, str) else f"x is not inside {u.words} by the margin"
-                skipped = f"not verified: not certified ({why}); {hit.name}'s certificate decided"
-            else:
-                skipped = f"not verified: {hit.name}, preferred to it, is certified"
-            m = fc[n]
-            rows.append(
-                Candidate(
-                    name=n,
-                    gamma=m.gamma,
-                    mode=m.mode,
-                    sigma=None,
-                    criterion=None,
-                    criterion_holds=None,
-                    rank=i + 1,
-                    check=check if i == k else None,
-                    skipped="" if i == k else skipped,
-                )
-            )
+        rows = list(self._skipped_rows(table, tuple(order), k))
+        m = fc[hit.name]
+        rows[k] = Candidate(
+            name=hit.name,
+            gamma=m.gamma,
+            mode=m.mode,
+            sigma=None,
+            criterion=None,
+            criterion_holds=None,
+            rank=k + 1,
+            check=check,
+        )
         why = prefix + f"certified: x is inside {hit.words}; switched without flying"
         return Decision(
             "switch",
@@ -700,6 +691,43 @@ class Supervisor:
             flown=False,
             certification=check.certification,
         )
+
+    def _skipped_rows(self, table, order: tuple, k: int) -> tuple:
+        """The rows of a decision that ``order[k]``'s certificate settles, the candidates not flown
+        (row ``k`` is None: the caller fills it), memoised on the certificates' table (the same
+        frozen rows for every such decision)."""
+        if self._rows_memo[0] is not table:
+            self._rows_memo = (table, {})
+        memo = self._rows_memo[1]
+        rows = memo.get((order, k))
+        if rows is not None:
+            return rows
+        fc, hit = self.fcms, order[k]
+        out = []
+        for i, n in enumerate(order):
+            u = table.get(n)
+            if i < k:
+                why = u if isinstance(u, str) else f"x is not inside {u.words} by the margin"
+                skipped = f"not verified: not certified ({why}); {hit}'s certificate decided"
+            else:
+                skipped = f"not verified: {hit}, preferred to it, is certified"
+            m = fc[n]
+            out.append(
+                None
+                if i == k
+                else Candidate(
+                    name=n,
+                    gamma=m.gamma,
+                    mode=m.mode,
+                    sigma=None,
+                    criterion=None,
+                    criterion_holds=None,
+                    rank=i + 1,
+                    skipped=skipped,
+                )
+            )
+        memo[(order, k)] = rows = tuple(out)
+        return rows
 
     def _excluded(self, names) -> dict:
         """The FCMs of ``names`` that cannot be used, and why."""
