@@ -211,3 +211,35 @@ def test_the_scenario_count_follows_the_tests_allowed(monkeypatch):
     monkeypatch.setattr(statistical, "ATTEMPTS", 5)
     assert statistical.scenario_samples(1e-3, 1e-3) == math.ceil(math.log(5 / 1e-3) / 1e-3) == 8518
     assert statistical.scenario_samples(1e-3, 1e-3, attempts=1) == 6908
+
+
+def test_the_lines_follow_the_module_constant(monkeypatch):
+    # The lines first scanned are ``LINES``, read at the call (as ATTEMPTS is), or the count
+    # given: the first batch of flights is lines × SCAN points (fewer where a point leaves the
+    # box); the fit is stopped there.
+    from trustuav.certify import statistical
+    from trustuav.certify.basin import Basin
+
+    rng = np.random.default_rng(0)
+    xa, box = np.zeros(4), np.ones(4)
+    Y = rng.uniform(-1, 1, (400, 4))
+    inside = np.abs(Y @ np.array([1.0, 0.2, 0.1, 0.05])) < 0.1  # a thin slab
+    basin = Basin("toy", xa, box, "ignore", Y, inside, 1.0, 60.0, 1e-6, 0)
+    batches = []
+
+    class Stop(Exception):
+        pass
+
+    def first_batch(aircraft, controller, X, check_inputs):
+        batches.append(len(X))
+        raise Stop
+
+    monkeypatch.setattr(statistical, "_in_basin", first_batch)
+    for lines, expect in ((None, statistical.LINES), (120, 120)):
+        with pytest.raises(Stop):
+            statistical.statistical_certificate(None, None, basin, lines=lines)
+        assert 0.5 * expect * statistical.SCAN < batches[-1] <= expect * statistical.SCAN
+    monkeypatch.setattr(statistical, "LINES", 50)
+    with pytest.raises(Stop):
+        statistical.statistical_certificate(None, None, basin)
+    assert 0.5 * 50 * statistical.SCAN < batches[-1] <= 50 * statistical.SCAN

@@ -229,7 +229,7 @@ def statistical_certificate(
     *,
     epsilon: float = 1e-3,
     delta: float = 1e-3,
-    lines: int = LINES,
+    lines: int | None = None,
     seed: int = 1,
 ) -> StatisticalResult:
     """Fit a set to ``basin`` and test it (module docstring).
@@ -241,8 +241,9 @@ def statistical_certificate(
         The simulated basin (its policy is the certificate's).
     epsilon, delta : float
         The scenario bound's P(failure) ≤ ε at confidence 1 − δ.
-    lines : int
-        Lines first scanned for the basin's ends (module docstring: more follow).
+    lines : int, optional
+        Lines first scanned for the basin's ends (module docstring: more follow); default
+        ``LINES``, read at the call.
     seed : int
     """
     t0 = time.perf_counter()
@@ -282,7 +283,7 @@ def statistical_certificate(
         return out
 
     # --- the lines: r uniform in the box (under check, half of them about the basin's states)
-    M = int(lines)
+    M = int(LINES if lines is None else lines)
 
     def draw_r(m):
         # arcsine-distributed (denser near the box's faces, where a polynomial fit is weakest)
