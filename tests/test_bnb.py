@@ -83,3 +83,48 @@ def test_an_exhausted_budget_keeps_the_level_just_below_the_lowest_open_box(exac
     assert open_.any()
     lowest_open = float(np.min(b.v_lo[open_]))
     assert pr.level < lowest_open <= pr.level * (1.0 + 2.0 * _bnb.FRONTIER_MARGIN)
+
+
+def test_the_centred_form_encloses_zdot_and_undoes_the_wrapping():
+    """ż's enclosure over a box of z (``_bnb._centred``) holds ż at states sampled in the box and
+    is no wider than the plain one. With a map ``x = x_a + T z`` that mixes the states (as a
+    shaped V's does), the plain enclosure wraps: ``f_G`` over the box's x-hull, mapped back by
+    T⁻¹; the centred form is 3.5 to 25 times narrower here, component by component."""
+    import jax
+    import jax.numpy as jnp
+    import scipy.linalg
+
+    import trustuav as tu
+    from trustuav.engine._dynamics import closed_loop
+    from trustuav.engine._interval import Interval, interval_eval
+
+    ac = tu.load_aircraft()
+    ctl = tu.paper_controllers(ac)["G4"]
+    rng = np.random.default_rng(3)
+    xa = np.asarray(ctl.x_ref, float)  # any state will do for an enclosure
+    # T of the Lyapunov function of the closed loop's Jacobian there (P = T⁻ᵀT⁻¹): for G4 the
+    # wrapping |T⁻¹||J||T| is about 200 times |T⁻¹JT| in norm
+    A = np.asarray(jax.jacfwd(lambda x: closed_loop(ac.params, ctl.gains, x))(jnp.asarray(xa)))
+    P = scipy.linalg.solve_continuous_lyapunov(A.T, -np.eye(4))
+    T = np.linalg.inv(np.linalg.cholesky(P).T)
+    d = _bnb.Data(ac.params, ctl.gains, xa, T, np.linalg.inv(T), np.zeros(1))
+
+    @jax.jit
+    def both(a, b):
+        zd, J, _ = interval_eval(_bnb._zdot_derivs, Interval(a, b), d)
+        return zd.lo, zd.hi, *(lambda iv: (iv.lo, iv.hi))(_bnb._centred(zd, J, a, b, d))
+
+    zdot = jax.jit(jax.vmap(lambda z: _bnb._zdot(z, d)))
+    ratios = []
+    for r in (1e-3, 1e-2, 1e-1):
+        zc = rng.normal(size=4) * 0.3
+        a, b = jnp.asarray(zc - r), jnp.asarray(zc + r)
+        p_lo, p_hi, c_lo, c_hi = (np.asarray(v) for v in both(a, b))
+        Z = zc + r * rng.uniform(-1, 1, (256, 4))
+        Z[:16] = zc + r * np.sign(rng.normal(size=(16, 4)))  # corners
+        F = np.asarray(zdot(jnp.asarray(Z)))
+        assert np.all(F >= c_lo - 1e-9 * (1 + np.abs(F))) and np.all(F <= c_hi + 1e-9 * (1 + np.abs(F)))
+        assert np.all(c_hi - c_lo <= p_hi - p_lo + 1e-12)
+        ratios.append((p_hi - p_lo) / (c_hi - c_lo))
+    ratios = np.array(ratios)  # plain over centred width, per box (rows) and component
+    assert ratios.min() > 3.0 and ratios.max(axis=1).min() > 8.0, np.round(ratios, 1)

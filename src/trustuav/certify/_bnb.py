@@ -15,7 +15,10 @@ Each box ``Z`` of ``z`` is bounded by the interval interpreter
   ``jax.hessian`` of V̇; for a polynomial V they are joined by the product rule from enclosures
   of V's derivatives (to third order) and ż's (to second), in a program of their own
   (:func:`_vdot_derivs`): on 2,048 boxes compared, V̇'s bound was tighter on every one and
-  the call, with that part compiled apart, about 7 times cheaper;
+  the call, with that part compiled apart, about 7 times cheaper. ż's own enclosure is
+  the plain one intersected with its centred form (:func:`_centred`), which undoes the
+  wrapping of the map ``x = x_a + T z``: on G4's sos V the same 336 calls proved 0.916
+  instead of 0.057;
 - the envelope margins and (policy ``check``) the input margins of the box's x-hull;
 - ``V`` itself (lower and upper bounds), to tell boxes outside the set.
 
@@ -270,6 +273,23 @@ def _vdot_derivs(gV, HV, TV, zd, J, H):
     return vd, g, Hv
 
 
+def _centred(zd: Interval, J: Interval, zlo, zhi, d: Data) -> Interval:
+    """ż's enclosure over the box ``[zlo, zhi]`` tightened by its centred form: by the mean-value
+    theorem ``ż(z) = ż(z_c) + J̄ (z − z_c)``, each row of ``J̄`` (an average of the Jacobian along
+    the segment) inside ``J``'s enclosure over the box, so ``|ż(z) − ż(z_c)| ≤ |J|·r``.
+
+    The plain enclosure runs ``f_G`` over the box's x-hull and maps it back by ``T⁻¹``: its
+    width is about ``|T⁻¹| |J_f| |T| r`` where the truth is ``|T⁻¹ J_f T| r`` (the wrapping
+    effect). At G4's x_a (the paper's gains, its sos V) that is 173 times wider in norm (6 to 23
+    for G1 to G3): its proof crawled. The centred form's width is ``|J| r``, ``J`` itself
+    enclosed in z (its own wrapping grows with the box, the Jacobian's variation only); the
+    intersection of the two encloses ż."""
+    zc, r = 0.5 * (zlo + zhi), 0.5 * (zhi - zlo)
+    f_c = _zdot(zc, d)
+    w = jnp.maximum(jnp.abs(J.lo), jnp.abs(J.hi)) @ r
+    return Interval(jnp.maximum(zd.lo, f_c - w), jnp.minimum(zd.hi, f_c + w))
+
+
 def _derivs_batch(d: Data, zlo, zhi, *, exponents):
     """The enclosures over each box ``[zlo, zhi]`` (B, 4) of ż's derivatives
     (:func:`_zdot_derivs`) and of V's (:func:`_V_derivs`): the expensive part of a polynomial
@@ -278,7 +298,8 @@ def _derivs_batch(d: Data, zlo, zhi, *, exponents):
 
     def one(a, b):
         Z = Interval(a, b)
-        return interval_eval(_zdot_derivs, Z, d), interval_eval(lambda z, d: _V_derivs(z, d, exponents), Z, d)
+        zd, J, H = interval_eval(_zdot_derivs, Z, d)
+        return (_centred(zd, J, a, b, d), J, H), interval_eval(lambda z, d: _V_derivs(z, d, exponents), Z, d)
 
     return jax.vmap(one)(zlo, zhi)
 
