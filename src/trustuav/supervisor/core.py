@@ -668,17 +668,7 @@ class Supervisor:
         fc = self.fcms
         check = certified_check(hit, x, t, fc)
         rows = list(self._skipped_rows(table, tuple(order), k))
-        m = fc[hit.name]
-        rows[k] = Candidate(
-            name=hit.name,
-            gamma=m.gamma,
-            mode=m.mode,
-            sigma=None,
-            criterion=None,
-            criterion_holds=None,
-            rank=k + 1,
-            check=check,
-        )
+        rows[k] = self._unflown_row(hit.name, k + 1, check=check)
         why = prefix + f"certified: x is inside {hit.words}; switched without flying"
         return Decision(
             "switch",
@@ -702,7 +692,7 @@ class Supervisor:
         rows = memo.get((order, k))
         if rows is not None:
             return rows
-        fc, hit = self.fcms, order[k]
+        hit = order[k]
         out = []
         for i, n in enumerate(order):
             u = table.get(n)
@@ -711,23 +701,24 @@ class Supervisor:
                 skipped = f"not verified: not certified ({why}); {hit}'s certificate decided"
             else:
                 skipped = f"not verified: {hit}, preferred to it, is certified"
-            m = fc[n]
-            out.append(
-                None
-                if i == k
-                else Candidate(
-                    name=n,
-                    gamma=m.gamma,
-                    mode=m.mode,
-                    sigma=None,
-                    criterion=None,
-                    criterion_holds=None,
-                    rank=i + 1,
-                    skipped=skipped,
-                )
-            )
+            out.append(None if i == k else self._unflown_row(n, i + 1, skipped=skipped))
         memo[(order, k)] = rows = tuple(out)
         return rows
+
+    def _unflown_row(self, name: str, rank: int, check=None, skipped: str = "") -> Candidate:
+        """A candidate's row in a decision a certificate settles: no σ, no criterion."""
+        m = self.fcms[name]
+        return Candidate(
+            name=name,
+            gamma=m.gamma,
+            mode=m.mode,
+            sigma=None,
+            criterion=None,
+            criterion_holds=None,
+            rank=rank,
+            check=check,
+            skipped=skipped,
+        )
 
     def _excluded(self, names) -> dict:
         """The FCMs of ``names`` that cannot be used, and why."""
