@@ -275,8 +275,10 @@ def inside_box(cert: Certificate, X, half_width, generators=None) -> np.ndarray:
     ``Σⱼ sⱼ gⱼ``, ``|sⱼ| ≤ 1`` (a reachable tube's cross-section); for a quadratic V each
     generator adds ``‖gⱼ‖_P`` (the same triangle inequality, exact for each segment), and
     elsewhere the parallelotope is replaced by its bounding box ``Σⱼ |gⱼ|``."""
-    X = np.asarray(X, float).reshape(-1, 4)
+    X = np.atleast_2d(np.asarray(X, float))
     D = np.abs(np.asarray(half_width, float))
+    if D.ndim > 1 or D.shape != X.shape[-1:]:
+        D = np.broadcast_to(D, X.shape)  # one half-width per state: the shapes must agree
     Gs = None
     if generators is not None:
         Gs = np.asarray(generators, float)
