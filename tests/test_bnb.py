@@ -86,10 +86,10 @@ def test_an_exhausted_budget_keeps_the_level_just_below_the_lowest_open_box(exac
 
 
 def test_the_centred_form_encloses_zdot_and_undoes_the_wrapping():
-    """ż's enclosure over a box of z (``_bnb._centred``) holds ż at states sampled in the box and
-    is no wider than the plain one. With a map ``x = x_a + T z`` that mixes the states (as a
-    shaped V's does), the plain enclosure wraps: ``f_G`` over the box's x-hull, mapped back by
-    T⁻¹; the centred form is 3.5 to 25 times narrower here, component by component."""
+    """ż's enclosure over a box of z (``_bnb._centred``: the plain one intersected with the
+    centred form) holds ż at states sampled in the box. With a map ``x = x_a + T z`` that mixes
+    the states (as a shaped V's does), the plain enclosure wraps: ``f_G`` over the box's x-hull,
+    mapped back by T⁻¹; the centred form is 3.5 to 25 times narrower here, per component."""
     import jax
     import jax.numpy as jnp
     import scipy.linalg
@@ -112,7 +112,8 @@ def test_the_centred_form_encloses_zdot_and_undoes_the_wrapping():
     @jax.jit
     def both(a, b):
         zd, J, _ = interval_eval(_bnb._zdot_derivs, Interval(a, b), d)
-        return zd.lo, zd.hi, *(lambda iv: (iv.lo, iv.hi))(_bnb._centred(zd, J, a, b, d))
+        c = _bnb._centred(zd, J, a, b, d)
+        return zd.lo, zd.hi, c.lo, c.hi
 
     zdot = jax.jit(jax.vmap(lambda z: _bnb._zdot(z, d)))
     ratios = []
@@ -124,7 +125,6 @@ def test_the_centred_form_encloses_zdot_and_undoes_the_wrapping():
         Z[:16] = zc + r * np.sign(rng.normal(size=(16, 4)))  # corners
         F = np.asarray(zdot(jnp.asarray(Z)))
         assert np.all(F >= c_lo - 1e-9 * (1 + np.abs(F))) and np.all(F <= c_hi + 1e-9 * (1 + np.abs(F)))
-        assert np.all(c_hi - c_lo <= p_hi - p_lo + 1e-12)
         ratios.append((p_hi - p_lo) / (c_hi - c_lo))
     ratios = np.array(ratios)  # plain over centred width, per box (rows) and component
     assert ratios.min() > 3.0 and ratios.max(axis=1).min() > 8.0, np.round(ratios, 1)

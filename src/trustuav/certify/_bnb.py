@@ -17,8 +17,8 @@ Each box ``Z`` of ``z`` is bounded by the interval interpreter
   (:func:`_vdot_derivs`): on 2,048 boxes compared, V̇'s bound was tighter on every one and
   the call, with that part compiled apart, about 7 times cheaper. ż's own enclosure is
   the plain one intersected with its centred form (:func:`_centred`), which undoes the
-  wrapping of the map ``x = x_a + T z``: on G4's sos V the same 336 calls proved 0.916
-  instead of 0.057;
+  wrapping of the map ``x = x_a + T z``: on G4's sos V of 2026-12-21 the same 336 calls
+  proved 0.916 instead of 0.057;
 - the envelope margins and (policy ``check``) the input margins of the box's x-hull;
 - ``V`` itself (lower and upper bounds), to tell boxes outside the set.
 
@@ -237,7 +237,7 @@ def _taylor_model(d: Data, zc, r):
     Jc = jax.jacfwd(f)(xc, d)
     a = jnp.abs(d.T) @ r
     Hf = interval_eval(jax.hessian(f), Interval(xc - a, xc + a), d)
-    habs = jnp.maximum(jnp.abs(Hf.lo), jnp.abs(Hf.hi))  # (4, 4, 4)
+    habs = Hf.mag  # (4, 4, 4)
     rho = jnp.einsum("kij,i,j->k", habs, a, a)
     M = d.Tinv @ Jc @ d.T
     g = 2.0 * d.Tinv @ fc + 2.0 * M.T @ zc
@@ -286,7 +286,7 @@ def _centred(zd: Interval, J: Interval, zlo, zhi, d: Data) -> Interval:
     intersection of the two encloses ż."""
     zc, r = 0.5 * (zlo + zhi), 0.5 * (zhi - zlo)
     f_c = _zdot(zc, d)
-    w = jnp.maximum(jnp.abs(J.lo), jnp.abs(J.hi)) @ r
+    w = J.mag @ r
     return Interval(jnp.maximum(zd.lo, f_c - w), jnp.minimum(zd.hi, f_c + w))
 
 
@@ -322,7 +322,7 @@ def _bound_one(d: Data, zlo, zhi, derivs=None, *, kind, exponents):
     v_c, vd_c = V(zc, d), Vd(zc, d)
     g_c = jax.grad(Vd)(zc, d)
     # mean-value form
-    slack = jnp.maximum(jnp.abs(gvd.lo), jnp.abs(gvd.hi)) * r
+    slack = gvd.mag * r
     mean_value = vd_c + jnp.sum(slack)
     # second-order form: V̇(z_c + s) = V̇(z_c) + ∇V̇(z_c)·s + ½ sᵀ H(ξ) s with H(ξ) = Hc + Δ,
     # |Δ| ≤ Hr. Where −Hc is positive definite, q(s) = ∇V̇(z_c)·s + ½ sᵀHc s is concave and
@@ -340,7 +340,7 @@ def _bound_one(d: Data, zlo, zhi, derivs=None, *, kind, exponents):
     v_lo, v_hi = v_iv.lo, v_iv.hi
     if kind == "poly":  # the mean-value form of V too
         gv = derivs[1][0]
-        s = jnp.sum(jnp.maximum(jnp.abs(gv.lo), jnp.abs(gv.hi)) * r)
+        s = jnp.sum(gv.mag * r)
         v_lo, v_hi = jnp.maximum(v_lo, v_c - s), jnp.minimum(v_hi, v_c + s)
     X = interval_eval(lambda z, d: d.xa + d.T @ z, Z, d)  # each component exact (one row of T)
     env_iv, _ = interval_eval(_margins, d, X)

@@ -317,7 +317,7 @@ def _centred(g, lo, hi):
     interval enclosure of ``jax.jacfwd(g)`` on the whole box. Returns (lower faces, upper faces)."""
     eye = jnp.eye(4, dtype=bool)
     J = interval_eval(jax.jacfwd(g), Interval(lo, hi))
-    Jabs = jnp.maximum(jnp.abs(J.lo), jnp.abs(J.hi))
+    Jabs = J.mag
     spread = jnp.where(eye, 0.0, Jabs) @ (0.5 * (hi - lo))
     c = 0.5 * (lo + hi)
     C = jnp.concatenate([jnp.where(eye, lo[None, :], c[None, :]), jnp.where(eye, hi[None, :], c[None, :])])

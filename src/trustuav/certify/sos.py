@@ -40,10 +40,10 @@ closed loop, its level then re-proved on the true model by interval branch-and-b
    input limits on the whole set, the boxes about x_a by the local Hessian bound), in one pass
    from the Taylor-model level :data:`START_LEVEL`: the boxes are settled in the order of their
    lower bound of V, a counterexample lowers the level below it, and when the budget runs out
-   the level drops below the lowest box still open, so what is proven grows with the budget
-   (up to a later counterexample's η)
-   (a pass that settles everything with no counterexample is followed by one at a higher
-   level, :data:`RAISE`); the budget is counted in the bound program's calls
+   the level drops below the lowest box still open, so what is proven grows with the budget, up
+   to a later counterexample's η; a pass that settles everything with no counterexample is
+   followed by one at a higher level (:data:`RAISE`). The budget is counted in the bound
+   program's calls
    (:data:`POLY_CALLS_PER_SECOND`), so the certificate is the same on any machine and load.
    The outer box is ``|z_i| ≤ √(c/ε')`` with ``V ≥ ε'|z|²``: Q is projected onto the PSD
    cone and ε' is the least eigenvalue of its Schur complement on the linear monomials (the

@@ -62,6 +62,11 @@ class Interval(NamedTuple):
     def rad(self):
         return 0.5 * (self.hi - self.lo)
 
+    @property
+    def mag(self):
+        """The largest magnitude, ``max(|lo|, |hi|)``: ``|v| ≤ mag`` for every v of the interval."""
+        return jnp.maximum(jnp.abs(self.lo), jnp.abs(self.hi))
+
 
 def point(x) -> Interval:
     """The degenerate interval ``[x, x]``."""
@@ -163,7 +168,7 @@ def _square(x, **_):
 
 def _abs(x, **_):
     lo = jnp.where(x.lo >= 0, x.lo, jnp.where(x.hi <= 0, -x.hi, 0.0))
-    hi = jnp.maximum(jnp.abs(x.lo), jnp.abs(x.hi))
+    hi = x.mag
     return _nan_guard(lo, hi)
 
 
